@@ -1,0 +1,28 @@
+# One-third octave band levels of the vertical ground velocity at one receiver for one
+# pass-by (or a running interim result). Published by analyser on `octave_bands`.
+#
+# Bands per IEC 61260-1 (base 10): exact mid-band frequencies 1000*10^(x/10) Hz,
+# edges at exact*10^(+-1/20), labelled with the nominal values.
+# Level L = 10*lg(mean-square velocity in the band / reference_velocity^2), the mean
+# square taken over averaging_time.
+std_msgs/Header header     # stamp: simulated time at the end of the analysed record
+
+uint32 pass_by_id
+string receiver            # receiver name
+float64 receiver_x         # m, track frame
+float64 receiver_y         # m
+float64 receiver_z         # m
+string excitation          # "smooth", "unevenness" or "total"
+
+float64[] frequencies      # Hz, nominal band centres
+float64[] exact_frequencies  # Hz, exact base-10 mid-band frequencies
+float64[] levels           # dB re reference_velocity
+float64 reference_velocity # m/s (1e-9)
+float64 averaging_time     # s, time over which the band mean squares are averaged
+float64 record_time        # s, length of the analysed record
+string window              # "rectangular", "hann" or "tukey"
+float64 window_flat_fraction  # flat fraction of the Tukey window (0 for the others)
+
+bool running               # true for an interim (running) result, false for the pass-by result
+bool complete              # false if blocks were lost in this pass-by: levels are then incomplete
+string config_digest       # digest of the configuration that produced the stream

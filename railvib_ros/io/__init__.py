@@ -1,0 +1,1 @@
+"""File input/output: ground-table cache, result files, MCAP recording."""

@@ -1,0 +1,1 @@
+"""rclpy adapters: the only part of railvib_ros that imports ROS."""
