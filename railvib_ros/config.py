@@ -1,0 +1,827 @@
+"""Scenario configuration: one parameter schema, one loader, one error format.
+
+A scenario is a ROS 2 parameters YAML file (``/**: ros__parameters:`` and/or per-node
+sections ``node_name: ros__parameters:``) whose nested keys are the dotted parameter names
+of :data:`PARAMETERS`. The same table declares the ROS parameters of every node, so a node
+and :func:`railvib_ros.hybrid.predict` read one file the same way.
+
+Rules (checked before any work starts, each error naming the parameter, its value and the
+valid range):
+
+* unknown keys are errors (a misspelt ``ballast.stifness`` must not silently become the
+  default);
+* types are strict as in ROS: a ``double`` must be written ``1000.0``, not ``1000``;
+* every value is range-checked, and cross-checks tie parameters together (``0 < cs < cp``,
+  Poisson's ratio in (-1, 0.5), receivers inside the mobility-table range, ...).
+
+Units are SI throughout; the track frame is REP 103 (x along the track in the direction of
+travel, y to the left, z up, origin on the centre line at mid-section).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple, Union
+
+__all__ = [
+    "ConfigError", "Param", "PARAMETERS", "Scenario", "load_scenario",
+    "scenario_from_parameters", "builtin_scenarios", "builtin_path", "flatten_ros_yaml",
+]
+
+EXCITATIONS = ("smooth", "unevenness", "total")
+WINDOWS = ("rectangular", "hann", "tukey")
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, of the wrong type or out of range."""
+
+
+# --------------------------------------------------------------------------- schema
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """One parameter of the schema.
+
+    Attributes
+    ----------
+    name : str
+        Dotted ROS parameter name, e.g. ``"ground.cs"``.
+    type : str
+        ``"double"``, ``"int"``, ``"bool"``, ``"string"``, ``"double[]"`` or ``"string[]"``
+        (ROS parameter types).
+    default : object
+        Default value (the paper's soft-ground passenger case).
+    unit : str
+        SI unit, ``""`` if dimensionless.
+    description : str
+        One line, shown by ``ros2 param describe``.
+    check : callable or None
+        ``check(value) -> str | None`` returning the violated range ("must be > 0") or None;
+        for arrays applied to each element.
+    valid : str
+        Human-readable valid range (for descriptors and documentation).
+    read_only : bool
+        Must not change while a pass-by is being streamed.
+    """
+
+    name: str
+    type: str
+    default: Any
+    unit: str
+    description: str
+    check: Optional[Callable[[Any], Optional[str]]] = None
+    valid: str = ""
+    read_only: bool = True
+
+
+def _positive(v):
+    return None if (math.isfinite(v) and v > 0) else "must be finite and > 0"
+
+
+def _nonneg(v):
+    return None if (math.isfinite(v) and v >= 0) else "must be finite and >= 0"
+
+
+def _finite(v):
+    return None if math.isfinite(v) else "must be finite"
+
+
+def _in_range(lo, hi, lo_open=False, hi_open=False):
+    def check(v):
+        ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and (
+            v < hi if hi_open else v <= hi)
+        if ok:
+            return None
+        return "must be in %s%g, %g%s" % ("(" if lo_open else "[", lo, hi,
+                                          ")" if hi_open else "]")
+    return check
+
+
+def _one_of(options):
+    def check(v):
+        return None if v in options else "must be one of %s" % ", ".join(map(repr, options))
+    return check
+
+
+def _ros_name(v):
+    # REP 144 / ROS name tokens: alphanumerics and underscores, not starting with a digit.
+    ok = bool(v) and (v[0].isalpha() or v[0] == "_") and all(
+        c.isalnum() or c == "_" for c in v)
+    return None if ok else "must be a ROS name token ([A-Za-z_][A-Za-z0-9_]*)"
+
+
+def _p(name, type_, default, unit, description, check=None, valid="", read_only=True):
+    return Param(name, type_, default, unit, description, check, valid, read_only)
+
+
+#: The schema: every parameter a scenario file may set, with the paper's soft-ground
+#: passenger case (Tables 1-3 of Triepaischajonsak & Thompson 2015) as defaults.
+PARAMETERS: Tuple[Param, ...] = (
+    _p("scenario.name", "string", "soft_passenger", "", "scenario name", None, "any"),
+    _p("scenario.description", "string",
+       "Paper reference case: soft ground, passenger vehicle, 25 m/s", "", "free text",
+       None, "any"),
+    # --- ground (Table 1): finite layers top-down, then the half-space
+    _p("ground.thickness", "double[]", [3.0], "m",
+       "thickness of each finite layer, top down (the half-space follows; [] = homogeneous)",
+       _positive, "> 0, finite"),
+    _p("ground.cp", "double[]", [240.0, 700.0], "m/s",
+       "P-wave speed of each layer then of the half-space", _positive, "> cs"),
+    _p("ground.cs", "double[]", [120.0, 350.0], "m/s",
+       "S-wave speed of each layer then of the half-space", _positive, "(0, cp/sqrt(2)...)"),
+    _p("ground.density", "double[]", [1800.0, 2000.0], "kg/m^3",
+       "density of each layer then of the half-space", _positive, "> 0"),
+    _p("ground.loss_factor", "double[]", [0.1, 0.1], "",
+       "hysteretic loss factor eta of each layer then of the half-space",
+       _in_range(0.0, 1.0, hi_open=True), "[0, 1)"),
+    _p("ground.load_diameter", "double", 0.6, "m",
+       "diameter of the uniformly loaded disc of each ground load point",
+       _in_range(0.0, 10.0, lo_open=True), "(0, 10]"),
+    _p("ground.table_max_distance", "double", 100.0, "m",
+       "largest source-receiver distance of the mobility table",
+       _in_range(1.0, 1000.0), "[1, 1000]"),
+    _p("ground.table_step", "double", 0.2, "m", "distance step of the mobility table",
+       _in_range(0.01, 5.0), "[0.01, 5]"),
+    _p("ground.table_frequency_step", "double", 0.5, "Hz",
+       "frequency step of the mobility table (interpolated to the DFT bins)",
+       _in_range(0.01, 5.0), "[0.01, 5]"),
+    _p("ground.table_max_frequency", "double", 300.0, "Hz",
+       "highest frequency of the mobility table; the transfer is tapered to zero above",
+       _in_range(10.0, 2000.0), "[10, 2000]"),
+    # --- ballast and its coupling to the ground (Table 2, section 4.1)
+    _p("ballast.stiffness", "double", 1.89e8, "N/m", "ballast stiffness kb per sleeper",
+       _positive, "> 0"),
+    _p("ballast.damping", "double", 1.32e5, "N s/m", "ballast damping cb per sleeper",
+       _nonneg, ">= 0"),
+    _p("ballast.load_offsets", "double[]", [-0.9, -0.3, 0.3, 0.9], "m",
+       "lateral offsets y of the equal ground load points under each sleeper",
+       _in_range(-5.0, 5.0), "[-5, 5]"),
+    _p("ballast.support_band", "double[]", [10.0, 100.0], "Hz",
+       "frequency band over which keq, ceq are averaged (linear grid)", _positive,
+       "two values, 0 < low < high"),
+    _p("ballast.equivalent_stiffness", "double", 0.0, "N/m",
+       "equivalent ballast+ground stiffness keq per sleeper; 0 = compute from the ground",
+       _nonneg, ">= 0 (0 = from the ground model)"),
+    _p("ballast.equivalent_damping", "double", 0.0, "N s/m",
+       "equivalent ballast+ground damping ceq per sleeper; 0 = compute from the ground",
+       _nonneg, ">= 0 (0 = from the ground model)"),
+    # --- track (Table 2)
+    _p("track.bending_stiffness", "double", 1.26e7, "N m^2",
+       "bending stiffness EI of both rails as one beam", _positive, "> 0"),
+    _p("track.rail_mass", "double", 120.0, "kg/m", "mass per length of both rails",
+       _positive, "> 0"),
+    _p("track.pad_stiffness", "double", 2.1e8, "N/m", "rail pad stiffness kp per sleeper",
+       _positive, "> 0"),
+    _p("track.pad_damping", "double", 1.84e4, "N s/m", "rail pad damping cp per sleeper",
+       _nonneg, ">= 0"),
+    _p("track.pad_rotational_stiffness", "double", 3.0e5, "N m/rad",
+       "rail pad rotational stiffness about the transverse axis (not in the paper)",
+       _nonneg, ">= 0"),
+    _p("track.sleeper_mass", "double", 294.0, "kg", "sleeper mass", _positive, "> 0"),
+    _p("track.sleeper_spacing", "double", 0.6, "m", "sleeper spacing",
+       _in_range(0.1, 5.0), "[0.1, 5]"),
+    _p("track.n_bays", "int", 60, "", "sleeper bays of the circular track",
+       _in_range(4, 2000), "[4, 2000]"),
+    _p("track.elements_per_bay", "int", 4, "", "beam elements per sleeper bay",
+       _in_range(1, 32), "[1, 32]"),
+    _p("track.mode_cutoff", "double", 3000.0, "Hz",
+       "highest natural frequency of the track modes kept", _in_range(50.0, 1.0e5),
+       "[50, 1e5]"),
+    _p("track.bay_lengths", "double[]", [], "m",
+       "non-uniform bay lengths (n_bays values); [] = uniform sleeper_spacing",
+       _in_range(0.1, 5.0), "[] or n_bays values in [0.1, 5]"),
+    # --- vehicle (Table 3)
+    _p("vehicle.name", "string", "passenger", "", "vehicle name (recorded in outputs)",
+       _ros_name, "a name token"),
+    _p("vehicle.axle_positions", "double[]", [0.0, 2.6, 7.0, 9.6], "m",
+       "axle positions from the leading axle backwards", _in_range(0.0, 1000.0),
+       "increasing, first 0, in [0, 1000]"),
+    _p("vehicle.axle_loads", "double[]", [108.3e3, 108.3e3, 108.3e3, 108.3e3], "N",
+       "static load of each axle", _nonneg, ">= 0, one per axle"),
+    _p("vehicle.wheelset_mass", "double", 1200.0, "kg", "unsprung mass of each wheelset",
+       _positive, "> 0"),
+    _p("vehicle.contact_stiffness", "double", 2.42e9, "N/m",
+       "linearised Hertz contact stiffness kH (both wheels)", _positive, "> 0"),
+    _p("vehicle.contact", "string", "linear", "", "wheel/rail contact law",
+       _one_of(("linear", "hertz")), "linear | hertz"),
+    # --- simulation
+    _p("simulation.speed", "double", 25.0, "m/s", "train speed",
+       _in_range(0.0, 150.0, lo_open=True), "(0, 150]"),
+    _p("simulation.laps", "int", 4, "", "laps of the circular track",
+       _in_range(1, 100), "[1, 100]"),
+    _p("simulation.sample_rate", "double", 1000.0, "Hz", "output sample rate of forces",
+       _in_range(100.0, 100000.0), "[100, 1e5]"),
+    # --- unevenness (section 4.4)
+    _p("unevenness.seed", "int", 1, "", "random seed of the unevenness phases",
+       _in_range(0, 2 ** 31 - 1), "[0, 2^31-1]"),
+    _p("unevenness.wavelengths", "double[]", [], "m",
+       "wavelengths of a user one-third octave spectrum; [] = the documented default",
+       _in_range(0.005, 1000.0, lo_open=True), "(0.005, 1000]"),
+    _p("unevenness.levels", "double[]", [], "dB re 1 um",
+       "band levels of the user spectrum, one per wavelength", _in_range(-100.0, 150.0),
+       "[-100, 150]"),
+    # --- receivers (virtual geophones on the surface)
+    _p("receivers.names", "string[]",
+       ["geophone_00m", "geophone_08m", "geophone_16m", "geophone_32m"], "",
+       "receiver names", _ros_name, "unique name tokens"),
+    _p("receivers.x", "double[]", [0.0, 0.0, 0.0, 0.0], "m",
+       "receiver positions along the track (track frame)", _finite, "finite"),
+    _p("receivers.y", "double[]", [0.0, 8.0, 16.0, 32.0], "m",
+       "receiver offsets from the track centre line (left positive)", _finite, "finite"),
+    _p("receivers.z", "double[]", [0.0, 0.0, 0.0, 0.0], "m",
+       "receiver heights; only the ground surface (0) is modelled",
+       lambda v: None if v == 0.0 else "must be 0.0 (surface receivers only)", "0"),
+    # --- analysis (sections 7.2, 3 of physics.md)
+    _p("analysis.excitations", "string[]", list(EXCITATIONS), "",
+       "excitations computed by predict", _one_of(EXCITATIONS), "smooth|unevenness|total",
+       False),
+    _p("analysis.smooth_window", "string", "hann", "",
+       "window for the smooth-track (quasi-static + sleeper passing) response",
+       _one_of(WINDOWS), "rectangular | hann | tukey", False),
+    _p("analysis.rough_window", "string", "tukey", "",
+       "window for the unevenness and total responses", _one_of(WINDOWS),
+       "rectangular | hann | tukey", False),
+    _p("analysis.tukey_flat_fraction", "double", 0.6, "",
+       "flat fraction of the Tukey window", _in_range(0.0, 1.0), "[0, 1]", False),
+    _p("analysis.band_min", "double", 1.0, "Hz", "lowest one-third octave band (nominal)",
+       _in_range(0.1, 20000.0), "[0.1, 2e4]", False),
+    _p("analysis.band_max", "double", 250.0, "Hz", "highest one-third octave band (nominal)",
+       _in_range(0.1, 20000.0), "[0.1, 2e4]", False),
+    _p("analysis.averaging", "string", "passage", "",
+       "averaging time of band levels: passage (train length / speed) or record",
+       _one_of(("passage", "record")), "passage | record", False),
+    _p("analysis.reference_velocity", "double", 1.0e-9, "m/s",
+       "reference velocity of the levels", _positive, "> 0", False),
+    _p("analysis.running_interval", "double", 0.0, "s",
+       "interval of running (interim) band levels in the analyser; 0 = off",
+       _nonneg, ">= 0", False),
+    # --- streaming (nodes)
+    _p("stream.excitation", "string", "total", "", "excitation streamed by vehicle_track",
+       _one_of(EXCITATIONS), "smooth | unevenness | total"),
+    _p("stream.block_length", "int", 100, "samples", "samples per force/velocity block",
+       _in_range(1, 100000), "[1, 1e5]"),
+    _p("stream.real_time_factor", "double", 1.0, "",
+       "1.0 = wall-clock pace, 0 = as fast as consumers keep up", _in_range(0.0, 1000.0),
+       "[0, 1000]", False),
+    _p("stream.passes", "int", 1, "", "pass-bys to stream; 0 = until stopped",
+       _in_range(0, 10 ** 9), "[0, 1e9]"),
+    _p("stream.pass_interval", "double", 1.0, "s",
+       "simulated time between the end of one pass-by and the start of the next",
+       _nonneg, ">= 0"),
+    _p("stream.publish_clock", "bool", False, "",
+       "publish /clock with the simulated time (for use_sim_time consumers)"),
+    _p("stream.drop_block", "int", -1, "",
+       "fault injection for tests: skip publishing this block sequence number (-1 = off)",
+       _in_range(-1, 10 ** 9), "-1 or a block number", False),
+)
+
+_BY_NAME = {p.name: p for p in PARAMETERS}
+
+
+# --------------------------------------------------------------------------- records
+
+@dataclasses.dataclass(frozen=True)
+class GroundSpec:
+    """Layered ground of the scenario (finite layers top-down, then the half-space)."""
+
+    thickness: Tuple[float, ...]
+    cp: Tuple[float, ...]
+    cs: Tuple[float, ...]
+    density: Tuple[float, ...]
+    loss_factor: Tuple[float, ...]
+    load_diameter: float
+    table_max_distance: float
+    table_step: float
+    table_frequency_step: float
+    table_max_frequency: float
+
+    @property
+    def table_distances(self):
+        """Distances of the mobility table, 0 ... table_max_distance, m."""
+        import numpy as np
+        n = int(round(self.table_max_distance / self.table_step))
+        return np.arange(n + 1) * self.table_step
+
+
+@dataclasses.dataclass(frozen=True)
+class BallastSpec:
+    """Ballast and its coupling to the ground (section 4.1)."""
+
+    stiffness: float
+    damping: float
+    load_offsets: Tuple[float, ...]
+    support_band: Tuple[float, float]
+    equivalent_stiffness: float
+    equivalent_damping: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Receivers:
+    """Virtual geophones on the ground surface (track frame, m)."""
+
+    names: Tuple[str, ...]
+    x: Tuple[float, ...]
+    y: Tuple[float, ...]
+    z: Tuple[float, ...]
+
+    def __len__(self):
+        return len(self.names)
+
+    @property
+    def xy(self):
+        """(n_receivers, 2) positions x, y, m."""
+        import numpy as np
+        return np.column_stack([self.x, self.y]).astype(float)
+
+
+@dataclasses.dataclass(frozen=True)
+class AnalysisSpec:
+    """Spectral analysis settings."""
+
+    excitations: Tuple[str, ...]
+    smooth_window: str
+    rough_window: str
+    tukey_flat_fraction: float
+    band_min: float
+    band_max: float
+    averaging: str
+    reference_velocity: float
+    running_interval: float
+
+    def window_for(self, excitation):
+        """Return ``(window name, flat fraction)`` used for an excitation.
+
+        The paper's choice (section 7.2): Hann for the smooth track, Tukey with a 60 %
+        flat part for unevenness and total.
+        """
+        name = self.smooth_window if excitation == "smooth" else self.rough_window
+        return name, (self.tukey_flat_fraction if name == "tukey" else 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class StreamSpec:
+    """Streaming settings of the node graph."""
+
+    excitation: str
+    block_length: int
+    real_time_factor: float
+    passes: int
+    pass_interval: float
+    publish_clock: bool
+    drop_block: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Build it with :func:`load_scenario`.
+
+    ``values`` holds every parameter (dotted name → value) and is the single source of
+    the other fields, of :attr:`digest` and of :meth:`to_yaml`.
+    """
+
+    values: Mapping[str, Any]
+    name: str
+    ground: GroundSpec
+    ballast: BallastSpec
+    track: Mapping[str, Any]
+    vehicle: Mapping[str, Any]
+    speed: float
+    laps: int
+    sample_rate: float
+    unevenness_seed: int
+    unevenness_table: Optional[Tuple[Tuple[float, ...], Tuple[float, ...]]]
+    receivers: Receivers
+    analysis: AnalysisSpec
+    stream: StreamSpec
+
+    @property
+    def digest(self):
+        """16-hex-digit SHA-256 digest of every parameter value (canonical JSON)."""
+        return _digest(self.values)
+
+    def to_yaml(self, node="/**"):
+        """Return the full configuration as a ROS 2 parameters YAML text."""
+        return to_yaml(self.values, node=node)
+
+    def with_overrides(self, overrides):
+        """Return a new, validated scenario with some parameters changed."""
+        merged = dict(self.values)
+        merged.update(_check_override_keys(overrides))
+        return scenario_from_parameters(merged)
+
+    # ---- builders of the physics objects (imported lazily: config stays light)
+    def layered_ground(self):
+        """Return the :class:`railvib_ros.ground.LayeredGround` of the scenario."""
+        from railvib_ros.ground import Layer, LayeredGround
+        g = self.ground
+        n = len(g.thickness)
+        layers = [Layer(thickness=(g.thickness[i] if i < n else math.inf), cp=g.cp[i],
+                        cs=g.cs[i], rho=g.density[i], loss_factor=g.loss_factor[i])
+                  for i in range(n + 1)]
+        return LayeredGround(layers)
+
+    def equivalent_support(self, ground=None):
+        """Return ``(keq, ceq)`` per sleeper: given values, or from the ground model."""
+        b = self.ballast
+        if b.equivalent_stiffness > 0 and b.equivalent_damping > 0:
+            return b.equivalent_stiffness, b.equivalent_damping
+        from railvib_ros.ground import equivalent_support
+        keq, ceq = equivalent_support(
+            kb=b.stiffness, cb=b.damping, ground=ground or self.layered_ground(),
+            band=tuple(b.support_band), load_diameter=self.ground.load_diameter)
+        return (b.equivalent_stiffness or keq), (b.equivalent_damping or ceq)
+
+    def track_params(self, keq=None, ceq=None):
+        """Return the :class:`railvib_ros.track.TrackParams` (keq, ceq computed if None)."""
+        from railvib_ros.track import TrackParams
+        if keq is None or ceq is None:
+            k, c = self.equivalent_support()
+            keq = k if keq is None else keq
+            ceq = c if ceq is None else ceq
+        kw = dict(self.track)
+        kw["bay_lengths"] = tuple(kw["bay_lengths"]) or None
+        return TrackParams(ballast_stiffness=float(keq), ballast_damping=float(ceq), **kw)
+
+    def vehicle_params(self):
+        """Return the :class:`railvib_ros.track.VehicleParams` of the scenario."""
+        from railvib_ros.track import VehicleParams
+        v = self.vehicle
+        return VehicleParams(name=v["name"], axle_positions=tuple(v["axle_positions"]),
+                             axle_loads=tuple(v["axle_loads"]),
+                             wheelset_mass=v["wheelset_mass"],
+                             contact_stiffness=v["contact_stiffness"], contact=v["contact"])
+
+    def unevenness(self, seed=None):
+        """Return the :class:`railvib_ros.unevenness.Unevenness` (seed overridable)."""
+        from railvib_ros.unevenness import Unevenness
+        s = self.unevenness_seed if seed is None else int(seed)
+        if self.unevenness_table is None:
+            return Unevenness.default(seed=s)
+        wl, lv = self.unevenness_table
+        return Unevenness(list(wl), list(lv), seed=s)
+
+    @property
+    def train_length(self):
+        """Axle span of the vehicle, m (first to last axle)."""
+        pos = self.vehicle["axle_positions"]
+        return float(pos[-1] - pos[0])
+
+
+# --------------------------------------------------------------------------- loading
+
+ScenarioSource = Union[None, str, Path, Mapping[str, Any]]
+
+
+def builtin_scenarios():
+    """Return the names of the scenario files shipped with the package."""
+    return sorted(p.stem for p in _config_dirs_files())
+
+
+def builtin_path(name="soft_passenger"):
+    """Return the path of a shipped scenario file by name (``"soft_passenger"``)."""
+    for p in _config_dirs_files():
+        if p.stem == name:
+            return p
+    raise ConfigError("scenario %r is not a built-in scenario; valid: %s"
+                      % (name, ", ".join(builtin_scenarios()) or "(none installed)"))
+
+
+def _config_dirs_files():
+    dirs = []
+    try:
+        from importlib import resources
+        dirs.append(Path(str(resources.files("railvib_ros") / "scenarios")))
+    except (ImportError, TypeError, ModuleNotFoundError):
+        pass
+    import sys
+    dirs.append(Path(sys.prefix) / "share" / "railvib_ros" / "config")
+    dirs.append(Path(__file__).resolve().parent.parent / "config")  # source tree
+    for d in dirs:
+        if d.is_dir():
+            files = sorted(d.glob("*.yaml"))
+            if files:
+                return files
+    return []
+
+
+def load_scenario(source: ScenarioSource = None, overrides: Optional[Mapping] = None):
+    """Load, validate and return a :class:`Scenario`.
+
+    Parameters
+    ----------
+    source : None, str, Path or mapping
+        ``None`` → the built-in default (``soft_passenger``); a path to a ROS parameters
+        YAML file; the name of a built-in scenario; or a mapping already parsed from YAML
+        (nested or with dotted keys).
+    overrides : mapping, optional
+        Dotted parameter names → values applied on top (validated the same way).
+
+    Raises
+    ------
+    ConfigError
+        Naming the parameter, its value and the valid range.
+    """
+    if source is None:
+        source = builtin_path("soft_passenger")
+    if isinstance(source, Mapping):
+        values = flatten_ros_yaml(source)
+    else:
+        path = Path(source)
+        if not path.exists() and not path.suffix and "/" not in str(source):
+            path = builtin_path(str(source))
+        if not path.exists():
+            raise ConfigError("scenario file %s does not exist (built-in scenarios: %s)"
+                              % (path, ", ".join(builtin_scenarios())))
+        import yaml
+        with open(path, encoding="utf-8") as f:
+            try:
+                doc = yaml.safe_load(f)
+            except yaml.YAMLError as exc:
+                raise ConfigError("scenario file %s is not valid YAML: %s" % (path, exc))
+        values = flatten_ros_yaml(doc or {}, origin=str(path))
+    if overrides:
+        values.update(_check_override_keys(overrides))
+    return scenario_from_parameters(values)
+
+
+def flatten_ros_yaml(doc, origin="<mapping>"):
+    """Flatten a ROS 2 parameters document into ``{dotted name: value}``.
+
+    Accepts ``{node: {"ros__parameters": {...}}}`` (any node names, ``/**`` included,
+    merged in file order) or a bare nested/dotted mapping of parameters.
+    """
+    if not isinstance(doc, Mapping):
+        raise ConfigError("%s: top level must be a mapping of node names" % origin)
+    sections = [v["ros__parameters"] for v in doc.values()
+                if isinstance(v, Mapping) and "ros__parameters" in v]
+    if not sections:
+        sections = [doc]
+    out = {}
+    for sec in sections:
+        if not isinstance(sec, Mapping):
+            raise ConfigError("%s: ros__parameters must be a mapping" % origin)
+        _flatten(sec, "", out)
+    return out
+
+
+def _flatten(d, prefix, out):
+    for k, v in d.items():
+        name = prefix + str(k)
+        if isinstance(v, Mapping):
+            _flatten(v, name + ".", out)
+        else:
+            out[name] = v
+
+
+def _check_override_keys(overrides):
+    flat = {}
+    _flatten(overrides, "", flat)
+    return flat
+
+
+# Parameters that belong to ROS itself or to rclpy; accepted and ignored.
+_ROS_OWN = {"use_sim_time", "qos_overrides", "start_type_description_service"}
+
+
+def scenario_from_parameters(values: Mapping[str, Any]) -> Scenario:
+    """Validate ``{dotted name: value}`` (missing names take defaults) into a Scenario."""
+    unknown = sorted(k for k in values if k not in _BY_NAME
+                     and k.split(".")[0] not in _ROS_OWN)
+    if unknown:
+        raise ConfigError("unknown parameter %r; valid parameters: %s"
+                          % (unknown[0], ", ".join(_near(unknown[0]))))
+    v = {}
+    for p in PARAMETERS:
+        v[p.name] = _coerce(p, values[p.name]) if p.name in values else _copy(p.default)
+    _cross_check(v)
+    return _build(v)
+
+
+def _near(name):
+    import difflib
+    close = difflib.get_close_matches(name, list(_BY_NAME), n=3, cutoff=0.6)
+    section = name.split(".")[0]
+    same = [n for n in _BY_NAME if n.startswith(section + ".")]
+    return close or same or list(_BY_NAME)
+
+
+def _copy(x):
+    return list(x) if isinstance(x, list) else x
+
+
+def _fmt(v, unit):
+    return ("%r %s" % (v, unit)).strip()
+
+
+def _coerce(p, value):
+    """Check type (strict, as ROS) and range of one value; return it normalised."""
+    base, is_array = p.type.rstrip("[]"), p.type.endswith("[]")
+    where = p.name
+
+    def scalar(x, name):
+        if base == "double":
+            if isinstance(x, bool) or not isinstance(x, float):
+                hint = " (write %r.0)" % x if isinstance(x, int) and not isinstance(
+                    x, bool) else ""
+                raise ConfigError("%s = %r: must be a double%s" % (name, x, hint))
+        elif base == "int":
+            if isinstance(x, bool) or not isinstance(x, int):
+                raise ConfigError("%s = %r: must be an integer" % (name, x))
+        elif base == "bool":
+            if not isinstance(x, bool):
+                raise ConfigError("%s = %r: must be true or false" % (name, x))
+        elif base == "string":
+            if not isinstance(x, str):
+                raise ConfigError("%s = %r: must be a string" % (name, x))
+        if p.check is not None:
+            err = p.check(x)
+            if err:
+                raise ConfigError("%s = %s: %s" % (name, _fmt(x, p.unit), err))
+        return x
+
+    if is_array:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError("%s = %r: must be a list of %s" % (where, value, base))
+        return [scalar(x, "%s[%d]" % (where, i)) for i, x in enumerate(value)]
+    return scalar(value, where)
+
+
+def _cross_check(v):
+    """Checks that tie parameters together; messages name every parameter involved."""
+    n = len(v["ground.thickness"])
+    for key in ("ground.cp", "ground.cs", "ground.density", "ground.loss_factor"):
+        if len(v[key]) != n + 1:
+            raise ConfigError(
+                "%s has %d values: must have len(ground.thickness) + 1 = %d (each layer, "
+                "then the half-space)" % (key, len(v[key]), n + 1))
+    for i in range(n + 1):
+        cp, cs = v["ground.cp"][i], v["ground.cs"][i]
+        if not cs < cp:
+            raise ConfigError("ground.cs[%d] = %r m/s must be < ground.cp[%d] = %r m/s"
+                              % (i, cs, i, cp))
+        nu = (cp ** 2 - 2 * cs ** 2) / (2 * (cp ** 2 - cs ** 2))
+        if not -1.0 < nu < 0.5:
+            raise ConfigError(
+                "ground.cp[%d] = %r m/s, ground.cs[%d] = %r m/s give Poisson's ratio %.4f: "
+                "must be in (-1, 0.5), i.e. cp > sqrt(4/3) cs = %.1f m/s"
+                % (i, cp, i, cs, nu, math.sqrt(4.0 / 3.0) * cs))
+    if v["ground.table_step"] > v["ground.table_max_distance"]:
+        raise ConfigError("ground.table_step = %r m must be <= ground.table_max_distance = "
+                          "%r m" % (v["ground.table_step"], v["ground.table_max_distance"]))
+    if not v["ballast.load_offsets"]:
+        raise ConfigError("ballast.load_offsets = []: must list at least one offset")
+    band = v["ballast.support_band"]
+    if len(band) != 2 or not band[0] < band[1]:
+        raise ConfigError("ballast.support_band = %r Hz: must be [low, high] with "
+                          "0 < low < high" % (band,))
+    if (v["ballast.equivalent_stiffness"] > 0) != (v["ballast.equivalent_damping"] > 0):
+        raise ConfigError(
+            "ballast.equivalent_stiffness = %r N/m and ballast.equivalent_damping = %r N s/m:"
+            " give both (> 0) or neither (0 = computed from the ground)"
+            % (v["ballast.equivalent_stiffness"], v["ballast.equivalent_damping"]))
+    bays = v["track.bay_lengths"]
+    if bays and len(bays) != v["track.n_bays"]:
+        raise ConfigError("track.bay_lengths has %d values: must be [] or track.n_bays = %d"
+                          % (len(bays), v["track.n_bays"]))
+    pos, loads = v["vehicle.axle_positions"], v["vehicle.axle_loads"]
+    if not pos:
+        raise ConfigError("vehicle.axle_positions = []: must list at least one axle")
+    if pos[0] != 0.0 or any(b <= a for a, b in zip(pos, pos[1:])):
+        raise ConfigError("vehicle.axle_positions = %r m: must start at 0.0 and increase"
+                          % (pos,))
+    if len(loads) != len(pos):
+        raise ConfigError("vehicle.axle_loads has %d values: must have one per axle (%d, "
+                          "vehicle.axle_positions)" % (len(loads), len(pos)))
+    wl, lv = v["unevenness.wavelengths"], v["unevenness.levels"]
+    if len(wl) != len(lv):
+        raise ConfigError("unevenness.levels has %d values: must have one per "
+                          "unevenness.wavelengths (%d)" % (len(lv), len(wl)))
+    if wl and any(b <= a for a, b in zip(wl, wl[1:])) and any(
+            b >= a for a, b in zip(wl, wl[1:])):
+        raise ConfigError("unevenness.wavelengths = %r m: must be monotonic" % (wl,))
+    names = v["receivers.names"]
+    if not names:
+        raise ConfigError("receivers.names = []: must list at least one receiver")
+    if len(set(names)) != len(names):
+        dup = [n for n in names if names.count(n) > 1][0]
+        raise ConfigError("receivers.names: %r appears twice; names must be unique" % dup)
+    for key in ("receivers.x", "receivers.y", "receivers.z"):
+        if len(v[key]) != len(names):
+            raise ConfigError("%s has %d values: must have one per receiver (%d, "
+                              "receivers.names)" % (key, len(v[key]), len(names)))
+    # Every load point of the straight (unwrapped) track must lie inside the table.
+    n_sl = (v["simulation.laps"] + 1) * v["track.n_bays"]
+    spacing = v["track.sleeper_spacing"]
+    half = (sum(bays) * (v["simulation.laps"] + 1) if bays else n_sl * spacing) / 2.0
+    offsets = v["ballast.load_offsets"]
+    rmax = v["ground.table_max_distance"]
+    for i, (x, y) in enumerate(zip(v["receivers.x"], v["receivers.y"])):
+        far = max(math.hypot(max(abs(x - half), abs(x + half)), y - o) for o in offsets)
+        if far > rmax:
+            raise ConfigError(
+                "receivers.x[%d] = %r m, receivers.y[%d] = %r m: the farthest load point of "
+                "the %.1f m straight track is %.1f m away, beyond ground.table_max_distance ="
+                " %r m (increase it, or move the receiver closer)"
+                % (i, x, i, y, 2 * half, far, rmax))
+    if not v["analysis.band_min"] < v["analysis.band_max"]:
+        raise ConfigError("analysis.band_min = %r Hz must be < analysis.band_max = %r Hz"
+                          % (v["analysis.band_min"], v["analysis.band_max"]))
+    nyq = v["simulation.sample_rate"] / 2.0
+    if v["analysis.band_max"] * 10 ** 0.05 > nyq:
+        raise ConfigError(
+            "analysis.band_max = %r Hz: its upper band edge %.1f Hz must be below the Nyquist"
+            " frequency simulation.sample_rate/2 = %r Hz"
+            % (v["analysis.band_max"], v["analysis.band_max"] * 10 ** 0.05, nyq))
+    if v["ground.table_max_frequency"] < v["analysis.band_max"] * 10 ** 0.05:
+        raise ConfigError(
+            "ground.table_max_frequency = %r Hz must cover the upper edge %.1f Hz of "
+            "analysis.band_max = %r Hz" % (v["ground.table_max_frequency"],
+                                           v["analysis.band_max"] * 10 ** 0.05,
+                                           v["analysis.band_max"]))
+    if not v["analysis.excitations"]:
+        raise ConfigError("analysis.excitations = []: must list at least one of %s"
+                          % ", ".join(EXCITATIONS))
+
+
+def _build(v) -> Scenario:
+    t = lambda key: tuple(float(x) for x in v[key])  # noqa: E731
+    ground = GroundSpec(t("ground.thickness"), t("ground.cp"), t("ground.cs"),
+                        t("ground.density"), t("ground.loss_factor"),
+                        v["ground.load_diameter"], v["ground.table_max_distance"],
+                        v["ground.table_step"], v["ground.table_frequency_step"],
+                        v["ground.table_max_frequency"])
+    ballast = BallastSpec(v["ballast.stiffness"], v["ballast.damping"],
+                          t("ballast.load_offsets"), t("ballast.support_band"),
+                          v["ballast.equivalent_stiffness"], v["ballast.equivalent_damping"])
+    track = {k.split(".", 1)[1]: (tuple(val) if isinstance(val, list) else val)
+             for k, val in v.items() if k.startswith("track.")}
+    vehicle = {k.split(".", 1)[1]: (tuple(val) if isinstance(val, list) else val)
+               for k, val in v.items() if k.startswith("vehicle.")}
+    table = None
+    if v["unevenness.wavelengths"]:
+        table = (t("unevenness.wavelengths"), t("unevenness.levels"))
+    receivers = Receivers(tuple(v["receivers.names"]), t("receivers.x"), t("receivers.y"),
+                          t("receivers.z"))
+    analysis = AnalysisSpec(tuple(v["analysis.excitations"]), v["analysis.smooth_window"],
+                            v["analysis.rough_window"], v["analysis.tukey_flat_fraction"],
+                            v["analysis.band_min"], v["analysis.band_max"],
+                            v["analysis.averaging"], v["analysis.reference_velocity"],
+                            v["analysis.running_interval"])
+    stream = StreamSpec(v["stream.excitation"], v["stream.block_length"],
+                        v["stream.real_time_factor"], v["stream.passes"],
+                        v["stream.pass_interval"], v["stream.publish_clock"],
+                        v["stream.drop_block"])
+    return Scenario(values=_FrozenDict(v), name=v["scenario.name"], ground=ground,
+                    ballast=ballast, track=_FrozenDict(track), vehicle=_FrozenDict(vehicle),
+                    speed=v["simulation.speed"], laps=v["simulation.laps"],
+                    sample_rate=v["simulation.sample_rate"],
+                    unevenness_seed=v["unevenness.seed"], unevenness_table=table,
+                    receivers=receivers, analysis=analysis, stream=stream)
+
+
+class _FrozenDict(dict):
+    """A dict that refuses mutation (scenarios are immutable records)."""
+
+    def _ro(self, *a, **k):
+        raise TypeError("scenario values are read-only; use Scenario.with_overrides()")
+
+    __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = _ro
+
+    def __hash__(self):
+        return hash(_digest(self))
+
+
+def _digest(values):
+    canon = json.dumps({k: values[k] for k in sorted(values)}, sort_keys=True,
+                       separators=(",", ":"))
+    return hashlib.sha256(canon.encode()).hexdigest()[:16]
+
+
+def to_yaml(values, node="/**"):
+    """Render ``{dotted name: value}`` as a ROS 2 parameters YAML document."""
+    import yaml
+    nested: dict = {}
+    for name in sorted(values):
+        d = nested
+        parts = name.split(".")
+        for part in parts[:-1]:
+            d = d.setdefault(part, {})
+        val = values[name]
+        d[parts[-1]] = list(val) if isinstance(val, (list, tuple)) else val
+    return yaml.safe_dump({node: {"ros__parameters": nested}}, sort_keys=True,
+                          default_flow_style=None, width=99)
+
+
+def parameter_descriptor_fields(p: Param):
+    """Return ``(description, additional_constraints)`` strings for a ROS descriptor."""
+    unit = " [%s]" % p.unit if p.unit else ""
+    return p.description + unit, "valid: %s" % p.valid if p.valid else ""
+
+
+def parameters_for(prefixes: Sequence[str]):
+    """Return the schema entries whose names start with one of ``prefixes``."""
+    return tuple(p for p in PARAMETERS if any(p.name.startswith(x) for x in prefixes))
