@@ -1,0 +1,407 @@
+"""Stream bookkeeping of the node graph (pure numpy, no ROS).
+
+A pass-by record of ``n_samples`` samples is streamed as blocks of ``block_length``
+samples (the last block may be shorter), numbered 0, 1, ... within the pass-by. The nodes
+use the pieces here to
+
+* split a record into blocks (:func:`block_slices`) and put it back together
+  (:class:`BlockAssembler`, which leaves lost blocks as zeros and says so);
+* detect sequence gaps, duplicates and mid-pass-by joins (:class:`SequenceTracker`);
+* validate an incoming block before touching it (:func:`check_block`, raising
+  :class:`MalformedBlock` with the reason);
+* count what was dropped (:class:`Counters`), pace a stream on a simulated clock
+  (:class:`SimClock`) and bound the blocks in flight (:class:`CreditWindow`);
+* convert between float seconds and ROS ``(sec, nanosec)`` stamps.
+
+Seeds: pass-by ``i`` (0, 1, ...) of a run uses unevenness seed ``base_seed + i``
+(:func:`pass_seed`), so consecutive pass-bys differ and every one is reproducible.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+
+class MalformedBlock(ValueError):
+    """An incoming block that cannot be used; ``reason`` is a short counter key."""
+
+    def __init__(self, reason, detail):
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+def n_blocks(n_samples, block_length):
+    """Number of blocks of ``block_length`` samples that hold ``n_samples`` samples."""
+    n_samples, block_length = int(n_samples), int(block_length)
+    if block_length < 1:
+        raise ValueError(f"block_length = {block_length} must be >= 1")
+    if n_samples < 0:
+        raise ValueError(f"n_samples = {n_samples} must be >= 0")
+    return -(-n_samples // block_length)
+
+
+def block_slices(n_samples, block_length):
+    """Sample slices of the blocks of a record, in sequence order."""
+    nb = n_blocks(n_samples, block_length)
+    return [slice(k * block_length, min((k + 1) * block_length, n_samples)) for k in range(nb)]
+
+
+def block_size(sequence, n_samples, block_length):
+    """Samples in block ``sequence`` of a record (0 past the end)."""
+    start = int(sequence) * int(block_length)
+    return max(0, min(int(block_length), int(n_samples) - start))
+
+
+def pass_seed(base_seed, index):
+    """Unevenness seed of pass-by ``index`` (0, 1, ...) of a run: ``base_seed + index``."""
+    if index < 0:
+        raise ValueError(f"pass-by index = {index} must be >= 0")
+    return int(base_seed) + int(index)
+
+
+def to_stamp(t):
+    """Float seconds → ``(sec, nanosec)`` of a ROS time, rounded to the nanosecond."""
+    ns = int(round(float(t) * 1e9))
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def from_stamp(sec, nanosec):
+    """``(sec, nanosec)`` of a ROS time → float seconds."""
+    return int(sec) + int(nanosec) * 1e-9
+
+
+def check_block(values, n_samples, n_channels, expected_n_samples=None, what="values"):
+    """Check a flattened (n_samples × n_channels) block; return it as (n_samples, n_channels).
+
+    Raises :class:`MalformedBlock` with reason ``"size"`` (wrong lengths), ``"nan"``
+    (non-finite values) or ``"length"`` (``n_samples`` other than the expected size of
+    that block).
+    """
+    a = np.asarray(values, dtype=np.float64)
+    n_samples, n_channels = int(n_samples), int(n_channels)
+    if n_samples < 1 or n_channels < 1:
+        raise MalformedBlock("size", f"n_samples = {n_samples}, channels = {n_channels}")
+    if a.ndim != 1 or a.size != n_samples * n_channels:
+        raise MalformedBlock(
+            "size", f"{what} has {a.size} values, expected n_samples × channels = "
+            f"{n_samples} × {n_channels} = {n_samples * n_channels}")
+    if expected_n_samples is not None and n_samples != int(expected_n_samples):
+        raise MalformedBlock(
+            "length", f"block has {n_samples} samples, expected {int(expected_n_samples)}")
+    if not np.all(np.isfinite(a)):
+        raise MalformedBlock("nan", f"{what} holds {np.count_nonzero(~np.isfinite(a))} "
+                             "non-finite values")
+    return a.reshape(n_samples, n_channels)
+
+
+@dataclass(frozen=True)
+class PassByInfo:
+    """What a PassBy message announces, as plain numbers (SI units).
+
+    start_time : s, simulated time of the first sample; sample_rate : Hz;
+    passage_time : s, the averaging time of the band levels.
+    """
+
+    id: int
+    n_samples: int
+    block_length: int
+    sample_rate: float
+    start_time: float = 0.0
+    passage_time: float = 0.0
+    excitation: str = "total"
+    window: str = "rectangular"
+    window_flat_fraction: float = 0.0
+    config_digest: str = ""
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.n_samples < 1:
+            raise ValueError(f"pass-by {self.id}: n_samples = {self.n_samples} must be >= 1")
+        if self.block_length < 1:
+            raise ValueError(f"pass-by {self.id}: block_length = {self.block_length} must be"
+                             " >= 1")
+        if not (self.sample_rate > 0 and math.isfinite(self.sample_rate)):
+            raise ValueError(f"pass-by {self.id}: sample_rate = {self.sample_rate} must be > 0")
+
+    @property
+    def n_blocks(self):
+        """Number of blocks of the pass-by."""
+        return n_blocks(self.n_samples, self.block_length)
+
+    @property
+    def record_time(self):
+        """Length of the record, s."""
+        return self.n_samples / self.sample_rate
+
+    @property
+    def end_time(self):
+        """Simulated time after the last sample, s."""
+        return self.start_time + self.record_time
+
+    def block_size(self, sequence):
+        """Samples in block ``sequence``."""
+        return block_size(sequence, self.n_samples, self.block_length)
+
+    def block_start_time(self, sequence):
+        """Simulated time of the first sample of block ``sequence``, s."""
+        return self.start_time + sequence * self.block_length / self.sample_rate
+
+
+@dataclass
+class SeqStatus:
+    """Result of :meth:`SequenceTracker.check`.
+
+    kind : "ok" (the expected block), "gap" (a later block: ``missing`` were lost),
+    "first_late" (the first block seen has sequence > 0: joined mid-pass-by),
+    "old" (duplicate or out of order: drop it) or "beyond" (past the announced end).
+    """
+
+    kind: str
+    missing: tuple = ()
+
+
+class SequenceTracker:
+    """Checks the block sequence numbers of one pass-by, in arrival order."""
+
+    def __init__(self, n_blocks_expected=None):
+        self.n_blocks = n_blocks_expected
+        self.next = 0
+        self.received = 0
+        self.missing = []
+
+    @property
+    def complete(self):
+        """True while no block has been lost."""
+        return not self.missing
+
+    def check(self, sequence):
+        """Account for block ``sequence`` arriving; return a :class:`SeqStatus`."""
+        sequence = int(sequence)
+        if self.n_blocks is not None and sequence >= self.n_blocks:
+            return SeqStatus("beyond")
+        if sequence < self.next:
+            return SeqStatus("old")
+        if self.received == 0 and sequence > 0:
+            lost = tuple(range(0, sequence))
+            kind = "first_late"
+        elif sequence > self.next:
+            lost = tuple(range(self.next, sequence))
+            kind = "gap"
+        else:
+            lost, kind = (), "ok"
+        self.missing.extend(lost)
+        self.next = sequence + 1
+        self.received += 1
+        return SeqStatus(kind, lost)
+
+    def finish(self):
+        """Mark the blocks never received at the end of the pass-by as missing."""
+        if self.n_blocks is not None and self.next < self.n_blocks:
+            self.missing.extend(range(self.next, self.n_blocks))
+            self.next = self.n_blocks
+        return self.complete
+
+
+class BlockAssembler:
+    """Puts the blocks of one pass-by back into an (n_samples, n_channels) record.
+
+    Lost blocks stay zero and make the record incomplete. ``finished`` turns true when the
+    last block arrives or every block has arrived.
+    """
+
+    def __init__(self, info, n_channels):
+        self.info = info
+        self.data = np.zeros((info.n_samples, int(n_channels)))
+        self.tracker = SequenceTracker(info.n_blocks)
+        self.last_seen = False
+        self.upstream_complete = True
+
+    @property
+    def n_channels(self):
+        """Number of channels (receivers)."""
+        return self.data.shape[1]
+
+    @property
+    def n_received(self):
+        """Blocks received so far."""
+        return self.tracker.received
+
+    @property
+    def samples_received(self):
+        """Samples up to the end of the latest block received."""
+        return min(self.info.n_samples, self.tracker.next * self.info.block_length)
+
+    @property
+    def finished(self):
+        """True once the last block arrived or all blocks did."""
+        return self.last_seen or self.tracker.next >= self.info.n_blocks
+
+    @property
+    def complete(self):
+        """True if every block up to now arrived and upstream reported no loss."""
+        return self.tracker.complete and self.upstream_complete
+
+    def add(self, sequence, block, last=False, upstream_complete=True):
+        """Store block ``sequence`` (n, n_channels); return the :class:`SeqStatus`.
+
+        Blocks of the wrong size raise :class:`MalformedBlock`; duplicates and blocks past
+        the end are not stored (status "old" or "beyond").
+        """
+        block = np.asarray(block, dtype=float)
+        expected = self.info.block_size(sequence)
+        if block.ndim != 2 or block.shape != (expected, self.n_channels):
+            raise MalformedBlock("size", f"block {sequence} has shape {block.shape}, expected "
+                                 f"({expected}, {self.n_channels})")
+        status = self.tracker.check(sequence)
+        if status.kind in ("old", "beyond"):
+            return status
+        start = int(sequence) * self.info.block_length
+        self.data[start:start + expected] = block
+        self.last_seen = self.last_seen or bool(last)
+        self.upstream_complete = self.upstream_complete and bool(upstream_complete)
+        return status
+
+    def finish(self):
+        """Close the record: blocks not received count as missing; return ``complete``."""
+        self.tracker.finish()
+        return self.complete
+
+
+class Counters:
+    """Named event counters of a node (dropped messages, gaps, ...), for diagnostics."""
+
+    def __init__(self, *names):
+        self._c = {name: 0 for name in names}
+
+    def inc(self, name, n=1):
+        """Add ``n`` to counter ``name`` (created at 0 if new)."""
+        self._c[name] = self._c.get(name, 0) + int(n)
+
+    def __getitem__(self, name):
+        return self._c.get(name, 0)
+
+    def as_dict(self):
+        """A copy of all counters."""
+        return dict(self._c)
+
+    def summary(self):
+        """One line ``name=value ...``, sorted by name."""
+        return " ".join(f"{k}={v}" for k, v in sorted(self._c.items()))
+
+
+class SimClock:
+    """A simulated clock ticking at ``real_time_factor`` times the wall clock.
+
+    sim(wall) = sim_epoch + (wall - wall_epoch)·rtf. With rtf = 0 the clock does not pace:
+    every simulated time is due at once (``wall_at`` returns -inf).
+    """
+
+    def __init__(self, real_time_factor, wall_epoch, sim_epoch=None):
+        rtf = float(real_time_factor)
+        if not (rtf >= 0.0 and math.isfinite(rtf)):
+            raise ValueError(f"real_time_factor = {rtf} must be >= 0")
+        self.rtf = rtf
+        self.wall_epoch = float(wall_epoch)
+        self.sim_epoch = float(wall_epoch if sim_epoch is None else sim_epoch)
+
+    def now(self, wall):
+        """Simulated time at wall-clock time ``wall`` (sim_epoch if not pacing)."""
+        if self.rtf == 0.0:
+            return self.sim_epoch
+        return self.sim_epoch + (float(wall) - self.wall_epoch) * self.rtf
+
+    def wall_at(self, sim):
+        """Wall-clock time at which simulated time ``sim`` is reached."""
+        if self.rtf == 0.0:
+            return -math.inf
+        return self.wall_epoch + (float(sim) - self.sim_epoch) / self.rtf
+
+    def next_start(self, previous_end, wall):
+        """Start time of the next pass-by: right after the previous one, not in the past."""
+        if previous_end is None:
+            return self.now(wall)
+        return max(float(previous_end), self.now(wall))
+
+
+class CreditWindow:
+    """Bounds the blocks in flight between a producer and the consumer that acknowledges.
+
+    ``sent`` counts published blocks by a running index; ``ack`` records the running index
+    of the latest block the consumer has processed. ``in_flight`` = sent - acknowledged.
+    """
+
+    def __init__(self, size):
+        if int(size) < 1:
+            raise ValueError(f"window size = {size} must be >= 1")
+        self.size = int(size)
+        self.n_sent = 0
+        self.n_acked = 0
+        self._index = {}
+
+    def sent(self, pass_by_id, sequence):
+        """Record a published block; return its running index."""
+        self._index[(int(pass_by_id), int(sequence))] = self.n_sent
+        self.n_sent += 1
+        if len(self._index) > 4 * self.size:  # forget blocks long acknowledged
+            keep = self.n_sent - 2 * self.size
+            self._index = {k: v for k, v in self._index.items() if v >= keep}
+        return self.n_sent - 1
+
+    def ack(self, pass_by_id, sequence):
+        """The consumer processed this block (and so all earlier ones)."""
+        i = self._index.get((int(pass_by_id), int(sequence)))
+        if i is not None:
+            self.n_acked = max(self.n_acked, i + 1)
+
+    def ack_all(self):
+        """Forget the blocks in flight (the consumer went away)."""
+        self.n_acked = self.n_sent
+
+    @property
+    def in_flight(self):
+        """Blocks published but not yet acknowledged."""
+        return self.n_sent - self.n_acked
+
+    @property
+    def open(self):
+        """True if another block may be published."""
+        return self.in_flight < self.size
+
+
+@dataclass
+class BandSummary:
+    """Band levels of one receiver for one pass-by, for a human summary line."""
+
+    receiver: str
+    frequencies: np.ndarray
+    levels: np.ndarray
+    complete: bool = True
+    distance: float = field(default=float("nan"))
+
+
+def overall_level(levels):
+    """Energy sum of band levels, 10 lg Σ 10^(L/10), dB (-inf if empty)."""
+    levels = np.asarray(levels, dtype=float)
+    if levels.size == 0:
+        return -math.inf
+    return float(10.0 * np.log10(np.sum(10.0 ** (levels / 10.0))))
+
+
+def summarise_pass_by(pass_by_id, bands, excitation="total"):
+    """Short human summary of one pass-by: per receiver the overall and peak band level."""
+    lines = [f"pass-by {pass_by_id} ({excitation}):"]
+    for b in bands:
+        lv = np.asarray(b.levels, dtype=float)
+        fr = np.asarray(b.frequencies, dtype=float)
+        if lv.size:
+            k = int(np.argmax(lv))
+            peak = f"peak {lv[k]:5.1f} dB at {fr[k]:g} Hz"
+        else:
+            peak = "no bands"
+        where = "" if math.isnan(b.distance) else f" ({b.distance:g} m)"
+        flag = "" if b.complete else "  INCOMPLETE (blocks lost)"
+        lines.append(f"  {b.receiver:>10s}{where}: overall {overall_level(lv):5.1f} dB re 1e-9"
+                     f" m/s, {peak}{flag}")
+    return "\n".join(lines)

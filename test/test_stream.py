@@ -1,0 +1,178 @@
+"""Stream bookkeeping: blocks, sequence gaps, assembly, pacing, credits (no ROS)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from railvib_ros import stream
+
+
+def test_blocks_cover_record_exactly_once():
+    # 1050 samples in blocks of 100: 10 full blocks and one of 50
+    sl = stream.block_slices(1050, 100)
+    assert len(sl) == stream.n_blocks(1050, 100) == 11
+    covered = np.zeros(1050, int)
+    for s in sl:
+        covered[s] += 1
+    assert np.all(covered == 1)
+    assert stream.block_size(10, 1050, 100) == 50
+    assert stream.block_size(11, 1050, 100) == 0
+    assert stream.n_blocks(1000, 100) == 10
+
+
+def test_bad_block_length_rejected():
+    with pytest.raises(ValueError, match="block_length"):
+        stream.n_blocks(10, 0)
+
+
+def test_pass_seed_is_base_plus_index():
+    assert [stream.pass_seed(7, i) for i in range(3)] == [7, 8, 9]
+    with pytest.raises(ValueError):
+        stream.pass_seed(7, -1)
+
+
+def test_stamp_round_trip_to_nanosecond():
+    # a 2025 date in float seconds keeps ~0.2 µs: the stamp is that float, to the ns
+    sec, ns = stream.to_stamp(1765531200.123456789)
+    assert sec == 1765531200 and abs(ns - 123456789) < 300
+    assert stream.from_stamp(*stream.to_stamp(12.5)) == 12.5
+    assert stream.to_stamp(0.9999999999) == (1, 0)
+
+
+def test_sequence_gap_detected_and_marks_incomplete():
+    tr = stream.SequenceTracker(6)
+    assert tr.check(0).kind == "ok"
+    assert tr.check(1).kind == "ok"
+    st = tr.check(3)
+    assert st.kind == "gap" and st.missing == (2,)
+    assert not tr.complete
+    assert tr.check(3).kind == "old"          # duplicate
+    assert tr.check(2).kind == "old"          # late arrival of a block given up on
+    assert tr.check(6).kind == "beyond"
+    assert tr.check(4).kind == "ok"
+    tr.finish()                               # block 5 never came
+    assert tr.missing == [2, 5]
+
+
+def test_join_mid_pass_by_is_reported():
+    tr = stream.SequenceTracker(10)
+    st = tr.check(4)
+    assert st.kind == "first_late" and st.missing == (0, 1, 2, 3)
+
+
+def test_assembler_reassembles_record_and_leaves_lost_block_zero():
+    rng = np.random.default_rng(1)
+    rec = rng.standard_normal((1050, 3))
+    info = stream.PassByInfo(id=5, n_samples=1050, block_length=100, sample_rate=1000.0)
+    asm = stream.BlockAssembler(info, 3)
+    for k, s in enumerate(stream.block_slices(1050, 100)):
+        if k == 4:
+            continue
+        asm.add(k, rec[s], last=(k == 10))
+    assert asm.finished
+    assert not asm.finish()
+    assert asm.tracker.missing == [4]
+    np.testing.assert_array_equal(asm.data[:400], rec[:400])
+    np.testing.assert_array_equal(asm.data[400:500], 0.0)
+    np.testing.assert_array_equal(asm.data[500:], rec[500:])
+
+
+def test_assembler_complete_and_upstream_flag():
+    info = stream.PassByInfo(id=1, n_samples=200, block_length=100, sample_rate=100.0)
+    asm = stream.BlockAssembler(info, 1)
+    asm.add(0, np.ones((100, 1)))
+    assert not asm.finished and asm.samples_received == 100
+    asm.add(1, np.ones((100, 1)), last=True)
+    assert asm.finish()
+    asm2 = stream.BlockAssembler(info, 1)
+    asm2.add(0, np.ones((100, 1)), upstream_complete=False)
+    asm2.add(1, np.ones((100, 1)), last=True)
+    assert not asm2.finish()
+
+
+def test_assembler_rejects_wrong_block_shape():
+    info = stream.PassByInfo(id=1, n_samples=150, block_length=100, sample_rate=100.0)
+    asm = stream.BlockAssembler(info, 2)
+    with pytest.raises(stream.MalformedBlock) as e:
+        asm.add(1, np.ones((100, 2)))         # last block must hold 50
+    assert e.value.reason == "size"
+    assert asm.n_received == 0
+
+
+def test_check_block_reasons():
+    good = stream.check_block(np.arange(6.0), 3, 2)
+    assert good.shape == (3, 2) and good[1, 0] == 2.0   # row-major (samples, channels)
+    with pytest.raises(stream.MalformedBlock) as e:
+        stream.check_block(np.arange(5.0), 3, 2)
+    assert e.value.reason == "size"
+    with pytest.raises(stream.MalformedBlock) as e:
+        stream.check_block([0.0, np.nan, 1.0, 2.0, 3.0, 4.0], 3, 2)
+    assert e.value.reason == "nan"
+    with pytest.raises(stream.MalformedBlock) as e:
+        stream.check_block(np.arange(6.0), 3, 2, expected_n_samples=4)
+    assert e.value.reason == "length"
+
+
+def test_pass_by_info_times():
+    info = stream.PassByInfo(id=2, n_samples=1050, block_length=100, sample_rate=1000.0,
+                             start_time=10.0)
+    assert info.n_blocks == 11
+    assert info.record_time == pytest.approx(1.05)
+    assert info.end_time == pytest.approx(11.05)
+    assert info.block_start_time(3) == pytest.approx(10.3)
+    with pytest.raises(ValueError, match="sample_rate"):
+        stream.PassByInfo(id=2, n_samples=10, block_length=1, sample_rate=0.0)
+
+
+def test_sim_clock_paces_at_real_time_factor():
+    c = stream.SimClock(2.0, wall_epoch=100.0, sim_epoch=0.0)
+    assert c.now(101.0) == pytest.approx(2.0)
+    assert c.wall_at(3.0) == pytest.approx(101.5)
+    # the next pass-by never starts in the past, nor before the previous one ended
+    assert c.next_start(1.0, wall=101.0) == pytest.approx(2.0)
+    assert c.next_start(5.0, wall=101.0) == pytest.approx(5.0)
+    live = stream.SimClock(1.0, wall_epoch=1e9)
+    assert live.now(1e9 + 3.0) == pytest.approx(1e9 + 3.0)   # rtf 1: sim time is wall time
+    fast = stream.SimClock(0.0, wall_epoch=50.0)
+    assert fast.wall_at(1e12) == -math.inf
+    assert fast.next_start(60.0, wall=1e6) == 60.0
+
+
+def test_credit_window_bounds_blocks_in_flight():
+    w = stream.CreditWindow(3)
+    for k in range(3):
+        w.sent(0, k)
+    assert not w.open and w.in_flight == 3
+    w.ack(0, 0)
+    assert w.open and w.in_flight == 2
+    w.ack(9, 9)                                # unknown block: ignored
+    assert w.in_flight == 2
+    w.sent(1, 0)
+    w.ack(1, 0)                                # acknowledges everything before too
+    assert w.in_flight == 0
+    for k in range(100):
+        w.sent(2, k)
+        w.ack(2, k)
+    assert w.in_flight == 0 and len(w._index) <= 12
+
+
+def test_counters_and_summary():
+    c = stream.Counters("dropped_nan", "gaps")
+    c.inc("gaps")
+    c.inc("dropped_size", 2)
+    assert c["gaps"] == 1 and c["dropped_size"] == 2 and c["nothing"] == 0
+    assert c.summary() == "dropped_nan=0 dropped_size=2 gaps=1"
+
+
+def test_overall_level_is_energy_sum():
+    # two equal bands: +3.01 dB
+    assert stream.overall_level([60.0, 60.0]) == pytest.approx(60.0 + 10 * math.log10(2))
+
+
+def test_summary_names_receivers_and_flags_incomplete():
+    b = [stream.BandSummary("r8", np.array([10.0, 12.5]), np.array([50.0, 61.0]), True, 8.0),
+         stream.BandSummary("r16", np.array([10.0, 12.5]), np.array([40.0, 41.0]), False)]
+    s = stream.summarise_pass_by(3, b)
+    assert "pass-by 3" in s and "r8 (8 m)" in s and "peak  61.0 dB at 12.5 Hz" in s
+    assert s.count("INCOMPLETE") == 1
