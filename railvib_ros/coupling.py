@@ -1,0 +1,440 @@
+"""Coupling of sleeper forces to the ground: spectra, S_vv, impulse responses, convolution.
+
+The hybrid model (Triepaischajonsak & Thompson 2015, §4.3) sums the contributions of every
+load point under every sleeper at each frequency,
+
+    S_vv(f) = Yᴴ S_FF Y,   S_FF,ij = F̃_i* F̃_j / T,
+
+over the 1200 load points (300 sleepers × 4). With a single windowed segment S_FF has rank
+one, so S_vv = |Σ_i Y_i F̃_i|² / T exactly; each sleeper force is split equally over its load
+points, so the sum is first reduced to the sleepers with the *effective sleeper mobility*
+Y_s = mean over the sleeper's load points (:func:`sleeper_mobility`). The 1200 × 1200
+matrix is never formed.
+
+Conventions
+-----------
+* Time convention e^{+iωt}; the forward transform is F̃(f_k) = Δt·Σ_n F_n e^{-2πikn/N}
+  (numpy ``rfft`` times Δt, N·s), so that the continuous-time relation
+  ṽ(f) = Σ_i Y_i(f) F̃_i(f) holds with Y in m/(s·N).
+* PSDs are one-sided, (m/s)²/Hz: S(f_k) = c_k |ṽ(f_k)|² / T with T = N·Δt the record
+  length and c_k = 2 except c_0 = 1 (and c_{N/2} = 1 for even N), so Σ_k S(f_k)/T is the
+  mean square over the record (Parseval).
+* Forces and velocities are positive downward (the physics core); messages flip the
+  velocity sign to z-up.
+* No window-power correction: the paper (§7.2) applies the window to the transient force
+  histories without compensation. The same holds for :func:`record_psd`.
+
+Impulse responses
+-----------------
+h is the discrete-time impulse response of Y_s: v[n] = Σ_i Σ_m h_i[m] F_i[n − m]
+(units m/(s·N) per sample). It is the inverse DFT of Y_s sampled on a grid of 2·n_taps
+bins, band-limited by a cos² taper to zero between ``taper[0]`` and ``taper[1]`` Hz (below
+Nyquist). Hysteretic damping (and the taper) make Y_s slightly acausal: the part at t < 0 is
+truncated, as is any tail beyond n_taps; the relative energy of both is returned by
+``impulse_responses(..., return_losses=True)``. The velocity record has the length of the
+force record (the response after the last force sample is not kept).
+"""
+
+import numpy as np
+from scipy import fft as sfft
+from scipy.signal import windows as sw
+
+__all__ = ["WINDOWS", "window", "record_freqs", "spectrum", "one_sided_psd", "record_psd",
+           "sleeper_mobility", "spectral_response", "taper_weights", "impulse_responses",
+           "convolve", "BlockConvolver"]
+
+WINDOWS = ("rectangular", "hann", "tukey")
+"""Window names accepted by :func:`window`."""
+
+
+def window(name, n, flat_fraction=0.6):
+    """Return a window of ``n`` samples.
+
+    Parameters
+    ----------
+    name : {"rectangular", "hann", "tukey"}
+        "hann" is ½(1 − cos 2πt/T) over the whole record (symmetric, zero at both ends);
+        "tukey" is flat over ``flat_fraction`` of the record with half-Hann tapers of
+        (1 − flat_fraction)/2 at each end (the paper's "Tukey 60 % flat" is 0.6).
+    n : int
+        Number of samples (>= 1).
+    flat_fraction : float
+        In [0, 1]; used by "tukey" only (0 gives Hann, 1 rectangular).
+
+    Returns
+    -------
+    (n,) float
+    """
+    if int(n) != n or n < 1:
+        raise ValueError(f"window length n = {n!r} must be a positive integer")
+    n = int(n)
+    if name == "rectangular":
+        return np.ones(n)
+    if name == "hann":
+        return sw.hann(n, sym=True) if n > 1 else np.ones(1)
+    if name == "tukey":
+        if not 0.0 <= flat_fraction <= 1.0:
+            raise ValueError(f"flat_fraction = {flat_fraction} must be in [0, 1]")
+        return sw.tukey(n, alpha=1.0 - flat_fraction, sym=True)
+    raise ValueError(f"unknown window {name!r}; expected one of {WINDOWS}")
+
+
+def record_freqs(n_t, fs, f_max=None):
+    """Return the one-sided DFT bins (Hz) of a record of ``n_t`` samples, up to ``f_max``.
+
+    Parameters
+    ----------
+    n_t : int
+        Samples in the record.
+    fs : float
+        Hz, sample rate.
+    f_max : float or None
+        Hz, highest bin kept (inclusive); None keeps all bins up to Nyquist.
+
+    Returns
+    -------
+    (n_f,) Hz
+        k·fs/n_t, k = 0 .. n_f − 1.
+    """
+    f = sfft.rfftfreq(int(n_t), 1.0 / fs)
+    return f if f_max is None else f[f <= f_max]
+
+
+def spectrum(x, fs, window_name="rectangular", flat_fraction=0.6, n_f=None):
+    """Return the windowed Fourier transform Δt·rfft(w·x) along axis 0.
+
+    Parameters
+    ----------
+    x : (n_t, ...) any unit u
+        Record sampled at ``fs``.
+    fs : float
+        Hz.
+    window_name : str
+        See :func:`window`.
+    flat_fraction : float
+        Tukey flat fraction.
+    n_f : int or None
+        Keep only the first ``n_f`` bins.
+
+    Returns
+    -------
+    freqs : (n_f,) Hz
+    X : complex (n_f, ...) u·s
+    """
+    x = np.asarray(x, dtype=float)
+    n_t = x.shape[0]
+    w = window(window_name, n_t, flat_fraction)
+    shape = (n_t,) + (1,) * (x.ndim - 1)
+    X = sfft.rfft(x * w.reshape(shape), axis=0) / fs
+    freqs = sfft.rfftfreq(n_t, 1.0 / fs)
+    if n_f is not None:
+        X, freqs = X[:n_f], freqs[:n_f]
+    return freqs, X
+
+
+def one_sided_psd(X, n_t, fs):
+    """Return the one-sided PSD c_k |X_k|² / T of a transform from :func:`spectrum`.
+
+    Parameters
+    ----------
+    X : complex (n_f, ...) u·s
+        Δt·rfft of a record of ``n_t`` samples (first n_f bins).
+    n_t : int
+        Samples in the record (T = n_t / fs).
+    fs : float
+        Hz.
+
+    Returns
+    -------
+    (n_f, ...) u²/Hz
+        c_k = 1 at DC (and Nyquist for even ``n_t``), 2 elsewhere.
+    """
+    t_rec = n_t / fs
+    k = np.arange(X.shape[0])
+    c = np.where((k == 0) | (2 * k == n_t), 1.0, 2.0)
+    c = c.reshape((-1,) + (1,) * (X.ndim - 1))
+    return c * (X.real ** 2 + X.imag ** 2) / t_rec
+
+
+def record_psd(x, fs, window="rectangular", flat_fraction=0.6):
+    """Return the one-sided single-segment PSD of a record (periodogram, no correction).
+
+    Parameters
+    ----------
+    x : (n_t, ...) u
+    fs : float
+        Hz.
+    window : str
+        See :func:`window`.
+    flat_fraction : float
+
+    Returns
+    -------
+    freqs : (n_t//2 + 1,) Hz
+    S : (n_t//2 + 1, ...) u²/Hz
+    """
+    freqs, X = spectrum(x, fs, window, flat_fraction)
+    return freqs, one_sided_psd(X, np.shape(x)[0], fs)
+
+
+def _mobility_at(table, radii, freqs):
+    """Evaluate ``table.mobility`` at radii and freqs, extrapolating outside its range.
+
+    Below the first table frequency f_0 the mobility is continued as Y(f_0)·f/f_0 (a
+    mobility iω·α vanishes linearly at DC with α tending to its static value); above
+    the last table frequency it is zero (callers taper or stop below it).
+    """
+    tf = np.asarray(table.freqs, dtype=float)
+    freqs = np.asarray(freqs, dtype=float)
+    out = np.zeros((freqs.size, radii.size), dtype=complex)
+    inside = (freqs >= tf[0]) & (freqs <= tf[-1])
+    if inside.any():
+        out[inside] = table.mobility(radii, freqs=freqs[inside])
+    low = freqs < tf[0]
+    if low.any():
+        y0 = table.mobility(radii, freqs=tf[:1])
+        out[low] = y0 * (freqs[low] / tf[0])[:, None]
+    return out
+
+
+def sleeper_mobility(table, sleeper_x, load_offsets, receivers_xy, freqs):
+    """Return the effective sleeper-to-receiver mobilities (mean over load points).
+
+    Parameters
+    ----------
+    table : MobilityTable-like
+        Has ``freqs`` (n_ft,) Hz and ``mobility(radii, freqs=f)`` → complex (n_f, n_r),
+        m/(s·N), the surface transfer mobility at horizontal distance ``radii``.
+    sleeper_x : (n_s,) m
+        Sleeper positions along the track (track frame x; load points at y = offsets).
+    load_offsets : (n_lp,) m
+        Lateral offsets y of the load points of every sleeper (the force of a sleeper is
+        split equally over them).
+    receivers_xy : (n_rec, 2) m
+        Receiver positions (x, y) on the ground surface.
+    freqs : (n_f,) Hz
+
+    Returns
+    -------
+    Y : complex (n_f, n_rec, n_s) m/(s·N)
+        Velocity at each receiver per unit total force of each sleeper. Distances that
+        repeat (symmetric geometry) are evaluated once.
+    """
+    sx = np.asarray(sleeper_x, dtype=float)
+    lo = np.asarray(load_offsets, dtype=float)
+    rxy = np.atleast_2d(np.asarray(receivers_xy, dtype=float))
+    if rxy.shape[1] != 2:
+        raise ValueError(f"receivers_xy must have shape (n_rec, 2), got {rxy.shape}")
+    dx = sx[None, :, None] - rxy[:, 0, None, None]
+    dy = lo[None, None, :] - rxy[:, 1, None, None]
+    r = np.hypot(dx, dy)                                   # (n_rec, n_s, n_lp)
+    u, inv = np.unique(np.round(r.ravel(), 12), return_inverse=True)
+    m = _mobility_at(table, u, freqs)                      # (n_f, n_u)
+    y = m[:, inv.ravel()].reshape((len(freqs),) + r.shape)
+    return y.mean(axis=-1)
+
+
+def spectral_response(forces, fs, transfer, window="hann", flat_fraction=0.6):
+    """Return the one-sided response PSD S_vv = |Σ_i Y_i F̃_i|²/T at each receiver.
+
+    Parameters
+    ----------
+    forces : (n_t, n_s) N
+        Sleeper forces (total per sleeper, downward positive), sampled at ``fs``.
+    fs : float
+        Hz.
+    transfer : complex (n_f, n_rec, n_s) m/(s·N)
+        Effective sleeper mobilities (:func:`sleeper_mobility`) at the first n_f DFT bins
+        of the record, ``record_freqs(n_t, fs)[:n_f]``.
+    window : str
+        Window applied to the force histories (see :func:`window`).
+    flat_fraction : float
+
+    Returns
+    -------
+    freqs : (n_f,) Hz
+    S_vv : (n_f, n_rec) (m/s)²/Hz
+        One-sided; the single-segment rank-one form of Yᴴ S_FF Y (no matrix formed).
+    """
+    forces = np.asarray(forces, dtype=float)
+    transfer = np.asarray(transfer)
+    n_t, n_s = forces.shape
+    n_f = transfer.shape[0]
+    if transfer.ndim != 3 or transfer.shape[2] != n_s:
+        raise ValueError(f"transfer must have shape (n_f, n_rec, {n_s}), got {transfer.shape}")
+    if n_f > n_t // 2 + 1:
+        raise ValueError(f"transfer has {n_f} bins, the record only {n_t // 2 + 1}")
+    freqs, F = spectrum(forces, fs, window, flat_fraction, n_f=n_f)
+    v = np.matmul(transfer, F[:, :, None])[:, :, 0]       # (n_f, n_rec)
+    return freqs, one_sided_psd(v, n_t, fs)
+
+
+def taper_weights(freqs, taper):
+    """Return the band-limiting weights: 1 below taper[0], cos² to 0 at taper[1] (Hz)."""
+    f0, f1 = taper
+    if not 0 < f0 < f1:
+        raise ValueError(f"taper = {taper} Hz must satisfy 0 < taper[0] < taper[1]")
+    x = np.clip((np.asarray(freqs) - f0) / (f1 - f0), 0.0, 1.0)
+    return np.cos(0.5 * np.pi * x) ** 2
+
+
+def impulse_responses(table, sleeper_x, load_offsets, receivers_xy, fs, n_taps,
+                      taper=(300.0, 450.0), return_losses=False):
+    """Return the discrete impulse responses of the effective sleeper mobilities.
+
+    Parameters
+    ----------
+    table : MobilityTable-like
+        See :func:`sleeper_mobility`; must cover frequencies up to ``taper[1]`` (a lower
+        table maximum lowers the taper end to it).
+    sleeper_x : (n_s,) m
+    load_offsets : (n_lp,) m
+    receivers_xy : (n_rec, 2) m
+    fs : float
+        Hz, sample rate of the forces (taper[1] must be below fs/2).
+    n_taps : int
+        Length of h (samples); the response is computed on 2·n_taps bins and truncated
+        to t in [0, n_taps/fs).
+    taper : (float, float)
+        Hz, cos² roll-off of Y to zero.
+    return_losses : bool
+        Also return the relative energy cut off by the truncation.
+
+    Returns
+    -------
+    h : (n_taps, n_s, n_rec) m/(s·N) per sample
+        v[n] = Σ_i Σ_m h[m, i] F_i[n − m].
+    losses : dict, only if ``return_losses``
+        ``"acausal"``: (n_s, n_rec) energy at t < 0 (the last n_taps/2 samples of the
+        periodic response) / total energy; ``"tail"``: (n_s, n_rec) energy for
+        n_taps <= n < 3·n_taps/2 / total.
+    """
+    n_taps = int(n_taps)
+    f_end = min(taper[1], float(np.asarray(table.freqs)[-1]))
+    taper = (min(taper[0], 0.9 * f_end), f_end)
+    if not taper[1] < 0.5 * fs:
+        raise ValueError(f"taper end {taper[1]} Hz must be below Nyquist {0.5 * fs} Hz")
+    n_fft = 2 * n_taps
+    f = sfft.rfftfreq(n_fft, 1.0 / fs)
+    keep = f <= taper[1]
+    y = sleeper_mobility(table, sleeper_x, load_offsets, receivers_xy, f[keep])
+    y *= taper_weights(f[keep], taper)[:, None, None]
+    spec = np.zeros((f.size,) + y.shape[1:], dtype=complex)
+    spec[keep] = y
+    h_full = sfft.irfft(spec, n=n_fft, axis=0)             # (n_fft, n_rec, n_s)
+    h = np.ascontiguousarray(h_full[:n_taps].transpose(0, 2, 1))
+    if not return_losses:
+        return h
+    e = h_full ** 2
+    total = e.sum(axis=0)
+    total = np.where(total > 0, total, 1.0)
+    losses = {"acausal": (e[n_fft - n_taps // 2:].sum(axis=0) / total).T,
+              "tail": (e[n_taps:n_fft - n_taps // 2].sum(axis=0) / total).T}
+    return h, losses
+
+
+def _check_h(h):
+    h = np.asarray(h, dtype=float)
+    if h.ndim != 3:
+        raise ValueError(f"h must have shape (n_taps, n_s, n_rec), got {h.shape}")
+    return h
+
+
+def convolve(forces, h):
+    """Return the receiver velocities v[n] = Σ_i Σ_m h[m, i] F_i[n − m] by FFT convolution.
+
+    Parameters
+    ----------
+    forces : (n_t, n_s) N
+        Sleeper forces, downward positive, sampled at the rate ``h`` was built for.
+    h : (n_taps, n_s, n_rec) m/(s·N) per sample
+        From :func:`impulse_responses`.
+
+    Returns
+    -------
+    v : (n_t, n_rec) m/s
+        Downward positive; the record has the length of the force record (causal, zero
+        initial state, the response after the last force sample is not kept). Equal to
+        :class:`BlockConvolver` fed the same forces in blocks of any size.
+    """
+    forces = np.asarray(forces, dtype=float)
+    h = _check_h(h)
+    n_t, n_s = forces.shape
+    if h.shape[1] != n_s:
+        raise ValueError(f"h is for {h.shape[1]} sleepers, forces have {n_s}")
+    n_fft = sfft.next_fast_len(n_t + h.shape[0] - 1, real=True)
+    F = sfft.rfft(forces, n=n_fft, axis=0)                 # (n_f, n_s)
+    V = np.empty((F.shape[0], h.shape[2]), dtype=complex)
+    for j in range(h.shape[2]):                            # one receiver at a time: memory
+        H = sfft.rfft(h[:, :, j], n=n_fft, axis=0)         # (n_f, n_s)
+        V[:, j] = np.einsum("fs,fs->f", F, H)
+    return sfft.irfft(V, n=n_fft, axis=0)[:n_t]
+
+
+class BlockConvolver:
+    """Causal block-wise (overlap-add) convolution with the impulse responses ``h``.
+
+    Feeding the force record in blocks of any sizes gives the same velocities as
+    :func:`convolve` on the whole record (to rounding).
+
+    Parameters
+    ----------
+    h : (n_taps, n_s, n_rec) m/(s·N) per sample
+        From :func:`impulse_responses`.
+    """
+
+    def __init__(self, h):
+        """Check ``h`` and start from zero state."""
+        self._h = _check_h(h)
+        self._H = {}
+        self.reset()
+
+    @property
+    def n_sleepers(self):
+        """Number of force channels expected per sample."""
+        return self._h.shape[1]
+
+    @property
+    def n_receivers(self):
+        """Number of output channels."""
+        return self._h.shape[2]
+
+    def reset(self):
+        """Forget the past: the next block starts from zero state."""
+        self._tail = np.zeros((self._h.shape[0] - 1, self._h.shape[2]))
+
+    def _spectrum(self, n_fft):
+        H = self._H.get(n_fft)
+        if H is None:
+            H = sfft.rfft(self._h, n=n_fft, axis=0)
+            self._H = {n_fft: H}                           # keep one size: bounded memory
+        return H
+
+    def process(self, block):
+        """Convolve one block and return its velocities.
+
+        Parameters
+        ----------
+        block : (n_b, n_s) N
+            The next n_b samples of the sleeper forces.
+
+        Returns
+        -------
+        (n_b, n_rec) m/s
+        """
+        block = np.asarray(block, dtype=float)
+        if block.ndim != 2 or block.shape[1] != self.n_sleepers:
+            raise ValueError(f"block must have shape (n_b, {self.n_sleepers}), "
+                             f"got {block.shape}")
+        n_b = block.shape[0]
+        if n_b == 0:
+            return np.zeros((0, self.n_receivers))
+        n_taps = self._h.shape[0]
+        n_y = n_b + n_taps - 1
+        n_fft = 1 << int(np.ceil(np.log2(n_y)))
+        F = sfft.rfft(block, n=n_fft, axis=0)
+        y = sfft.irfft(np.matmul(F[:, None, :], self._spectrum(n_fft))[:, 0, :],
+                       n=n_fft, axis=0)[:n_y]
+        y[:n_taps - 1] += self._tail
+        self._tail = y[n_b:].copy()
+        return y[:n_b]
