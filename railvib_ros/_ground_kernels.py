@@ -1,0 +1,231 @@
+"""Vectorised kernels of the layered-ground model (private; inputs are trusted).
+
+Everything here works on plain float/complex arrays; validation happens once in
+:mod:`railvib_ros.ground`.  Time convention e^{+iωt}: hysteretic damping enters as
+complex moduli G(1+iη), λ(1+iη).
+
+Direct stiffness matrices after Kausel & Roësset (1981) for the P-SV problem,
+written in the symmetric form where the horizontal degree of freedom is scaled so
+that the matrices are real for an elastic medium (the scaling drops out of the
+vertical surface compliance).  Every hyperbolic function of ν h (ν = sqrt(k² - kₚ²))
+is rewritten in terms of e^{-νh} so that large wavenumbers neither overflow nor
+lose the (ω/k)² small quantities to cancellation: the classic form
+``2(1 - cosh cosh) + (1/(rs) + rs) sinh sinh`` is a difference of two numbers of
+size e^{2kh} whose sum is O((ω/k)⁴).
+"""
+
+import numpy as np
+from scipy import special
+
+
+def _nu(k2, kw2):
+    """Vertical wavenumber ν = sqrt(k² - k_w²) with Re ν ≥ 0 (downward decay)."""
+    return np.sqrt(k2 - kw2)
+
+
+def _one_minus_rs(k2, nup, nus, kp2, ks2):
+    """Return Δ = k² - νₚνₛ without cancellation; 1 - rs = Δ/k².
+
+    For Re(νₚνₛ) > 0 (large k) the direct difference cancels, so use
+    Δ = (k²(kₚ²+kₛ²) - kₚ²kₛ²)/(k² + νₚνₛ); otherwise the direct form is safe and the
+    rationalised one could divide by a near-zero k² + νₚνₛ.
+    """
+    prod = nup * nus
+    direct = k2 - prod
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stable = (k2 * (kp2 + ks2) - kp2 * ks2) / (k2 + prod)
+    return np.where(prod.real > 0.0, stable, direct)
+
+
+def halfspace_stiffness(k, omega, G, kp2, ks2):
+    """Kausel–Roësset 2x2 P-SV stiffness of a half-space (surface tractions/displacements).
+
+    Parameters
+    ----------
+    k : (n_k,) rad/m, > 0
+    omega : (n_f, 1) rad/s
+    G : complex, Pa (damped shear modulus)
+    kp2, ks2 : complex (n_f, 1), rad²/m² (squared body-wave wavenumbers)
+
+    Returns
+    -------
+    k11, k12, k22 : complex (n_f, n_k), N/m³ (per unit area per unit displacement)
+    """
+    k2 = k * k
+    nup = _nu(k2, kp2)
+    nus = _nu(k2, ks2)
+    delta = _one_minus_rs(k2, nup, nus, kp2, ks2)
+    # K = 2kG [ (1-s²)/(2(1-rs)) [[r, 1], [1, s]] - [[0, 1], [1, 0]] ], r = νₚ/k, s = νₛ/k
+    f = G * ks2 / delta
+    return f * nup, k * (f - 2.0 * G), f * nus
+
+
+def layer_stiffness(k, h, G, rho, omega2, kp2, ks2):
+    """Kausel–Roësset 4x4 P-SV stiffness of a layer, in overflow-free form.
+
+    Returns the six independent entries (k11, k12, k13, k14, k22, k24); the full
+    symmetric matrix for dofs (u_top, w_top, u_bot, w_bot) is
+    [[k11, k12, k13, k14], [k12, k22, -k14, k24], [k13, -k14, k11, -k12],
+    [k14, k24, -k12, k22]].  Shapes (n_f, n_k), complex, N/m³.
+    """
+    k2 = k * k
+    nup = _nu(k2, kp2)
+    nus = _nu(k2, ks2)
+    r = nup / k
+    s = nus / k
+    rs = r * s
+    omr = _one_minus_rs(k2, nup, nus, kp2, ks2) / k2        # 1 - rs, accurate
+    xp = nup * h
+    xs = nus * h
+    ep1 = np.exp(-xp)
+    es1 = np.exp(-xs)
+    Ep = ep1 * ep1
+    Es = es1 * es1
+    den = (1.0 + Ep) * (1.0 + Es)
+    # e^{-xp} - e^{-xs} via expm1 of the (accurately computed) difference xs - xp
+    dx = h * (kp2 - ks2) / (nus + nup)                      # = xs - xp
+    dpe = -ep1 * np.expm1(-dx)                              # e^{-xp} - e^{-xs}
+    dE = -Ep * np.expm1(-2.0 * dx)                          # e^{-2xp} - e^{-2xs}
+    tp = (1.0 - Ep) / (1.0 + Ep)
+    ts = (1.0 - Es) / (1.0 + Es)
+    sp = 2.0 * ep1 / (1.0 + Ep)
+    ss = 2.0 * es1 / (1.0 + Es)
+    tpts = tp * ts
+    pexp = ep1 * es1
+    sq = 2.0 * dpe * dpe / den
+    # D / (cosh cosh): (1-rs)²/(rs) tanh tanh - 2 (e^{-xp} - e^{-xs})² / den
+    Dn = omr * omr / rs * tpts - 2.0 * sq
+    q = rho * omega2 / k / Dn                               # kρc² / D, c = ω/k
+    ts_m_tp = 2.0 * dE / den                               # tanh xs - tanh xp
+    n11 = (ts_m_tp + tp * omr) / s
+    n22 = (-ts_m_tp + ts * omr) / r
+    n12 = omr * tpts + sq
+    tes = 2.0 * (-dpe) * (1.0 + pexp) / den                 # tp·ss - ts·sp
+    n13 = (-omr * tp * ss + tes) / s
+    n14 = 2.0 * dpe * (1.0 - pexp) / den                    # sp - ss
+    n24 = (-tes - omr * ts * sp) / r
+    k11 = q * n11
+    k12 = q * n12 - k * G * (1.0 + s * s)
+    k13 = q * n13
+    k14 = q * n14
+    k22 = q * n22
+    k24 = q * n24
+    return k11, k12, k13, k14, k22, k24
+
+
+def surface_compliance(k, omega, h, G, rho, kp2_unit, ks2_unit):
+    """Vertical surface compliance ĝ(k, ω) of the layered half-space.
+
+    The layers are condensed from the bottom up: with the stiffness Kb below a layer,
+    the 2x2 stiffness seen at its top is A - B (D + Kb)⁻¹ Bᵀ (closed-form 2x2 algebra,
+    batched over the whole (ω, k) grid).  ĝ = (K_surface⁻¹)_ww.
+
+    Parameters
+    ----------
+    k : (n_k,) rad/m, > 0
+    omega : (n_f,) rad/s, > 0
+    h : (n_l,) m, layer thicknesses (last = inf, ignored)
+    G : complex (n_l,), Pa, damped shear moduli
+    rho : (n_l,) kg/m³
+    kp2_unit, ks2_unit : complex (n_l,), s²/m², ρ/(λ+2G), ρ/G so that kₚ² = ω² ρ/(λ+2G)
+
+    Returns
+    -------
+    g : complex (n_f, n_k), m³/N (displacement per unit traction in the 2-D
+        wavenumber domain)
+    """
+    om = omega[:, None]
+    om2 = om * om
+    n = len(h)
+    b11, b12, b22 = halfspace_stiffness(k, om, G[-1], om2 * kp2_unit[-1], om2 * ks2_unit[-1])
+    for j in range(n - 2, -1, -1):
+        k11, k12, k13, k14, k22, k24 = layer_stiffness(
+            k, h[j], G[j], rho[j], om2, om2 * kp2_unit[j], om2 * ks2_unit[j])
+        # M = D + Kb, D = [[k11, -k12], [-k12, k22]] (bottom block)
+        m11 = k11 + b11
+        m12 = -k12 + b12
+        m22 = k22 + b22
+        det = m11 * m22 - m12 * m12
+        i11 = m22 / det
+        i12 = -m12 / det
+        i22 = m11 / det
+        # B = [[k13, k14], [-k14, k24]];  B M⁻¹ Bᵀ
+        x11 = k13 * i11 + k14 * i12
+        x12 = k13 * i12 + k14 * i22
+        x21 = -k14 * i11 + k24 * i12
+        x22 = -k14 * i12 + k24 * i22
+        b11 = k11 - (x11 * k13 + x12 * k14)
+        b12 = k12 - (x11 * (-k14) + x12 * k24)
+        b22 = k22 - (x21 * (-k14) + x22 * k24)
+    return b11 / (b11 * b22 - b12 * b12)
+
+
+def wavenumber_grid(k_max, dk_max, rel_step, k_floor):
+    """Nodes and trapezoid weights of the graded wavenumber grid on [0, k_max].
+
+    The nodes are equally spaced in t(k) = asinh(k/k_floor)/rel_step + k/dk_max: the
+    spacing is ≈ rel_step·k at small k (resolving poles whose width is ∝ ηk) and
+    tends to dk_max at large k (resolving J0(kr) up to the largest r).  t is an odd,
+    analytic function of k, so the trapezoid rule in t keeps its accuracy at k = 0.
+
+    Returns
+    -------
+    k : (n_k,) rad/m, k[0] = 0
+    w : (n_k,) rad/m, weights (dk/dt; the k = 0 node carries half weight)
+    """
+    def t_of(kk):
+        return np.arcsinh(kk / k_floor) / rel_step + kk / dk_max
+
+    def dt_dk(kk):
+        return 1.0 / (rel_step * np.sqrt(kk * kk + k_floor * k_floor)) + 1.0 / dk_max
+
+    n = int(np.ceil(t_of(k_max)))
+    t = np.arange(n + 1, dtype=float)
+    # Newton on t(k) = t from the inverse of the dominant term (t is convex-concave but
+    # monotone; a few iterations converge to rounding)
+    kk = np.minimum(k_floor * np.sinh(np.minimum(t * rel_step, 700.0)), t * dk_max)
+    for _ in range(60):
+        step = (t_of(kk) - t) / dt_dk(kk)
+        kk = np.maximum(kk - step, 0.0)
+        if np.max(np.abs(step) / (kk + k_floor)) < 1e-14:
+            break
+    w = 1.0 / dt_dk(kk)
+    w[0] *= 0.5
+    return kk, w
+
+
+def disc_factor(k, a):
+    """Hankel transform of a unit-force uniform disc load of radius a: 2 J1(ka)/(ka)."""
+    x = k * a
+    out = np.ones_like(x)
+    nz = x > 0
+    out[nz] = 2.0 * special.j1(x[nz]) / x[nz]
+    return out
+
+
+def static_disc_displacement(r, a):
+    """Return the static surface displacement under a unit-force uniform disc load.
+
+    Closed form (Johnson, Contact Mechanics, §3.4) for a homogeneous half-space, scaled
+    so that the half-space factor (1-ν)/G is 1: u = (2 p a/π) E(r/a) for r ≤ a,
+    u = (2 p r/π)[E(a/r) - (1 - a²/r²) K(a/r)] for r > a, p = 1/(πa²).
+    scipy's ellipk/ellipe take the parameter m = modulus².
+
+    Returns (n_r,) in 1/m (multiply by (1-ν)/G for m/N).
+    """
+    r = np.asarray(r, dtype=float)
+    p = 1.0 / (np.pi * a * a)
+    out = np.empty_like(r)
+    inside = r <= a
+    ri = r[inside]
+    out[inside] = 2.0 * p * a / np.pi * special.ellipe((ri / a) ** 2)
+    ro = r[~inside]
+    m = (a / ro) ** 2
+    out[~inside] = 2.0 * p * ro / np.pi * (special.ellipe(m) - (1.0 - m) * special.ellipk(m))
+    return out
+
+
+def hankel_matrix(k, w, radii, a):
+    """Quadrature matrix Q[n, j] = w_n · L(k_n) · J0(k_n r_j) / (2π), shape (n_k, n_r)."""
+    L = disc_factor(k, a) * w / (2.0 * np.pi)
+    return special.j0(np.outer(k, radii)) * L[:, None]

@@ -1,0 +1,570 @@
+"""Layered ground: surface receptance/mobility of a layered half-space (paper §3, §4.1).
+
+Model
+-----
+Horizontally layered, isotropic, hysteretically damped ground (complex Lamé constants
+λ(1+iη), μ(1+iη)) over a homogeneous half-space; Kausel & Roësset (1981) direct
+stiffness matrices for P-SV waves in the wavenumber domain (layer 4x4, half-space
+2x2), condensed to the surface and inverted for the vertical surface compliance
+ĝ(k, ω).  The vertical load is a uniform pressure over a disc of diameter d
+(default 0.6 m, paper §3); the response is the vertical surface displacement at
+radius r from the disc centre.  Time convention e^{+iωt}: a harmonic quantity is
+Re{X e^{+iωt}}; displacement and force are positive downward (compression).
+
+Hankel transform and how the wavenumber integral is done
+--------------------------------------------------------
+For a unit total force,
+
+    H(r, ω) = 1/(2π) ∫₀^∞ ĝ(k, ω) L(k) J0(kr) k dk,   L(k) = 2 J1(ka)/(ka), a = d/2.
+
+* **Static subtraction.** At large k the response is quasi-static and sees only the
+  top layer: k ĝ → C = (1-ν₁)/G₁* (Boussinesq).  The integrand is split as
+  (k ĝ - C) L J0 + C L J0; the second part integrates in closed form to the static
+  disc-load displacement (elliptic integrals).  The remainder decays like
+  (kₛ/k)² (ka)^{-3/2} (plus e^{-2kh} layer terms), so the integral can be truncated at
+  k_max(f) = max(k_max_layer/h_min, k_max_factor·ω/cₛ,min).
+* **Contour.** Real axis.  With hysteretic damping η > 0 every pole (Rayleigh and
+  guided modes) and branch point (kₚ, kₛ of the half-space) lies off the real axis at
+  a distance ≈ ηk/2, so the integrand is smooth on the axis; no contour deformation
+  is needed provided the step is small against ηk/2.  η = 0 would put the poles on the
+  path; it is rejected (``min_loss_factor``) rather than silently shifted, because the
+  answer would then depend on an arbitrary numerical shift.  The layers' own
+  vertical wavenumbers enter only through even functions (no branch cut).
+* **Grid.** Nodes equally spaced in t(k) = asinh(k/k₀)/β + k/Δk: spacing ≈ βk at small
+  k (β = ``rel_step_per_eta``·η_min, so a pole of half-width ηk/2 gets several nodes
+  whatever the frequency) and Δk = ``step_phase``/``max_radius`` at large k, so that
+  J0(kr) advances by at most ``step_phase`` rad per node at the largest radius.  The
+  trapezoid rule in t is used; t(k) is odd and analytic so k = 0 is not a spurious
+  end point.  The grid does not depend on frequency (only k₀ on the lowest
+  frequency), hence the matrix Q = w L J0(k r)/(2π) is computed once and each
+  frequency costs one row of a matrix product; each block of frequencies uses the
+  prefix of the grid up to its own k_max(f).
+* **Large-r oscillation.** The J0(kr) oscillation is resolved by the step (not by an
+  asymptotic or Filon rule); the trapezoid sum aliases the response at distance
+  2π/Δk - r (≈ 500 m by default), where the attenuated field is negligible.
+  Radii beyond ``max_radius`` are rejected.
+
+References: Kausel & Roësset, Bull. Seismol. Soc. Am. 71 (1981) 1743–1761;
+Triepaischajonsak & Thompson, J. Sound Vib. 335 (2015) 147–173 (§3, §4.1, Table 1–2).
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from railvib_ros import _ground_kernels as _k
+
+#: Version of the numerical algorithm; part of every digest (bump on any change that
+#: alters results).
+ALGORITHM_VERSION = "ground-kr81-1"
+
+
+def _fmt(v):
+    return repr(float(v))
+
+
+def _check_finite_positive(name, value, unit, allow_inf=False):
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not allow_inf) or v <= 0.0:
+        rng = "> 0 (math.inf for the half-space)" if allow_inf else "finite and > 0"
+        raise ValueError(f"{name} = {_fmt(v)} {unit} must be {rng}")
+    return v
+
+
+@dataclasses.dataclass(frozen=True)
+class Layer:
+    """One homogeneous ground layer (or the half-space, thickness = math.inf).
+
+    Parameters
+    ----------
+    thickness : float, m
+        > 0; ``math.inf`` for the underlying half-space.
+    cp, cs : float, m/s
+        P- and S-wave speeds (undamped); 0 < cs < cp and Poisson's ratio
+        ν = (cp² - 2cs²)/(2(cp² - cs²)) in (-1, 0.5).
+    rho : float, kg/m³
+        Density, > 0.
+    loss_factor : float, -
+        Hysteretic loss factor η ≥ 0 (complex moduli G(1+iη), λ(1+iη), e^{+iωt}).
+    """
+
+    thickness: float
+    cp: float
+    cs: float
+    rho: float
+    loss_factor: float
+
+    def __post_init__(self):
+        """Validate once; kernels trust the values afterwards."""
+        self.validate("layer")
+
+    def validate(self, name):
+        """Raise ValueError naming ``name.<field>``, its value and the valid range."""
+        _check_finite_positive(f"{name}.thickness", self.thickness, "m", allow_inf=True)
+        cp = _check_finite_positive(f"{name}.cp", self.cp, "m/s")
+        cs = _check_finite_positive(f"{name}.cs", self.cs, "m/s")
+        _check_finite_positive(f"{name}.rho", self.rho, "kg/m^3")
+        if cs >= cp:
+            raise ValueError(f"{name}.cs = {_fmt(cs)} m/s must be < cp = {_fmt(cp)} m/s")
+        nu = self.poisson_ratio
+        if not -1.0 < nu < 0.5:
+            raise ValueError(f"{name}: Poisson ratio = {nu!r} (from cp = {_fmt(cp)} m/s, "
+                             f"cs = {_fmt(cs)} m/s) must be in (-1, 0.5), i.e. "
+                             f"cp/cs > {math.sqrt(4.0 / 3.0):.4f}")
+        eta = float(self.loss_factor)
+        if not (math.isfinite(eta) and 0.0 <= eta < 1.0):
+            raise ValueError(f"{name}.loss_factor = {eta!r} must be finite and in [0, 1)")
+
+    @property
+    def poisson_ratio(self):
+        """Poisson's ratio ν = (cp² - 2cs²)/(2(cp² - cs²)), dimensionless."""
+        cp2, cs2 = float(self.cp) ** 2, float(self.cs) ** 2
+        return (cp2 - 2.0 * cs2) / (2.0 * (cp2 - cs2)) if cp2 != cs2 else math.inf
+
+    @property
+    def shear_modulus(self):
+        """Damped shear modulus G(1+iη) = ρ cs² (1+iη), complex, Pa."""
+        return self.rho * self.cs ** 2 * (1.0 + 1j * self.loss_factor)
+
+
+@dataclasses.dataclass(frozen=True)
+class Quadrature:
+    """Numerical settings of the wavenumber integration (all enter the digest).
+
+    Parameters
+    ----------
+    max_radius : float, m
+        Largest radius the grid resolves; larger radii are rejected.
+    step_phase : float, rad
+        Phase advance of J0(k r) per grid step at ``max_radius`` (Δk = step_phase /
+        max_radius at large k).
+    rel_step_per_eta : float
+        Relative step at small k is β = rel_step_per_eta · η_min.
+    k_max_factor : float
+        k_max(f) ≥ k_max_factor · ω / cs_min.
+    k_max_layer : float
+        k_max ≥ k_max_layer / h_min (layer interaction decays like e^{-2kh}).
+    min_loss_factor : float
+        Smallest loss factor accepted (poles must be off the real axis).
+    """
+
+    max_radius: float = 125.0
+    step_phase: float = 1.25
+    rel_step_per_eta: float = 0.25
+    k_max_factor: float = 8.0
+    k_max_layer: float = 12.0
+    min_loss_factor: float = 1e-3
+
+    def __post_init__(self):
+        """Validate the settings."""
+        for f in dataclasses.fields(self):
+            _check_finite_positive(f"quadrature.{f.name}", getattr(self, f.name), "")
+
+    def refined(self, factor=2.0):
+        """Return settings with the upper limit × factor and every step ÷ factor."""
+        return dataclasses.replace(self, step_phase=self.step_phase / factor,
+                                   rel_step_per_eta=self.rel_step_per_eta / factor,
+                                   k_max_factor=self.k_max_factor * factor,
+                                   k_max_layer=self.k_max_layer * factor)
+
+
+def _as_1d(name, values, unit, allow_zero):
+    a = np.atleast_1d(np.asarray(values, dtype=float))
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {a.shape}")
+    bad = ~np.isfinite(a) | ((a < 0.0) if allow_zero else (a <= 0.0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        rng = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name}[{i}] = {a[i]!r} {unit} must be finite and {rng}")
+    return a
+
+
+@dataclasses.dataclass(frozen=True)
+class LayeredGround:
+    """Layered half-space with surface source and receiver.
+
+    Parameters
+    ----------
+    layers : sequence of Layer
+        Top to bottom; the last one is the half-space (thickness = math.inf), all
+        others finite.  A single half-space layer is a homogeneous ground.
+    quadrature : Quadrature, optional
+        Numerical settings of the wavenumber integration.
+
+    Notes
+    -----
+    Time convention e^{+iωt}; receptance is vertical displacement (downward) per unit
+    vertical force (downward), m/N.  See the module docstring for the integration.
+    """
+
+    layers: tuple
+    quadrature: Quadrature = Quadrature()
+
+    def __post_init__(self):
+        """Validate the layer stack once."""
+        layers = tuple(self.layers)
+        object.__setattr__(self, "layers", layers)
+        if not layers:
+            raise ValueError("layers = () must contain at least the half-space "
+                             "(a Layer with thickness = math.inf)")
+        for i, lay in enumerate(layers):
+            if not isinstance(lay, Layer):
+                raise ValueError(f"layers[{i}] = {lay!r} must be a Layer")
+            lay.validate(f"layers[{i}]")
+            last = i == len(layers) - 1
+            if last and math.isfinite(lay.thickness):
+                raise ValueError(f"layers[{i}].thickness = {_fmt(lay.thickness)} m: the last "
+                                 "layer must be the half-space (thickness = math.inf)")
+            if not last and not math.isfinite(lay.thickness):
+                raise ValueError(f"layers[{i}].thickness = inf m must be finite (> 0): only "
+                                 "the last layer may be the half-space")
+            eta_min = self.quadrature.min_loss_factor
+            if lay.loss_factor < eta_min:
+                raise ValueError(
+                    f"layers[{i}].loss_factor = {lay.loss_factor!r} must be >= {eta_min!r}: "
+                    "the real-axis wavenumber integration needs hysteretic damping to move "
+                    "the surface-wave poles off the real axis")
+        if not isinstance(self.quadrature, Quadrature):
+            raise ValueError(f"quadrature = {self.quadrature!r} must be a Quadrature")
+
+    # -- derived arrays for the kernels ---------------------------------------------
+    def _arrays(self):
+        h = np.array([lay.thickness for lay in self.layers], dtype=float)
+        rho = np.array([lay.rho for lay in self.layers], dtype=float)
+        damp = np.array([1.0 + 1j * lay.loss_factor for lay in self.layers])
+        G = rho * np.array([lay.cs for lay in self.layers]) ** 2 * damp
+        M = rho * np.array([lay.cp for lay in self.layers]) ** 2 * damp    # λ + 2G
+        return h, G, rho, rho / M, rho / G
+
+    def digest(self):
+        """Hex digest of everything that determines the response.
+
+        Returns
+        -------
+        str
+            SHA-256 of the layer parameters, the quadrature settings and
+            :data:`ALGORITHM_VERSION`.
+        """
+        from railvib_ros.io.cache import digest
+        return digest(ALGORITHM_VERSION, self.quadrature,
+                      *[dataclasses.astuple(lay) for lay in self.layers])
+
+    # -- response ---------------------------------------------------------------
+    def receptance(self, freqs, radii, load_diameter=0.6):
+        """Vertical surface receptance under a uniformly loaded disc.
+
+        Parameters
+        ----------
+        freqs : (n_f,) array_like, Hz
+            Finite, > 0.
+        radii : (n_r,) array_like, m
+            Distances from the disc centre, 0 ≤ r ≤ quadrature.max_radius.
+        load_diameter : float, m
+            Diameter d of the loaded disc (uniform pressure, total force 1 N).
+
+        Returns
+        -------
+        H : complex ndarray (n_f, n_r), m/N
+            Displacement per unit force, e^{+iωt}, downward positive.
+        """
+        f, r, a = self._check_inputs(freqs, radii, load_diameter)
+        return self._receptance(f, r, a)
+
+    def mobility(self, freqs, radii, load_diameter=0.6):
+        """Vertical surface transfer mobility Y = iω H, complex (n_f, n_r), m/(s·N).
+
+        Parameters and conventions as :meth:`receptance`.
+        """
+        f, r, a = self._check_inputs(freqs, radii, load_diameter)
+        return (2j * np.pi * f)[:, None] * self._receptance(f, r, a)
+
+    def _check_inputs(self, freqs, radii, load_diameter):
+        f = _as_1d("freqs", freqs, "Hz", allow_zero=False)
+        r = _as_1d("radii", radii, "m", allow_zero=True)
+        rmax = self.quadrature.max_radius
+        if r.max() > rmax * (1.0 + 1e-12):
+            i = int(np.argmax(r))
+            raise ValueError(f"radii[{i}] = {r[i]!r} m must be <= quadrature.max_radius = "
+                             f"{rmax!r} m (raise it in Quadrature for larger distances)")
+        d = _check_finite_positive("load_diameter", load_diameter, "m")
+        return f, r, 0.5 * d
+
+    def _grid(self, f_min, k_top):
+        q = self.quadrature
+        cp_max = max(lay.cp for lay in self.layers)
+        eta_min = min(lay.loss_factor for lay in self.layers)
+        # k0: well below the smallest wavenumber of any singularity (ω_min / cp_max)
+        k_floor = 0.25 * 2.0 * np.pi * min(f_min, 0.1) / cp_max
+        return _k.wavenumber_grid(k_top, q.step_phase / q.max_radius,
+                                  q.rel_step_per_eta * eta_min, k_floor)
+
+    def _k_max(self, f):
+        q = self.quadrature
+        cs_min = min(lay.cs for lay in self.layers)
+        finite = [lay.thickness for lay in self.layers[:-1]]
+        k_layer = q.k_max_layer / min(finite) if finite else 0.0
+        return np.maximum(k_layer, q.k_max_factor * 2.0 * np.pi * f / cs_min)
+
+    def _receptance(self, f, r, a, kernel="centre"):
+        """Trusted-input core; ``kernel='disc_mean'`` averages over the loaded disc."""
+        h, G, rho, kp2u, ks2u = self._arrays()
+        top = self.layers[0]
+        C = (1.0 - top.poisson_ratio) / top.shear_modulus      # k ĝ → C as k → ∞
+        kmax = self._k_max(f)
+        k, w = self._grid(f.min(), kmax.max())
+        if kernel == "centre":
+            Q = _k.hankel_matrix(k, w, r, a)
+            static = _k.static_disc_displacement(r, a)
+        else:   # mean displacement over the loaded disc: J0(kr) → L(k)
+            Q = (_k.disc_factor(k, a) ** 2 * w / (2.0 * np.pi))[:, None] * np.ones(r.size)
+            static = np.full(r.size, 8.0 / (3.0 * np.pi ** 2 * a))
+        omega = 2.0 * np.pi * f
+        n_k = np.searchsorted(k, kmax) + 1
+        out = np.empty((f.size, r.size), dtype=complex)
+        order = np.argsort(f)
+        # blocks of frequencies sharing one grid prefix: cost ∝ Σ n_k(f), bounded memory
+        block = max(1, int(2.0e6 // max(1, n_k.max())))
+        for start in range(0, f.size, block):
+            idx = order[start:start + block]
+            nk = int(n_k[idx].max())
+            kk = k[1:nk]
+            g = _k.surface_compliance(kk, omega[idx], h, G, rho, kp2u, ks2u)
+            F = np.empty((idx.size, nk), dtype=complex)
+            F[:, 0] = -C                                         # k ĝ = 0 at k = 0
+            F[:, 1:] = g * kk - C
+            Qb = Q[:nk]
+            out[idx] = F.real @ Qb + 1j * (F.imag @ Qb)
+        out += C * static[None, :]
+        return out
+
+
+def _circular_trend_unwrap(phase, axis):
+    """Unwrap ``phase`` along ``axis``, choosing each 2π branch nearest the local trend.
+
+    np.unwrap picks the increment nearest 0, which fails when a propagating wave turns
+    the phase by close to π per step (≈ 3 rad per 0.2 m at 250 Hz on the soft ground,
+    and ≈ 2πr/c per Hz along frequency at large r).  Here the local trend (the circular
+    mean of the wrapped increments over a short window, i.e. the local propagation
+    delay estimated from the table itself) is removed first, the residual increments
+    are wrapped to (-π, π], and the trend is added back.
+    """
+    p = np.moveaxis(np.asarray(phase, dtype=float), axis, -1)
+    if p.shape[-1] < 2:
+        return np.moveaxis(p.copy(), -1, axis)
+    inc = np.angle(np.exp(1j * np.diff(p, axis=-1)))
+    z = np.exp(1j * inc)
+    win = 9
+    ker = np.ones(win)
+    csum = np.apply_along_axis(lambda v: np.convolve(v, ker, mode="same"), -1, z)
+    trend = np.angle(csum)
+    resid = np.angle(np.exp(1j * (inc - trend)))
+    steps = trend + resid
+    out = np.concatenate([p[..., :1], p[..., :1] + np.cumsum(steps, axis=-1)], axis=-1)
+    return np.moveaxis(out, -1, axis)
+
+
+def _interp_polar(x, logmag, phase, xq, axis):
+    """Cubic-spline interpolation of log-magnitude and unwrapped phase along ``axis``."""
+    from scipy.interpolate import CubicSpline
+    lm = CubicSpline(x, logmag, axis=axis)(xq)
+    ph = CubicSpline(x, phase, axis=axis)(xq)
+    return np.exp(lm + 1j * ph)
+
+
+_TINY = 1e-300
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MobilityTable:
+    """Precomputed transfer mobility on a (frequency, distance) grid, with interpolation.
+
+    Parameters
+    ----------
+    ground : LayeredGround
+    freqs : (n_f,) array_like, Hz
+        Strictly increasing, > 0.
+    distances : (n_d,) array_like, m
+        Strictly increasing, ≥ 0; default 0–100 m every 0.2 m (paper §3).
+    load_diameter : float, m
+    cache : bool
+        Read/write the on-disk cache (:mod:`railvib_ros.io.cache`), keyed by
+        :attr:`key`.
+
+    Attributes
+    ----------
+    freqs : (n_f,) Hz
+    distances : (n_d,) m
+    values : complex (n_f, n_d), m/(s·N), e^{+iωt}
+    key : str, digest of ground, grids, load diameter and algorithm version
+    from_cache : bool
+
+    Notes
+    -----
+    Interpolation is of log|Y| and of the unwrapped phase separately (never of real and
+    imaginary parts), by cubic splines.  Unwrapping follows the local propagation trend
+    (see ``_circular_trend_unwrap``), which is what makes the 0.2 m grid usable at
+    250 Hz on the soft ground where the phase turns by ~3 rad per step.  The accuracy
+    against direct evaluation is pinned in ``test/test_ground_table.py``.
+    """
+
+    ground: LayeredGround
+    freqs: np.ndarray
+    distances: np.ndarray = None
+    load_diameter: float = 0.6
+    cache: bool = True
+    values: np.ndarray = dataclasses.field(init=False, repr=False)
+    key: str = dataclasses.field(init=False)
+    from_cache: bool = dataclasses.field(init=False)
+
+    def __post_init__(self):
+        """Validate, then read the table from the cache or compute it."""
+        from railvib_ros.io import cache as _cache
+        if not isinstance(self.ground, LayeredGround):
+            raise ValueError(f"ground = {self.ground!r} must be a LayeredGround")
+        d = np.arange(0.0, 100.2, 0.2) if self.distances is None else self.distances
+        f = _as_1d("freqs", self.freqs, "Hz", allow_zero=False)
+        d = _as_1d("distances", d, "m", allow_zero=True)
+        for name, a in (("freqs", f), ("distances", d)):
+            if a.size > 1 and np.any(np.diff(a) <= 0):
+                raise ValueError(f"{name} must be strictly increasing")
+        f.flags.writeable = False
+        d.flags.writeable = False
+        ld = _check_finite_positive("load_diameter", self.load_diameter, "m")
+        self.ground._check_inputs(f, d, ld)
+        object.__setattr__(self, "freqs", f)
+        object.__setattr__(self, "distances", d)
+        object.__setattr__(self, "load_diameter", ld)
+        key = _cache.digest("MobilityTable", self.ground.digest(), f, d, ld)
+        arrays, hit = _cache.load_or_compute(
+            key, lambda: {"values": self.ground.mobility(f, d, ld)}, enabled=self.cache)
+        v = np.asarray(arrays["values"])
+        v.flags.writeable = False
+        object.__setattr__(self, "values", v)
+        object.__setattr__(self, "key", key)
+        object.__setattr__(self, "from_cache", hit)
+        logmag = np.log(np.maximum(np.abs(v), _TINY))
+        phase = _circular_trend_unwrap(np.angle(v), axis=1)
+        object.__setattr__(self, "_logmag", logmag)
+        object.__setattr__(self, "_phase", phase)
+
+    def mobility(self, radii, freqs=None):
+        """Interpolated transfer mobility.
+
+        Parameters
+        ----------
+        radii : (n_r,) array_like, m
+            Within [distances[0], distances[-1]].
+        freqs : (n_f2,) array_like, Hz, optional
+            Within [freqs[0], freqs[-1]]; default: the table frequencies (no
+            interpolation in frequency).
+
+        Returns
+        -------
+        Y : complex ndarray (n_f, n_r) or (n_f2, n_r), m/(s·N), e^{+iωt}
+        """
+        r = _as_1d("radii", radii, "m", allow_zero=True)
+        d = self.distances
+        if r.min() < d[0] or r.max() > d[-1] * (1.0 + 1e-12):
+            raise ValueError(f"radii must lie in [{d[0]!r}, {d[-1]!r}] m (table distances), "
+                             f"got [{r.min()!r}, {r.max()!r}]")
+        if d.size == 1:
+            y = np.repeat(self.values, r.size, axis=1)
+        else:
+            y = _interp_polar(d, self._logmag, self._phase, np.minimum(r, d[-1]), axis=1)
+        if freqs is None:
+            return y
+        f2 = _as_1d("freqs", freqs, "Hz", allow_zero=False)
+        ft = self.freqs
+        if f2.min() < ft[0] * (1 - 1e-12) or f2.max() > ft[-1] * (1 + 1e-12):
+            raise ValueError(f"freqs must lie in [{ft[0]!r}, {ft[-1]!r}] Hz (table "
+                             f"frequencies), got [{f2.min()!r}, {f2.max()!r}]")
+        if ft.size == 1:
+            return np.repeat(y, f2.size, axis=0)
+        logmag = np.log(np.maximum(np.abs(y), _TINY))
+        phase = _circular_trend_unwrap(np.angle(y), axis=0)
+        return _interp_polar(ft, logmag, phase, np.clip(f2, ft[0], ft[-1]), axis=0)
+
+
+def equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100.0),
+                       load_diameter=0.6, n_freqs=91, reading="centre"):
+    """Equivalent ballast+ground spring and damper per sleeper (paper §4.1, Eq. 3).
+
+    The ballast of one sleeper (kb, cb) acts through four equal spring-dampers
+    (kb/4, cb/4), each in series with the ground under its own 0.6 m disc.  For one
+    spring, with the ground receptance Hg = Yg/(iω), compliances add in series:
+
+        u1 = F/(kb/4 + iω cb/4) + F Yg/(iω)
+        ⇒ F/u1 = ((kb/4) iω - (cb/4) ω²) / (iω + (kb/4) Yg + (cb/4) iω Yg),
+
+    i.e. the paper's Eq. (3) with kb, cb read as the values of one spring (kb/4, cb/4).
+    The sleeper has four such springs in parallel, so keq = 4·Re(F/u1) and
+    ceq = 4·Im(F/u1)/ω, averaged over ``band`` on a linear grid of ``n_freqs`` points.
+
+    Parameters
+    ----------
+    kb : float, N/m
+        Ballast stiffness per sleeper.
+    cb : float, N s/m
+        Ballast damping per sleeper.
+    ground : LayeredGround
+    band : (float, float), Hz
+    load_diameter : float, m
+    n_freqs : int
+        Points of the linear frequency grid over ``band`` (1 Hz spacing by default).
+    reading : {"centre", "disc_mean", "coupled"}
+        "centre" (default, as the paper states): Yg = driving-point mobility at the
+        disc centre, discs uncoupled.  "disc_mean": Yg from the displacement averaged
+        over the loaded disc (softer support → stiffer result is *not* implied: the mean
+        displacement is smaller than the centre one, so keq rises).  "coupled": the four
+        discs at lateral offsets ±0.3, ±0.9 m interact through the centre-to-centre
+        transfer receptances (0.6, 1.2, 1.8 m) under a rigid sleeper.
+
+    Returns
+    -------
+    keq : float, N/m
+    ceq : float, N s/m
+
+    Notes
+    -----
+    Values obtained with this code (soft / stiff ground of Table 1, kb = 1.89e8 N/m,
+    cb = 1.32e5 N s/m, 10–100 Hz): see ``test/test_ground_support.py`` and the module
+    report; the "centre" reading is the one compared with the paper's Table 2.
+    """
+    if not isinstance(ground, LayeredGround):
+        raise ValueError(f"ground = {ground!r} must be a LayeredGround")
+    kb = _check_finite_positive("kb", kb, "N/m")
+    cb = float(cb)
+    if not (math.isfinite(cb) and cb >= 0.0):
+        raise ValueError(f"cb = {cb!r} N s/m must be finite and >= 0")
+    lo, hi = (float(band[0]), float(band[1]))
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+        raise ValueError(f"band = {band!r} Hz must satisfy 0 < band[0] < band[1] < inf")
+    if int(n_freqs) < 2:
+        raise ValueError(f"n_freqs = {n_freqs!r} must be >= 2")
+    if reading not in ("centre", "disc_mean", "coupled"):
+        raise ValueError(f"reading = {reading!r} must be 'centre', 'disc_mean' or 'coupled'")
+    f = np.linspace(lo, hi, int(n_freqs))
+    f_, _, a = ground._check_inputs(f, [0.0], load_diameter)
+    omega = 2.0 * np.pi * f
+    z = kb / 4.0 + 1j * omega * cb / 4.0                        # one spring, N/m
+    if reading == "centre":
+        Hg = ground._receptance(f, np.array([0.0]), a)[:, 0]
+        dyn = 1.0 / (1.0 / z + Hg)                                # F/u1, one spring
+        total = 4.0 * dyn
+    elif reading == "disc_mean":
+        Hg = ground._receptance(f, np.array([0.0]), a, kernel="disc_mean")[:, 0]
+        total = 4.0 / (1.0 / z + Hg)
+    else:
+        y = np.array([-0.9, -0.3, 0.3, 0.9])
+        sep = np.abs(y[:, None] - y[None, :])
+        dists = np.unique(sep)
+        Hd = ground._receptance(f, dists, a)                      # (n_f, 4 distances)
+        Hm = Hd[:, np.searchsorted(dists, sep)]                   # (n_f, 4, 4)
+        A = Hm + (1.0 / z)[:, None, None] * np.eye(4)
+        forces = np.linalg.solve(A, np.ones((f.size, 4, 1)))[..., 0]   # per unit u1
+        total = forces.sum(axis=1)
+    keq = float(np.mean(total.real))
+    ceq = float(np.mean(total.imag / omega))
+    return keq, ceq
