@@ -1,0 +1,266 @@
+"""Vehicle/track time-domain model: checks against closed forms and independent variants.
+
+Reference values come from the beam-on-elastic-foundation formula (physics.md §3), from
+statics (the ground carries the axle loads), from kinematics (sleeper-passing at v / spacing)
+and from bookkeeping (unwrapping moves forces, it does not make them).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from railvib_ros import _kernels
+from railvib_ros import track as track_mod
+from railvib_ros.track import (TrackParams, VehicleParams, boef_deflection,
+                               excitation_arguments, simulate)
+from railvib_ros.unevenness import Unevenness, default_levels
+
+SOFT = TrackParams(ballast_stiffness=7.88e7, ballast_damping=1.16e5)  # Table 2, soft ground
+
+
+@pytest.fixture(scope="module")
+def smooth():
+    """Passenger vehicle, smooth track, axle loads, 25 m/s, 4 laps (the paper's reference)."""
+    return simulate(SOFT, VehicleParams.passenger(), speed=25.0, laps=4, static_loads=True)
+
+
+def _line_amplitude(signal, fs, f0):
+    """Amplitude (same unit as ``signal``) of the DFT line nearest f0, mean removed."""
+    x = signal - signal.mean()
+    spec = np.abs(np.fft.rfft(x)) * 2.0 / x.size
+    f = np.fft.rfftfreq(x.size, 1.0 / fs)
+    return spec[np.argmin(np.abs(f - f0))], f, spec
+
+
+# ---- 1. statics
+
+
+@pytest.mark.parametrize("x0", [18.0, 18.3])  # over a sleeper, and mid-bay
+def test_rail_deflection_matches_beam_on_elastic_foundation(smooth, x0):
+    # Reference: BOEF u(x) = F0 beta/(2s) e^{-beta|x|}(cos + sin), s = kp*keq/(kp+keq)/0.6,
+    # superposed over the four axles at their positions (nearest image on the 36 m circle).
+    # 3 % of the peak (brief): covers the discrete support (the continuous formula has no
+    # sleeper-bay variation, ~1 %) and the small dynamic amplification at 25 m/s.
+    res = smooth
+    u = res.rail_displacement(x0)
+    circ = SOFT.circumference
+    lead = res.wheel_x[:, 0]
+    # wheels advance at the train speed, independently of res.wheel_x bookkeeping
+    np.testing.assert_allclose(np.diff(np.unwrap(lead, period=circ)), 25.0 / res.fs,
+                               rtol=1e-9)
+    ref = np.zeros_like(u)
+    for a, p in zip(res.vehicle.axle_positions, res.vehicle.axle_loads):
+        d = np.mod(lead - a - x0 + 0.5 * circ, circ) - 0.5 * circ
+        ref += boef_deflection(d, SOFT, p)
+    peak = ref.max()
+    assert peak == pytest.approx(0.64e-3, rel=0.02)  # physics.md: soft ground peak ~0.64 mm
+    assert np.max(np.abs(u - ref)) < 0.03 * peak
+
+
+def test_sleeper_forces_add_up_to_the_axle_loads(smooth):
+    # Statics: the rigid base carries the total axle load; only the (small) inertia of rail
+    # and sleepers in the sleeper-passing motion makes the instantaneous sum differ. 0.5 %.
+    total = sum(smooth.vehicle.axle_loads)
+    s = smooth.sleeper_forces.sum(axis=1)
+    assert np.max(np.abs(s / total - 1.0)) < 0.005
+
+
+def test_sleeper_forces_are_compressive_under_the_train(smooth):
+    # Compression > 0: the sleeper nearest the leading axle carries a positive force.
+    k = np.argmin(np.abs(np.mod(smooth.wheel_x[:, 0:1] - SOFT.sleeper_positions
+                                + 18.0, 36.0) - 18.0), axis=1)
+    f = smooth.sleeper_forces[np.arange(k.size), k]
+    assert np.all(f > 0.1 * 108.3e3)
+
+
+# ---- 2. sleeper passing
+
+
+def test_sleeper_passing_line_at_speed_over_spacing(smooth):
+    # Kinematics: the support stiffness under a wheel repeats every 0.6 m, so the contact force
+    # of the smooth track has its largest dynamic line at v / d = 25 / 0.6 = 41.67 Hz (the
+    # 5.76 s record puts it exactly on DFT bin 240).
+    amp, f, spec = _line_amplitude(smooth.contact_forces[:, 0], smooth.fs, 25.0 / 0.6)
+    band = (f > 2.0) & (f < 500.0)
+    assert f[band][np.argmax(spec[band])] == pytest.approx(25.0 / 0.6, abs=0.01)
+    assert amp > 100.0  # N, a real line, not rounding
+
+
+def test_sleeper_passing_line_disappears_on_nearly_continuous_support(smooth):
+    # Independent variant: the same support per metre on sleepers 8 x closer (0.075 m:
+    # pad, ballast and sleeper mass per sleeper / 8). The support stiffness then repeats at
+    # 333 Hz, and nothing is left at 41.67 Hz but the (tiny) leakage of other components.
+    # Required drop: 20 dB (the nominal line is ~ 1 kN, so < 100 N is left).
+    fine = TrackParams(pad_stiffness=2.1e8 / 8, pad_damping=1.84e4 / 8,
+                       pad_rotational_stiffness=SOFT.pad_rotational_stiffness / 8,
+                       sleeper_mass=294.0 / 8, sleeper_spacing=0.075, n_bays=480,
+                       elements_per_bay=1, ballast_stiffness=7.88e7 / 8,
+                       ballast_damping=1.16e5 / 8)
+    res = simulate(fine, VehicleParams.passenger(), speed=25.0, laps=2)
+    nominal, _, _ = _line_amplitude(smooth.contact_forces[:, 0], smooth.fs, 25.0 / 0.6)
+    left, _, _ = _line_amplitude(res.contact_forces[:, 0], res.fs, 25.0 / 0.6)
+    assert left < 0.1 * nominal
+
+
+def test_sleeper_passing_line_vanishes_with_the_wheelset_mass(smooth):
+    # A massless wheel transmits its static load unchanged whatever the rail does; with
+    # Mw = 1.2 kg (1/1000 of 1200 kg) the inertial force and so the line fall ~1000 x (60 dB).
+    # Required: 40 dB.
+    light = VehicleParams.passenger(wheelset_mass=1.2)
+    res = simulate(SOFT, light, speed=25.0, laps=4)
+    nominal, _, _ = _line_amplitude(smooth.contact_forces[:, 0], smooth.fs, 25.0 / 0.6)
+    left, _, _ = _line_amplitude(res.contact_forces[:, 0], res.fs, 25.0 / 0.6)
+    assert left < 0.01 * nominal
+
+
+# ---- 6. nonlinear Hertz contact
+
+
+def test_hertz_contact_loses_contact_stays_stable_and_never_pulls():
+    # 15 dB above the stand-in spectrum: dynamic forces (rms ~ 85 kN) comparable with the
+    # 108 kN static load, so the wheels leave the rail (F = 0, ~17 % of the time here).
+    # Stable: the second lap is not larger than the first (no growth), the force stays bounded
+    # (10 x static), and halving the step leaves the rms force within 2 % (converged).
+    lam = Unevenness.default().wavelengths_m
+    rough = Unevenness(lam, tuple(default_levels(lam) + 15.0), seed=5)
+    hertz = VehicleParams.passenger(contact="hertz")
+    res = simulate(SOFT, hertz, speed=25.0, laps=2, unevenness=rough, static_loads=True)
+    f = res.contact_forces
+    assert np.all(np.isfinite(f))
+    assert np.all(f >= 0.0)
+    assert np.mean(f == 0.0) > 0.01  # loss of contact happens
+    assert f.max() < 10 * 108.3e3
+    n = f.shape[0] // 2
+    assert np.std(f[n:]) < 1.5 * np.std(f[:n])
+    half = simulate(SOFT, hertz, speed=25.0, laps=2, unevenness=rough, dt=res.dt / 2)
+    assert np.std(half.contact_forces) == pytest.approx(np.std(f), rel=0.02)
+    # the static equilibrium is the linearisation point: no transient on a smooth track
+    still = simulate(SOFT, hertz, speed=25.0, laps=1, static_loads=True)
+    linear = simulate(SOFT, VehicleParams.passenger(), speed=25.0, laps=1, static_loads=True)
+    np.testing.assert_allclose(still.contact_forces, linear.contact_forces, rtol=5e-3)
+
+
+def test_hertz_constant_linearises_to_kh_at_the_static_load():
+    # F = C delta^1.5 ; dF/ddelta at F = P must be kH (closed form, no simulation).
+    v = VehicleParams.passenger()
+    c = v.hertz_constant()
+    p = 108.3e3
+    delta = (p / c) ** (2.0 / 3.0)
+    assert 1.5 * c * math.sqrt(delta) == pytest.approx(v.contact_stiffness, rel=1e-12)
+
+
+# ---- 7. unwrapping
+
+
+def test_unwrap_conserves_force_and_loads_each_sleeper_during_one_passage(smooth):
+    forces, x = smooth.unwrap()
+    assert forces.shape == (smooth.time.size, 300)
+    np.testing.assert_allclose(x, (np.arange(300) - 149.5) * 0.6, atol=1e-9)
+    # bookkeeping: at every instant the straight track carries what the circle carries
+    np.testing.assert_allclose(forces.sum(axis=1), smooth.sleeper_forces.sum(axis=1),
+                               rtol=1e-12)
+    # every straight sleeper is non-zero during one contiguous interval, at most one
+    # circumference / speed long (1.44 s = 1440 samples), the 30 end sleepers partly
+    loaded = forces != 0.0
+    for i in range(300):
+        idx = np.flatnonzero(loaded[:, i])
+        assert idx.size > 0
+        assert idx[-1] - idx[0] + 1 == idx.size  # one contiguous passage
+        assert idx.size <= 1441
+    # the middle sleeper (x = +-0.3 m) sees the train pass in the middle of the run
+    mid = forces[:, 150]
+    assert abs(smooth.time[np.argmax(mid)] - smooth.time[-1] / 2) < 0.5
+
+
+def test_unwrap_generalises_to_other_lap_counts():
+    res = simulate(SOFT, VehicleParams.freight(), speed=30.0, laps=2)
+    forces, x = res.unwrap()
+    assert forces.shape == (res.time.size, 180)
+    np.testing.assert_allclose(forces.sum(axis=1), res.sleeper_forces.sum(axis=1),
+                               rtol=1e-12)
+    assert res.passage_time == pytest.approx(23.0 / 30.0)
+
+
+# ---- 8. bad input
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Make any track computation fail loudly: errors must come before any work."""
+    def boom(*args, **kwargs):
+        raise AssertionError("track_modes called before the input was validated")
+    monkeypatch.setattr(track_mod, "track_modes", boom)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(speed=0.0), "speed"),
+    (dict(speed=-25.0), "speed"),
+    (dict(track=TrackParams(n_bays=20)), "too short"),
+    (dict(dt=1e-3), "too coarse for mode_cutoff"),
+    (dict(vehicle="tgv"), "unknown"),
+    (dict(laps=0), "laps"),
+    (dict(static_loads=False), "nothing excites"),
+])
+def test_bad_input_is_rejected_before_any_work(no_work, kwargs, match):
+    args = dict(track=SOFT, vehicle=VehicleParams.passenger(), speed=25.0, laps=1)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        simulate(**args)
+
+
+def test_bad_parameters_name_parameter_value_and_range():
+    with pytest.raises(ValueError, match=r"ballast_stiffness = -1.0 N/m must be in \(0.0"):
+        TrackParams(ballast_stiffness=-1.0)
+    with pytest.raises(ValueError, match="bay_lengths"):
+        TrackParams(bay_lengths=(0.6,) * 59)
+    with pytest.raises(ValueError, match="contact"):
+        VehicleParams.passenger(contact="rigid")
+    with pytest.raises(ValueError, match="unknown"):
+        VehicleParams.from_name("tram")
+    with pytest.raises(ValueError, match="excitation"):
+        excitation_arguments("rough")
+
+
+def test_excitation_helper_maps_the_three_runs():
+    assert excitation_arguments("smooth") == {"static_loads": True, "unevenness": None}
+    assert excitation_arguments("unevenness")["static_loads"] is False
+    total = excitation_arguments("total", seed=4)
+    assert total["static_loads"] is True and total["unevenness"].seed == 4
+
+
+# ---- kernels
+
+
+def test_numba_kernel_and_numpy_twin_agree_to_rounding():
+    # Same maths in two implementations (loops compiled by numba / vectorised numpy): the
+    # only differences are the order of additions, i.e. rounding (~1e-12 relative).
+    pytest.importorskip("numba")
+    rough = Unevenness.default(seed=2)
+    for vehicle in (VehicleParams.passenger(), VehicleParams.passenger(contact="hertz")):
+        a = simulate(SOFT, vehicle, laps=1, unevenness=rough, kernel="numba")
+        b = simulate(SOFT, vehicle, laps=1, unevenness=rough, kernel="numpy")
+        scale = np.max(np.abs(a.contact_forces))
+        np.testing.assert_allclose(a.contact_forces, b.contact_forces, rtol=0,
+                                   atol=1e-9 * scale)
+        np.testing.assert_allclose(a.sleeper_forces, b.sleeper_forces, rtol=0,
+                                   atol=1e-9 * scale)
+
+
+def test_non_uniform_spacing_keeps_statics():
+    # Alternating 0.55 / 0.65 m bays: the ground still carries the axle loads (0.5 %), and
+    # the sleepers sit where the bay lengths put them.
+    bays = tuple([0.55, 0.65] * 30)
+    tr = TrackParams(bay_lengths=bays)
+    res = simulate(tr, VehicleParams.passenger(), speed=25.0, laps=1)
+    assert tr.circumference == pytest.approx(36.0)
+    np.testing.assert_allclose(tr.sleeper_positions[:3], [0.0, 0.55, 1.2])
+    s = res.sleeper_forces.sum(axis=1)
+    assert np.max(np.abs(s / (4 * 108.3e3) - 1.0)) < 0.005
+    forces, x = res.unwrap()
+    np.testing.assert_allclose(forces.sum(axis=1), s, rtol=1e-12)
+    assert x[0] == pytest.approx(-x[-1])
+
+
+def test_kernel_codes_are_distinct():
+    assert _kernels.LINEAR != _kernels.HERTZ
