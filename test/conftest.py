@@ -1,0 +1,116 @@
+"""Shared test fixtures: the installed package, ROS isolation and the ``requires_ros`` marker.
+
+* Tests run against the installed ``railvib_ros`` (with its generated messages).  Importing the
+  source tree instead is a usage error (override: ``RAILVIB_TEST_SOURCE_TREE=1``).
+* ``@pytest.mark.requires_ros``: the test needs rclpy.  It is skipped only when rclpy is not
+  installed at all; with ``CI=true`` it is never skipped but fails.  A broken rclpy
+  installation is not "absent": the test runs and fails with the import error.
+* Each test process claims its own ``ROS_DOMAIN_ID`` (a lock file per domain id, so concurrent
+  pytest runs and xdist workers on one machine never share a domain) and exports it, so the
+  node processes the tests spawn inherit it.  Fixtures: ``ros_domain_id``, ``ros_env``.
+"""
+
+import fcntl
+import importlib.util
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+IN_CI = os.environ.get('CI', '').strip().lower() in ('1', 'true', 'yes')
+ROS_AVAILABLE = importlib.util.find_spec('rclpy') is not None
+
+# Domain ids 1..100: 0 is everybody's default, and ids above 101 may collide with the
+# ephemeral port range on Linux (ROS 2 "ROS_DOMAIN_ID" documentation).
+_DOMAIN_IDS = range(1, 101)
+_domain_lock = None  # the open lock file of the claimed domain id, held for the session
+
+
+def _claim_domain_id():
+    """Claim a domain id no other live process on this machine holds; return it."""
+    global _domain_lock
+    lock_dir = Path(tempfile.gettempdir()) / 'railvib_ros_domain_ids'
+    lock_dir.mkdir(exist_ok=True)
+    ids = list(_DOMAIN_IDS)
+    start = os.getpid() % len(ids)
+    for domain_id in ids[start:] + ids[:start]:
+        handle = open(lock_dir / f'{domain_id}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        handle.write(f'{os.getpid()}\n')
+        handle.flush()
+        _domain_lock = handle
+        return domain_id
+    raise RuntimeError(f'all ROS domain ids {ids[0]}..{ids[-1]} are held by other test runs')
+
+
+def subprocess_env(env=None):
+    """Return a copy of ``env`` (default ``os.environ``) fit for spawning another interpreter.
+
+    The ROS wheels' bootstrapper marks an interpreter it has re-executed with
+    ``_ROS_WHEELS_BOOTSTRAP_COMPLETE`` and its own ``LD_LIBRARY_PATH``; a child running a
+    different environment's Python must bootstrap itself, so both are removed.
+    """
+    env = dict(os.environ if env is None else env)
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+    env.pop('LD_LIBRARY_PATH', None)
+    return env
+
+
+def pytest_configure(config):
+    """Check that the installed package is tested, and claim this run's ROS domain id."""
+    spec = importlib.util.find_spec('railvib_ros')
+    origin = Path(spec.origin).resolve() if spec and spec.origin else None
+    if origin is None:
+        raise pytest.UsageError(
+            'railvib_ros is not installed: run `pip install ".[ros,test]"` first')
+    if (REPO_ROOT / 'railvib_ros') in origin.parents and \
+            not os.environ.get('RAILVIB_TEST_SOURCE_TREE'):
+        raise pytest.UsageError(
+            f'railvib_ros is imported from the source tree ({origin}), which has no generated '
+            'messages: install it (`pip install ".[ros,test]"`) and run `pytest`, not '
+            '`python -m pytest` (that puts the current directory first on sys.path)')
+    os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+
+
+def pytest_report_header(config):
+    """Show what is tested: the installed package, rclpy and the ROS domain id."""
+    import railvib_ros
+    return [f'railvib_ros {railvib_ros.__version__} from {Path(railvib_ros.__file__).parent}',
+            f'rclpy installed: {ROS_AVAILABLE}; CI: {IN_CI}; '
+            f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}']
+
+
+def pytest_runtest_setup(item):
+    """Skip (locally) or fail (in CI) ``requires_ros`` tests when rclpy is absent."""
+    if item.get_closest_marker('requires_ros') is None or ROS_AVAILABLE:
+        return
+    text = 'rclpy is not installed (pip install ".[ros]")'
+    if IN_CI:
+        pytest.fail(f'{text}, but CI=true requires the ROS tests to run', pytrace=False)
+    pytest.skip(text)
+
+
+@pytest.fixture(scope='session')
+def ros_domain_id():
+    """Return the ROS domain id of this test process (also exported as ``ROS_DOMAIN_ID``)."""
+    return int(os.environ['ROS_DOMAIN_ID'])
+
+
+@pytest.fixture
+def ros_env(ros_domain_id):
+    """Return an environment for spawning ROS node processes in this test's domain.
+
+    ``PYTHONSAFEPATH=1`` keeps a child's current or script directory off ``sys.path``, so a
+    child started in the repository still imports the installed package.
+    """
+    env = subprocess_env()
+    env['ROS_DOMAIN_ID'] = str(ros_domain_id)
+    env['PYTHONSAFEPATH'] = '1'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
