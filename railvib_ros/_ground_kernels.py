@@ -194,6 +194,27 @@ def wavenumber_grid(k_max, dk_max, rel_step, k_floor):
     return kk, w
 
 
+def lagrange_matrix(xc, xf):
+    """Sparse matrix P (n_c, n_fine) of 4-point Lagrange interpolation from xc to xf.
+
+    ``values_fine = values_coarse @ P``; folding P into the quadrature matrix
+    (P @ Q) turns "evaluate ĝ on a coarse grid, interpolate, integrate on the fine
+    Bessel grid" into one product with an (n_c, n_r) matrix.
+    """
+    from scipy import sparse
+    n_c = xc.size
+    i0 = np.clip(np.searchsorted(xc, xf) - 2, 0, n_c - 4)
+    idx = i0[:, None] + np.arange(4)[None, :]
+    x = xc[idx]                                               # (n_fine, 4)
+    wts = np.ones((xf.size, 4))
+    for j in range(4):
+        for m in range(4):
+            if m != j:
+                wts[:, j] *= (xf - x[:, m]) / (x[:, j] - x[:, m])
+    cols = np.repeat(np.arange(xf.size), 4)
+    return sparse.csr_matrix((wts.ravel(), (idx.ravel(), cols)), shape=(n_c, xf.size))
+
+
 def disc_factor(k, a):
     """Hankel transform of a unit-force uniform disc load of radius a: 2 J1(ka)/(ka)."""
     x = k * a

@@ -145,15 +145,28 @@ class Quadrature:
         k_max(f) ≥ k_max_factor · ω / cs_min.
     k_max_layer : float
         k_max ≥ k_max_layer / h_min (layer interaction decays like e^{-2kh}).
+    compliance_step : float, rad/m
+        Largest step of the grid on which ĝ is evaluated; ĝ varies on scales ηk/2 and
+        1/h, much longer than the J0(kr) period at large r, so it is evaluated on a
+        coarser grid (same small-k grading) and interpolated (4-point Lagrange) onto
+        the Bessel grid.
+    tail_start, tail_ratio : float
+        Beyond k = tail_start · ω/cs_min (past every pole and branch point, the slowest
+        being the Rayleigh pole near 1.08 ω/cs_min) ĝ is smooth and decays like a power
+        of k; there it is evaluated only at nodes spaced by the relative step
+        ``tail_ratio`` and interpolated onto the compliance grid.
     min_loss_factor : float
         Smallest loss factor accepted (poles must be off the real axis).
     """
 
     max_radius: float = 125.0
     step_phase: float = 1.25
-    rel_step_per_eta: float = 0.25
-    k_max_factor: float = 8.0
+    rel_step_per_eta: float = 0.125
+    k_max_factor: float = 16.0
     k_max_layer: float = 12.0
+    compliance_step: float = 0.025
+    tail_start: float = 1.5
+    tail_ratio: float = 0.025
     min_loss_factor: float = 1e-3
 
     def __post_init__(self):
@@ -165,6 +178,9 @@ class Quadrature:
         """Return settings with the upper limit × factor and every step ÷ factor."""
         return dataclasses.replace(self, step_phase=self.step_phase / factor,
                                    rel_step_per_eta=self.rel_step_per_eta / factor,
+                                   compliance_step=self.compliance_step / factor,
+                                   tail_start=self.tail_start * factor,
+                                   tail_ratio=self.tail_ratio / factor,
                                    k_max_factor=self.k_max_factor * factor,
                                    k_max_layer=self.k_max_layer * factor)
 
@@ -291,14 +307,13 @@ class LayeredGround:
         d = _check_finite_positive("load_diameter", load_diameter, "m")
         return f, r, 0.5 * d
 
-    def _grid(self, f_min, k_top):
+    def _grid(self, f_min, k_top, step):
         q = self.quadrature
         cp_max = max(lay.cp for lay in self.layers)
         eta_min = min(lay.loss_factor for lay in self.layers)
         # k0: well below the smallest wavenumber of any singularity (ω_min / cp_max)
         k_floor = 0.25 * 2.0 * np.pi * min(f_min, 0.1) / cp_max
-        return _k.wavenumber_grid(k_top, q.step_phase / q.max_radius,
-                                  q.rel_step_per_eta * eta_min, k_floor)
+        return _k.wavenumber_grid(k_top, step, q.rel_step_per_eta * eta_min, k_floor)
 
     def _k_max(self, f):
         q = self.quadrature
@@ -307,33 +322,56 @@ class LayeredGround:
         k_layer = q.k_max_layer / min(finite) if finite else 0.0
         return np.maximum(k_layer, q.k_max_factor * 2.0 * np.pi * f / cs_min)
 
+    def _tail_subset(self, k, omega_max):
+        """Indices into ``k`` of the nodes where ĝ is evaluated for one frequency block."""
+        q = self.quadrature
+        cs_min = min(lay.cs for lay in self.layers)
+        finite = [lay.thickness for lay in self.layers[:-1]]
+        # the layer interaction (scale 1/(2h)) must also be past before thinning
+        k_t = max(q.tail_start * omega_max / cs_min, (4.0 / min(finite)) if finite else 0.0)
+        i_t = int(np.searchsorted(k, k_t))
+        if i_t >= k.size - 4:
+            return np.arange(k.size)
+        n_geo = int(np.ceil(np.log(k[-1] / k[i_t]) / np.log1p(q.tail_ratio))) + 1
+        geo = k[i_t] * np.exp(np.linspace(0.0, np.log(k[-1] / k[i_t]), max(n_geo, 4)))
+        tail = np.unique(np.clip(np.searchsorted(k, geo), i_t, k.size - 1))
+        return np.unique(np.concatenate([np.arange(i_t), tail, [k.size - 1]]))
+
     def _receptance(self, f, r, a, kernel="centre"):
         """Trusted-input core; ``kernel='disc_mean'`` averages over the loaded disc."""
         h, G, rho, kp2u, ks2u = self._arrays()
         top = self.layers[0]
         C = (1.0 - top.poisson_ratio) / top.shear_modulus      # k ĝ → C as k → ∞
+        q = self.quadrature
         kmax = self._k_max(f)
-        k, w = self._grid(f.min(), kmax.max())
+        # fine (Bessel) grid for J0(kr) up to max_radius; coarse grid for ĝ
+        kf, w = self._grid(f.min(), kmax.max(), q.step_phase / q.max_radius)
+        k, _ = self._grid(f.min(), kmax.max() * 1.0001,
+                          max(q.compliance_step, q.step_phase / q.max_radius))
+        P = _k.lagrange_matrix(k, kf)
         if kernel == "centre":
-            Q = _k.hankel_matrix(k, w, r, a)
+            Q = P @ _k.hankel_matrix(kf, w, r, a)
             static = _k.static_disc_displacement(r, a)
         else:   # mean displacement over the loaded disc: J0(kr) → L(k)
-            Q = (_k.disc_factor(k, a) ** 2 * w / (2.0 * np.pi))[:, None] * np.ones(r.size)
+            Q = (P @ (_k.disc_factor(kf, a) ** 2 * w / (2.0 * np.pi)))[:, None] * np.ones(r.size)
             static = np.full(r.size, 8.0 / (3.0 * np.pi ** 2 * a))
         omega = 2.0 * np.pi * f
-        n_k = np.searchsorted(k, kmax) + 1
+        n_k = np.minimum(np.searchsorted(k, kmax) + 2, k.size)
         out = np.empty((f.size, r.size), dtype=complex)
         order = np.argsort(f)
         # blocks of frequencies sharing one grid prefix: cost ∝ Σ n_k(f), bounded memory
-        block = max(1, int(2.0e6 // max(1, n_k.max())))
+        block = max(1, min(32, int(2.0e6 // max(1, n_k.max()))))
         for start in range(0, f.size, block):
             idx = order[start:start + block]
             nk = int(n_k[idx].max())
-            kk = k[1:nk]
+            sub = self._tail_subset(k[:nk], omega[idx].max())
+            kk = k[sub[1:]]
             g = _k.surface_compliance(kk, omega[idx], h, G, rho, kp2u, ks2u)
-            F = np.empty((idx.size, nk), dtype=complex)
+            F = np.empty((idx.size, sub.size), dtype=complex)
             F[:, 0] = -C                                         # k ĝ = 0 at k = 0
             F[:, 1:] = g * kk - C
+            if sub.size < nk:       # smooth tail: interpolate onto the compliance grid
+                F = (_k.lagrange_matrix(k[sub], k[:nk]).T @ F.T).T
             Qb = Q[:nk]
             out[idx] = F.real @ Qb + 1j * (F.imag @ Qb)
         out += C * static[None, :]
