@@ -116,10 +116,17 @@ endforeach()
 
 if(BUILD_TESTING)
   find_package(ament_cmake_pytest REQUIRED)
-  # The colcon test runs the test suite against the installed package in this workspace.
-  ament_add_pytest_test(railvib_ros_pytest "${CMAKE_CURRENT_SOURCE_DIR}/test"
-    WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
-    TIMEOUT 900
+  # `colcon test` runs the test suite against this workspace's install tree.  The working
+  # directory is the build directory, so that the source tree is not on sys.path.
+  ament_add_pytest_test(test_messages "${CMAKE_CURRENT_SOURCE_DIR}/test/test_messages.py"
+    WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}"
+    TIMEOUT 300
+  )
+  # The whole suite; test/test_colcon.py skips itself here (no colcon build inside colcon).
+  ament_add_pytest_test(pytest "${CMAKE_CURRENT_SOURCE_DIR}/test"
+    WORKING_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}"
+    TIMEOUT 1800
+    ENV RAILVIB_NESTED_COLCON_TEST=1
   )
 endif()
 
