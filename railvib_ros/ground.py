@@ -554,10 +554,10 @@ def equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100.0),
     reading : {"centre", "disc_mean", "coupled"}
         "centre" (default, as the paper states): Yg = driving-point mobility at the
         disc centre, discs uncoupled.  "disc_mean": Yg from the displacement averaged
-        over the loaded disc (softer support → stiffer result is *not* implied: the mean
-        displacement is smaller than the centre one, so keq rises).  "coupled": the four
-        discs at lateral offsets ±0.3, ±0.9 m interact through the centre-to-centre
-        transfer receptances (0.6, 1.2, 1.8 m) under a rigid sleeper.
+        over the loaded disc (smaller than at the centre, statically by 8/(3π) = 0.85,
+        so the support is stiffer).  "coupled": the four discs at lateral offsets
+        ±0.3, ±0.9 m interact through the centre-to-centre transfer receptances
+        (0.6, 1.2, 1.8 m) under a rigid sleeper (softer, more damped).
 
     Returns
     -------
@@ -566,9 +566,22 @@ def equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100.0),
 
     Notes
     -----
-    Values obtained with this code (soft / stiff ground of Table 1, kb = 1.89e8 N/m,
-    cb = 1.32e5 N s/m, 10–100 Hz): see ``test/test_ground_support.py`` and the module
-    report; the "centre" reading is the one compared with the paper's Table 2.
+    Values from this code (Table 1 grounds, kb = 1.89e8 N/m, cb = 1.32e5 N s/m,
+    10–100 Hz, 91 points), against the paper's Table 2:
+
+    ============  =====================  =====================
+    reading       soft keq, ceq          stiff keq, ceq
+    ============  =====================  =====================
+    Table 2       7.88e7, 1.16e5         1.44e8, 1.15e5
+    centre        7.89e7, 1.17e5         1.45e8, 1.15e5
+    disc_mean     8.94e7, 1.36e5         1.50e8, 1.22e5
+    coupled       7.37e7, 1.61e5         1.34e8, 1.42e5
+    kb per spring 1.09e8, 2.13e5         3.38e8, 3.18e5
+    ============  =====================  =====================
+
+    The last row reads Eq. (3) with the full kb, cb in each of the four springs (not an
+    option here); it misses Table 2 by 40–130 %, so the paper used kb/4, cb/4 per spring
+    and centre-point, uncoupled mobilities.
     """
     if not isinstance(ground, LayeredGround):
         raise ValueError(f"ground = {ground!r} must be a LayeredGround")
