@@ -31,7 +31,7 @@
       rail_mass: 120.0             # kg/m
       pad_stiffness: 2.1e+8        # N/m
       pad_damping: 1.84e+4         # N s/m
-      pad_rotational_stiffness: 3.0e+5   # N m/rad, not given in the paper (see track.py)
+      pad_rotational_stiffness: 3.9375e+5   # N m/rad = kp (0.15 m)^2 / 12; not in the paper (track.py)
       sleeper_mass: 294.0          # kg
       sleeper_spacing: 0.6         # m
       n_bays: 60                   # circular track

@@ -178,7 +178,7 @@ PARAMETERS: Tuple[Param, ...] = (
        _positive, "> 0"),
     _p("track.pad_damping", "double", 1.84e4, "N s/m", "rail pad damping cp per sleeper",
        _nonneg, ">= 0"),
-    _p("track.pad_rotational_stiffness", "double", 3.0e5, "N m/rad",
+    _p("track.pad_rotational_stiffness", "double", 3.9375e5, "N m/rad",
        "rail pad rotational stiffness about the transverse axis (not in the paper)",
        _nonneg, ">= 0"),
     _p("track.sleeper_mass", "double", 294.0, "kg", "sleeper mass", _positive, "> 0"),

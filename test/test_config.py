@@ -143,3 +143,19 @@ def test_every_parameter_is_documented_with_unit_and_range():
             # ROS typing is strict: defaults of doubles must be floats.
             vals = p.default if isinstance(p.default, list) else [p.default]
             assert all(isinstance(x, float) for x in vals), p.name
+
+
+def test_schema_defaults_agree_with_the_physics_dataclasses():
+    # Two places state the Table 2/3 defaults (the file schema and the API dataclasses):
+    # they must describe the same track and vehicle.
+    from railvib_ros.track import TrackParams, VehicleParams
+    s = load_scenario(None)
+    tp = TrackParams(ballast_stiffness=7.88e7, ballast_damping=1.16e5)
+    for key, val in s.track.items():
+        want = getattr(tp, key)
+        assert (want or ()) == (val or ()), key
+    vp = VehicleParams.passenger()
+    assert tuple(vp.axle_positions) == s.vehicle["axle_positions"]
+    assert tuple(vp.axle_loads) == s.vehicle["axle_loads"]
+    assert vp.wheelset_mass == s.vehicle["wheelset_mass"]
+    assert vp.contact_stiffness == s.vehicle["contact_stiffness"]
