@@ -33,7 +33,7 @@ class MalformedBlock(ValueError):
 
 
 def n_blocks(n_samples, block_length):
-    """Number of blocks of ``block_length`` samples that hold ``n_samples`` samples."""
+    """Return the number of blocks of ``block_length`` that hold ``n_samples`` samples."""
     n_samples, block_length = int(n_samples), int(block_length)
     if block_length < 1:
         raise ValueError(f"block_length = {block_length} must be >= 1")
@@ -49,7 +49,7 @@ def block_slices(n_samples, block_length):
 
 
 def block_size(sequence, n_samples, block_length):
-    """Samples in block ``sequence`` of a record (0 past the end)."""
+    """Return the number of samples in block ``sequence`` of a record (0 past the end)."""
     start = int(sequence) * int(block_length)
     return max(0, min(int(block_length), int(n_samples) - start))
 
@@ -141,11 +141,11 @@ class PassByInfo:
         return self.start_time + self.record_time
 
     def block_size(self, sequence):
-        """Samples in block ``sequence``."""
+        """Return the number of samples in block ``sequence``."""
         return block_size(sequence, self.n_samples, self.block_length)
 
     def block_start_time(self, sequence):
-        """Simulated time of the first sample of block ``sequence``, s."""
+        """Return the simulated time of the first sample of block ``sequence``, s."""
         return self.start_time + sequence * self.block_length / self.sample_rate
 
 
@@ -283,7 +283,7 @@ class Counters:
         return self._c.get(name, 0)
 
     def as_dict(self):
-        """A copy of all counters."""
+        """Return a copy of all counters."""
         return dict(self._c)
 
     def summary(self):
@@ -307,7 +307,7 @@ class SimClock:
         self.sim_epoch = float(wall_epoch if sim_epoch is None else sim_epoch)
 
     def now(self, wall):
-        """Simulated time at wall-clock time ``wall`` (sim_epoch if not pacing)."""
+        """Return the simulated time at wall-clock time ``wall`` (sim_epoch if not pacing)."""
         if self.rtf == 0.0:
             return self.sim_epoch
         return self.sim_epoch + (float(wall) - self.wall_epoch) * self.rtf
@@ -350,7 +350,7 @@ class CreditWindow:
         return self.n_sent - 1
 
     def ack(self, pass_by_id, sequence):
-        """The consumer processed this block (and so all earlier ones)."""
+        """Record that the consumer processed this block (and so all earlier ones)."""
         i = self._index.get((int(pass_by_id), int(sequence)))
         if i is not None:
             self.n_acked = max(self.n_acked, i + 1)
@@ -405,3 +405,67 @@ def summarise_pass_by(pass_by_id, bands, excitation="total"):
         lines.append(f"  {b.receiver:>10s}{where}: overall {overall_level(lv):5.1f} dB re 1e-9"
                      f" m/s, {peak}{flag}")
     return "\n".join(lines)
+
+
+class SparseBlockConvolver:
+    """Causal block convolution v[n] = Σ_i Σ_m h[m, i] F_i[n − m] for sparse force blocks.
+
+    Same result as :class:`railvib_ros.coupling.BlockConvolver` (and so as
+    :func:`railvib_ros.coupling.convolve` of the whole record), made fast enough for the
+    live stream: the responses are transformed once for one FFT size (blocks of up to
+    ``block_length`` samples), stored per sleeper, and a block only touches the sleepers
+    whose force in it is not all zero. On the unwrapped track only the ``n_bays`` sleepers
+    around the train carry force at any instant, a fifth of them for the paper's case.
+
+    Parameters
+    ----------
+    h : (n_taps, n_s, n_rec) m/(s·N) per sample
+        From :func:`railvib_ros.coupling.impulse_responses`.
+    block_length : int
+        Largest block that :meth:`process` will be given, samples.
+    """
+
+    def __init__(self, h, block_length):
+        """Transform ``h`` for blocks of up to ``block_length`` samples."""
+        from scipy import fft as sfft
+        self._fft = sfft
+        h = np.asarray(h, dtype=float)
+        if h.ndim != 3:
+            raise ValueError(f"h must have shape (n_taps, n_s, n_rec), got {h.shape}")
+        self.block_length = int(block_length)
+        if self.block_length < 1:
+            raise ValueError(f"block_length = {block_length} must be >= 1")
+        self.n_taps, self.n_sleepers, self.n_receivers = h.shape
+        self.n_fft = sfft.next_fast_len(self.block_length + self.n_taps - 1, real=True)
+        # (n_s, n_f, n_rec): one contiguous slab per sleeper
+        self._H = np.ascontiguousarray(
+            sfft.rfft(h, n=self.n_fft, axis=0).transpose(1, 0, 2))
+        self.reset()
+
+    def reset(self):
+        """Forget the past: the next block starts from zero state."""
+        self._tail = np.zeros((self.n_taps - 1, self.n_receivers))
+
+    def process(self, block):
+        """Convolve the next ``n_b`` samples (n_b, n_s) N; return (n_b, n_rec) m/s."""
+        block = np.asarray(block, dtype=float)
+        if block.ndim != 2 or block.shape[1] != self.n_sleepers:
+            raise ValueError(f"block must have shape (n_b, {self.n_sleepers}), "
+                             f"got {block.shape}")
+        n_b = block.shape[0]
+        if n_b > self.block_length:
+            raise ValueError(f"block of {n_b} samples exceeds block_length = "
+                             f"{self.block_length}")
+        n_y = n_b + self.n_taps - 1
+        active = np.flatnonzero(np.any(block != 0.0, axis=0))
+        if active.size:
+            F = self._fft.rfft(block[:, active], n=self.n_fft, axis=0)   # (n_f, n_a)
+            V = np.zeros((F.shape[0], self.n_receivers), dtype=complex)
+            for a, s in enumerate(active):
+                V += F[:, a, None] * self._H[s]
+            y = self._fft.irfft(V, n=self.n_fft, axis=0)[:n_y]
+        else:
+            y = np.zeros((n_y, self.n_receivers))
+        y[:self.n_taps - 1] += self._tail
+        self._tail = y[n_b:].copy()
+        return y[:n_b]

@@ -176,3 +176,37 @@ def test_summary_names_receivers_and_flags_incomplete():
     s = stream.summarise_pass_by(3, b)
     assert "pass-by 3" in s and "r8 (8 m)" in s and "peak  61.0 dB at 12.5 Hz" in s
     assert s.count("INCOMPLETE") == 1
+
+
+def test_sparse_block_convolver_equals_offline_convolution():
+    # forces that move along the sleepers like a train (zero elsewhere), fed in blocks of
+    # irregular size, against coupling.convolve of the whole record: only rounding differs
+    from railvib_ros.coupling import BlockConvolver, convolve
+    rng = np.random.default_rng(3)
+    n_t, n_s, n_rec, n_taps = 700, 40, 3, 150
+    forces = np.zeros((n_t, n_s))
+    for n in range(n_t):
+        c = int(n / n_t * n_s)
+        forces[n, max(0, c - 4):c + 4] = rng.standard_normal(min(n_s, c + 4) - max(0, c - 4))
+    forces[300:380] = 0.0                      # a quiet stretch: no active sleeper at all
+    h = rng.standard_normal((n_taps, n_s, n_rec)) * np.exp(-np.arange(n_taps) / 40.0)[
+        :, None, None]
+    ref = convolve(forces, h)
+    sbc = stream.SparseBlockConvolver(h, block_length=64)
+    out, n = [], 0
+    for size in [64, 10, 1, 64, 33] * 20:
+        if n >= n_t:
+            break
+        out.append(sbc.process(forces[n:n + size]))
+        n += size
+    v = np.vstack(out)
+    assert v.shape == ref.shape
+    np.testing.assert_allclose(v, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    # and the coupling module's own block convolver agrees
+    bc = BlockConvolver(h)
+    v2 = np.vstack([bc.process(forces[k:k + 64]) for k in range(0, n_t, 64)])
+    np.testing.assert_allclose(v, v2, rtol=0, atol=1e-12 * np.abs(ref).max())
+    sbc.reset()
+    np.testing.assert_allclose(sbc.process(forces[:64]), ref[:64], atol=1e-12 * np.abs(ref).max())
+    with pytest.raises(ValueError, match="block_length"):
+        sbc.process(forces[:65])

@@ -1,0 +1,235 @@
+"""The rclpy side shared by the nodes: import guard, QoS, parameters, run loop, packing.
+
+Every node process follows one idiom (Jazzy): ``rclpy.init(args=sys.argv,
+signal_handler_options=SignalHandlerOptions.NO)``, its own SIGINT/SIGTERM flag, an
+:class:`~rclpy.experimental.EventsExecutor` spun in short slices until the flag is set,
+then ``destroy_node()`` and ``rclpy.try_shutdown()``. A node's parameters are declared
+from the one schema, :data:`railvib_ros.config.PARAMETERS`, and validated into a
+:class:`~railvib_ros.config.Scenario` before the node creates any publisher.
+"""
+
+import array
+import json
+import signal
+import sys
+import time
+
+try:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                           ReliabilityPolicy)
+    from rclpy.signals import SignalHandlerOptions
+    from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+    from std_msgs.msg import String
+except ImportError as exc:  # pragma: no cover - depends on the installation
+    raise ImportError(
+        "railvib_ros nodes need ROS 2 (rclpy); install ROS support with "
+        "pip install 'railvib_ros[ros]' or source a ROS 2 Jazzy installation "
+        f"({exc})") from exc
+
+try:
+    from rclpy.experimental import EventsExecutor as _Executor
+except ImportError:  # pragma: no cover - older rclpy
+    from rclpy.executors import SingleThreadedExecutor as _Executor
+
+import numpy as np
+
+from railvib_ros import config
+from railvib_ros.stream import from_stamp, to_stamp
+
+__all__ = [
+    "rclpy", "Node", "QOS", "declare_scenario", "run", "fill", "read", "stamp",
+    "stamp_to_float", "CounterPublisher",
+]
+
+
+def _qos(depth, reliable=True, transient_local=False):
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                    else DurabilityPolicy.VOLATILE))
+
+
+#: QoS of each topic (docs/architecture.md). Data streams: reliable, depth 1000 (the
+#: default depth 10 loses blocks on this kind of machine); announcements and results:
+#: transient local, so a late joiner gets them.
+QOS = {
+    "pass_by": _qos(10, transient_local=True),
+    "sleeper_forces": _qos(1000),
+    "geophones/velocity": _qos(1000),
+    "octave_bands": _qos(100, transient_local=True),
+    "metrics": _qos(100, transient_local=True),
+    "geophones/levels": _qos(10),
+    "clock": _qos(1, reliable=False),
+    "counters": _qos(1, transient_local=True),
+}
+
+_PTYPE = {
+    "double": ParameterType.PARAMETER_DOUBLE,
+    "int": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+    "string": ParameterType.PARAMETER_STRING,
+    "double[]": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "string[]": ParameterType.PARAMETER_STRING_ARRAY,
+}
+_ARRAY_TYPE = {
+    "double[]": Parameter.Type.DOUBLE_ARRAY,
+    "string[]": Parameter.Type.STRING_ARRAY,
+}
+
+
+def declare_scenario(node):
+    """Declare every schema parameter on ``node``; return the validated Scenario.
+
+    Descriptors carry the description, the unit, the valid range and ``read_only`` from
+    the schema. Arrays are declared by type (rclpy would type an empty default list as a
+    byte array); rclpy reads ``[]`` in a YAML file as "not set", so an array given as
+    ``[]`` is told apart from one not given by the parsed overrides.
+    Raises :class:`railvib_ros.config.ConfigError` naming the bad value.
+    """
+    values = {}
+    given = set(getattr(node, "_parameter_overrides", {}))
+    for p in config.PARAMETERS:
+        description, constraints = config.parameter_descriptor_fields(p)
+        desc = ParameterDescriptor(
+            name=p.name, type=_PTYPE[p.type], description=description,
+            additional_constraints=constraints, read_only=p.read_only)
+        if p.type.endswith("[]"):
+            value = node.declare_parameter(p.name, _ARRAY_TYPE[p.type], desc).value
+            if value is None:
+                value = [] if p.name in given else p.default
+            values[p.name] = list(value)
+        else:
+            values[p.name] = node.declare_parameter(p.name, p.default, desc).value
+    return config.scenario_from_parameters(values)
+
+
+def stamp(t):
+    """``builtin_interfaces/Time`` of float seconds ``t``."""
+    from builtin_interfaces.msg import Time
+    sec, ns = to_stamp(t)
+    return Time(sec=sec, nanosec=ns)
+
+
+def stamp_to_float(t):
+    """Float seconds of a ``builtin_interfaces/Time``."""
+    return from_stamp(t.sec, t.nanosec)
+
+
+def fill(a):
+    """Return a float64 ``array.array`` of ``a`` for a message field (~1 µs per 1000)."""
+    return array.array("d", np.ascontiguousarray(a, dtype=np.float64).tobytes())
+
+
+def read(field):
+    """Zero-copy float64 view of a message array field."""
+    return np.frombuffer(field, dtype=np.float64) if len(field) else np.zeros(0)
+
+
+class CounterPublisher:
+    """Publishes a node's counters as JSON on ``~/counters`` and logs them.
+
+    Published (transient local, depth 1) whenever they change, at most every
+    ``min_period`` s, and logged every ``log_period`` s if changed: tests and operators read
+    them with ``railvib_echo /<node>/counters``.
+    """
+
+    def __init__(self, node, counters, min_period=0.2, log_period=10.0):
+        self.node = node
+        self.counters = counters
+        self.pub = node.create_publisher(String, "~/counters", QOS["counters"])
+        self._last = None
+        self._last_logged = None
+        self._t_pub = 0.0
+        self._t_log = time.monotonic()
+        self.min_period = min_period
+        self.log_period = log_period
+        node.create_timer(min_period, self.update)
+        self.update(force=True)
+
+    def update(self, force=False):
+        """Publish the counters if they changed (and log them now and then)."""
+        now = time.monotonic()
+        snap = self.counters.as_dict()
+        if force or (snap != self._last and now - self._t_pub >= self.min_period):
+            self.pub.publish(String(data=json.dumps(snap, sort_keys=True)))
+            self._last, self._t_pub = snap, now
+        if now - self._t_log >= self.log_period and snap != self._last_logged:
+            self.node.get_logger().info("counters: " + self.counters.summary())
+            self._last_logged, self._t_log = snap, now
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the run loop checks it between executor slices."""
+
+    def __init__(self):
+        self.set = False
+        self.signum = None
+
+    def __call__(self, signum, frame):
+        self.set = True
+        self.signum = signum
+
+
+def run(node_class, args=None):
+    """Run one node in this process until SIGINT/SIGTERM or the node is done.
+
+    ``node_class(stop)`` builds the node (``stop`` is the flag object); the node may define
+    ``step() -> float | None``: called between executor slices, returning how long the loop
+    may wait for events (s) or None when the node has finished its work. Returns the exit
+    code: 0 on a clean stop, 2 on a configuration error, 1 on an unexpected error.
+    """
+    args = sys.argv if args is None else args
+    stop = _StopFlag()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    node = None
+    executor = None
+    code = 0
+    try:
+        node = node_class(stop)
+        executor = _Executor()
+        executor.add_node(node)
+        step = getattr(node, "step", None)
+        while not stop.set and rclpy.ok():
+            wait = 0.05 if step is None else step()
+            if wait is None:
+                break
+            executor.spin_once(timeout_sec=max(0.0, min(wait, 0.05)))
+    except config.ConfigError as exc:
+        _log(node, f"configuration error: {exc}")
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: BLE001 - reported once, then a non-zero exit
+        import traceback
+        _log(node, f"failed: {exc!r}\n{traceback.format_exc()}")
+        code = 1
+    finally:
+        if node is not None and hasattr(node, "close"):
+            try:
+                node.close()
+            except Exception as exc:  # noqa: BLE001
+                _log(node, f"error while closing: {exc!r}")
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        # a late SIGINT/SIGTERM (a launcher stopping a node that is already exiting) must
+        # not kill the interpreter while it tears down
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return code
+
+
+def _log(node, text):
+    if node is not None:
+        node.get_logger().error(text)
+    else:
+        print(f"[ERROR] {text}", file=sys.stderr, flush=True)

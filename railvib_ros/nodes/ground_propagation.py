@@ -1,0 +1,255 @@
+"""ground_propagation: sleeper forces → ground velocity at the geophones.
+
+``ros2 run railvib_ros ground_propagation``
+
+Subscribes ``pass_by`` (transient local) and ``sleeper_forces``; publishes
+``geophones/velocity`` (railvib_ros/GeophoneArray, reliable, depth 1000): per force block
+one velocity block with the same pass-by id, sequence number and stamp, the vertical
+velocity at every configured receiver, **positive upward** (REP 103 z; the physics core is
+downward positive, the sign is flipped here when packing).
+
+The velocity is the causal, streaming FFT convolution of the forces with the impulse
+responses of the layered-ground transfer mobilities (those of the offline chain,
+:meth:`railvib_ros.hybrid.Chain.impulse_responses`), block by block with
+:class:`railvib_ros.stream.SparseBlockConvolver`: equal to the offline
+:func:`railvib_ros.coupling.convolve` of the whole record. The mobility table and the
+impulse responses are computed (or read from the on-disk cache, ``io/cache.py``) at
+start-up, before the node subscribes, so no block arrives before it is ready.
+
+Input checks, each logged, counted on ``~/counters`` and dropped without stopping the node:
+blocks of an unannounced pass-by, wrong array lengths, non-finite values, a sample rate or
+sleeper layout other than announced, duplicates. A sequence gap is counted, the missing
+samples are taken as zero force (so later blocks keep their timing) and every later block
+of that pass-by is marked ``complete = false``. A node that joins in the middle of a
+pass-by (restarted) skips to the next pass-by.
+"""
+
+import sys
+import time
+
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario, fill,
+                                    read, run)
+
+import numpy as np
+
+from railvib_ros import stream
+from railvib_ros.msg import GeophoneArray, PassBy, SleeperForces
+
+_KEEP_PASS_BYS = 20    # announcements remembered (the transient-local depth is 10)
+
+
+class _Geometry:
+    """The parts of a force record that determine the impulse responses.
+
+    Stands in for a :class:`railvib_ros.hybrid.ForceRecord` (``forces`` only has the shape
+    of a record, it is never read).
+    """
+
+    def __init__(self, sleeper_x, load_offsets, fs, n_samples=4096):
+        self.sleeper_x = np.array(sleeper_x, dtype=float)
+        self.load_offsets = np.array(load_offsets, dtype=float)
+        self.fs = float(fs)
+        self.forces = np.broadcast_to(0.0, (int(n_samples), self.sleeper_x.size))
+
+
+class _GroundModel:
+    """Mobility table and impulse responses of the scenario, as the offline chain has them.
+
+    :class:`railvib_ros.hybrid.Chain` builds the table (from the disk cache when present)
+    and the impulse responses, so the streamed velocity is the offline one. The responses
+    for the uniform straight track the scenario describes are computed at start-up; another
+    sleeper layout in the stream gets its own (logged) when its first block arrives.
+    """
+
+    def __init__(self, scenario):
+        from railvib_ros.hybrid import Chain
+        self.chain = Chain(scenario)
+        self.table_from_cache = bool(getattr(self.chain.table, "from_cache", False))
+        self._h = {}
+        self._conv = None
+        self.h_from_cache = False
+        if not scenario.track["bay_lengths"]:
+            n = (scenario.laps + 1) * scenario.track["n_bays"]
+            xs = (np.arange(n) - (n - 1) / 2.0) * scenario.track["sleeper_spacing"]
+            self.convolver(xs, scenario.ballast.load_offsets, scenario.sample_rate,
+                           scenario.stream.block_length)
+
+    def impulse_responses(self, sleeper_x, load_offsets, fs):
+        """Return h (n_taps, n_s, n_rec) for a sleeper layout (cached by layout)."""
+        geo = _Geometry(sleeper_x, load_offsets, fs)
+        key = (geo.fs, geo.sleeper_x.tobytes(), geo.load_offsets.tobytes())
+        if key not in self._h:
+            if len(self._h) >= 4:
+                self._h.clear()
+            if geo.sleeper_x.size == 0 or geo.load_offsets.size == 0:
+                raise ValueError("no sleepers or no load points in the block")
+            self._h[key] = self._cached_responses(geo)
+        return self._h[key]
+
+    def _cached_responses(self, geo):
+        # keyed by every input of Chain.impulse_responses and the code that computes it
+        import inspect
+        from railvib_ros import coupling, hybrid
+        from railvib_ros.io import cache
+        scn = self.chain.scenario
+        key = cache.digest(
+            "ground_propagation impulse responses v1", self.chain.table.key, geo.sleeper_x,
+            geo.load_offsets, scn.receivers.xy, geo.fs, hybrid.IMPULSE_SECONDS,
+            scn.ground.table_max_frequency, inspect.getsource(coupling.impulse_responses),
+            inspect.getsource(coupling.sleeper_mobility),
+            inspect.getsource(hybrid.Chain.impulse_responses))
+        arrays, self.h_from_cache = cache.load_or_compute(
+            key, lambda: {"h": self.chain.impulse_responses(geo)[0]})
+        return arrays["h"]
+
+    def convolver(self, sleeper_x, load_offsets, fs, block_length):
+        """Return a block convolver in zero state for a pass-by.
+
+        :class:`railvib_ros.stream.SparseBlockConvolver` (the result of
+        :class:`railvib_ros.coupling.BlockConvolver`, skipping the sleepers without force);
+        one per layout is kept and reset, so the responses are transformed once.
+        """
+        h = self.impulse_responses(sleeper_x, load_offsets, fs)
+        if (self._conv is None or self._conv[0] is not h
+                or self._conv[1].block_length < block_length):
+            self._conv = (h, stream.SparseBlockConvolver(h, block_length))
+        conv = self._conv[1]
+        conv.reset()
+        return conv
+
+
+class GroundPropagation(Node):
+    """Streams the receiver velocities of the force blocks."""
+
+    def __init__(self, stop):
+        """Validate the scenario, build the mobility table, then subscribe."""
+        super().__init__("ground_propagation")
+        self.scenario = declare_scenario(self)
+        self.counters = stream.Counters(
+            "blocks_in", "blocks_out", "dropped_unknown_pass_by", "dropped_size",
+            "dropped_nan", "dropped_length", "dropped_layout", "dropped_old",
+            "dropped_mid_pass_by", "gaps", "blocks_lost", "pass_bys")
+        rec = self.scenario.receivers
+        self.receiver_names = list(rec.names)
+        self._rx, self._ry, self._rz = fill(rec.x), fill(rec.y), fill(rec.z)
+        t0 = time.monotonic()
+        self.model = _GroundModel(self.scenario)
+        self.get_logger().info(
+            f"ground model ready in {time.monotonic() - t0:.2f} s (table "
+            f"{'from cache' if self.model.table_from_cache else 'computed'}, impulse responses "
+            f"{'from cache' if self.model.h_from_cache else 'computed'}): {len(rec)} "
+            f"receivers, digest {self.scenario.digest}")
+        self.pub = self.create_publisher(GeophoneArray, "geophones/velocity",
+                                         QOS["geophones/velocity"])
+        self.diag = CounterPublisher(self, self.counters)
+        self.passes = {}
+        self.current = None     # dict: info, tracker, convolver, complete
+        self.skipping = None    # pass-by id joined mid-stream
+        self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
+        self.create_subscription(SleeperForces, "sleeper_forces", self._on_forces,
+                                 QOS["sleeper_forces"])
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_pass_by(self, msg):
+        try:
+            info = stream.PassByInfo(
+                id=msg.id, n_samples=msg.n_samples, block_length=msg.block_length,
+                sample_rate=msg.sample_rate, passage_time=msg.passage_time,
+                excitation=msg.excitation, config_digest=msg.config_digest, seed=msg.seed)
+        except ValueError as exc:
+            self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
+            return
+        self.passes[info.id] = info
+        while len(self.passes) > _KEEP_PASS_BYS:
+            self.passes.pop(min(self.passes))
+
+    def _on_forces(self, msg):
+        self.counters.inc("blocks_in")
+        pid, seq = msg.pass_by_id, msg.sequence
+        info = self.passes.get(pid)
+        if info is None:
+            self._drop("dropped_unknown_pass_by",
+                       f"block {seq} of unannounced pass-by {pid} dropped")
+            return
+        n_s = len(msg.sleeper_x)
+        try:
+            if msg.sample_rate != info.sample_rate:
+                raise stream.MalformedBlock(
+                    "layout", f"sample rate {msg.sample_rate} Hz, announced "
+                    f"{info.sample_rate} Hz")
+            block = stream.check_block(read(msg.forces), msg.n_samples, n_s,
+                                       expected_n_samples=info.block_size(seq),
+                                       what="forces")
+        except stream.MalformedBlock as exc:
+            self._drop("dropped_" + exc.reason, f"pass-by {pid} block {seq} dropped: {exc}")
+            return
+        if self.skipping == pid:
+            self.counters.inc("dropped_mid_pass_by")
+            return
+        cur = self.current
+        if cur is None or cur["info"].id != pid:
+            if seq != 0:
+                self.skipping = pid
+                self.counters.inc("dropped_mid_pass_by")
+                self.get_logger().warning(
+                    f"joined pass-by {pid} at block {seq}: skipping to the next pass-by")
+                return
+            try:
+                convolver = self.model.convolver(read(msg.sleeper_x), read(msg.load_offsets),
+                                                 info.sample_rate, info.block_length)
+            except ValueError as exc:
+                self._drop("dropped_layout", f"pass-by {pid}: {exc}")
+                self.skipping = pid
+                return
+            cur = self.current = {
+                "info": info, "tracker": stream.SequenceTracker(info.n_blocks),
+                "convolver": convolver, "n_s": n_s}
+            self.counters.inc("pass_bys")
+        if n_s != cur["n_s"]:
+            self._drop("dropped_layout", f"pass-by {pid} block {seq}: {n_s} sleepers, "
+                       f"expected {cur['n_s']}")
+            return
+        status = cur["tracker"].check(seq)
+        if status.kind in ("old", "beyond"):
+            self._drop("dropped_old", f"pass-by {pid} block {seq} dropped ({status.kind})")
+            return
+        if status.missing:
+            self.counters.inc("gaps")
+            self.counters.inc("blocks_lost", len(status.missing))
+            self.get_logger().warning(
+                f"pass-by {pid}: sequence gap, blocks {list(status.missing)} lost; results "
+                "of this pass-by are marked incomplete")
+            for k in status.missing:   # keep the timing: the lost samples count as zero
+                cur["convolver"].process(np.zeros((info.block_size(k), n_s)))
+        n_b = block.shape[0]
+        v = cur["convolver"].process(block)
+        out = GeophoneArray()
+        out.header = msg.header
+        out.pass_by_id = pid
+        out.sequence = seq
+        out.last = bool(msg.last)
+        out.complete = cur["tracker"].complete
+        out.sample_rate = info.sample_rate
+        out.n_samples = n_b
+        out.receiver_names = self.receiver_names
+        out.receiver_x, out.receiver_y, out.receiver_z = self._rx, self._ry, self._rz
+        out.units = "m/s"
+        out.component = "z"
+        out.velocities = fill(-v)    # physics: downward positive → message: z up
+        self.pub.publish(out)
+        self.counters.inc("blocks_out")
+        if msg.last:
+            self.current = None
+
+    def _drop(self, counter, text):
+        self.counters.inc(counter)
+        self.get_logger().warning(text, throttle_duration_sec=1.0)
+
+
+def main(args=None):
+    """Console script ``ground_propagation``."""
+    return run(GroundPropagation, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

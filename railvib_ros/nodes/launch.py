@@ -1,0 +1,296 @@
+"""railvib_launch: start a whole virtual installation (the three nodes) from one file.
+
+Usage::
+
+    railvib_launch [--params-file FILE] [--passes N] [--real-time-factor R]
+                   [--excitation total|smooth|unevenness] [--domain-id D] [--respawn]
+                   [--timeout S] [--ros-args ...]
+
+With no arguments: the paper's soft-ground passenger case (``config/soft_passenger.yaml``:
+25 m/s, receivers at 0, 8, 16 and 32 m from the track), one pass-by at wall-clock pace.
+
+The scenario (file plus options) is validated, written to one resolved ROS parameters file
+and given to ``vehicle_track``, ``ground_propagation`` and ``analyser``, each started as its
+own process (the same Python interpreter). Everything after ``--ros-args`` is passed to
+every node, so ``--ros-args -r __ns:=/site_a`` puts the installation under ``/site_a``
+(all topic names are relative) and ``-p name:=value`` overrides a parameter everywhere.
+
+The launcher itself is a small ROS node (``railvib_launch``) that listens to
+``octave_bands``: with ``--passes N`` (N > 0) it stops the graph once the band levels of N
+pass-bys have arrived for every receiver; with N = 0 it runs until stopped. SIGINT and
+SIGTERM are forwarded to the nodes. At the end it prints a short summary of each pass-by's
+band levels. Exit status: 0 on a clean stop, 1 if a node failed (non-zero exit or killed;
+with ``--respawn`` such a node is restarted instead, like ``launch_ros`` ``respawn=True``),
+2 on a configuration error, 3 if results were still missing when the stream ended.
+"""
+
+import argparse
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+NODES = ("vehicle_track", "ground_propagation", "analyser")
+_STOP_GRACE = 5.0      # s for the nodes to exit after SIGINT before SIGKILL
+_RESULT_WAIT = 30.0    # s after vehicle_track finished for the last results
+
+
+def _split_ros_args(argv):
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        return argv[:i], argv[i + 1:]
+    return argv, []
+
+
+def parse_args(argv):
+    """Parse the launcher's own options; return ``(options, ros_args)``."""
+    own, ros_args = _split_ros_args(list(argv))
+    p = argparse.ArgumentParser(
+        prog="railvib_launch",
+        description="Start vehicle_track, ground_propagation and analyser from one "
+                    "parameters file (default: the paper's soft-ground passenger case).",
+        epilog="Arguments after --ros-args go to every node, e.g. "
+               "--ros-args -r __ns:=/site_a -p stream.block_length:=200")
+    p.add_argument("--params-file", default=None,
+                   help="ROS parameters YAML of the scenario, or a built-in scenario name "
+                        "(default: soft_passenger)")
+    p.add_argument("--passes", type=int, default=None,
+                   help="pass-bys to stream, 0 = until stopped (default: stream.passes)")
+    p.add_argument("--real-time-factor", type=float, default=None,
+                   help="1.0 = wall-clock pace, 0 = as fast as the consumers keep up "
+                        "(default: stream.real_time_factor)")
+    p.add_argument("--excitation", choices=("total", "smooth", "unevenness"), default=None,
+                   help="streamed excitation (default: stream.excitation)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID for the nodes and the launcher")
+    p.add_argument("--respawn", action="store_true",
+                   help="restart a node that exits with an error or is killed")
+    p.add_argument("--timeout", type=float, default=0.0,
+                   help="stop after this many seconds of wall time (0 = no limit)")
+    opts = p.parse_args(own)
+    if opts.passes is not None and opts.passes < 0:
+        p.error(f"--passes {opts.passes}: must be >= 0")
+    if opts.domain_id is not None and not 0 <= opts.domain_id <= 232:
+        p.error(f"--domain-id {opts.domain_id}: must be in [0, 232]")
+    return opts, ros_args
+
+
+def _overrides(opts):
+    out = {}
+    if opts.passes is not None:
+        out["stream.passes"] = int(opts.passes)
+    if opts.real_time_factor is not None:
+        out["stream.real_time_factor"] = float(opts.real_time_factor)
+    if opts.excitation is not None:
+        out["stream.excitation"] = opts.excitation
+    return out
+
+
+def _die_with_parent():
+    """In the child: get SIGTERM if the launcher dies, so no node is orphaned."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+_T0 = time.monotonic()
+
+
+def _say(text):
+    print(f"[railvib_launch] +{time.monotonic() - _T0:.2f} s: {text}", flush=True)
+
+
+class _Child:
+    def __init__(self, name, cmd, env):
+        self.name, self.cmd, self.env = name, cmd, env
+        self.proc = None
+        self.restarts = 0
+        self.start()
+
+    def start(self):
+        self.proc = subprocess.Popen(self.cmd, env=self.env, preexec_fn=_die_with_parent)
+        _say(f"started {self.name} (pid {self.proc.pid})")
+
+    def poll(self):
+        return None if self.proc is None else self.proc.poll()
+
+
+class _Monitor:
+    """Collects the pass-by band levels published by the analyser."""
+
+    def __init__(self, ros_args, receivers):
+        from railvib_ros.nodes._ros import QOS, rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from railvib_ros.msg import OctaveBands
+        self.rclpy = rclpy
+        rclpy.init(args=["railvib_launch", "--ros-args", *ros_args],
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("railvib_launch")
+        self.receivers = list(receivers)
+        self.results = {}          # pass id → {receiver: msg}
+        self.node.create_subscription(OctaveBands, "octave_bands", self._on_bands,
+                                      QOS["octave_bands"])
+        from rclpy.executors import SingleThreadedExecutor
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+
+    def _on_bands(self, msg):
+        if not msg.running:
+            self.results.setdefault(msg.pass_by_id, {})[msg.receiver] = msg
+
+    def complete_passes(self):
+        """Pass-by ids whose bands arrived for every receiver."""
+        return sorted(pid for pid, r in self.results.items()
+                      if all(n in r for n in self.receivers))
+
+    def spin(self, timeout):
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def summary(self, receivers_y):
+        from railvib_ros.stream import BandSummary, summarise_pass_by
+        import numpy as np
+        lines = []
+        for pid in sorted(self.results):
+            bands = []
+            for name in self.receivers:
+                m = self.results[pid].get(name)
+                if m is None:
+                    continue
+                bands.append(BandSummary(name, np.array(m.frequencies), np.array(m.levels),
+                                         bool(m.complete), abs(receivers_y[name])))
+            exc = next(iter(self.results[pid].values())).excitation
+            lines.append(summarise_pass_by(pid, bands, exc))
+        return "\n".join(lines)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+class _Stop:
+    def __init__(self):
+        self.signum = None
+
+    def __call__(self, signum, frame):
+        self.signum = signum
+
+
+def main(argv=None):
+    """Console script ``railvib_launch``; returns the exit status."""
+    argv = sys.argv[1:] if argv is None else argv
+    opts, ros_args = parse_args(argv)
+    from railvib_ros.config import ConfigError, load_scenario
+    try:
+        scn = load_scenario(opts.params_file, _overrides(opts))
+    except ConfigError as exc:
+        print(f"railvib_launch: configuration error: {exc}", file=sys.stderr)
+        return 2
+    if opts.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(opts.domain_id)
+    stop = _Stop()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    tmp = tempfile.TemporaryDirectory(prefix="railvib_launch_")
+    params = Path(tmp.name) / "params.yaml"
+    params.write_text(scn.to_yaml(), encoding="utf-8")
+    passes = scn.stream.passes
+    _say(f"scenario {scn.name} (digest {scn.digest}): "
+         f"{'endless' if passes == 0 else passes} pass-by(s), real-time factor "
+         f"{scn.stream.real_time_factor:g}, {len(scn.receivers)} receivers, "
+         f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}")
+    env = dict(os.environ)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    children = [_Child(name, [sys.executable, "-m", f"railvib_ros.nodes.{name}",
+                              "--ros-args", "--params-file", str(params), *ros_args], env)
+                for name in NODES]
+    # the monitor joins after the nodes are on their way (octave_bands is transient local)
+    try:
+        monitor = _Monitor(ros_args, scn.receivers.names)
+    except ImportError as exc:
+        print(f"railvib_launch: {exc}", file=sys.stderr)
+        _stop_all(children)
+        return 1
+    code = _supervise(children, monitor, stop, passes, opts)
+    code = max(code, _stop_all(children))
+    ys = dict(zip(scn.receivers.names, scn.receivers.y))
+    text = monitor.summary(ys)
+    if text:
+        print(text, flush=True)
+    n_done = len(monitor.complete_passes())
+    _say(f"{n_done} pass-by(s) analysed; exit status {code}")
+    monitor.close()
+    tmp.cleanup()
+    return code
+
+
+def _supervise(children, monitor, stop, passes, opts):
+    t_start = time.monotonic()
+    t_source_done = None
+    while True:
+        monitor.spin(0.05)
+        if stop.signum is not None:
+            _say(f"{signal.Signals(stop.signum).name}: stopping the nodes")
+            return 0
+        if passes and len(monitor.complete_passes()) >= passes:
+            return 0
+        if opts.timeout and time.monotonic() - t_start > opts.timeout:
+            _say(f"--timeout {opts.timeout:g} s reached: stopping")
+            return 0
+        for c in children:
+            rc = c.poll()
+            if rc is None:
+                continue
+            if rc == 0:
+                if c.name == "vehicle_track":   # streamed all its pass-bys
+                    if t_source_done is None:
+                        t_source_done = time.monotonic()
+                    continue
+                # a node stops cleanly only when signalled (e.g. Ctrl-C on the terminal)
+                _say(f"{c.name} stopped: stopping the graph")
+                return 0
+            why = f"exited with status {rc}" if rc >= 0 else \
+                f"was killed by {signal.Signals(-rc).name}"
+            if opts.respawn:
+                c.restarts += 1
+                _say(f"{c.name} {why}: respawning (restart {c.restarts})")
+                c.start()
+                continue
+            _say(f"{c.name} {why}: stopping the graph")
+            return 1
+        if t_source_done is not None and time.monotonic() - t_source_done > _RESULT_WAIT:
+            _say(f"vehicle_track finished {_RESULT_WAIT:g} s ago but results of "
+                 f"{passes - len(monitor.complete_passes())} pass-by(s) are missing")
+            return 3
+
+
+def _stop_all(children):
+    """SIGINT every running node, SIGKILL what is left after the grace time."""
+    for c in children:
+        if c.poll() is None:
+            c.proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + _STOP_GRACE
+    code = 0
+    for c in children:
+        try:
+            rc = c.proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            _say(f"{c.name} did not stop within {_STOP_GRACE:g} s: killing it")
+            c.proc.kill()
+            c.proc.wait()
+            code = 1
+            continue
+        if rc != 0:
+            _say(f"{c.name} exited with status {rc}")
+            code = 1
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

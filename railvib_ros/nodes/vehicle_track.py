@@ -1,0 +1,278 @@
+"""vehicle_track: streams the sleeper forces of each pass-by.
+
+``ros2 run railvib_ros vehicle_track``
+
+Publishes
+  ``pass_by`` (railvib_ros/PassBy, reliable, transient local): one per pass-by, before its
+  first block, with the configuration digest and YAML of exactly that pass-by;
+  ``sleeper_forces`` (railvib_ros/SleeperForces, reliable, depth 1000): the unwrapped
+  sleeper forces in blocks of ``stream.block_length`` samples, numbered from 0 within each
+  pass-by, header stamp = simulated time of the first sample;
+  ``/clock`` (rosgraph_msgs/Clock) if ``stream.publish_clock``.
+Subscribes
+  ``geophones/velocity``, only as acknowledgements for flow control (below).
+
+Pass-by ``i`` (id ``i`` = 0, 1, ...) uses the unevenness seed ``unevenness.seed + i``, so
+pass-bys differ and each is reproducible from the YAML in its PassBy message.
+
+Timing: the simulated clock starts at the wall-clock time of start-up and runs at
+``stream.real_time_factor`` (1.0: the stamps are wall-clock times, as from a live
+installation). A block is published when the simulated time reaches the end of its last
+sample. Pass-bys follow each other after ``stream.pass_interval`` s of simulated time (or
+later, if computing the next one took longer). With real-time factor 0 the stream runs as
+fast as the consumers keep up: after the ``sleeper_forces`` subscribers are matched, at most
+``_WINDOW`` blocks are in flight ahead of the last velocity block published by
+ground_propagation (if one is running; else each block waits for the DDS acknowledgements).
+Before each pass-by the node waits until ``sleeper_forces`` has a subscriber.
+
+Fault injection for tests: ``stream.drop_block = k`` skips block k of every pass-by.
+"""
+
+import sys
+import time
+
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario, fill, run,
+                                    stamp)
+from rclpy.duration import Duration
+from rclpy._rclpy_pybind11 import RCLError
+
+from railvib_ros import __version__, stream
+from railvib_ros.msg import GeophoneArray, PassBy, SleeperForces
+
+_WINDOW = 64           # blocks in flight at real-time factor 0
+_STALL = 3.0           # s without acknowledgement before the window is reopened
+_RETRIES = 200         # publish() attempts under overload (RCLError), 1 ms apart
+_SLICE = 0.02          # s of publishing per loop turn at real-time factor 0
+
+
+class VehicleTrack(Node):
+    """Runs the vehicle/track model per pass-by and streams the forces."""
+
+    def __init__(self, stop):
+        """Declare parameters, validate the scenario and create the publishers."""
+        super().__init__("vehicle_track")
+        self.scenario = declare_scenario(self)
+        s = self.scenario.stream
+        self.rtf = s.real_time_factor
+        self.block_length = s.block_length
+        self.counters = stream.Counters("blocks_published", "publish_retries",
+                                        "blocks_dropped_injected", "pass_bys",
+                                        "window_stalls")
+        self.pub_pass = self.create_publisher(PassBy, "pass_by", QOS["pass_by"])
+        self.pub_forces = self.create_publisher(SleeperForces, "sleeper_forces",
+                                                QOS["sleeper_forces"])
+        self.pub_clock = None
+        if s.publish_clock:
+            from rosgraph_msgs.msg import Clock
+            self._clock_cls = Clock
+            self.pub_clock = self.create_publisher(Clock, "/clock", QOS["clock"])
+        self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
+                                 QOS["geophones/velocity"])
+        self.credits = stream.CreditWindow(_WINDOW)
+        self.clock = stream.SimClock(self.rtf, wall_epoch=time.time())
+        self.diag = CounterPublisher(self, self.counters)
+        self.index = 0
+        self._prepared = None    # (index, seed, scenario, ForceRecord, compute time)
+        self.current = None
+        self.previous_end = None
+        self._t_wait_log = 0.0
+        self._t_last_ack = time.monotonic()
+        self._t_clock = 0.0
+        self.finished = False
+        self.get_logger().info(
+            f"scenario {self.scenario.name} digest {self.scenario.digest}: "
+            f"{'endless' if s.passes == 0 else s.passes} pass-by(s), excitation "
+            f"{s.excitation}, real-time factor {self.rtf:g}, block {self.block_length}")
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_velocity(self, msg):
+        self.credits.ack(msg.pass_by_id, msg.sequence)
+        self._t_last_ack = time.monotonic()
+
+    # ------------------------------------------------------------------ run loop
+    def step(self):
+        """Publish what is due; return the time the loop may wait, or None when done."""
+        now = time.time()
+        self._tick_clock(now)
+        if self.finished:
+            return None
+        if self.current is None:
+            passes = self.scenario.stream.passes
+            if passes and self.index >= passes:
+                self._finish()
+                return None
+            if self._prepared is None:
+                self._prepare(self.index)   # compute while the consumers come up
+                return 0.0
+            if self.pub_forces.get_subscription_count() < 1:
+                if now - self._t_wait_log > 5.0:
+                    self.get_logger().info("waiting for a sleeper_forces subscriber")
+                    self._t_wait_log = now
+                return 0.05
+            self._start_pass()
+            return 0.0
+        return self._stream_blocks()
+
+    def _prepare(self, i):
+        """Run the vehicle/track model of pass-by ``i`` (seed = base seed + i)."""
+        from railvib_ros.hybrid import force_record
+        seed = stream.pass_seed(self.scenario.unevenness_seed, i)
+        scn = self.scenario.with_overrides({"unevenness.seed": seed})
+        t_compute = time.monotonic()
+        rec = force_record(scn, scn.stream.excitation)
+        self._prepared = (i, seed, scn, rec, time.monotonic() - t_compute)
+
+    def _start_pass(self):
+        i = self.index
+        if self._prepared is None or self._prepared[0] != i:
+            self._prepare(i)
+        _, seed, scn, rec, t_compute = self._prepared
+        self._prepared = None
+        excitation = scn.stream.excitation
+        forces = rec.forces
+        n_t, n_s = forces.shape
+        wall = time.time()
+        gap = self.scenario.stream.pass_interval
+        prev = None if self.previous_end is None else self.previous_end + gap
+        t0 = self.clock.next_start(prev, wall)
+        window, flat = scn.analysis.window_for(excitation)
+        info = stream.PassByInfo(
+            id=i, n_samples=n_t, block_length=self.block_length, sample_rate=float(rec.fs),
+            start_time=t0, passage_time=float(rec.passage_time), excitation=excitation,
+            window=window, window_flat_fraction=flat, config_digest=scn.digest, seed=seed)
+        msg = PassBy()
+        msg.header.stamp = stamp(t0)
+        msg.header.frame_id = "track"
+        msg.id = i
+        msg.vehicle = str(scn.vehicle["name"])
+        msg.speed = float(scn.speed)
+        msg.axle_positions = fill(scn.vehicle["axle_positions"])
+        msg.axle_loads = fill(scn.vehicle["axle_loads"])
+        msg.excitation = excitation
+        msg.seed = seed
+        msg.start_time = stamp(t0)
+        msg.end_time = stamp(info.end_time)
+        msg.sample_rate = info.sample_rate
+        msg.n_samples = n_t
+        msg.block_length = self.block_length
+        msg.n_blocks = info.n_blocks
+        msg.passage_time = info.passage_time
+        msg.window = window
+        msg.window_flat_fraction = float(flat)
+        msg.config_digest = scn.digest
+        msg.config_yaml = scn.to_yaml()
+        msg.software_version = __version__
+        self.pub_pass.publish(msg)
+        # let the announcement reach the subscribers before the first block
+        self.pub_pass.wait_for_all_acked(Duration(seconds=1.0))
+        self.current = {
+            "info": info, "forces": forces, "sleeper_x": fill(rec.sleeper_x),
+            "load_offsets": fill(rec.load_offsets), "next": 0,
+            "slices": stream.block_slices(n_t, self.block_length), "n_s": n_s,
+        }
+        self.counters.inc("pass_bys")
+        self.get_logger().info(
+            f"pass-by {i}: seed {seed}, {n_t} samples x {n_s} sleepers at {rec.fs:g} Hz, "
+            f"{info.n_blocks} blocks, passage {info.passage_time:.3f} s, computed in "
+            f"{t_compute:.2f} s, digest {scn.digest}")
+
+    def _stream_blocks(self):
+        cur = self.current
+        info = cur["info"]
+        t_slice = time.monotonic()
+        while cur["next"] < info.n_blocks:
+            k = cur["next"]
+            sl = cur["slices"][k]
+            t_end = info.start_time + sl.stop / info.sample_rate
+            if self.rtf > 0.0:
+                delay = self.clock.wall_at(t_end) - time.time()
+                if delay > 0.0:
+                    return delay
+            else:
+                if not self._window_open():
+                    return 0.002
+                if time.monotonic() - t_slice > _SLICE:
+                    return 0.0
+            self._publish_block(info, k, sl, cur)
+            cur["next"] = k + 1
+            if self.pub_clock is not None and self.rtf == 0.0:
+                self._publish_clock(t_end)
+        self.previous_end = info.end_time
+        self.index += 1
+        self.current = None
+        return 0.0
+
+    def _window_open(self):
+        if self.credits.open:
+            return True
+        if self.count_publishers("geophones/velocity") == 0:
+            # no ground_propagation to acknowledge: rely on the DDS acknowledgements
+            self.pub_forces.wait_for_all_acked(Duration(seconds=1.0))
+            self.credits.ack_all()
+            return True
+        if time.monotonic() - self._t_last_ack > _STALL:
+            self.counters.inc("window_stalls")
+            self.get_logger().warning(
+                f"no velocity acknowledgement for {_STALL:g} s: reopening the window")
+            self.credits.ack_all()
+            self._t_last_ack = time.monotonic()
+            return True
+        return False
+
+    def _publish_block(self, info, k, sl, cur):
+        drop = self.scenario.stream.drop_block
+        if drop >= 0 and k == drop:
+            self.counters.inc("blocks_dropped_injected")
+            self.get_logger().warning(f"fault injection: block {k} of pass-by {info.id} "
+                                      "not published (stream.drop_block)")
+            return
+        msg = SleeperForces()
+        msg.header.stamp = stamp(info.block_start_time(k))
+        msg.header.frame_id = "track"
+        msg.pass_by_id = info.id
+        msg.sequence = k
+        msg.last = k == info.n_blocks - 1
+        msg.sample_rate = info.sample_rate
+        msg.n_samples = sl.stop - sl.start
+        msg.sleeper_x = cur["sleeper_x"]
+        msg.load_offsets = cur["load_offsets"]
+        msg.forces = fill(cur["forces"][sl])
+        for attempt in range(_RETRIES):
+            try:
+                self.pub_forces.publish(msg)
+                break
+            except RCLError:
+                self.counters.inc("publish_retries")
+                time.sleep(0.001)
+        else:
+            raise RuntimeError(f"publish of block {k} failed {_RETRIES} times")
+        self.credits.sent(info.id, k)
+        self.counters.inc("blocks_published")
+
+    def _tick_clock(self, wall):
+        if self.pub_clock is None or self.rtf == 0.0:
+            return
+        if wall - self._t_clock >= 0.01:
+            self._publish_clock(self.clock.now(wall))
+            self._t_clock = wall
+
+    def _publish_clock(self, t):
+        self.pub_clock.publish(self._clock_cls(clock=stamp(t)))
+
+    def _finish(self):
+        # everything published must reach the subscribers before the process exits
+        self.pub_forces.wait_for_all_acked(Duration(seconds=5.0))
+        self.pub_pass.wait_for_all_acked(Duration(seconds=1.0))
+        self.diag.update(force=True)
+        self.get_logger().info(f"finished {self.index} pass-by(s); counters: "
+                               f"{self.counters.summary()}")
+        self.finished = True
+
+
+def main(args=None):
+    """Console script ``vehicle_track``."""
+    return run(VehicleTrack, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
