@@ -19,7 +19,8 @@ try:  # numba is optional; without it the numpy twin runs
 except ImportError:  # pragma: no cover - depends on the environment
     _numba = None
 
-__all__ = ["HAVE_NUMBA", "LINEAR", "HERTZ", "jitted", "step_loop", "step_loop_numpy"]
+__all__ = ["HAVE_NUMBA", "LINEAR", "HERTZ", "jitted", "step_loop", "step_loop_numpy",
+           "contact_points"]
 
 HAVE_NUMBA = _numba is not None
 LINEAR = 0  # F = kH delta (may go negative: the paper's linear contact)
@@ -27,10 +28,15 @@ HERTZ = 1   # F = C_H max(delta, 0)^{3/2}, loss of contact allowed
 
 _NEWTON_MAX = 50
 
+# Only re-association and fused multiply-add: lets LLVM vectorise the modal dot products (the
+# hot reductions), changing results at the rounding level only. No 'nnan'/'ninf'/'afn', which
+# would change the treatment of special values and of sqrt.
+_FASTMATH = {"reassoc", "contract"}
+
 
 def jitted(*args, **kwargs):
     """Compile with numba (nopython, no fastmath, cached) when available, else identity."""
-    options = {"nopython": True, "nogil": True, "fastmath": False, "cache": True}
+    options = {"nopython": True, "nogil": True, "fastmath": _FASTMATH, "cache": True}
     options.update(kwargs)
 
     def decorate(func):
@@ -131,8 +137,10 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rou
         Displacement shape (rail DOF -> complex modal coordinates, weights included).
     in_r, in_i : (n_dof, n) float
         Input shape (force at a rail DOF -> complex modal rate).
-    gfull : (n_dof, n_dof) float
-        One-step rail flexibility ``Re(out diag(h) in^T)``, m/N.
+    gfull : (period, n_dof) float
+        One-step rail flexibility ``G[a, b] = Re(out diag(h) in^T)[a, b]``, m/N, stored as the
+        first ``period`` rows of a block-circulant matrix: ``G[a, b] = gfull[a % period,
+        (b - (a - a % period)) % n_dof]`` (``period = n_dof`` stores the full matrix).
     dofs : (n_steps + 1, n_w, 4) int
         Rail DOFs of the element under each wheel at each step.
     shapes : (n_steps + 1, n_w, 4) float
@@ -151,6 +159,8 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rou
     n_steps = dofs.shape[0] - 1
     n_w = loads.shape[0]
     n = rr.shape[0]
+    period = gfull.shape[0]
+    n_dof = gfull.shape[1]
     c = dt * dt / (4.0 * mass)
     es_r = np.empty(n)
     es_i = np.empty(n)
@@ -182,9 +192,11 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rou
             for k in range(n_w):
                 g = 0.0
                 for a in range(4):
+                    da = dofs[s, j, a]
+                    ra = da % period
                     for b in range(4):
-                        g += shapes[s, j, a] * shapes[s, k, b] * gfull[dofs[s, j, a],
-                                                                       dofs[s, k, b]]
+                        cb = (dofs[s, k, b] - (da - ra)) % n_dof
+                        g += shapes[s, j, a] * shapes[s, k, b] * gfull[ra, cb]
                 hmat[j, k] = g
             hmat[j, j] += c
         _solve_contact(law, d0, hmat, kh, ch, p_ref, force, f_new)
@@ -228,6 +240,7 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shape
     b = b_r + 1j * b_i
     n_steps = dofs.shape[0] - 1
     n_w = loads.shape[0]
+    period, n_dof = gfull.shape
     c = dt * dt / (4.0 * mass)
     p_ref = max(float(np.max(np.abs(loads))) if n_w else 0.0, 1.0)
     f_new = np.empty(n_w)
@@ -239,8 +252,9 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shape
         shp = shapes[s]
         w = np.einsum("ja,jam->j", shp, out[dof].real * es.real - out[dof].imag * es.imag)
         d0 = zs - w + rough[s]
-        hmat = np.einsum("ja,kb,jakb->jk", shp, shp,
-                         gfull[dof[:, :, None, None], dof[None, None, :, :]]) + c * eye
+        ra = dof % period
+        cb = (dof[None, None, :, :] - (dof - ra)[:, :, None, None]) % n_dof
+        hmat = np.einsum("ja,kb,jakb->jk", shp, shp, gfull[ra[:, :, None, None], cb]) + c * eye
         _solve_contact(law, d0, hmat, kh, ch, p_ref, force.copy(), f_new)
         zd += dt / (2.0 * mass) * (2.0 * loads - force - f_new)
         z[:] = zs - c * f_new
@@ -258,3 +272,46 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shape
     b_r[:] = b.real
     b_i[:] = b.imag
     return 0
+
+
+@jitted
+def contact_points(x, node_x, elem_len, circumference, dofs, shapes):
+    """Rail DOFs and Hermite shape values of the element under each contact position.
+
+    Parameters
+    ----------
+    x : (n_p,) m
+        Positions along the circle (any real value; wrapped into [0, circumference)).
+    node_x : (n_nodes,) m; elem_len : (n_nodes,) m
+        Node positions and the length of the element starting at each node.
+    circumference : float, m
+    dofs : (n_p, 4) int, out
+        (w, theta) of the element's first and second node (the last element ends on node 0).
+    shapes : (n_p, 4) float, out
+        Hermite shape values N1..N4 at the local coordinate.
+    """
+    n_nodes = node_x.shape[0]
+    for i in range(x.shape[0]):
+        xm = x[i] % circumference
+        e = np.searchsorted(node_x, xm, side="right") - 1
+        if e < 0:
+            e = 0
+        if e > n_nodes - 1:
+            e = n_nodes - 1
+        le = elem_len[e]
+        xi = (xm - node_x[e]) / le
+        if xi < 0.0:
+            xi = 0.0
+        if xi > 1.0:
+            xi = 1.0
+        e2 = (e + 1) % n_nodes
+        dofs[i, 0] = 2 * e
+        dofs[i, 1] = 2 * e + 1
+        dofs[i, 2] = 2 * e2
+        dofs[i, 3] = 2 * e2 + 1
+        xi2 = xi * xi
+        xi3 = xi2 * xi
+        shapes[i, 0] = 1.0 - 3.0 * xi2 + 2.0 * xi3
+        shapes[i, 1] = le * (xi - 2.0 * xi2 + xi3)
+        shapes[i, 2] = 3.0 * xi2 - 2.0 * xi3
+        shapes[i, 3] = le * (xi3 - xi2)

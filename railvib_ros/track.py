@@ -471,6 +471,176 @@ def track_modes(track, mode_cutoff=None):
     return freqs, phi, phi.T @ C @ phi, mesh
 
 
+@dataclass(frozen=True)
+class _ModalModel:
+    """Complex (damped, first-order) modal model of the truncated track.
+
+    The state ``y = [q, q']`` of the undamped modal coordinates is ``y = Re(V w eta)`` over the
+    kept complex modes (one of each conjugate pair, weight ``w`` = 2; real eigenvalues weight
+    1), ``d eta / dt = lam eta + in^T f`` for physical forces ``f`` on the rail DOFs.
+    """
+
+    lam: np.ndarray          # (n,) complex eigenvalues, 1/s
+    out_dof: np.ndarray      # (n_rail, n) rail DOF displacement = Re(out_dof @ eta)
+    in_dof: np.ndarray       # (n_rail, n) d eta/dt contribution of a unit force at a DOF
+    init_d: np.ndarray       # (n_rail, n) eta of the static response to a unit force
+    init_v: np.ndarray       # (n_rail, n) eta of the modal velocity Omega^-2 Phi^T df/dt
+    sleeper_map: np.ndarray  # (n_bays, n) ground force keq u + ceq u' = Re(map @ eta)
+    n_modes: int             # undamped modes kept
+    mesh: _Mesh
+    period: int              # rail DOFs per repeating block (all rail DOFs if not cyclic)
+
+
+def _state_modes(w2, dmat):
+    """Eigen-decomposition of ``[[0, I], [-diag(w2), -D]]``: eigenvalues, V, V^-1."""
+    n = w2.size
+    a_mat = np.zeros((2 * n, 2 * n), dtype=np.result_type(dmat, float))
+    a_mat[:n, n:] = np.eye(n)
+    a_mat[n:, :n] = -np.diag(w2)
+    a_mat[n:, n:] = -dmat
+    lam, vec = scipy.linalg.eig(a_mat, overwrite_a=True, check_finite=False)
+    left = scipy.linalg.inv(vec, check_finite=False)
+    return lam, vec, left
+
+
+def _modal_dense(track):
+    """Modal model from the whole finite-element model (any spacing)."""
+    freqs, phi, dmat, mesh = track_modes(track)
+    n_m = freqs.size
+    w2 = (2 * np.pi * freqs) ** 2
+    lam, vec, left = _state_modes(w2, dmat)
+    keep = lam.imag >= 0.0  # real eigenvalues: real vectors, weight 1
+    weight = np.where(lam.imag[keep] > 0.0, 2.0, 1.0)
+    n_rail = 2 * mesh.n_nodes
+    phi_rail, phi_sl = phi[:n_rail], phi[n_rail:]
+    v_top = vec[:n_m, keep] * weight
+    v_bot = vec[n_m:, keep] * weight
+    left = left[keep]
+    sleeper_map = (track.ballast_stiffness * (phi_sl @ v_top)
+                   + track.ballast_damping * (phi_sl @ v_bot))
+    return _ModalModel(
+        lam=lam[keep], out_dof=phi_rail @ v_top, in_dof=phi_rail @ left[:, n_m:].T,
+        init_d=phi_rail @ (left[:, :n_m] / w2).T, init_v=phi_rail @ (left[:, n_m:] / w2).T,
+        sleeper_map=sleeper_map, n_modes=n_m, mesh=mesh, period=n_rail)
+
+
+def _bay_matrices(track):
+    """Bay blocks of the uniform circle: K0, M0, C0 (own DOFs) and K1, M1 (to the next bay).
+
+    DOFs of a bay: (w, theta) of its ``elements_per_bay`` rail nodes (node 0 over the
+    sleeper), then the sleeper. The last element ends on node 0 of the next bay.
+    """
+    epb = track.elements_per_bay
+    nd = 2 * epb + 1
+    le = track.sleeper_spacing / epb
+    ke, me = _element_matrices(track.bending_stiffness, track.rail_mass, le)
+    kx = np.zeros((nd + 2, nd + 2))  # own DOFs + (w, theta) of the next bay's node 0
+    mx = np.zeros((nd + 2, nd + 2))
+    for e in range(epb):
+        idx = np.array([2 * e, 2 * e + 1, 2 * e + 2, 2 * e + 3])
+        if e == epb - 1:
+            idx[2:] = [nd, nd + 1]
+        kx[np.ix_(idx, idx)] += ke
+        mx[np.ix_(idx, idx)] += me
+    blocks = []
+    for x in (kx, mx):
+        own = x[:nd, :nd].copy()
+        own[:2, :2] += x[nd:, nd:]  # the next bay's node-0 terms, by translation, are ours
+        couple = np.zeros((nd, nd))
+        couple[:, :2] = x[:nd, nd:]
+        blocks.append((own, couple))
+    (k0, k1), (m0, m1) = blocks
+    c0 = np.zeros((nd, nd))
+    s, kp, cp = nd - 1, track.pad_stiffness, track.pad_damping
+    k0[0, 0] += kp
+    k0[s, s] += kp + track.ballast_stiffness
+    k0[0, s] -= kp
+    k0[s, 0] -= kp
+    k0[1, 1] += track.pad_rotational_stiffness
+    m0[s, s] += track.sleeper_mass
+    c0[0, 0] += cp
+    c0[s, s] += cp + track.ballast_damping
+    c0[0, s] -= cp
+    c0[s, 0] -= cp
+    return k0, m0, c0, k1, m1
+
+
+def _modal_cyclic(track):
+    """Modal model of a uniformly spaced circle by Bloch waves (rotational symmetry).
+
+    With ``u_j = N^-1/2 sum_p e^{i theta_p j} u_p`` (bay j, ``theta_p = 2 pi p / N``) the
+    block-circulant K, M, C become Hermitian ``X_p = X0 + X1 e^{i theta_p} + X1^T
+    e^{-i theta_p}`` per wavenumber p. Each block's undamped modes below the cut-off are the
+    same modes as those of the whole model (degenerate +-p pairs span the same space as the
+    real cos/sin pairs), and C couples only modes of the same p, so the truncated damped problem
+    splits exactly into one small problem per p. Same result as :func:`_modal_dense` up to
+    rounding (a test checks it), for a fraction of the cost.
+    """
+    nb, epb = track.n_bays, track.elements_per_bay
+    nd = 2 * epb + 1
+    k0, m0, c0, k1, m1 = _bay_matrices(track)
+    theta = 2 * np.pi * np.arange(nb) / nb
+    ph = np.exp(1j * theta)[:, None, None]
+    kp_ = k0 + k1 * ph + k1.T * ph.conj()
+    mp_ = m0 + m1 * ph + m1.T * ph.conj()
+    # generalised Hermitian eigenproblems, batched: M = L L^H, L^-1 K L^-H y = w2 y
+    chol = np.linalg.cholesky(mp_)
+    linv = np.linalg.inv(chol)
+    w2_all, y = np.linalg.eigh(linv @ kp_ @ np.conj(np.swapaxes(linv, 1, 2)))
+    psi_all = np.conj(np.swapaxes(linv, 1, 2)) @ y  # (nb, nd, nd), psi^H M psi = I
+    wc2 = (2 * np.pi * track.mode_cutoff) ** 2
+    j = np.arange(nb)
+    outs, ins, ids, ivs, sls, lams = [], [], [], [], [], []
+    n_modes = 0
+    s = nd - 1
+    for p in range(nb):
+        sel = w2_all[p] <= wc2
+        n_p = int(sel.sum())
+        if n_p == 0:
+            continue
+        n_modes += n_p
+        w2 = np.maximum(w2_all[p][sel], 0.0)
+        psi = psi_all[p][:, sel]
+        dmat = psi.conj().T @ c0 @ psi  # C is real and bay-local: C_p = C0
+        lam, vec, left = _state_modes(w2, dmat)
+        # one of each conjugate pair over the whole circle: eigenvalue (p, lam) pairs with
+        # (nb - p, conj lam); real eigenvalues pair p with nb - p (self-paired at 0, nb/2)
+        self_paired = p == 0 or 2 * p == nb
+        real = lam.imag == 0.0
+        keep = (lam.imag > 0.0) | (real & (self_paired | (2 * p < nb)))
+        weight = np.where(real[keep] & self_paired, 1.0, 2.0)
+        top = psi @ vec[:n_p, keep] * weight      # (nd, n_k) bay displacement shapes
+        bot = psi @ vec[n_p:, keep] * weight
+        lk = left[keep]
+        inp = (lk[:, n_p:] @ psi.conj().T).T      # (nd, n_k)
+        ini_d = ((lk[:, :n_p] / w2) @ psi.conj().T).T
+        ini_v = ((lk[:, n_p:] / w2) @ psi.conj().T).T
+        e_out = np.exp(1j * theta[p] * j) / np.sqrt(nb)  # (nb,)
+        e_in = e_out.conj()
+        outs.append((e_out[:, None, None] * top[None, :2 * epb]).reshape(nb * 2 * epb, -1))
+        ins.append((e_in[:, None, None] * inp[None, :2 * epb]).reshape(nb * 2 * epb, -1))
+        ids.append((e_in[:, None, None] * ini_d[None, :2 * epb]).reshape(nb * 2 * epb, -1))
+        ivs.append((e_in[:, None, None] * ini_v[None, :2 * epb]).reshape(nb * 2 * epb, -1))
+        sls.append(e_out[:, None] * (track.ballast_stiffness * top[s]
+                                     + track.ballast_damping * bot[s])[None, :])
+        lams.append(lam[keep])
+    elem_len = np.full(nb * epb, track.sleeper_spacing / epb)
+    node_x = np.arange(nb * epb) * elem_len[0]
+    mesh = _Mesh(node_x, elem_len, nb * epb, np.arange(nb) * epb, track.circumference)
+    return _ModalModel(lam=np.concatenate(lams), out_dof=np.hstack(outs),
+                       in_dof=np.hstack(ins), init_d=np.hstack(ids), init_v=np.hstack(ivs),
+                       sleeper_map=np.hstack(sls), n_modes=n_modes, mesh=mesh,
+                       period=2 * epb)
+
+
+def _modal_model(track, modes="auto"):
+    """Modal model by the cyclic (uniform spacing) or the dense route."""
+    uniform = track.bay_lengths is None or np.ptp(track.bays) == 0.0
+    if modes == "dense" or not uniform:
+        return _modal_dense(track)
+    return _modal_cyclic(track)
+
+
 # ---------------------------------------------------------------------------------------------
 # Results
 
@@ -517,7 +687,8 @@ class TrackResult:
     unevenness: Unevenness | None
     dt: float
     n_modes: int
-    _eta: np.ndarray = field(repr=False)         # (n_t, n) complex modal state history
+    _eta_r: np.ndarray = field(repr=False)       # (n_t, n) complex modal state history, real
+    _eta_i: np.ndarray = field(repr=False)       # and imaginary parts
     _out_dof: np.ndarray = field(repr=False)     # (n_dof_rail, n) complex
     _mesh: _Mesh = field(repr=False)
 
@@ -544,7 +715,7 @@ class TrackResult:
         """
         dofs, n, _ = self._mesh.shapes(np.array([float(x)]))
         psi = n[0] @ self._out_dof[dofs[0]]  # (n,) complex
-        return (self._eta @ psi).real
+        return self._eta_r @ psi.real - self._eta_i @ psi.imag
 
     def train_centre(self):
         """(n_t,) position of the middle of the axle span on the straight track, m."""
@@ -611,7 +782,7 @@ def _default_dt(fs, speed, unevenness):
 
 
 def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=True,
-             fs=1000.0, dt=None, kernel="auto"):
+             fs=1000.0, dt=None, kernel="auto", modes="auto"):
     """Run the train ``laps`` times round the circular track.
 
     Parameters
@@ -638,6 +809,11 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         roughness wavelength).
     kernel : {"auto", "numba", "numpy"}
         Step loop implementation (same result to rounding).
+    modes : {"auto", "cyclic", "dense"}
+        How the track modes are found (same result to rounding): ``"cyclic"`` uses the
+        rotational symmetry of a uniformly spaced circle (Bloch waves, one small eigenproblem
+        per circumferential wavenumber), ``"dense"`` the whole finite-element model;
+        ``"auto"`` takes cyclic when the spacing is uniform.
 
     Returns
     -------
@@ -672,6 +848,10 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         raise ValueError(f"kernel = {kernel!r} must be 'auto', 'numba' or 'numpy'")
     if kernel == "numba" and not _kernels.HAVE_NUMBA:
         raise ValueError("kernel = 'numba' but numba is not installed")
+    if modes not in ("auto", "cyclic", "dense"):
+        raise ValueError(f"modes = {modes!r} must be 'auto', 'cyclic' or 'dense'")
+    if modes == "cyclic" and track.bay_lengths is not None and np.ptp(track.bays) > 0.0:
+        raise ValueError("modes = 'cyclic' needs uniform bay lengths")
     circ = track.circumference
     s_mod = track.foundation_modulus()
     beta = (s_mod / (4.0 * track.bending_stiffness)) ** 0.25
@@ -698,32 +878,16 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
             f"dt * mode_cutoff must be <= {_MAX_STEP_CUTOFF}")
 
     # ---- track modes, diagonalised damped first-order system
-    freqs, phi, dmat, mesh = track_modes(track)
-    n_m = freqs.size
-    w2 = (2 * np.pi * freqs) ** 2
-    a_mat = np.zeros((2 * n_m, 2 * n_m))
-    a_mat[:n_m, n_m:] = np.eye(n_m)
-    a_mat[n_m:, :n_m] = -np.diag(w2)
-    a_mat[n_m:, n_m:] = -dmat
-    lam, vec = scipy.linalg.eig(a_mat)
-    left = scipy.linalg.solve(vec, np.eye(2 * n_m))  # V^{-1}
-    keep = lam.imag >= 0.0  # one of each conjugate pair; real (overdamped) modes weight 1
-    weight = np.where(lam.imag[keep] > 0.0, 2.0, 1.0)
-    lam = lam[keep]
-    v_top = vec[:n_m, keep] * weight   # q = Re(v_top eta)
-    v_bot = vec[n_m:, keep] * weight   # q' = Re(v_bot eta)
-    b_in = left[keep, n_m:]            # d eta / dt = lam eta + b_in p
-    n_rail = 2 * mesh.n_nodes
-    phi_rail = phi[:n_rail]
-    out_dof = phi_rail @ v_top                       # (n_rail, n)
-    in_dof = phi_rail @ b_in.T                       # (n_rail, n)
-    phi_sl = phi[n_rail:]
-    sleeper_map = track.ballast_stiffness * (phi_sl @ v_top) + track.ballast_damping * (
-        phi_sl @ v_bot)                              # (n_bays, n)
+    model = _modal_model(track, modes)
+    lam, out_dof, in_dof, mesh = model.lam, model.out_dof, model.in_dof, model.mesh
+    sleeper_map = model.sleeper_map
     den = 1.0 - 0.5 * dt * lam
     amp = (1.0 + 0.5 * dt * lam) / den  # trapezoidal amplification
     gain = 0.5 * dt / den
-    gfull = ((out_dof * gain) @ in_dof.T).real       # one-step flexibility, m/N
+    # one-step flexibility, m/N; block-circulant on a uniform circle: first block row only
+    period = model.period
+    gfull = (out_dof[:period] * gain).real @ in_dof.T.real - (
+        out_dof[:period] * gain).imag @ in_dof.T.imag
 
     # ---- kinematics: wheel positions on the circle at every step
     n_out = int(round(laps * circ / speed * fs))
@@ -738,9 +902,19 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     centre0 = -0.5 * laps * circ - x0_straight
     lead0 = centre0 + 0.5 * vehicle.span
     wheel_x = lead0 - a_pos[None, :] + speed * t_step[:, None]  # unwrapped, (n_steps+1, n_w)
-    dofs, shp, dshp = mesh.shapes(wheel_x)
-    dofs = np.ascontiguousarray(dofs, dtype=np.int64)
-    shp = np.ascontiguousarray(shp)
+    use_numba = kernel == "numba" or (kernel == "auto" and _kernels.HAVE_NUMBA)
+    if use_numba:
+        flat_dofs = np.empty((wheel_x.size, 4), dtype=np.int64)
+        flat_shp = np.empty((wheel_x.size, 4))
+        _kernels.contact_points(wheel_x.ravel(), mesh.node_x, mesh.elem_len, mesh.circumference,
+                                flat_dofs, flat_shp)
+        dofs = flat_dofs.reshape(wheel_x.shape + (4,))
+        shp = flat_shp.reshape(wheel_x.shape + (4,))
+    else:
+        dofs, shp, _ = mesh.shapes(wheel_x)
+        dofs = np.ascontiguousarray(dofs, dtype=np.int64)
+        shp = np.ascontiguousarray(shp)
+    _, _, dshp0 = mesh.shapes(wheel_x[0])  # slopes at the start (initial rail velocity)
 
     # ---- unevenness along the distance each wheel rolls (no repetition between laps)
     if unevenness is not None:
@@ -756,15 +930,18 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
 
     # ---- initial quasi-static moving state
     loads = np.asarray(vehicle.axle_loads) if static_loads else np.zeros(a_pos.size)
-    phi_w = np.einsum("ja,jam->jm", shp[0], phi_rail[dofs[0]])      # (n_w, n_m)
-    dphi_w = np.einsum("ja,jam->jm", dshp[0], phi_rail[dofs[0]])    # d/dx
-    p0 = phi_w.T @ loads
-    q0 = p0 / w2
-    qd0 = speed * (dphi_w.T @ loads) / w2  # shape convected at the train speed
-    eta = left[keep, :n_m] @ q0 + left[keep, n_m:] @ qd0
-    b0 = b_in @ p0
-    w0 = phi_w @ q0
-    wd0 = phi_w @ qd0 + speed * (dphi_w @ q0)
+    n_rail = out_dof.shape[0]
+    f0 = np.zeros(n_rail)   # static axle loads on the rail DOFs (Hermite consistent loads)
+    fd0 = np.zeros(n_rail)  # their rate as the train moves, speed * dN/dx * P
+    np.add.at(f0, dofs[0], shp[0] * loads[:, None])
+    np.add.at(fd0, dofs[0], speed * dshp0 * loads[:, None])
+    eta = f0 @ model.init_d + fd0 @ model.init_v
+    b0 = f0 @ in_dof
+    w0 = np.real(np.einsum("ja,jan,n->j", shp[0], out_dof[dofs[0]], eta))
+    # rail velocity under the wheel (contact point moving): Re(N psi eta' + v N' psi eta)
+    eta_rate = model.lam * eta + b0
+    wd0 = np.real(np.einsum("ja,jan,n->j", shp[0], out_dof[dofs[0]], eta_rate)
+                  + speed * np.einsum("ja,jan,n->j", dshp0, out_dof[dofs[0]], eta))
     kh = vehicle.contact_stiffness
     ch = vehicle.hertz_constant()
     law = _kernels.HERTZ if vehicle.contact == "hertz" else _kernels.LINEAR
@@ -782,7 +959,6 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     rough_out = np.empty((n_out, a_pos.size))
     eta_out_r[0], eta_out_i[0] = eta.real, eta.imag
     force_out[0], rough_out[0] = force, rough[0]
-    use_numba = kernel == "numba" or (kernel == "auto" and _kernels.HAVE_NUMBA)
     loop = _kernels.step_loop if use_numba else _kernels.step_loop_numpy
     args = [np.ascontiguousarray(v) for v in (
         amp.real, amp.imag, gain.real, gain.imag, out_dof.real, out_dof.imag, in_dof.real,
@@ -792,12 +968,12 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     loop(*args, dofs, shp, rough, loads, float(vehicle.wheelset_mass), float(kh), float(ch),
          int(law), float(dt), int(n_sub), *state, eta_out_r, eta_out_i, force_out, rough_out)
 
-    eta_hist = eta_out_r + 1j * eta_out_i
     sleeper_forces = eta_out_r @ sleeper_map.real.T - eta_out_i @ sleeper_map.imag.T
     time = np.arange(n_out) / fs
     return TrackResult(
         time=time, sleeper_forces=sleeper_forces, contact_forces=force_out,
         roughness=rough_out, wheel_x=np.mod(wheel_x[::n_sub], circ), track=track,
         vehicle=vehicle, speed=speed, laps=laps, fs=fs, static_loads=bool(static_loads),
-        unevenness=unevenness, dt=dt, n_modes=n_m, _eta=eta_hist, _out_dof=out_dof,
+        unevenness=unevenness, dt=dt, n_modes=model.n_modes, _eta_r=eta_out_r, _eta_i=eta_out_i,
+        _out_dof=out_dof,
         _mesh=mesh)

@@ -264,3 +264,21 @@ def test_non_uniform_spacing_keeps_statics():
 
 def test_kernel_codes_are_distinct():
     assert _kernels.LINEAR != _kernels.HERTZ
+
+
+def test_cyclic_and_dense_modal_solutions_agree_to_rounding():
+    # Two routes to the same truncated damped modal model: Bloch waves per wavenumber on the
+    # uniform circle, and the whole 540-DOF finite-element model. Only rounding separates
+    # them (1e-9 of the peak force; measured ~1e-10). 61 bays x 3 elements: odd count.
+    rough = Unevenness.default(seed=3)
+    for tr in (SOFT, TrackParams(n_bays=61, elements_per_bay=3)):
+        a = simulate(tr, VehicleParams.passenger(), laps=1, unevenness=rough, modes="cyclic")
+        b = simulate(tr, VehicleParams.passenger(), laps=1, unevenness=rough, modes="dense")
+        assert a.n_modes == b.n_modes
+        scale = np.max(np.abs(b.contact_forces))
+        np.testing.assert_allclose(a.contact_forces, b.contact_forces, rtol=0,
+                                   atol=1e-9 * scale)
+        np.testing.assert_allclose(a.sleeper_forces, b.sleeper_forces, rtol=0,
+                                   atol=1e-9 * scale)
+        np.testing.assert_allclose(a.rail_displacement(3.1), b.rail_displacement(3.1),
+                                   rtol=0, atol=1e-9 * 1e-3)
