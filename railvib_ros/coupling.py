@@ -29,18 +29,23 @@ Impulse responses
 h is the discrete-time impulse response of Y_s: v[n] = Σ_i Σ_m h_i[m] F_i[n − m]
 (units m/(s·N) per sample). It is the inverse DFT of Y_s sampled on a grid of 2·n_taps
 bins, band-limited by a cos² taper to zero between ``taper[0]`` and ``taper[1]`` Hz (below
-Nyquist). Hysteretic damping (and the taper) make Y_s slightly acausal: the part at t < 0 is
-truncated, as is any tail beyond n_taps; the relative energy of both is returned by
+Nyquist). Hysteretic damping (and the band limit) make Y_s slightly acausal: h keeps
+``lead`` samples before t = 0 (h is stored delayed by ``lead``; :func:`convolve` shifts back,
+a streaming :class:`BlockConvolver` has a latency of ``lead`` samples); what lies before
+−lead/fs or after (n_taps − lead)/fs is truncated, and its relative energy is returned by
 ``impulse_responses(..., return_losses=True)``. The velocity record has the length of the
 force record (the response after the last force sample is not kept).
 """
+
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy import fft as sfft
 from scipy.signal import windows as sw
 
 __all__ = ["WINDOWS", "window", "record_freqs", "spectrum", "one_sided_psd", "record_psd",
-           "sleeper_mobility", "spectral_response", "taper_weights", "impulse_responses",
+           "sleeper_mobility", "sleeper_mobilities", "spectral_response", "taper_weights",
+           "impulse_grid", "impulse_responses", "impulse_from_mobility",
            "convolve", "BlockConvolver"]
 
 WINDOWS = ("rectangular", "hann", "tukey")
@@ -177,34 +182,101 @@ def record_psd(x, fs, window="rectangular", flat_fraction=0.6):
     return freqs, one_sided_psd(X, np.shape(x)[0], fs)
 
 
-def _mobility_at(table, radii, freqs):
-    """Evaluate ``table.mobility`` at radii and freqs, extrapolating outside its range.
+def _trend_unwrap(phase):
+    """Unwrap ``phase`` (n, ...) along axis 0, each 2π branch nearest the local trend.
 
-    Below the first table frequency f_0 the mobility is continued as Y(f_0)·f/f_0 (a
-    mobility iω·α vanishes linearly at DC with α tending to its static value); above
-    the last table frequency it is zero (callers taper or stop below it).
+    The trend is the circular mean of the wrapped increments over 9 steps (the local
+    propagation delay seen in the data itself), so a wave turning the phase by close to π
+    per step is still followed. Vectorised over the trailing axes.
     """
-    tf = np.asarray(table.freqs, dtype=float)
+    p = np.asarray(phase, dtype=float)
+    if p.shape[0] < 2:
+        return p.copy()
+    inc = np.angle(np.exp(1j * np.diff(p, axis=0)))
+    c = np.cumsum(np.exp(1j * inc), axis=0)
+    c = np.concatenate([np.zeros((1,) + c.shape[1:], dtype=complex), c])
+    n = inc.shape[0]
+    i = np.arange(n)
+    lo, hi = np.clip(i - 4, 0, n), np.clip(i + 5, 0, n)
+    trend = np.angle(c[hi] - c[lo])
+    steps = trend + np.angle(np.exp(1j * (inc - trend)))
+    return np.concatenate([p[:1], p[:1] + np.cumsum(steps, axis=0)])
+
+
+def _polar(y):
+    """Return log|y| and the trend-unwrapped phase (along axis 0) of mobilities y."""
+    return np.log(np.maximum(np.abs(y), 1e-300)), _trend_unwrap(np.angle(y))
+
+
+def _interp_frequency(ft, y, freqs, polar=None, groups=None):
+    """Interpolate mobilities y (n_ft, n_r) from the grid ft to freqs (Hz).
+
+    Linear in log|Y| and in the trend-unwrapped phase (never in real/imaginary parts).
+    Below ft[0] the mobility is continued as Y(ft[0])·f/ft[0] (a mobility iω·α vanishes
+    linearly at DC with α tending to its static value); above ft[-1] it is zero (callers
+    taper or stop below it). ``polar``: precomputed :func:`_polar` (y). ``groups``:
+    int (n_c, n_g); if given, output column c is the mean of the interpolated columns
+    ``groups[c]`` (the load points of one sleeper), shape (n_f, n_c).
+    """
     freqs = np.asarray(freqs, dtype=float)
-    out = np.zeros((freqs.size, radii.size), dtype=complex)
-    inside = (freqs >= tf[0]) & (freqs <= tf[-1])
-    if inside.any():
-        out[inside] = table.mobility(radii, freqs=freqs[inside])
-    low = freqs < tf[0]
+    if np.any(np.diff(freqs) < 0):
+        raise ValueError("freqs must be non-decreasing")
+    if groups is None:
+        groups = np.arange(y.shape[1])[:, None]
+    groups = np.asarray(groups)
+    out = np.zeros((freqs.size, groups.shape[0]), dtype=complex)
+
+    def reduce(z):
+        acc = z[:, groups[:, 0]]
+        for k in range(1, groups.shape[1]):
+            acc += z[:, groups[:, k]]
+        return acc / groups.shape[1]
+
+    low = freqs < ft[0]
     if low.any():
-        y0 = table.mobility(radii, freqs=tf[:1])
-        out[low] = y0 * (freqs[low] / tf[0])[:, None]
+        out[low] = reduce(y[:1] * (freqs[low] / ft[0])[:, None])
+    if ft.size == 1:
+        out[freqs == ft[0]] = reduce(y[:1])
+        return out
+    lm, ph = _polar(y) if polar is None else polar
+    inside = np.flatnonzero((freqs >= ft[0]) & (freqs <= ft[-1]))
+    if not inside.size:
+        return out
+    j = np.clip(np.searchsorted(ft, freqs[inside], side="right") - 1, 0, ft.size - 2)
+    w = ((freqs[inside] - ft[j]) / (ft[j + 1] - ft[j]))[:, None]
+
+    def fill(rows):
+        jj, ww = j[rows], w[rows]
+        a = lm[jj] * (1 - ww) + lm[jj + 1] * ww
+        b = ph[jj] * (1 - ww) + ph[jj + 1] * ww
+        z = np.empty(a.shape, dtype=complex)
+        np.cos(b, out=z.real)
+        np.sin(b, out=z.imag)
+        np.exp(a, out=a)
+        z *= a
+        out[inside[rows]] = reduce(z)
+
+    step = 128
+    chunks = [slice(i, min(inside.size, i + step)) for i in range(0, inside.size, step)]
+    if len(chunks) > 1:                                     # numpy ufuncs release the GIL
+        with ThreadPoolExecutor(max_workers=2) as ex:
+            list(ex.map(fill, chunks))
+    else:
+        fill(chunks[0])
     return out
 
 
 def sleeper_mobility(table, sleeper_x, load_offsets, receivers_xy, freqs):
     """Return the effective sleeper-to-receiver mobilities (mean over load points).
 
+    One frequency grid; :func:`sleeper_mobilities` takes several at the cost of one.
+
     Parameters
     ----------
     table : MobilityTable-like
-        Has ``freqs`` (n_ft,) Hz and ``mobility(radii, freqs=f)`` → complex (n_f, n_r),
-        m/(s·N), the surface transfer mobility at horizontal distance ``radii``.
+        Has ``freqs`` (n_ft,) Hz and ``mobility(radii)`` → complex (n_ft, n_r), m/(s·N),
+        the surface transfer mobility at horizontal distance ``radii`` on its own
+        frequency grid (interpolated in distance by the table).
     sleeper_x : (n_s,) m
         Sleeper positions along the track (track frame x; load points at y = offsets).
     load_offsets : (n_lp,) m
@@ -213,12 +285,22 @@ def sleeper_mobility(table, sleeper_x, load_offsets, receivers_xy, freqs):
     receivers_xy : (n_rec, 2) m
         Receiver positions (x, y) on the ground surface.
     freqs : (n_f,) Hz
+        Output frequencies: interpolated from the table grid linearly in log|Y| and in
+        the unwrapped phase; continued ∝ f below the table, zero above it.
 
     Returns
     -------
     Y : complex (n_f, n_rec, n_s) m/(s·N)
         Velocity at each receiver per unit total force of each sleeper. Distances that
         repeat (symmetric geometry) are evaluated once.
+    """
+    return sleeper_mobilities(table, sleeper_x, load_offsets, receivers_xy, [freqs])[0]
+
+
+def sleeper_mobilities(table, sleeper_x, load_offsets, receivers_xy, grids):
+    """Return :func:`sleeper_mobility` on several frequency grids (list of arrays).
+
+    The table is interpolated in distance once for all the grids.
     """
     sx = np.asarray(sleeper_x, dtype=float)
     lo = np.asarray(load_offsets, dtype=float)
@@ -229,9 +311,16 @@ def sleeper_mobility(table, sleeper_x, load_offsets, receivers_xy, freqs):
     dy = lo[None, None, :] - rxy[:, 1, None, None]
     r = np.hypot(dx, dy)                                   # (n_rec, n_s, n_lp)
     u, inv = np.unique(np.round(r.ravel(), 12), return_inverse=True)
-    m = _mobility_at(table, u, freqs)                      # (n_f, n_u)
-    y = m[:, inv.ravel()].reshape((len(freqs),) + r.shape)
-    return y.mean(axis=-1)
+    n_rec, n_s, n_lp = r.shape
+    groups = inv.reshape(n_rec * n_s, n_lp)                # load points of each sleeper
+    ft = np.asarray(table.freqs, dtype=float)
+    y_t = np.asarray(table.mobility(u))                    # (n_ft, n_u)
+    polar = _polar(y_t)
+    out = []
+    for f in grids:
+        y = _interp_frequency(ft, y_t, f, polar, groups)   # (n_f, n_rec * n_s)
+        out.append(y.reshape(len(f), n_rec, n_s))
+    return out
 
 
 def spectral_response(forces, fs, transfer, window="hann", flat_fraction=0.6):
@@ -278,58 +367,93 @@ def taper_weights(freqs, taper):
     return np.cos(0.5 * np.pi * x) ** 2
 
 
+def impulse_grid(fs, n_taps):
+    """Return the frequency grid (Hz) the impulse responses are built on: 2·n_taps bins."""
+    return sfft.rfftfreq(2 * int(n_taps), 1.0 / fs)
+
+
 def impulse_responses(table, sleeper_x, load_offsets, receivers_xy, fs, n_taps,
-                      taper=(300.0, 450.0), return_losses=False):
+                      taper=(300.0, 450.0), lead=0, return_losses=False):
     """Return the discrete impulse responses of the effective sleeper mobilities.
 
     Parameters
     ----------
     table : MobilityTable-like
         See :func:`sleeper_mobility`; must cover frequencies up to ``taper[1]`` (a lower
-        table maximum lowers the taper end to it).
+        table maximum lowers the taper to (0.9, 1)·its maximum).
     sleeper_x : (n_s,) m
     load_offsets : (n_lp,) m
     receivers_xy : (n_rec, 2) m
     fs : float
         Hz, sample rate of the forces (taper[1] must be below fs/2).
     n_taps : int
-        Length of h (samples); the response is computed on 2·n_taps bins and truncated
-        to t in [0, n_taps/fs).
+        Length of h (samples); the response is computed on 2·n_taps bins
+        (:func:`impulse_grid`) and truncated to t in [0, n_taps/fs).
     taper : (float, float)
         Hz, cos² roll-off of Y to zero.
+    lead : int
+        Samples of response kept before t = 0 (see :func:`impulse_from_mobility`).
     return_losses : bool
         Also return the relative energy cut off by the truncation.
 
     Returns
     -------
     h : (n_taps, n_s, n_rec) m/(s·N) per sample
-        v[n] = Σ_i Σ_m h[m, i] F_i[n − m].
+        h[m] is the response at time (m − lead)/fs.
+    losses : dict, only if ``return_losses``
+        See :func:`impulse_from_mobility`.
+    """
+    f_end = float(np.asarray(table.freqs)[-1])
+    if taper[1] > f_end:
+        taper = (min(taper[0], 0.9 * f_end), f_end)
+    y = sleeper_mobility(table, sleeper_x, load_offsets, receivers_xy,
+                         impulse_grid(fs, n_taps))
+    return impulse_from_mobility(y, fs, n_taps, taper, lead, return_losses)
+
+
+def impulse_from_mobility(y, fs, n_taps, taper=(300.0, 450.0), lead=0, return_losses=False):
+    """Return the impulse responses from mobilities on :func:`impulse_grid` ``(fs, n_taps)``.
+
+    Parameters
+    ----------
+    y : complex (n_taps + 1, n_rec, n_s) m/(s·N)
+        Effective sleeper mobilities on the grid k·fs/(2·n_taps).
+    fs : float
+        Hz.
+    n_taps : int
+    taper : (float, float)
+        Hz, cos² roll-off of Y to zero; taper[1] < fs/2.
+    return_losses : bool
+
+    Returns
+    -------
+    h : (n_taps, n_s, n_rec) m/(s·N) per sample
     losses : dict, only if ``return_losses``
         ``"acausal"``: (n_s, n_rec) energy at t < 0 (the last n_taps/2 samples of the
         periodic response) / total energy; ``"tail"``: (n_s, n_rec) energy for
         n_taps <= n < 3·n_taps/2 / total.
     """
     n_taps = int(n_taps)
-    f_end = min(taper[1], float(np.asarray(table.freqs)[-1]))
-    taper = (min(taper[0], 0.9 * f_end), f_end)
     if not taper[1] < 0.5 * fs:
         raise ValueError(f"taper end {taper[1]} Hz must be below Nyquist {0.5 * fs} Hz")
     n_fft = 2 * n_taps
-    f = sfft.rfftfreq(n_fft, 1.0 / fs)
-    keep = f <= taper[1]
-    y = sleeper_mobility(table, sleeper_x, load_offsets, receivers_xy, f[keep])
-    y *= taper_weights(f[keep], taper)[:, None, None]
-    spec = np.zeros((f.size,) + y.shape[1:], dtype=complex)
-    spec[keep] = y
+    f = impulse_grid(fs, n_taps)
+    if y.shape[0] != f.size:
+        raise ValueError(f"y has {y.shape[0]} bins, the grid of n_taps = {n_taps} has {f.size}")
+    spec = y * taper_weights(f, taper)[:, None, None]
     h_full = sfft.irfft(spec, n=n_fft, axis=0)             # (n_fft, n_rec, n_s)
+    lead = int(lead)
+    if not 0 <= lead < n_taps // 2:
+        raise ValueError(f"lead = {lead} samples must be in [0, n_taps/2 = {n_taps // 2})")
+    h_full = np.roll(h_full, lead, axis=0)                 # index m is time (m - lead)/fs
     h = np.ascontiguousarray(h_full[:n_taps].transpose(0, 2, 1))
     if not return_losses:
         return h
     e = h_full ** 2
     total = e.sum(axis=0)
     total = np.where(total > 0, total, 1.0)
-    losses = {"acausal": (e[n_fft - n_taps // 2:].sum(axis=0) / total).T,
-              "tail": (e[n_taps:n_fft - n_taps // 2].sum(axis=0) / total).T}
+    losses = {"acausal": (e[n_fft - n_taps // 2 + lead:].sum(axis=0) / total).T,
+              "tail": (e[n_taps:n_fft - n_taps // 2 + lead].sum(axis=0) / total).T}
     return h, losses
 
 
@@ -340,35 +464,42 @@ def _check_h(h):
     return h
 
 
-def convolve(forces, h):
-    """Return the receiver velocities v[n] = Σ_i Σ_m h[m, i] F_i[n − m] by FFT convolution.
+def convolve(forces, h, lead=0):
+    """Return the receiver velocities v[n] = Σ_i Σ_m h[m, i] F_i[n + lead − m] (FFT).
 
     Parameters
     ----------
     forces : (n_t, n_s) N
         Sleeper forces, downward positive, sampled at the rate ``h`` was built for.
     h : (n_taps, n_s, n_rec) m/(s·N) per sample
-        From :func:`impulse_responses`.
+        From :func:`impulse_responses` (h[m] is the response at (m − lead)/fs).
+    lead : int
+        The ``lead`` h was built with: the output is shifted back by it, so that v[n] is
+        the velocity at time n/fs (forces after the record are zero).
 
     Returns
     -------
     v : (n_t, n_rec) m/s
-        Downward positive; the record has the length of the force record (causal, zero
-        initial state, the response after the last force sample is not kept). Equal to
-        :class:`BlockConvolver` fed the same forces in blocks of any size.
+        Downward positive; the record has the length of the force record (zero initial
+        state; the response after the last force sample is not kept). With ``lead=0`` it
+        equals :class:`BlockConvolver` fed the same forces in blocks of any size; with a
+        lead the streamed output is this one delayed by ``lead`` samples.
     """
     forces = np.asarray(forces, dtype=float)
     h = _check_h(h)
     n_t, n_s = forces.shape
     if h.shape[1] != n_s:
         raise ValueError(f"h is for {h.shape[1]} sleepers, forces have {n_s}")
+    lead = int(lead)
+    if not 0 <= lead < h.shape[0]:
+        raise ValueError(f"lead = {lead} must be in [0, n_taps = {h.shape[0]})")
     n_fft = sfft.next_fast_len(n_t + h.shape[0] - 1, real=True)
     F = sfft.rfft(forces, n=n_fft, axis=0)                 # (n_f, n_s)
     V = np.empty((F.shape[0], h.shape[2]), dtype=complex)
     for j in range(h.shape[2]):                            # one receiver at a time: memory
         H = sfft.rfft(h[:, :, j], n=n_fft, axis=0)         # (n_f, n_s)
         V[:, j] = np.einsum("fs,fs->f", F, H)
-    return sfft.irfft(V, n=n_fft, axis=0)[:n_t]
+    return sfft.irfft(V, n=n_fft, axis=0)[lead:lead + n_t]
 
 
 class BlockConvolver:

@@ -1,0 +1,113 @@
+"""``railvib_predict``: run the hybrid model offline and write its results (no ROS needed).
+
+Usage::
+
+    railvib_predict [CONFIG] --out DIR [--set NAME=VALUE ...] [--no-plots] [--no-velocity]
+                    [--quiet]
+
+CONFIG is a ROS 2 parameters file (the same the nodes read) or a built-in scenario name;
+omitted, the built-in ``soft_passenger`` (the paper's reference case). DIR receives
+bands.csv, velocity.npz, config.yaml (with digest and version), summary.json and PNG plots
+(if matplotlib, the ``plot`` extra, is installed; otherwise a note says so).
+"""
+
+import argparse
+import sys
+import time
+
+import yaml
+
+__all__ = ["main", "ProgressBar", "parse_overrides"]
+
+
+class ProgressBar:
+    """A plain-text progress bar on a stream (stderr), no dependencies.
+
+    Call it as ``bar(fraction, message)``; it redraws one line (``\\r``) when the stream is
+    a terminal and prints one line per stage otherwise.
+    """
+
+    def __init__(self, stream=None, width=30, enabled=True):
+        """Draw on ``stream`` (default ``sys.stderr``) with a bar of ``width`` characters."""
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.enabled = enabled
+        self._t0 = time.perf_counter()
+        self._last = None
+        self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def __call__(self, fraction, message):
+        """Show progress ``fraction`` in [0, 1] with a stage ``message``."""
+        if not self.enabled or message == self._last:
+            return
+        self._last = message
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        n = int(round(fraction * self.width))
+        line = (f"[{'#' * n}{'.' * (self.width - n)}] {100 * fraction:5.1f}% "
+                f"{time.perf_counter() - self._t0:6.1f} s  {message}")
+        if self._tty:
+            self.stream.write("\r" + line.ljust(79))
+            if fraction >= 1.0:
+                self.stream.write("\n")
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def parse_overrides(items):
+    """Parse ``NAME=VALUE`` strings (VALUE in YAML syntax) into a dict."""
+    out = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--set {item!r}: expected NAME=VALUE, e.g. simulation.speed=40.0")
+        out[name.strip()] = yaml.safe_load(value)
+    return out
+
+
+def _parser():
+    p = argparse.ArgumentParser(
+        prog="railvib_predict",
+        description="Predict trackside ground vibration with the hybrid model of "
+                    "Triepaischajonsak & Thompson (2015) and write one-third octave band "
+                    "levels (dB re 1e-9 m/s), velocity time series, plots and the "
+                    "configuration.")
+    p.add_argument("config", nargs="?", default=None,
+                   help="ROS 2 parameters YAML or built-in scenario name "
+                        "(default: soft_passenger)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
+                   help="override a parameter, e.g. --set simulation.speed=40.0")
+    p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    p.add_argument("--no-velocity", action="store_true",
+                   help="skip the velocity time series (bands only)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv=None):
+    """Entry point of ``railvib_predict``; returns the process exit code."""
+    args = _parser().parse_args(argv)
+    from railvib_ros.config import ConfigError
+    from railvib_ros.hybrid import predict
+    from railvib_ros.io.results import write_prediction
+
+    try:
+        overrides = parse_overrides(args.set)
+        bar = ProgressBar(enabled=not args.quiet)
+        pred = predict(args.config, overrides, velocity=not args.no_velocity, progress=bar)
+    except (ConfigError, ValueError) as exc:
+        print(f"railvib_predict: error: {exc}", file=sys.stderr)
+        return 2
+    out = write_prediction(pred, args.out, plots=not args.no_plots)
+    if out["plot_note"]:
+        print(f"railvib_predict: note: {out['plot_note']}", file=sys.stderr)
+    print(f"railvib_predict: {pred.scenario.name} (digest {pred.digest}) -> {args.out}: "
+          f"bands.csv, velocity.npz, config.yaml, summary.json, {len(out['plots'])} plots; "
+          f"levels averaged over {pred.passage_time:.3f} s (passage time); "
+          f"{pred.timings['total']:.2f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,392 @@
+"""The offline hybrid chain: scenario → track forces → ground velocity → one-third octaves.
+
+``predict(config)`` runs the three calculations of the paper (§6): smooth track with axle
+loads ("smooth": quasi-static + sleeper passing), rough track without axle loads
+("unevenness"), rough track with axle loads ("total"); for each it unwraps the circular
+track forces onto the straight track (§7.1), windows them (Hann for smooth, Tukey 60 % flat
+for unevenness and total, §7.2, from ``analysis.*``), forms S_vv = |Σ_i Y_i F̃_i|²/T at every
+receiver (:mod:`railvib_ros.coupling`) and reduces it to band levels
+(:func:`railvib_ros.octave.band_levels`).
+
+Averaging time: band mean squares are the band energy over the record divided by the
+passage time of the vehicle (``analysis.averaging: passage``: ``TrackResult.passage_time``,
+train length / speed) or by the record length (``record``); every result states it.
+
+Velocity time series: v(t) = Σ_i (h_i ∗ F_i)(t) with the *unwindowed* forces (what a
+geophone records; :func:`railvib_ros.coupling.convolve`), same length as the force record,
+positive downward (the nodes flip to z-up).
+
+The ground mobility table is computed on the grid ``ground.table_frequency_step`` up to
+``ground.table_max_frequency`` at ``ground.table_step`` distances and interpolated (|Y| and
+unwrapped phase) to the DFT bins of the record; it is cached on disk (``io/cache.py``).
+"""
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable, Dict, Mapping, Optional
+
+import numpy as np
+
+from railvib_ros import __version__
+from railvib_ros import coupling
+from railvib_ros.octave import BandLevels, band_levels, third_octave_bands
+
+__all__ = ["ForceRecord", "Prediction", "Chain", "force_record", "predict",
+           "sleeper_passing_difference", "load"]
+
+EXCITATIONS = ("smooth", "unevenness", "total")
+IMPULSE_SECONDS = 2.0
+"""Length of the impulse responses, s (the slowest wave, ≈110 m/s, crosses 100 m in 0.9 s)."""
+IMPULSE_LEAD_SECONDS = 0.125
+"""Part of the (acausal, hysteretic) impulse responses kept before t = 0, s.
+
+h is stored delayed by this much: offline :func:`coupling.convolve` shifts back, streaming
+(nodes) has this latency. With 0 the truncated precursor (≈8 % of the energy of the
+nearest sleeper's response at 0 m) costs up to 9 dB at 1 Hz; with 0.125 s ≤ 0.2 dB.
+"""
+
+
+def load(config=None, overrides=None):
+    """Return a validated Scenario from a Scenario, a path/name, a mapping or None.
+
+    ``None`` is the built-in default (``config/soft_passenger.yaml``).
+    """
+    from railvib_ros.config import Scenario, load_scenario
+    if isinstance(config, Scenario):
+        return config.with_overrides(overrides) if overrides else config
+    return load_scenario(config, overrides)
+
+
+@dataclass(frozen=True)
+class ForceRecord:
+    """Forces of the sleepers of the straight (unwrapped) track on the ground.
+
+    Attributes
+    ----------
+    time : (n_t,) s
+    forces : (n_t, n_s) N
+        Total force of each sleeper on the ground, downward (compression) positive; split
+        equally over ``load_offsets``.
+    sleeper_x : (n_s,) m
+        Track-frame x of the sleepers.
+    load_offsets : (n_lp,) m
+        Lateral offsets y of the load points of every sleeper.
+    fs : float
+        Hz.
+    passage_time : float
+        s, train length / speed.
+    excitation : str
+        "smooth", "unevenness" or "total".
+    """
+
+    time: np.ndarray
+    forces: np.ndarray
+    sleeper_x: np.ndarray
+    load_offsets: np.ndarray
+    fs: float
+    passage_time: float
+    excitation: str
+
+    @property
+    def record_time(self):
+        """Record length n_t / fs, s."""
+        return self.forces.shape[0] / self.fs
+
+
+class Chain:
+    """The physics objects of one scenario, built once and shared by its excitations.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    table : MobilityTable or None
+        A precomputed ground table (else built, from the disk cache when present).
+    progress : callable(fraction, message) or None
+    """
+
+    def __init__(self, scenario, table=None, progress=None):
+        """Build the ground, the equivalent support, the track and the vehicle."""
+        self.scenario = scenario
+        self._progress = progress or (lambda frac, msg: None)
+        self.timings = {}
+        t0 = _time.perf_counter()
+        self.ground = scenario.layered_ground()
+        self.keq, self.ceq = scenario.equivalent_support(self.ground)
+        self.track = scenario.track_params(self.keq, self.ceq)
+        self.vehicle = scenario.vehicle_params()
+        self.timings["support"] = _time.perf_counter() - t0
+        self._table = table
+        self._transfer = {}
+        self._want_velocity = False
+
+    def table_freqs(self):
+        """Frequency grid of the ground table, Hz: step, 2·step, ... ≤ max frequency."""
+        g = self.scenario.ground
+        n = int(np.floor(g.table_max_frequency / g.table_frequency_step + 1e-9))
+        return np.arange(1, n + 1) * g.table_frequency_step
+
+    @property
+    def table(self):
+        """The ground mobility table (computed or read from the cache on first use)."""
+        if self._table is None:
+            from railvib_ros.ground import MobilityTable
+            t0 = _time.perf_counter()
+            self._progress(0.0, "ground mobility table")
+            g = self.scenario.ground
+            self._table = MobilityTable(self.ground, self.table_freqs(),
+                                        distances=g.table_distances,
+                                        load_diameter=g.load_diameter, cache=True)
+            self.timings["table"] = _time.perf_counter() - t0
+        return self._table
+
+    def force_record(self, excitation):
+        """Return the :class:`ForceRecord` of one excitation (runs the track model)."""
+        from railvib_ros.track import simulate
+        if excitation not in EXCITATIONS:
+            raise ValueError(f"excitation = {excitation!r}; expected one of {EXCITATIONS}")
+        scn = self.scenario
+        rough = excitation in ("unevenness", "total")
+        t0 = _time.perf_counter()
+        res = simulate(self.track, self.vehicle, speed=scn.speed, laps=scn.laps,
+                       unevenness=scn.unevenness() if rough else None,
+                       static_loads=excitation != "unevenness", fs=scn.sample_rate)
+        forces, sleeper_x = res.unwrap()
+        self.timings["track_" + excitation] = _time.perf_counter() - t0
+        n_t = forces.shape[0]
+        passage = getattr(res, "passage_time", None)
+        if passage is None:
+            passage = scn.train_length / scn.speed
+        return ForceRecord(time=np.arange(n_t) / scn.sample_rate, forces=forces,
+                           sleeper_x=np.asarray(sleeper_x, dtype=float),
+                           load_offsets=np.asarray(scn.ballast.load_offsets, dtype=float),
+                           fs=float(scn.sample_rate), passage_time=float(passage),
+                           excitation=excitation)
+
+    def bands(self):
+        """The one-third octave bands of ``analysis.band_min`` … ``band_max``."""
+        a = self.scenario.analysis
+        return third_octave_bands(a.band_min, a.band_max)
+
+    def impulse_lead(self, fs):
+        """Samples of response before t = 0 in :meth:`impulse_responses` (the latency)."""
+        return int(round(IMPULSE_LEAD_SECONDS * fs))
+
+    def _f_rec(self, rec):
+        top = self.scenario.ground.table_max_frequency
+        return coupling.record_freqs(rec.forces.shape[0], rec.fs,
+                                     min(self.bands().upper[-1], top))
+
+    def _mobilities(self, rec, want_transfer, want_h):
+        """Fill the caches of :meth:`transfer` and :meth:`impulse_responses` (one pass)."""
+        geo = (rec.fs, rec.sleeper_x.tobytes(), rec.load_offsets.tobytes())
+        kt, kh = ("y", rec.forces.shape[0]) + geo, ("h",) + geo
+        grids, keys = [], []
+        n_taps = int(round(IMPULSE_SECONDS * rec.fs))
+        if want_transfer and kt not in self._transfer:
+            grids.append(self._f_rec(rec))
+            keys.append(kt)
+        if want_h and kh not in self._transfer:
+            grids.append(coupling.impulse_grid(rec.fs, n_taps))
+            keys.append(kh)
+        if not grids:
+            return
+        t0 = _time.perf_counter()
+        ys = coupling.sleeper_mobilities(self.table, rec.sleeper_x, rec.load_offsets,
+                                         self.scenario.receivers.xy, grids)
+        self.timings["transfer"] = _time.perf_counter() - t0
+        for k, y in zip(keys, ys):
+            if k[0] == "h":
+                t0 = _time.perf_counter()
+                top = self.scenario.ground.table_max_frequency
+                y = coupling.impulse_from_mobility(y, rec.fs, n_taps, taper=(0.9 * top, top),
+                                                   lead=self.impulse_lead(rec.fs),
+                                                   return_losses=True)
+                self.timings["impulse"] = _time.perf_counter() - t0
+            self._transfer[k] = y
+
+    def transfer(self, rec):
+        """Effective sleeper mobilities (n_f, n_rec, n_s) on the record's DFT bins.
+
+        Computed once per record geometry (length, sleepers) and reused by every
+        excitation; bins up to the upper edge of the highest band (within the table).
+        """
+        self._mobilities(rec, True, self._want_velocity)
+        return self._transfer[("y", rec.forces.shape[0], rec.fs, rec.sleeper_x.tobytes(),
+                               rec.load_offsets.tobytes())]
+
+    def impulse_responses(self, rec):
+        """Return ``(h, losses)`` for the record's sleepers and the scenario receivers.
+
+        h (n_taps, n_s, n_rec) m/(s·N) per sample, n_taps = IMPULSE_SECONDS·fs, h[m] the
+        response at (m − lead)/fs with lead = :meth:`impulse_lead` (IMPULSE_LEAD_SECONDS);
+        Y tapered (cos²) to zero between 0.9 and 1 times ``ground.table_max_frequency``.
+        ``losses``: see :func:`railvib_ros.coupling.impulse_from_mobility`. Only
+        ``rec.fs``, ``rec.sleeper_x`` and ``rec.load_offsets`` are used.
+        """
+        self._mobilities(rec, False, True)
+        return self._transfer[("h", rec.fs, rec.sleeper_x.tobytes(),
+                               rec.load_offsets.tobytes())]
+
+    def averaging_time(self, rec):
+        """Averaging time of the band mean squares, s (passage time or record length)."""
+        if self.scenario.analysis.averaging == "record":
+            return rec.record_time
+        return rec.passage_time
+
+    def band_levels(self, rec):
+        """Return the :class:`BandLevels` of a force record by the spectral path."""
+        t0 = _time.perf_counter()
+        name, flat = self.scenario.analysis.window_for(rec.excitation)
+        freqs, s_vv = coupling.spectral_response(rec.forces, rec.fs, self.transfer(rec),
+                                                 window=name, flat_fraction=flat)
+        bands = self.bands()
+        lv = band_levels(freqs, s_vv, bands, self.averaging_time(rec), rec.record_time)
+        self.timings["spectral_" + rec.excitation] = _time.perf_counter() - t0
+        return BandLevels(bands, lv, self.averaging_time(rec), rec.record_time, name,
+                          flat if name == "tukey" else 0.0, "forces")
+
+    def velocity(self, rec):
+        """Return the velocity (n_t, n_rec) m/s (downward positive) of unwindowed forces."""
+        h, _ = self.impulse_responses(rec)
+        t0 = _time.perf_counter()
+        v = coupling.convolve(rec.forces, h, lead=self.impulse_lead(rec.fs))
+        self.timings["convolve_" + rec.excitation] = _time.perf_counter() - t0
+        return v
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Result of :func:`predict`.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    bands : dict excitation → BandLevels
+        ``bands["total"].levels`` (n_b, n_rec) dB re 1e-9 m/s, ``.nominal`` (n_b,) Hz,
+        ``.averaging_time`` s, ``.window``.
+    velocity : dict excitation → (n_t, n_rec) m/s
+        Receiver velocities, downward positive (empty if not requested).
+    time : (n_t,) s
+    fs : float
+        Hz.
+    passage_time : float
+        s.
+    keq, ceq : float
+        Equivalent ballast+ground support per sleeper, N/m and N s/m.
+    impulse_losses : dict
+        Max relative energy cut off the impulse responses: "acausal", "tail".
+    timings : dict
+        s per stage.
+    version : str
+    """
+
+    scenario: object
+    bands: Dict[str, BandLevels]
+    velocity: Dict[str, np.ndarray]
+    time: np.ndarray
+    fs: float
+    passage_time: float
+    keq: float
+    ceq: float
+    impulse_losses: Mapping[str, float] = field(default_factory=dict)
+    timings: Mapping[str, float] = field(default_factory=dict)
+    version: str = __version__
+
+    @property
+    def digest(self):
+        """Digest of the configuration that produced this result."""
+        return self.scenario.digest
+
+    @property
+    def receivers(self):
+        """The scenario's receivers (names, x, y, z)."""
+        return self.scenario.receivers
+
+    def rows(self):
+        """Yield ``(excitation, receiver, distance_m, band_hz, level_db)`` rows.
+
+        ``distance_m`` is the receiver's distance from the track centre line, |y|.
+        """
+        rec = self.scenario.receivers
+        for exc, bl in self.bands.items():
+            for j, name in enumerate(rec.names):
+                for b, f in enumerate(bl.nominal):
+                    yield exc, name, abs(rec.y[j]), float(f), float(bl.levels[b, j])
+
+
+def force_record(scenario, excitation):
+    """Return the :class:`ForceRecord` of one excitation of a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario, path, name, mapping or None
+        See :func:`load`.
+    excitation : {"smooth", "unevenness", "total"}
+    """
+    return Chain(load(scenario)).force_record(excitation)
+
+
+def predict(config=None, overrides=None, *, table=None, excitations=None, velocity=True,
+            progress: Optional[Callable[[float, str], None]] = None):
+    """Run the hybrid model and return band levels (and velocities) at the receivers.
+
+    Parameters
+    ----------
+    config : Scenario, str, Path, mapping or None
+        A scenario or a ROS parameters file (the same the nodes read); None → the
+        built-in ``soft_passenger`` (the paper's reference case).
+    overrides : mapping, optional
+        Dotted parameter names → values, e.g. ``{"simulation.speed": 40.0}``.
+    table : MobilityTable, optional
+        Precomputed ground table (must match the scenario's ground).
+    excitations : sequence of str, optional
+        Default ``analysis.excitations`` (smooth, unevenness, total).
+    velocity : bool
+        Also compute the velocity time series (FFT convolution).
+    progress : callable(fraction in [0, 1], message), optional
+
+    Returns
+    -------
+    Prediction
+    """
+    scn = load(config, overrides)
+    prog = progress or (lambda frac, msg: None)
+    excitations = tuple(excitations or scn.analysis.excitations)
+    t_start = _time.perf_counter()
+    prog(0.0, "equivalent support")
+    chain = Chain(scn, table=table, progress=prog)
+    chain._want_velocity = bool(velocity)
+    chain.table  # noqa: B018  (build or load it now, for the progress report)
+    n = len(excitations)
+    bands, vel, losses = {}, {}, {}
+    rec = None
+    for i, exc in enumerate(excitations):
+        prog((i + 0.1) / n * 0.95, f"track model: {exc}")
+        rec = chain.force_record(exc)
+        prog((i + 0.6) / n * 0.95, f"ground response: {exc}")
+        bands[exc] = chain.band_levels(rec)
+        if velocity:
+            vel[exc] = chain.velocity(rec)
+            _, lo = chain.impulse_responses(rec)
+            losses = {k: float(np.max(a)) for k, a in lo.items()}
+    timings = dict(chain.timings)
+    timings["total"] = _time.perf_counter() - t_start
+    prog(1.0, "done")
+    return Prediction(scenario=scn, bands=bands, velocity=vel,
+                      time=rec.time if rec is not None else np.zeros(0),
+                      fs=float(scn.sample_rate),
+                      passage_time=rec.passage_time if rec is not None else float("nan"),
+                      keq=float(chain.keq), ceq=float(chain.ceq), impulse_losses=losses,
+                      timings=timings)
+
+
+def sleeper_passing_difference(pred, smooth="smooth", rough="total"):
+    """Return the level difference rough − smooth (n_rec,) dB in the sleeper-passing band.
+
+    The band is the one-third octave containing speed / sleeper spacing (Table 4 of the
+    paper: "level difference between response including roughness and without
+    roughness at the sleeper-passing frequency").
+    """
+    scn = pred.scenario
+    f_sp = scn.speed / scn.track["sleeper_spacing"]
+    return pred.bands[rough].level_at(f_sp) - pred.bands[smooth].level_at(f_sp)
