@@ -215,6 +215,9 @@ setup(
         ('share/railvib_ros', ['package.xml']),
     ],
     cmdclass={'build_py': BuildPy, 'install_data': InstallData},
+    # setuptools' build tree in the private temporary directory as well: no stale modules from
+    # an earlier build of this shared working tree can slip into the wheel.
+    options={'build': {'build_base': str(STAGE / 'setuptools')}},
     distclass=RosDistribution,
     zip_safe=False,
 )
