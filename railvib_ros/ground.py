@@ -323,7 +323,7 @@ class LayeredGround:
         return np.maximum(k_layer, q.k_max_factor * 2.0 * np.pi * f / cs_min)
 
     def _tail_subset(self, k, omega_max):
-        """Indices into ``k`` of the nodes where ĝ is evaluated for one frequency block."""
+        """Return the indices into ``k`` where ĝ is evaluated for one frequency block."""
         q = self.quadrature
         cs_min = min(lay.cs for lay in self.layers)
         finite = [lay.thickness for lay in self.layers[:-1]]
@@ -378,36 +378,61 @@ class LayeredGround:
         return out
 
 
-def _circular_trend_unwrap(phase, axis):
-    """Unwrap ``phase`` along ``axis``, choosing each 2π branch nearest the local trend.
+def _unwrap_along(y, x, axis, live_floor=1e-4):
+    """Unwrapped phase of ``y`` along ``axis`` after removing a reference propagation phase.
 
-    np.unwrap picks the increment nearest 0, which fails when a propagating wave turns
-    the phase by close to π per step (≈ 3 rad per 0.2 m at 250 Hz on the soft ground,
-    and ≈ 2πr/c per Hz along frequency at large r).  Here the local trend (the circular
-    mean of the wrapped increments over a short window, i.e. the local propagation
-    delay estimated from the table itself) is removed first, the residual increments
-    are wrapped to (-π, π], and the trend is added back.
+    np.unwrap picks each increment nearest 0, which fails when a propagating wave turns
+    the phase by close to π per step (≈ 3 rad per 0.2 m at 250 Hz on the soft ground, and
+    ≈ 2πr/c per Hz along frequency at large r).  The reference slope (a wavenumber along
+    distance, a delay along frequency) is estimated from the table itself: the circular
+    mean of the step-to-step phase increments, over the samples within 80 dB of the
+    largest.  The residual phase is unwrapped and the reference added back, so the result
+    is the full unwrapped phase.
+
+    Parameters
+    ----------
+    y : complex ndarray
+    x : (n,) ndarray, the coordinate along ``axis`` (m or Hz)
+    axis : int
+
+    Returns
+    -------
+    phase : ndarray, like ``y``, rad
     """
-    p = np.moveaxis(np.asarray(phase, dtype=float), axis, -1)
-    if p.shape[-1] < 2:
-        return np.moveaxis(p.copy(), -1, axis)
-    inc = np.angle(np.exp(1j * np.diff(p, axis=-1)))
-    z = np.exp(1j * inc)
-    win = 9
-    ker = np.ones(win)
-    csum = np.apply_along_axis(lambda v: np.convolve(v, ker, mode="same"), -1, z)
-    trend = np.angle(csum)
-    resid = np.angle(np.exp(1j * (inc - trend)))
-    steps = trend + resid
-    out = np.concatenate([p[..., :1], p[..., :1] + np.cumsum(steps, axis=-1)], axis=-1)
-    return np.moveaxis(out, -1, axis)
+    ym = np.moveaxis(y, axis, -1)
+    if ym.shape[-1] < 2:
+        return np.moveaxis(np.angle(ym), -1, axis)
+    mag = np.abs(ym)
+    live = mag >= live_floor * mag.max(axis=-1, keepdims=True)
+    z = ym[..., 1:] * np.conj(ym[..., :-1])
+    w = (live[..., 1:] & live[..., :-1]) / np.maximum(np.abs(z), _TINY)
+    step = np.diff(x)
+    slope = np.angle(np.sum(w * z, axis=-1)) / np.median(step)       # rad per unit x
+    demod = np.unwrap(np.angle(ym * np.exp(-1j * slope[..., None] * x)), axis=-1)
+    return np.moveaxis(demod + slope[..., None] * x, -1, axis)
+
+
+def _edge_nodes(a, d):
+    """Extra table radii around the disc edge r = a, where Y(r) has a kink.
+
+    Both the magnitude and the phase have a (r - a) log|r - a| singularity at the edge; a
+    node at r = a and two at a ± a/6 confine it, so that the piecewise cubic does not
+    spread it over a whole 0.2 m interval.
+    """
+    nodes = np.array([a - a / 6.0, a, a + a / 6.0])
+    return nodes[(nodes > d[0]) & (nodes < d[-1])]
 
 
 def _interp_polar(x, logmag, phase, xq, axis):
-    """Cubic-spline interpolation of log-magnitude and unwrapped phase along ``axis``."""
-    from scipy.interpolate import CubicSpline
-    lm = CubicSpline(x, logmag, axis=axis)(xq)
-    ph = CubicSpline(x, phase, axis=axis)(xq)
+    """Interpolate log-magnitude and unwrapped phase along ``axis`` (monotone cubic).
+
+    PCHIP rather than a C² spline: the phase and magnitude have a kink at the disc edge
+    (the loaded area moves nearly in phase, outside it the wave propagates) and a spline
+    rings around it; PCHIP halved the phase error there in the table tests.
+    """
+    from scipy.interpolate import PchipInterpolator
+    lm = PchipInterpolator(x, logmag, axis=axis)(xq)
+    ph = PchipInterpolator(x, phase, axis=axis)(xq)
     return np.exp(lm + 1j * ph)
 
 
@@ -441,9 +466,11 @@ class MobilityTable:
     Notes
     -----
     Interpolation is of log|Y| and of the unwrapped phase separately (never of real and
-    imaginary parts), by cubic splines.  Unwrapping follows the local propagation trend
-    (see ``_circular_trend_unwrap``), which is what makes the 0.2 m grid usable at
-    250 Hz on the soft ground where the phase turns by ~3 rad per step.  The accuracy
+    imaginary parts), by monotone cubics (PCHIP); |Y| is first divided by the static disc-load
+    profile (which carries the kink at the disc edge).  Unwrapping removes a reference
+    propagation phase estimated from the table (see ``_unwrap_along``), which is what
+    makes the 0.2 m grid usable at 250 Hz on the soft ground where the phase turns by
+    ~3 rad per step.  The accuracy
     against direct evaluation is pinned in ``test/test_ground_table.py``.
     """
 
@@ -474,18 +501,31 @@ class MobilityTable:
         object.__setattr__(self, "freqs", f)
         object.__setattr__(self, "distances", d)
         object.__setattr__(self, "load_diameter", ld)
-        key = _cache.digest("MobilityTable", self.ground.digest(), f, d, ld)
-        arrays, hit = _cache.load_or_compute(
-            key, lambda: {"values": self.ground.mobility(f, d, ld)}, enabled=self.cache)
+        # extra interpolation nodes at the disc edge (see Notes), not part of ``values``
+        edge = np.array([e for e in _edge_nodes(0.5 * ld, d) if not np.any(np.isclose(d, e))])
+        key = _cache.digest("MobilityTable", self.ground.digest(), f, d, ld, edge)
+
+        def compute():
+            y = self.ground.mobility(f, np.concatenate([d, edge]), ld)
+            return {"values": y[:, :d.size], "edge_values": y[:, d.size:]}
+        arrays, hit = _cache.load_or_compute(key, compute, enabled=self.cache)
         v = np.asarray(arrays["values"])
         v.flags.writeable = False
         object.__setattr__(self, "values", v)
         object.__setattr__(self, "key", key)
         object.__setattr__(self, "from_cache", hit)
-        logmag = np.log(np.maximum(np.abs(v), _TINY))
-        phase = _circular_trend_unwrap(np.angle(v), axis=1)
+        d_all = np.concatenate([d, edge])
+        order = np.argsort(d_all, kind="stable")
+        d_all = d_all[order]
+        v_all = np.concatenate([v, np.asarray(arrays["edge_values"])], axis=1)[:, order]
+        # the disc edge (r = d/2) puts a logarithmic kink in |Y(r)| at every frequency (it
+        # is the quasi-static, large-k part of the response): dividing by the static disc
+        # profile removes it before interpolating, and is multiplied back afterwards
+        shape = np.log(_k.static_disc_displacement(d_all, 0.5 * ld))
+        logmag = np.log(np.maximum(np.abs(v_all), _TINY)) - shape[None, :]
+        object.__setattr__(self, "_nodes", d_all)
         object.__setattr__(self, "_logmag", logmag)
-        object.__setattr__(self, "_phase", phase)
+        object.__setattr__(self, "_phase", _unwrap_along(v_all, d_all, axis=1))
 
     def mobility(self, radii, freqs=None):
         """Interpolated transfer mobility.
@@ -510,7 +550,9 @@ class MobilityTable:
         if d.size == 1:
             y = np.repeat(self.values, r.size, axis=1)
         else:
-            y = _interp_polar(d, self._logmag, self._phase, np.minimum(r, d[-1]), axis=1)
+            rq = np.minimum(r, d[-1])
+            y = _interp_polar(self._nodes, self._logmag, self._phase, rq, axis=1)
+            y *= _k.static_disc_displacement(rq, 0.5 * self.load_diameter)[None, :]
         if freqs is None:
             return y
         f2 = _as_1d("freqs", freqs, "Hz", allow_zero=False)
@@ -521,7 +563,7 @@ class MobilityTable:
         if ft.size == 1:
             return np.repeat(y, f2.size, axis=0)
         logmag = np.log(np.maximum(np.abs(y), _TINY))
-        phase = _circular_trend_unwrap(np.angle(y), axis=0)
+        phase = _unwrap_along(y, ft, axis=0)
         return _interp_polar(ft, logmag, phase, np.clip(f2, ft[0], ft[-1]), axis=0)
 
 
