@@ -42,7 +42,7 @@ from railvib_ros.stream import from_stamp, to_stamp
 
 __all__ = [
     "rclpy", "Node", "QOS", "declare_scenario", "run", "fill", "read", "stamp",
-    "stamp_to_float", "CounterPublisher",
+    "stamp_to_float", "CounterPublisher", "consumers_ready",
 ]
 
 
@@ -128,6 +128,24 @@ def fill(a):
 def read(field):
     """Zero-copy float64 view of a message array field."""
     return np.frombuffer(field, dtype=np.float64) if len(field) else np.zeros(0)
+
+
+def consumers_ready(node, topic, consumer, ignore=()):
+    """Return True when ``topic`` has a subscriber, and ``consumer`` too if it is running.
+
+    A node called ``consumer`` (e.g. ``ground_propagation``) that is up in this node's
+    namespace but has not subscribed yet (it is still computing its tables) makes this
+    False: any other subscriber (a recorder, an echo) must not start the stream early.
+    Subscriptions of the nodes named in ``ignore`` do not count.
+    """
+    ns = node.get_namespace()
+    subs = [i for i in node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
+            if i.node_name not in ignore]
+    if not subs:
+        return False
+    running = any(n == consumer and s == ns for n, s in node.get_node_names_and_namespaces())
+    return not running or any(i.node_name == consumer and i.node_namespace == ns
+                              for i in subs)
 
 
 class CounterPublisher:

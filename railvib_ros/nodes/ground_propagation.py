@@ -14,7 +14,9 @@ responses of the layered-ground transfer mobilities (those of the offline chain,
 :class:`railvib_ros.stream.SparseBlockConvolver`: equal to the offline
 :func:`railvib_ros.coupling.convolve` of the whole record. The mobility table and the
 impulse responses are computed (or read from the on-disk cache, ``io/cache.py``) at
-start-up, before the node subscribes, so no block arrives before it is ready.
+start-up, before the node subscribes to ``sleeper_forces``, so no block arrives before it
+is ready; it subscribes only once ``geophones/velocity`` has a subscriber (the analyser, if
+one is up in the namespace), so the velocity is not streamed into the void.
 
 Input checks, each logged, counted on ``~/counters`` and dropped without stopping the node:
 blocks of an unannounced pass-by, wrong array lengths, non-finite values, a sample rate or
@@ -27,8 +29,8 @@ pass-by (restarted) skips to the next pass-by.
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario, fill,
-                                    read, run)
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, consumers_ready,
+                                    declare_scenario, fill, read, run)
 
 import numpy as np
 
@@ -146,8 +148,24 @@ class GroundPropagation(Node):
         self.current = None     # dict: info, tracker, convolver, complete
         self.skipping = None    # pass-by id joined mid-stream
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
-        self.create_subscription(SleeperForces, "sleeper_forces", self._on_forces,
-                                 QOS["sleeper_forces"])
+        self._forces_sub = None
+        self._t_wait_log = time.monotonic()
+        self._wait_timer = self.create_timer(0.02, self._subscribe_when_consumed)
+
+    def _subscribe_when_consumed(self):
+        # take force blocks only once the analyser (if it is up) listens to the velocity
+        if not consumers_ready(self, "geophones/velocity", "analyser",
+                               ignore=("vehicle_track",)):   # it only reads acknowledgements
+            if time.monotonic() - self._t_wait_log > 5.0:
+                self.get_logger().info("waiting for analyser (or another geophones/velocity "
+                                       "subscriber)")
+                self._t_wait_log = time.monotonic()
+            return
+        self._wait_timer.cancel()
+        self.destroy_timer(self._wait_timer)
+        self._forces_sub = self.create_subscription(
+            SleeperForces, "sleeper_forces", self._on_forces, QOS["sleeper_forces"])
+        self.get_logger().info("subscribed to sleeper_forces")
 
     # ------------------------------------------------------------------ callbacks
     def _on_pass_by(self, msg):

@@ -23,7 +23,10 @@ later, if computing the next one took longer). With real-time factor 0 the strea
 fast as the consumers keep up: after the ``sleeper_forces`` subscribers are matched, at most
 ``_WINDOW`` blocks are in flight ahead of the last velocity block published by
 ground_propagation (if one is running; else each block waits for the DDS acknowledgements).
-Before each pass-by the node waits until ``sleeper_forces`` has a subscriber.
+Before each pass-by the node waits until ``sleeper_forces`` has a subscriber and, if a
+ground_propagation node is up in the namespace, until that one has subscribed (it does so
+only when its own consumer, the analyser, is subscribed): a recorder or an echo alone does
+not start the stream early.
 
 Fault injection for tests: ``stream.drop_block = k`` skips block k of every pass-by.
 """
@@ -31,8 +34,8 @@ Fault injection for tests: ``stream.drop_block = k`` skips block k of every pass
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario, fill, run,
-                                    stamp)
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, consumers_ready,
+                                    declare_scenario, fill, run, stamp)
 from rclpy.duration import Duration
 from rclpy._rclpy_pybind11 import RCLError
 
@@ -104,9 +107,10 @@ class VehicleTrack(Node):
             if self._prepared is None:
                 self._prepare(self.index)   # compute while the consumers come up
                 return 0.0
-            if self.pub_forces.get_subscription_count() < 1:
+            if not consumers_ready(self, "sleeper_forces", "ground_propagation"):
                 if now - self._t_wait_log > 5.0:
-                    self.get_logger().info("waiting for a sleeper_forces subscriber")
+                    self.get_logger().info("waiting for ground_propagation (or another "
+                                           "sleeper_forces subscriber)")
                     self._t_wait_log = now
                 return 0.05
             self._start_pass()

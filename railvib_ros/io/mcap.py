@@ -1,0 +1,218 @@
+"""Recording ROS 2 messages to MCAP, laid out as a rosbag2 bag (no ROS needed here).
+
+A recording is a directory ``<name>/`` holding ``<name>_0.mcap`` and ``metadata.yaml``, as
+``ros2 bag record -s mcap`` writes it: ``ros2 bag info``/``play`` open the directory,
+Foxglove and the ``mcap`` tools open the ``.mcap`` file, and ``rosbags`` (``AnyReader``)
+reads either. Messages are stored as serialized CDR (``message_encoding: cdr``) with a
+``ros2msg`` schema per type: the ``.msg`` text followed by the texts of every type it
+uses, each after a line of 80 ``=`` and ``MSG: pkg/msg/Name`` (the rosbag2 convention).
+
+The writer takes already-serialized messages (``rclpy.serialization.serialize_message``
+or a raw subscription), so recording costs no deserialization.
+"""
+
+import re
+import sys
+from pathlib import Path
+
+__all__ = ["message_definition", "msg_search_dirs", "Rosbag2McapWriter"]
+
+_BUILTIN = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+            "int32", "uint32", "int64", "uint64", "string", "wstring"}
+_SEP = "=" * 80
+
+
+def msg_search_dirs():
+    """Return the directories searched for ``<pkg>/msg/<Name>.msg``.
+
+    The environment's ``share``, the ``AMENT_PREFIX_PATH`` prefixes, and this source tree
+    (for ``railvib_ros``).
+    """
+    import os
+    dirs = [Path(sys.prefix) / "share"]
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            dirs.append(Path(prefix) / "share")
+    dirs.append(_SourceTree())
+    return dirs
+
+
+class _SourceTree:
+    """Resolves ``railvib_ros/msg/X.msg`` to the repository's ``msg/`` directory."""
+
+    root = Path(__file__).resolve().parents[2]
+
+    def __truediv__(self, pkg):
+        return self.root if pkg == "railvib_ros" else Path("/nonexistent")
+
+
+def _find_msg(pkg, name, dirs):
+    for d in dirs:
+        p = d / pkg / "msg" / f"{name}.msg"
+        if p.is_file():
+            return p.read_text(encoding="utf-8")
+    raise FileNotFoundError(f"definition of {pkg}/msg/{name} not found under "
+                            f"{', '.join(str(getattr(d, 'root', d)) for d in dirs)}")
+
+
+def _dependencies(text, pkg):
+    """Type names ``pkg/msg/Name`` used by the fields of a ``.msg`` text, in order."""
+    out = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        ftype = line.split()[0]
+        if "=" in line.split()[1] if len(line.split()) > 1 else False:
+            continue                         # a constant
+        base = re.sub(r"\[.*\]$", "", ftype)
+        base = re.sub(r"<=\d+$", "", base)
+        if base in _BUILTIN:
+            continue
+        if "/" in base:
+            p, _, n = base.partition("/")
+            n = n.split("/")[-1]
+        else:
+            p, n = pkg, base
+        full = f"{p}/msg/{n}"
+        if full not in out:
+            out.append(full)
+    return out
+
+
+def message_definition(type_name, search_dirs=None):
+    """Return the ``ros2msg`` schema text of ``pkg/msg/Name`` with all its dependencies.
+
+    Parameters
+    ----------
+    type_name : str
+        e.g. ``"railvib_ros/msg/OctaveBands"`` or ``"sensor_msgs/msg/PointCloud2"``.
+    search_dirs : list of path-like, optional
+        ``share`` directories holding ``<pkg>/msg/*.msg`` (default :func:`msg_search_dirs`).
+    """
+    dirs = msg_search_dirs() if search_dirs is None else [Path(d) for d in search_dirs]
+    pkg, _, name = type_name.split("/")
+    main = _find_msg(pkg, name, dirs)
+    seen, order, todo = {type_name}, [], _dependencies(main, pkg)
+    while todo:
+        dep = todo.pop(0)
+        if dep in seen:
+            continue
+        seen.add(dep)
+        p, _, n = dep.split("/")
+        text = _find_msg(p, n, dirs)
+        order.append((dep, text))
+        todo.extend(d for d in _dependencies(text, p) if d not in seen)
+    parts = [main.rstrip("\n")]
+    for dep, text in order:
+        parts.append(f"{_SEP}\nMSG: {dep}\n{text.rstrip(chr(10))}")
+    return "\n".join(parts) + "\n"
+
+
+class Rosbag2McapWriter:
+    """Write serialized ROS 2 messages into a rosbag2-layout MCAP recording.
+
+    Parameters
+    ----------
+    directory : path-like
+        The bag directory to create (must not exist yet, as with ``ros2 bag record -o``).
+    search_dirs : list of path-like, optional
+        Where the ``.msg`` definitions are found (see :func:`message_definition`).
+    """
+
+    def __init__(self, directory, search_dirs=None):
+        """Create the directory and open ``<name>_0.mcap``."""
+        from mcap.writer import Writer
+        self.directory = Path(directory)
+        if self.directory.exists():
+            raise FileExistsError(f"recording directory {self.directory} already exists")
+        self.directory.mkdir(parents=True)
+        self.file_name = f"{self.directory.name}_0.mcap"
+        self._fh = open(self.directory / self.file_name, "wb")
+        self._writer = Writer(self._fh)
+        self._writer.start(profile="ros2", library="railvib_ros")
+        self._search = search_dirs
+        self._schemas = {}
+        self._channels = {}          # topic → (channel id, type, qos yaml)
+        self._counts = {}
+        self._t_first = None
+        self._t_last = None
+        self.closed = False
+
+    def add_topic(self, topic, type_name, offered_qos_profiles=""):
+        """Register a topic of type ``pkg/msg/Name``; return its channel id."""
+        if topic in self._channels:
+            return self._channels[topic][0]
+        sid = self._schemas.get(type_name)
+        if sid is None:
+            text = message_definition(type_name, self._search)
+            sid = self._writer.register_schema(name=type_name, encoding="ros2msg",
+                                               data=text.encode())
+            self._schemas[type_name] = sid
+        cid = self._writer.register_channel(topic=topic, message_encoding="cdr",
+                                            schema_id=sid,
+                                            metadata={"offered_qos_profiles":
+                                                      offered_qos_profiles})
+        self._channels[topic] = (cid, type_name, offered_qos_profiles)
+        self._counts[topic] = 0
+        return cid
+
+    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+        """Append one serialized (CDR) message of a registered topic."""
+        cid = self._channels[topic][0]
+        seq = self._counts[topic]
+        self._writer.add_message(channel_id=cid, log_time=int(log_time_ns), data=bytes(data),
+                                 publish_time=int(publish_time_ns or log_time_ns),
+                                 sequence=seq)
+        self._counts[topic] = seq + 1
+        t = int(log_time_ns)
+        self._t_first = t if self._t_first is None else min(self._t_first, t)
+        self._t_last = t if self._t_last is None else max(self._t_last, t)
+
+    @property
+    def message_counts(self):
+        """Messages written per topic."""
+        return dict(self._counts)
+
+    def close(self):
+        """Finish the MCAP file and write ``metadata.yaml``; return the bag directory."""
+        if self.closed:
+            return self.directory
+        self._writer.finish()
+        self._fh.close()
+        self.closed = True
+        import yaml
+        t0 = self._t_first or 0
+        dur = (self._t_last or 0) - t0
+        total = sum(self._counts.values())
+        meta = {"rosbag2_bagfile_information": {
+            "version": 5,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": dur},
+            "starting_time": {"nanoseconds_since_epoch": t0},
+            "message_count": total,
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": topic, "type": typ,
+                                    "serialization_format": "cdr",
+                                    "offered_qos_profiles": qos},
+                 "message_count": self._counts[topic]}
+                for topic, (_, typ, qos) in self._channels.items()],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [self.file_name],
+            "files": [{"path": self.file_name,
+                       "starting_time": {"nanoseconds_since_epoch": t0},
+                       "duration": {"nanoseconds": dur},
+                       "message_count": total}],
+        }}
+        text = yaml.safe_dump(meta, sort_keys=False)
+        (self.directory / "metadata.yaml").write_text(text, encoding="utf-8")
+        return self.directory
+
+    def __enter__(self):
+        """Use as a context manager: closed on exit."""
+        return self
+
+    def __exit__(self, *exc):
+        """Close the recording."""
+        self.close()

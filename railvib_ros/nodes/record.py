@@ -1,0 +1,142 @@
+"""railvib_record: record the installation's topics to an MCAP bag (rosbag2 layout).
+
+Usage::
+
+    railvib_record [-o DIR] [--topics T ...] [--pass-bys N] [--duration S] [--ros-args ...]
+
+Subscribes (serialized, nothing is deserialized) to the topics, by default ``pass_by``,
+``sleeper_forces``, ``geophones/velocity``, ``octave_bands``, ``metrics`` and
+``geophones/levels`` in the node namespace, and writes them with
+:class:`railvib_ros.io.mcap.Rosbag2McapWriter`: ``DIR/metadata.yaml`` plus
+``DIR/DIR_0.mcap`` (ros2msg schemas, CDR messages), which ``ros2 bag``, Foxglove and
+``rosbags`` open. The announcements and results (transient local) published before the
+recorder started are recorded too.
+
+Stops on SIGINT/SIGTERM, after ``--duration`` seconds, or with ``--pass-bys N`` once N
+pass-bys have been analysed (``geophones/levels``, the analyser's last output of a pass-by,
+received N times). Prints the message count per topic.
+"""
+
+import argparse
+import signal
+import sys
+import time
+from datetime import datetime
+
+DEFAULT_TOPICS = ("pass_by", "sleeper_forces", "geophones/velocity", "octave_bands",
+                  "metrics", "geophones/levels")
+_TYPES = {
+    "pass_by": "railvib_ros/msg/PassBy",
+    "sleeper_forces": "railvib_ros/msg/SleeperForces",
+    "geophones/velocity": "railvib_ros/msg/GeophoneArray",
+    "octave_bands": "railvib_ros/msg/OctaveBands",
+    "metrics": "railvib_ros/msg/VibrationMetrics",
+    "geophones/levels": "sensor_msgs/msg/PointCloud2",
+    "clock": "rosgraph_msgs/msg/Clock",
+}
+_GRACE = 0.5   # s after the last awaited message, for the other topics' last messages
+
+
+def _qos_yaml(q):
+    # the rosbag2 form of an offered QoS profile list (one profile)
+    return ("- history: 1\n  depth: %d\n  reliability: %d\n  durability: %d\n"
+            "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
+            "  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n"
+            "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n"
+            "    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n"
+            % (q.depth, int(q.reliability), int(q.durability)))
+
+
+def main(argv=None):
+    """Console script ``railvib_record``; returns the exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        own, ros_args = argv[:i], argv[i:]
+    else:
+        own, ros_args = argv, []
+    p = argparse.ArgumentParser(prog="railvib_record",
+                                description="Record railvib topics to an MCAP bag.")
+    p.add_argument("-o", "--output", default=None,
+                   help="bag directory to create (default railvib_YYYYmmdd_HHMMSS)")
+    p.add_argument("--topics", nargs="+", default=list(DEFAULT_TOPICS),
+                   help=f"topics (default: {' '.join(DEFAULT_TOPICS)})")
+    p.add_argument("--pass-bys", type=int, default=0,
+                   help="stop after N analysed pass-bys (0 = no limit)")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="stop after S seconds (0 = no limit)")
+    opts = p.parse_args(own)
+    unknown = [t for t in opts.topics if t.strip("/").split("/", 1)[-1] not in _TYPES
+               and t.strip("/") not in _TYPES]
+    if unknown:
+        p.error(f"unknown topic(s) {unknown}: known are {sorted(_TYPES)}")
+    if opts.pass_bys and "geophones/levels" not in opts.topics:
+        p.error("--pass-bys needs the topic geophones/levels")
+    out = opts.output or datetime.now().strftime("railvib_%Y%m%d_%H%M%S")
+
+    from railvib_ros.nodes._ros import QOS, rclpy
+    from railvib_ros.nodes.echo import message_class
+    from railvib_ros.io.mcap import Rosbag2McapWriter
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = []
+    rclpy.init(args=["railvib_record", *ros_args],
+               signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+    node = rclpy.create_node("railvib_record")
+    try:
+        writer = Rosbag2McapWriter(out)
+    except FileExistsError as exc:
+        print(f"railvib_record: {exc}", file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 1
+    levels_seen = []
+    t_done = [None]
+    for topic in opts.topics:
+        key = _type_key(topic)
+        type_name = _TYPES[key]
+        qos = QOS.get(key, QOS["sleeper_forces"])
+        name = node.resolve_topic_name(topic)
+        writer.add_topic(name, type_name, _qos_yaml(qos))
+
+        def on_msg(data, name=name, key=key):
+            now = time.time_ns()
+            writer.write(name, data, now, now)
+            if key == "geophones/levels":
+                levels_seen.append(now)
+                if opts.pass_bys and len(levels_seen) >= opts.pass_bys and t_done[0] is None:
+                    t_done[0] = time.monotonic()
+
+        node.create_subscription(message_class(type_name), name, on_msg, qos, raw=True)
+    print(f"railvib_record: recording {len(opts.topics)} topic(s) to {out}/", flush=True)
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    t0 = time.monotonic()
+    try:
+        while not stop:
+            ex.spin_once(timeout_sec=0.05)
+            if opts.duration and time.monotonic() - t0 > opts.duration:
+                break
+            if t_done[0] is not None and time.monotonic() - t_done[0] > _GRACE:
+                break
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        writer.close()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    counts = ", ".join(f"{t} {n}" for t, n in writer.message_counts.items())
+    print(f"railvib_record: wrote {out}/ ({counts})", flush=True)
+    return 0
+
+
+def _type_key(topic):
+    t = topic.strip("/")
+    return t if t in _TYPES else t.split("/", 1)[-1]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
