@@ -193,7 +193,7 @@ def _as_1d(name, values, unit, allow_zero):
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         rng = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name}[{i}] = {a[i]!r} {unit} must be finite and {rng}")
+        raise ValueError(f"{name}[{i}] = {float(a[i])!r} {unit} must be finite and {rng}")
     return a
 
 
@@ -302,7 +302,7 @@ class LayeredGround:
         rmax = self.quadrature.max_radius
         if r.max() > rmax * (1.0 + 1e-12):
             i = int(np.argmax(r))
-            raise ValueError(f"radii[{i}] = {r[i]!r} m must be <= quadrature.max_radius = "
+            raise ValueError(f"radii[{i}] = {float(r[i])!r} m must be <= quadrature.max_radius = "
                              f"{rmax!r} m (raise it in Quadrature for larger distances)")
         d = _check_finite_positive("load_diameter", load_diameter, "m")
         return f, r, 0.5 * d
@@ -545,8 +545,8 @@ class MobilityTable:
         r = _as_1d("radii", radii, "m", allow_zero=True)
         d = self.distances
         if r.min() < d[0] or r.max() > d[-1] * (1.0 + 1e-12):
-            raise ValueError(f"radii must lie in [{d[0]!r}, {d[-1]!r}] m (table distances), "
-                             f"got [{r.min()!r}, {r.max()!r}]")
+            raise ValueError(f"radii must lie in [{float(d[0])!r}, {float(d[-1])!r}] m (table "
+                             f"distances), got [{float(r.min())!r}, {float(r.max())!r}]")
         if d.size == 1:
             y = np.repeat(self.values, r.size, axis=1)
         else:
@@ -558,8 +558,9 @@ class MobilityTable:
         f2 = _as_1d("freqs", freqs, "Hz", allow_zero=False)
         ft = self.freqs
         if f2.min() < ft[0] * (1 - 1e-12) or f2.max() > ft[-1] * (1 + 1e-12):
-            raise ValueError(f"freqs must lie in [{ft[0]!r}, {ft[-1]!r}] Hz (table "
-                             f"frequencies), got [{f2.min()!r}, {f2.max()!r}]")
+            raise ValueError(f"freqs must lie in [{float(ft[0])!r}, {float(ft[-1])!r}] Hz "
+                             f"(table frequencies), got [{float(f2.min())!r}, "
+                             f"{float(f2.max())!r}]")
         if ft.size == 1:
             return np.repeat(y, f2.size, axis=0)
         logmag = np.log(np.maximum(np.abs(y), _TINY))
