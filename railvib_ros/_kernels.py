@@ -3,11 +3,14 @@
 The kernel integrates the complex (state-space) modal coordinates ``eta`` of the damped track,
 the wheelset displacements ``z`` and the contact forces ``F`` with the trapezoidal rule (Newmark
 average acceleration), solving the small wheel/rail contact problem implicitly at every step.
-The maths is written out in :func:`railvib_ros.track.simulate`; here it is only executed.
+The maths is written out in :mod:`railvib_ros.track`; here it is only executed.
 
-One JIT policy, in one place: :func:`jitted`. ``fastmath`` is off on purpose, so that the numba
-kernel and its numpy twin agree to rounding (a test checks it) and the result does not depend on
-whether numba is installed. Contact laws are integer codes (``LINEAR``, ``HERTZ``).
+One JIT policy, in one place: :func:`jitted`. The whole step loop, the contact-point search and
+the contact solve are one compiled function, because numba's compile time grows with the number
+of functions and a fresh process must stay within a few seconds. Contact laws are integer codes
+(``LINEAR``, ``HERTZ``). :func:`step_loop_numpy` is the numpy twin (same arguments, same maths,
+vectorised per step); a test checks that the two agree to rounding, so the result does not
+depend on whether numba is installed.
 """
 
 from __future__ import annotations
@@ -20,13 +23,14 @@ except ImportError:  # pragma: no cover - depends on the environment
     _numba = None
 
 __all__ = ["HAVE_NUMBA", "LINEAR", "HERTZ", "jitted", "step_loop", "step_loop_numpy",
-           "contact_points"]
+           "contact_points_numpy"]
 
 HAVE_NUMBA = _numba is not None
 LINEAR = 0  # F = kH delta (may go negative: the paper's linear contact)
 HERTZ = 1   # F = C_H max(delta, 0)^{3/2}, loss of contact allowed
 
-_NEWTON_MAX = 50
+NEWTON_MAX = 50       # Hertz contact: Newton iterations per step (converges in 2-5)
+NEWTON_TOL = 1e-11    # on the force update, relative to the largest axle load
 
 # Only re-association and fused multiply-add: lets LLVM vectorise the modal dot products (the
 # hot reductions), changing results at the rounding level only. No 'nnan'/'ninf'/'afn', which
@@ -35,7 +39,10 @@ _FASTMATH = {"reassoc", "contract"}
 
 
 def jitted(*args, **kwargs):
-    """Compile with numba (nopython, no fastmath, cached) when available, else identity."""
+    """Compile with numba (nopython, nogil, re-association only, cached) when available.
+
+    Without numba the function is returned unchanged.
+    """
     options = {"nopython": True, "nogil": True, "fastmath": _FASTMATH, "cache": True}
     options.update(kwargs)
 
@@ -50,82 +57,9 @@ def jitted(*args, **kwargs):
 
 
 @jitted
-def _solve_contact(law, d0, hmat, kh, ch, p_ref, f_guess, f_out):
-    """Contact forces ``F`` (n_w,) with ``F = law(d0 - H F)``, in place into ``f_out``.
-
-    Linear: ``(I + kh H) F = kh d0`` by Gaussian elimination without pivoting (``I + kh H`` is
-    diagonally dominant: H holds the positive wheel and rail point flexibilities on its
-    diagonal). Hertz: Newton iterations from ``f_guess`` on ``F - C_H <d0 - H F>^{3/2}``.
-    """
-    n = d0.shape[0]
-    a = np.empty((n, n))
-    rhs = np.empty(n)
-    if law == 0:
-        for i in range(n):
-            for j in range(n):
-                a[i, j] = kh * hmat[i, j]
-            a[i, i] += 1.0
-            rhs[i] = kh * d0[i]
-        _gauss(a, rhs, f_out)
-        return 0
-    for i in range(n):
-        f_out[i] = f_guess[i]
-    delta = np.empty(n)
-    step = np.empty(n)
-    for it in range(_NEWTON_MAX):
-        for i in range(n):
-            s = d0[i]
-            for j in range(n):
-                s -= hmat[i, j] * f_out[j]
-            delta[i] = s
-        for i in range(n):
-            if delta[i] > 0.0:
-                fd = ch * delta[i] * np.sqrt(delta[i])
-                dfd = 1.5 * ch * np.sqrt(delta[i])
-            else:
-                fd = 0.0
-                dfd = 0.0
-            rhs[i] = -(f_out[i] - fd)
-            for j in range(n):
-                a[i, j] = dfd * hmat[i, j]
-            a[i, i] += 1.0
-        _gauss(a, rhs, step)
-        err = 0.0
-        for i in range(n):
-            f_out[i] += step[i]
-            if abs(step[i]) > err:
-                err = abs(step[i])
-        if err <= 1e-11 * p_ref:
-            break
-    for i in range(n):  # the converged force is >= 0 up to rounding; clip the rounding
-        if f_out[i] < 0.0:
-            f_out[i] = 0.0
-    return it
-
-
-@jitted
-def _gauss(a, b, x):
-    """Solve the small system ``a x = b`` in place (a, b overwritten); no pivoting."""
-    n = b.shape[0]
-    for k in range(n):
-        piv = a[k, k]
-        for i in range(k + 1, n):
-            f = a[i, k] / piv
-            if f != 0.0:
-                for j in range(k, n):
-                    a[i, j] -= f * a[k, j]
-                b[i] -= f * b[k]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= a[i, j] * x[j]
-        x[i] = s / a[i, i]
-
-
-@jitted
-def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rough,
-              loads, mass, kh, ch, law, dt, n_sub, eta_r, eta_i, b_r, b_i, z, zd, force,
-              eta_out_r, eta_out_i, force_out, rough_out):
+def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x, node_x, elem_len,
+              circumference, rough, loads, mass, kh, ch, law, dt, n_sub, eta_r, eta_i, b_r,
+              b_i, z, zd, force, eta_out_r, eta_out_i, force_out, rough_out):
     """Run all steps (loops; compiled by numba when present).
 
     Parameters
@@ -141,10 +75,13 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rou
         One-step rail flexibility ``G[a, b] = Re(out diag(h) in^T)[a, b]``, m/N, stored as the
         first ``period`` rows of a block-circulant matrix: ``G[a, b] = gfull[a % period,
         (b - (a - a % period)) % n_dof]`` (``period = n_dof`` stores the full matrix).
-    dofs : (n_steps + 1, n_w, 4) int
-        Rail DOFs of the element under each wheel at each step.
-    shapes : (n_steps + 1, n_w, 4) float
-        Hermite shape values at the contact point.
+    x0 : (n_w,) m
+        Contact positions at step 0 (unwrapped); at step s they are ``x0 + s * step_x``.
+    step_x : float, m
+        Distance run per step.
+    node_x, elem_len : (n_nodes,) m
+        Rail node positions on the circle and the length of the element starting at each.
+    circumference : float, m
     rough : (n_steps + 1, n_w) float
         Unevenness under each wheel, m (positive = bump).
     loads : (n_w,) N; mass : float, kg; kh : float, N/m; ch : float, N/m^1.5
@@ -156,50 +93,121 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rou
     eta_out_r, eta_out_i : (n_out, n); force_out, rough_out : (n_out, n_w)
         Outputs; row 0 must already hold the initial state.
     """
-    n_steps = dofs.shape[0] - 1
+    n_steps = rough.shape[0] - 1
     n_w = loads.shape[0]
     n = rr.shape[0]
     period = gfull.shape[0]
     n_dof = gfull.shape[1]
+    n_nodes = node_x.shape[0]
     c = dt * dt / (4.0 * mass)
     es_r = np.empty(n)
     es_i = np.empty(n)
     zs = np.empty(n_w)
     d0 = np.empty(n_w)
     hmat = np.empty((n_w, n_w))
+    a = np.empty((n_w, n_w))
+    rhs = np.empty(n_w)
     f_new = np.empty(n_w)
-    p_ref = 0.0
+    upd = np.empty(n_w)
+    delta = np.empty(n_w)
+    dofs = np.empty((n_w, 4), dtype=np.int64)
+    shp = np.empty((n_w, 4))
+    p_ref = 1.0
     for j in range(n_w):
         p_ref = max(p_ref, abs(loads[j]))
-    p_ref = max(p_ref, 1.0)
     for s in range(1, n_steps + 1):
-        # free (force-at-end excluded) trapezoidal predictor of the track modes
+        # element under each wheel and its Hermite shape values
+        for j in range(n_w):
+            xm = (x0[j] + s * step_x) % circumference
+            e = np.searchsorted(node_x, xm, side="right") - 1
+            e = min(max(e, 0), n_nodes - 1)
+            le = elem_len[e]
+            xi = min(max((xm - node_x[e]) / le, 0.0), 1.0)
+            e2 = (e + 1) % n_nodes
+            dofs[j, 0] = 2 * e
+            dofs[j, 1] = 2 * e + 1
+            dofs[j, 2] = 2 * e2
+            dofs[j, 3] = 2 * e2 + 1
+            xi2 = xi * xi
+            xi3 = xi2 * xi
+            shp[j, 0] = 1.0 - 3.0 * xi2 + 2.0 * xi3
+            shp[j, 1] = le * (xi - 2.0 * xi2 + xi3)
+            shp[j, 2] = 3.0 * xi2 - 2.0 * xi3
+            shp[j, 3] = le * (xi3 - xi2)
+        # free trapezoidal predictor of the track modes (the end-of-step force left out)
         for m in range(n):
             er = eta_r[m]
             ei = eta_i[m]
             es_r[m] = rr[m] * er - ri[m] * ei + hr[m] * b_r[m] - hi[m] * b_i[m]
             es_i[m] = rr[m] * ei + ri[m] * er + hr[m] * b_i[m] + hi[m] * b_r[m]
+        # compression at the end of the step: delta = d0 - H F
         for j in range(n_w):
             zs[j] = z[j] + dt * zd[j] + c * (2.0 * loads[j] - force[j])
             w = 0.0
-            for a in range(4):
-                dof = dofs[s, j, a]
+            for q in range(4):
+                dof = dofs[j, q]
                 acc = 0.0
                 for m in range(n):
                     acc += out_r[dof, m] * es_r[m] - out_i[dof, m] * es_i[m]
-                w += shapes[s, j, a] * acc
+                w += shp[j, q] * acc
             d0[j] = zs[j] - w + rough[s, j]
             for k in range(n_w):
                 g = 0.0
-                for a in range(4):
-                    da = dofs[s, j, a]
+                for q in range(4):
+                    da = dofs[j, q]
                     ra = da % period
-                    for b in range(4):
-                        cb = (dofs[s, k, b] - (da - ra)) % n_dof
-                        g += shapes[s, j, a] * shapes[s, k, b] * gfull[ra, cb]
+                    for r in range(4):
+                        cb = (dofs[k, r] - (da - ra)) % n_dof
+                        g += shp[j, q] * shp[k, r] * gfull[ra, cb]
                 hmat[j, k] = g
             hmat[j, j] += c
-        _solve_contact(law, d0, hmat, kh, ch, p_ref, force, f_new)
+        # contact forces: linear (I + kh H) F = kh d0; Hertz by Newton from the last force
+        n_iter = 1 if law == 0 else NEWTON_MAX
+        for j in range(n_w):
+            f_new[j] = 0.0 if law == 0 else force[j]
+        for it in range(n_iter):
+            for i in range(n_w):
+                sd = d0[i]
+                for j in range(n_w):
+                    sd -= hmat[i, j] * f_new[j]
+                delta[i] = sd
+            for i in range(n_w):
+                if law == 0:
+                    fd = kh * delta[i]
+                    dfd = kh
+                elif delta[i] > 0.0:
+                    root = np.sqrt(delta[i])
+                    fd = ch * delta[i] * root
+                    dfd = 1.5 * ch * root
+                else:
+                    fd = 0.0
+                    dfd = 0.0
+                rhs[i] = fd - f_new[i]
+                for j in range(n_w):
+                    a[i, j] = dfd * hmat[i, j]
+                a[i, i] += 1.0
+            # Gaussian elimination without pivoting: I + f' H is diagonally dominant
+            for k in range(n_w):
+                for i in range(k + 1, n_w):
+                    fac = a[i, k] / a[k, k]
+                    for j in range(k, n_w):
+                        a[i, j] -= fac * a[k, j]
+                    rhs[i] -= fac * rhs[k]
+            err = 0.0
+            for i in range(n_w - 1, -1, -1):
+                sd = rhs[i]
+                for j in range(i + 1, n_w):
+                    sd -= a[i, j] * upd[j]
+                upd[i] = sd / a[i, i]
+            for i in range(n_w):
+                f_new[i] += upd[i]
+                err = max(err, abs(upd[i]))
+            if err <= NEWTON_TOL * p_ref:
+                break
+        if law != 0:
+            for i in range(n_w):  # converged force is >= 0 up to rounding: clip the rounding
+                f_new[i] = max(f_new[i], 0.0)
+        # wheels (trapezoidal) and track modes with the end-of-step forces
         for j in range(n_w):
             zd[j] += dt / (2.0 * mass) * (2.0 * loads[j] - force[j] - f_new[j])
             z[j] = zs[j] - c * f_new[j]
@@ -208,9 +216,9 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rou
             b_r[m] = 0.0
             b_i[m] = 0.0
         for j in range(n_w):
-            for a in range(4):
-                wgt = shapes[s, j, a] * force[j]
-                dof = dofs[s, j, a]
+            for q in range(4):
+                wgt = shp[j, q] * force[j]
+                dof = dofs[j, q]
                 for m in range(n):
                     b_r[m] += wgt * in_r[dof, m]
                     b_i[m] += wgt * in_i[dof, m]
@@ -228,9 +236,50 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rou
     return 0
 
 
-def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shapes, rough,
-                    loads, mass, kh, ch, law, dt, n_sub, eta_r, eta_i, b_r, b_i, z, zd, force,
-                    eta_out_r, eta_out_i, force_out, rough_out):
+def contact_points_numpy(x, node_x, elem_len, circumference):
+    """Rail DOFs (n, 4), Hermite shape values (n, 4) and slopes (n, 4) at positions ``x``.
+
+    Same rule as the search inside :func:`step_loop`: element ``e`` starts at node ``e``, the
+    last element ends on node 0; ``x`` is wrapped into [0, circumference).
+    """
+    n_nodes = node_x.size
+    xm = np.mod(np.asarray(x, dtype=float), circumference)
+    e = np.clip(np.searchsorted(node_x, xm, side="right") - 1, 0, n_nodes - 1)
+    le = elem_len[e]
+    xi = np.clip((xm - node_x[e]) / le, 0.0, 1.0)
+    e2 = (e + 1) % n_nodes
+    dofs = np.stack([2 * e, 2 * e + 1, 2 * e2, 2 * e2 + 1], axis=-1)
+    xi2 = xi * xi
+    xi3 = xi2 * xi
+    shp = np.stack([1.0 - 3.0 * xi2 + 2.0 * xi3, le * (xi - 2.0 * xi2 + xi3),
+                    3.0 * xi2 - 2.0 * xi3, le * (xi3 - xi2)], axis=-1)
+    slope = np.stack([(-6.0 * xi + 6.0 * xi2) / le, 1.0 - 4.0 * xi + 3.0 * xi2,
+                      (6.0 * xi - 6.0 * xi2) / le, 3.0 * xi2 - 2.0 * xi], axis=-1)
+    return dofs, shp, slope
+
+
+def _contact_numpy(law, d0, hmat, kh, ch, p_ref, f_start):
+    """Contact forces with ``F = law(d0 - H F)`` (numpy; same iteration as the kernel)."""
+    n_w = d0.size
+    if law == LINEAR:
+        return np.linalg.solve(np.eye(n_w) + kh * hmat, kh * d0)
+    f = f_start.copy()
+    for _ in range(NEWTON_MAX):
+        delta = d0 - hmat @ f
+        pos = delta > 0.0
+        root = np.sqrt(np.where(pos, delta, 0.0))
+        fd = np.where(pos, ch * delta * root, 0.0)
+        dfd = np.where(pos, 1.5 * ch * root, 0.0)
+        upd = np.linalg.solve(np.eye(n_w) + dfd[:, None] * hmat, fd - f)
+        f += upd
+        if np.max(np.abs(upd)) <= NEWTON_TOL * p_ref:
+            break
+    return np.maximum(f, 0.0)
+
+
+def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x, node_x,
+                    elem_len, circumference, rough, loads, mass, kh, ch, law, dt, n_sub, eta_r,
+                    eta_i, b_r, b_i, z, zd, force, eta_out_r, eta_out_i, force_out, rough_out):
     """Numpy twin of :func:`step_loop`: same arguments, same maths, vectorised per step."""
     R = rr + 1j * ri
     h = hr + 1j * hi
@@ -238,24 +287,21 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shape
     inp = in_r + 1j * in_i
     eta = eta_r + 1j * eta_i
     b = b_r + 1j * b_i
-    n_steps = dofs.shape[0] - 1
-    n_w = loads.shape[0]
+    n_steps = rough.shape[0] - 1
     period, n_dof = gfull.shape
     c = dt * dt / (4.0 * mass)
-    p_ref = max(float(np.max(np.abs(loads))) if n_w else 0.0, 1.0)
-    f_new = np.empty(n_w)
-    eye = np.eye(n_w)
+    p_ref = max(float(np.max(np.abs(loads))), 1.0)
+    eye = np.eye(loads.size)
     for s in range(1, n_steps + 1):
+        dof, shp, _ = contact_points_numpy(x0 + s * step_x, node_x, elem_len, circumference)
         es = R * eta + h * b
         zs = z + dt * zd + c * (2.0 * loads - force)
-        dof = dofs[s]
-        shp = shapes[s]
         w = np.einsum("ja,jam->j", shp, out[dof].real * es.real - out[dof].imag * es.imag)
         d0 = zs - w + rough[s]
         ra = dof % period
         cb = (dof[None, None, :, :] - (dof - ra)[:, :, None, None]) % n_dof
         hmat = np.einsum("ja,kb,jakb->jk", shp, shp, gfull[ra[:, :, None, None], cb]) + c * eye
-        _solve_contact(law, d0, hmat, kh, ch, p_ref, force.copy(), f_new)
+        f_new = _contact_numpy(law, d0, hmat, kh, ch, p_ref, force)
         zd += dt / (2.0 * mass) * (2.0 * loads - force - f_new)
         z[:] = zs - c * f_new
         force[:] = f_new
@@ -272,46 +318,3 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, dofs, shape
     b_r[:] = b.real
     b_i[:] = b.imag
     return 0
-
-
-@jitted
-def contact_points(x, node_x, elem_len, circumference, dofs, shapes):
-    """Rail DOFs and Hermite shape values of the element under each contact position.
-
-    Parameters
-    ----------
-    x : (n_p,) m
-        Positions along the circle (any real value; wrapped into [0, circumference)).
-    node_x : (n_nodes,) m; elem_len : (n_nodes,) m
-        Node positions and the length of the element starting at each node.
-    circumference : float, m
-    dofs : (n_p, 4) int, out
-        (w, theta) of the element's first and second node (the last element ends on node 0).
-    shapes : (n_p, 4) float, out
-        Hermite shape values N1..N4 at the local coordinate.
-    """
-    n_nodes = node_x.shape[0]
-    for i in range(x.shape[0]):
-        xm = x[i] % circumference
-        e = np.searchsorted(node_x, xm, side="right") - 1
-        if e < 0:
-            e = 0
-        if e > n_nodes - 1:
-            e = n_nodes - 1
-        le = elem_len[e]
-        xi = (xm - node_x[e]) / le
-        if xi < 0.0:
-            xi = 0.0
-        if xi > 1.0:
-            xi = 1.0
-        e2 = (e + 1) % n_nodes
-        dofs[i, 0] = 2 * e
-        dofs[i, 1] = 2 * e + 1
-        dofs[i, 2] = 2 * e2
-        dofs[i, 3] = 2 * e2 + 1
-        xi2 = xi * xi
-        xi3 = xi2 * xi
-        shapes[i, 0] = 1.0 - 3.0 * xi2 + 2.0 * xi3
-        shapes[i, 1] = le * (xi - 2.0 * xi2 + xi3)
-        shapes[i, 2] = 3.0 * xi2 - 2.0 * xi3
-        shapes[i, 3] = le * (xi3 - xi2)

@@ -372,16 +372,6 @@ def _element_matrices(ei, m, le):
     return k, mm
 
 
-def _hermite(xi, le):
-    """Shape values (n, 4) and x-derivatives (n, 4) at local coordinates xi in [0, 1]."""
-    xi = np.asarray(xi, dtype=float)
-    n = np.stack([1 - 3 * xi ** 2 + 2 * xi ** 3, le * (xi - 2 * xi ** 2 + xi ** 3),
-                  3 * xi ** 2 - 2 * xi ** 3, le * (xi ** 3 - xi ** 2)], axis=-1)
-    d = np.stack([(-6 * xi + 6 * xi ** 2) / le, 1 - 4 * xi + 3 * xi ** 2,
-                  (6 * xi - 6 * xi ** 2) / le, 3 * xi ** 2 - 2 * xi], axis=-1)
-    return n, d
-
-
 @dataclass(frozen=True)
 class _Mesh:
     node_x: np.ndarray     # (n_nodes,) m
@@ -389,22 +379,6 @@ class _Mesh:
     n_nodes: int
     sleeper_nodes: np.ndarray  # (n_bays,)
     circumference: float
-
-    def locate(self, x):
-        """Element index (int array) and its (n, 4) rail DOFs, local xi for positions x."""
-        x = np.mod(np.asarray(x, dtype=float), self.circumference)
-        e = np.searchsorted(self.node_x, x, side="right") - 1
-        e = np.clip(e, 0, self.n_nodes - 1)
-        xi = np.clip((x - self.node_x[e]) / self.elem_len[e], 0.0, 1.0)
-        e2 = (e + 1) % self.n_nodes
-        dofs = np.stack([2 * e, 2 * e + 1, 2 * e2, 2 * e2 + 1], axis=-1)
-        return e, dofs, xi
-
-    def shapes(self, x):
-        """Rail DOFs (..., 4), shape values (..., 4) and slopes (..., 4) at positions x."""
-        e, dofs, xi = self.locate(x)
-        n, d = _hermite(xi, self.elem_len[e])
-        return dofs, n, d
 
 
 def _assemble(track):
@@ -713,7 +687,9 @@ class TrackResult:
         -------
         (n_t,) m
         """
-        dofs, n, _ = self._mesh.shapes(np.array([float(x)]))
+        mesh = self._mesh
+        dofs, n, _ = _kernels.contact_points_numpy(np.array([float(x)]), mesh.node_x,
+                                                   mesh.elem_len, mesh.circumference)
         psi = n[0] @ self._out_dof[dofs[0]]  # (n,) complex
         return self._eta_r @ psi.real - self._eta_i @ psi.imag
 
@@ -901,20 +877,10 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     x0_straight = raw[0] - 0.5 * (raw[0] + raw[-1])
     centre0 = -0.5 * laps * circ - x0_straight
     lead0 = centre0 + 0.5 * vehicle.span
-    wheel_x = lead0 - a_pos[None, :] + speed * t_step[:, None]  # unwrapped, (n_steps+1, n_w)
-    use_numba = kernel == "numba" or (kernel == "auto" and _kernels.HAVE_NUMBA)
-    if use_numba:
-        flat_dofs = np.empty((wheel_x.size, 4), dtype=np.int64)
-        flat_shp = np.empty((wheel_x.size, 4))
-        _kernels.contact_points(wheel_x.ravel(), mesh.node_x, mesh.elem_len, mesh.circumference,
-                                flat_dofs, flat_shp)
-        dofs = flat_dofs.reshape(wheel_x.shape + (4,))
-        shp = flat_shp.reshape(wheel_x.shape + (4,))
-    else:
-        dofs, shp, _ = mesh.shapes(wheel_x)
-        dofs = np.ascontiguousarray(dofs, dtype=np.int64)
-        shp = np.ascontiguousarray(shp)
-    _, _, dshp0 = mesh.shapes(wheel_x[0])  # slopes at the start (initial rail velocity)
+    x0 = lead0 - a_pos                      # contact positions at t = 0 (unwrapped), m
+    dofs0, shp0, dshp0 = _kernels.contact_points_numpy(x0, mesh.node_x, mesh.elem_len,
+                                                       mesh.circumference)
+    wheel_x = x0[None, :] + speed * (np.arange(n_out) / fs)[:, None]  # at output times
 
     # ---- unevenness along the distance each wheel rolls (no repetition between laps)
     if unevenness is not None:
@@ -924,7 +890,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         slope0 = np.gradient(pr, px)
         rough_rate0 = speed * np.interp(dist[0], px, slope0)
     else:
-        rough = np.zeros_like(wheel_x)
+        rough = np.zeros((n_steps + 1, a_pos.size))
         rough_rate0 = np.zeros(a_pos.size)
     rough = np.ascontiguousarray(rough)
 
@@ -933,15 +899,15 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     n_rail = out_dof.shape[0]
     f0 = np.zeros(n_rail)   # static axle loads on the rail DOFs (Hermite consistent loads)
     fd0 = np.zeros(n_rail)  # their rate as the train moves, speed * dN/dx * P
-    np.add.at(f0, dofs[0], shp[0] * loads[:, None])
-    np.add.at(fd0, dofs[0], speed * dshp0 * loads[:, None])
+    np.add.at(f0, dofs0, shp0 * loads[:, None])
+    np.add.at(fd0, dofs0, speed * dshp0 * loads[:, None])
     eta = f0 @ model.init_d + fd0 @ model.init_v
     b0 = f0 @ in_dof
-    w0 = np.real(np.einsum("ja,jan,n->j", shp[0], out_dof[dofs[0]], eta))
+    w0 = np.real(np.einsum("ja,jan,n->j", shp0, out_dof[dofs0], eta))
     # rail velocity under the wheel (contact point moving): Re(N psi eta' + v N' psi eta)
     eta_rate = model.lam * eta + b0
-    wd0 = np.real(np.einsum("ja,jan,n->j", shp[0], out_dof[dofs[0]], eta_rate)
-                  + speed * np.einsum("ja,jan,n->j", dshp0, out_dof[dofs[0]], eta))
+    wd0 = np.real(np.einsum("ja,jan,n->j", shp0, out_dof[dofs0], eta_rate)
+                  + speed * np.einsum("ja,jan,n->j", dshp0, out_dof[dofs0], eta))
     kh = vehicle.contact_stiffness
     ch = vehicle.hertz_constant()
     law = _kernels.HERTZ if vehicle.contact == "hertz" else _kernels.LINEAR
@@ -959,20 +925,23 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     rough_out = np.empty((n_out, a_pos.size))
     eta_out_r[0], eta_out_i[0] = eta.real, eta.imag
     force_out[0], rough_out[0] = force, rough[0]
-    loop = _kernels.step_loop if use_numba else _kernels.step_loop_numpy
     args = [np.ascontiguousarray(v) for v in (
         amp.real, amp.imag, gain.real, gain.imag, out_dof.real, out_dof.imag, in_dof.real,
         in_dof.imag, gfull)]
     state = [np.ascontiguousarray(eta.real), np.ascontiguousarray(eta.imag),
              np.ascontiguousarray(b0.real), np.ascontiguousarray(b0.imag), z, zd, force]
-    loop(*args, dofs, shp, rough, loads, float(vehicle.wheelset_mass), float(kh), float(ch),
-         int(law), float(dt), int(n_sub), *state, eta_out_r, eta_out_i, force_out, rough_out)
+    use_numba = kernel == "numba" or (kernel == "auto" and _kernels.HAVE_NUMBA)
+    loop = _kernels.step_loop if use_numba else _kernels.step_loop_numpy
+    loop(*args, np.ascontiguousarray(x0), float(speed * dt), mesh.node_x, mesh.elem_len,
+         float(mesh.circumference), rough, loads, float(vehicle.wheelset_mass), float(kh),
+         float(ch), int(law), float(dt), int(n_sub), *state, eta_out_r, eta_out_i, force_out,
+         rough_out)
 
     sleeper_forces = eta_out_r @ sleeper_map.real.T - eta_out_i @ sleeper_map.imag.T
     time = np.arange(n_out) / fs
     return TrackResult(
         time=time, sleeper_forces=sleeper_forces, contact_forces=force_out,
-        roughness=rough_out, wheel_x=np.mod(wheel_x[::n_sub], circ), track=track,
+        roughness=rough_out, wheel_x=np.mod(wheel_x, circ), track=track,
         vehicle=vehicle, speed=speed, laps=laps, fs=fs, static_loads=bool(static_loads),
         unevenness=unevenness, dt=dt, n_modes=model.n_modes, _eta_r=eta_out_r, _eta_i=eta_out_i,
         _out_dof=out_dof,
