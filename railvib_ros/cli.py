@@ -23,8 +23,8 @@ __all__ = ["main", "ProgressBar", "parse_overrides"]
 class ProgressBar:
     """A plain-text progress bar on a stream (stderr), no dependencies.
 
-    Call it as ``bar(fraction, message)``; it redraws one line (``\\r``) when the stream is
-    a terminal and prints one line per stage otherwise.
+    Call it as ``bar(fraction, message)``; it redraws one line (carriage return) when the
+    stream is a terminal and prints one line per stage otherwise.
     """
 
     def __init__(self, stream=None, width=30, enabled=True):
@@ -63,6 +63,12 @@ def parse_overrides(items):
             raise ValueError(f"--set {item!r}: expected NAME=VALUE, e.g. simulation.speed=40.0")
         out[name.strip()] = yaml.safe_load(value)
     return out
+
+
+def _averaging(pred):
+    times = sorted({round(b.averaging_time, 6) for b in pred.bands.values()})
+    return " / ".join(f"{t:g} s" for t in times) + (
+        " (passage time)" if pred.scenario.analysis.averaging == "passage" else " (record)")
 
 
 def _parser():
@@ -104,7 +110,7 @@ def main(argv=None):
         print(f"railvib_predict: note: {out['plot_note']}", file=sys.stderr)
     print(f"railvib_predict: {pred.scenario.name} (digest {pred.digest}) -> {args.out}: "
           f"bands.csv, velocity.npz, config.yaml, summary.json, {len(out['plots'])} plots; "
-          f"levels averaged over {pred.passage_time:.3f} s (passage time); "
+          f"levels averaged over {_averaging(pred)}; "
           f"{pred.timings['total']:.2f} s", file=sys.stderr)
     return 0
 

@@ -211,8 +211,9 @@ def _polar(y):
 def _interp_frequency(ft, y, freqs, polar=None, groups=None):
     """Interpolate mobilities y (n_ft, n_r) from the grid ft to freqs (Hz).
 
-    Linear in log|Y| and in the trend-unwrapped phase (never in real/imaginary parts).
-    Below ft[0] the mobility is continued as Y(ft[0])·f/ft[0] (a mobility iω·α vanishes
+    log|Y| linear in lg f (exact for power laws such as |Y| ∝ f at low frequency) and
+    the trend-unwrapped phase linear in f (exact for a pure delay); never real/imaginary
+    parts. Below ft[0] the mobility is continued as Y(ft[0])·f/ft[0] (a mobility iω·α vanishes
     linearly at DC with α tending to its static value); above ft[-1] it is zero (callers
     taper or stop below it). ``polar``: precomputed :func:`_polar` (y). ``groups``:
     int (n_c, n_g); if given, output column c is the mean of the interpolated columns
@@ -242,12 +243,14 @@ def _interp_frequency(ft, y, freqs, polar=None, groups=None):
     inside = np.flatnonzero((freqs >= ft[0]) & (freqs <= ft[-1]))
     if not inside.size:
         return out
-    j = np.clip(np.searchsorted(ft, freqs[inside], side="right") - 1, 0, ft.size - 2)
-    w = ((freqs[inside] - ft[j]) / (ft[j + 1] - ft[j]))[:, None]
+    fi = freqs[inside]
+    j = np.clip(np.searchsorted(ft, fi, side="right") - 1, 0, ft.size - 2)
+    w = ((fi - ft[j]) / (ft[j + 1] - ft[j]))[:, None]              # phase: linear in f
+    wl = (np.log(fi / ft[j]) / np.log(ft[j + 1] / ft[j]))[:, None]  # log|Y|: in lg f
 
     def fill(rows):
-        jj, ww = j[rows], w[rows]
-        a = lm[jj] * (1 - ww) + lm[jj + 1] * ww
+        jj, ww, wwl = j[rows], w[rows], wl[rows]
+        a = lm[jj] * (1 - wwl) + lm[jj + 1] * wwl
         b = ph[jj] * (1 - ww) + ph[jj + 1] * ww
         z = np.empty(a.shape, dtype=complex)
         np.cos(b, out=z.real)

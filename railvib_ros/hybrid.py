@@ -37,12 +37,12 @@ __all__ = ["ForceRecord", "Prediction", "Chain", "force_record", "predict",
 EXCITATIONS = ("smooth", "unevenness", "total")
 IMPULSE_SECONDS = 2.0
 """Length of the impulse responses, s (the slowest wave, ≈110 m/s, crosses 100 m in 0.9 s)."""
-IMPULSE_LEAD_SECONDS = 0.125
+IMPULSE_LEAD_SECONDS = 0.25
 """Part of the (acausal, hysteretic) impulse responses kept before t = 0, s.
 
 h is stored delayed by this much: offline :func:`coupling.convolve` shifts back, streaming
 (nodes) has this latency. With 0 the truncated precursor (≈8 % of the energy of the
-nearest sleeper's response at 0 m) costs up to 9 dB at 1 Hz; with 0.125 s ≤ 0.2 dB.
+nearest sleeper's response at 0 m) costs up to 9 dB at 1 Hz; with 0.25 s ≤ 0.1 dB.
 """
 
 
@@ -163,12 +163,12 @@ class Chain:
                            excitation=excitation)
 
     def bands(self):
-        """The one-third octave bands of ``analysis.band_min`` … ``band_max``."""
+        """Return the one-third octave bands of ``analysis.band_min`` … ``band_max``."""
         a = self.scenario.analysis
         return third_octave_bands(a.band_min, a.band_max)
 
     def impulse_lead(self, fs):
-        """Samples of response before t = 0 in :meth:`impulse_responses` (the latency)."""
+        """Return the samples kept before t = 0 in :meth:`impulse_responses` (the latency)."""
         return int(round(IMPULSE_LEAD_SECONDS * fs))
 
     def _f_rec(self, rec):
