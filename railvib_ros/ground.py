@@ -22,7 +22,7 @@ For a unit total force,
   (k ĝ - C) L J0 + C L J0; the second part integrates in closed form to the static
   disc-load displacement (elliptic integrals).  The remainder decays like
   (kₛ/k)² (ka)^{-3/2} (plus e^{-2kh} layer terms), so the integral can be truncated at
-  k_max(f) = max(k_max_layer/h_min, k_max_factor·ω/cₛ,min).
+  k_max(f) = max(k_max_layer/h_min, k_max_disc/a, k_max_factor·ω/cₛ,min).
 * **Contour.** Real axis.  With hysteretic damping η > 0 every pole (Rayleigh and
   guided modes) and branch point (kₚ, kₛ of the half-space) lies off the real axis at
   a distance ≈ ηk/2, so the integrand is smooth on the axis; no contour deformation
@@ -145,6 +145,10 @@ class Quadrature:
         k_max(f) ≥ k_max_factor · ω / cs_min.
     k_max_layer : float
         k_max ≥ k_max_layer / h_min (layer interaction decays like e^{-2kh}).
+    k_max_disc : float
+        k_max ≥ k_max_disc / a: the remainder (kĝ - C) ∝ (kₛ/k)² times the disc factor
+        (ka)^{-3/2} leaves a truncation error ~ (kₛa)² (k_max a)^{-5/2}, 1e-6 of the
+        driving point at 5 Hz for k_max a = 25 (6e-4 if the disc were ignored).
     compliance_step : float, rad/m
         Largest step of the grid on which ĝ is evaluated; ĝ varies on scales ηk/2 and
         1/h, much longer than the J0(kr) period at large r, so it is evaluated on a
@@ -164,6 +168,7 @@ class Quadrature:
     rel_step_per_eta: float = 0.125
     k_max_factor: float = 16.0
     k_max_layer: float = 12.0
+    k_max_disc: float = 25.0
     compliance_step: float = 0.025
     tail_start: float = 1.5
     tail_ratio: float = 0.025
@@ -182,7 +187,8 @@ class Quadrature:
                                    tail_start=self.tail_start * factor,
                                    tail_ratio=self.tail_ratio / factor,
                                    k_max_factor=self.k_max_factor * factor,
-                                   k_max_layer=self.k_max_layer * factor)
+                                   k_max_layer=self.k_max_layer * factor,
+                                   k_max_disc=self.k_max_disc * factor)
 
 
 def _as_1d(name, values, unit, allow_zero):
@@ -315,12 +321,12 @@ class LayeredGround:
         k_floor = 0.25 * 2.0 * np.pi * min(f_min, 0.1) / cp_max
         return _k.wavenumber_grid(k_top, step, q.rel_step_per_eta * eta_min, k_floor)
 
-    def _k_max(self, f):
+    def _k_max(self, f, a):
         q = self.quadrature
         cs_min = min(lay.cs for lay in self.layers)
         finite = [lay.thickness for lay in self.layers[:-1]]
-        k_layer = q.k_max_layer / min(finite) if finite else 0.0
-        return np.maximum(k_layer, q.k_max_factor * 2.0 * np.pi * f / cs_min)
+        k_low = max(q.k_max_layer / min(finite) if finite else 0.0, q.k_max_disc / a)
+        return np.maximum(k_low, q.k_max_factor * 2.0 * np.pi * f / cs_min)
 
     def _tail_subset(self, k, omega_max):
         """Return the indices into ``k`` where ĝ is evaluated for one frequency block."""
@@ -343,7 +349,7 @@ class LayeredGround:
         top = self.layers[0]
         C = (1.0 - top.poisson_ratio) / top.shear_modulus      # k ĝ → C as k → ∞
         q = self.quadrature
-        kmax = self._k_max(f)
+        kmax = self._k_max(f, a)
         # fine (Bessel) grid for J0(kr) up to max_radius; coarse grid for ĝ
         kf, w = self._grid(f.min(), kmax.max(), q.step_phase / q.max_radius)
         k, _ = self._grid(f.min(), kmax.max() * 1.0001,

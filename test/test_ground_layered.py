@@ -108,11 +108,14 @@ def test_wavenumber_integration_converged():
     (material attenuation e^{-η k r/2}), and the absolute change there, bounded below,
     is what matters to any sum over load points.
     """
-    f = np.array([1.0, 2.0, 5.0, 10.0, 16.0, 20.0, 35.0, 50.0, 80.0, 120.0, 175.0, 250.0])
-    r = np.arange(0.0, 100.01, 0.2)
+    f = np.array([1.0, 5.0, 16.0, 35.0, 80.0, 150.0, 250.0])
+    r = np.arange(0.0, 100.01, 0.5)          # 0.5 m: the refined J0 grid is costly
     for ground in (SOFT, STIFF):
-        coarse = ground.receptance(f, r)
-        fine = LayeredGround(ground.layers, ground.quadrature.refined(2.0)).receptance(f, r)
+        refined = LayeredGround(ground.layers, ground.quadrature.refined(2.0))
+        # one frequency per call: each then uses only its own k_max(f) (in a batch, a block
+        # of frequencies shares the largest k_max of the block, which would flatter the test)
+        coarse = np.vstack([ground.receptance([fi], r) for fi in f])
+        fine = np.vstack([refined.receptance([fi], r) for fi in f])
         h0 = np.abs(fine[:, :1])
         # absolute change below 2e-5 of the driving point everywhere (measured ≤ 9e-6)
         assert np.max(np.abs(coarse - fine) / h0) < 2e-5
