@@ -53,7 +53,7 @@ def _run(cmd, env, cwd, timeout):
 
 @pytest.fixture(scope='module')
 def workspace(tmp_path_factory):
-    """A colcon workspace with a copy of this package in src/."""
+    """Create a colcon workspace with a copy of this package in src/."""
     ws = tmp_path_factory.mktemp('colcon_ws')
     src = ws / 'src' / 'railvib_ros'
     src.mkdir(parents=True)
@@ -89,8 +89,8 @@ def _clean_env(ros_domain_id):
 
 
 def _site_packages(prefix):
-    purelib = sysconfig.get_path('purelib', vars={'base': str(prefix),
-                                                 'platbase': str(prefix)})
+    base = {'base': str(prefix), 'platbase': str(prefix)}
+    purelib = sysconfig.get_path('purelib', vars=base)
     return Path(purelib) / 'railvib_ros'
 
 

@@ -114,7 +114,8 @@ def test_publish_subscribe_across_processes(ros_env, ros_domain_id, tmp_path):
         executor.add_node(node)
         proc = subprocess.Popen(
             [sys.executable, '-c', PUBLISHER, str(n_blocks), str(n_values)], env=ros_env,
-            cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 60.0
         while len(blocks) < n_blocks and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
