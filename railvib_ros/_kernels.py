@@ -118,11 +118,20 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x, node_
     for s in range(1, n_steps + 1):
         # element under each wheel and its Hermite shape values
         for j in range(n_w):
-            xm = (x0[j] + s * step_x) % circumference
-            e = np.searchsorted(node_x, xm, side="right") - 1
-            e = min(max(e, 0), n_nodes - 1)
+            xm = x0[j] + s * step_x
+            xm -= circumference * np.floor(xm / circumference)
+            e = 0  # bisection: last node with node_x <= xm
+            e_end = n_nodes
+            while e_end - e > 1:
+                mid = (e + e_end) // 2
+                if node_x[mid] <= xm:
+                    e = mid
+                else:
+                    e_end = mid
             le = elem_len[e]
-            xi = min(max((xm - node_x[e]) / le, 0.0), 1.0)
+            xi = (xm - node_x[e]) / le
+            if xi > 1.0:
+                xi = 1.0
             e2 = (e + 1) % n_nodes
             dofs[j, 0] = 2 * e
             dofs[j, 1] = 2 * e + 1

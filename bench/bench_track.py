@@ -1,0 +1,153 @@
+"""Benchmark of the vehicle/track time-domain model (railvib_ros.track.simulate).
+
+Times, on one core (BLAS limited to one thread):
+
+* the 4-lap passenger run (60 bays, modes to 3 kHz, 25 m/s, unevenness and axle loads,
+  5.76 s simulated) once warm, best of several runs, and its real-time factor;
+* the reference in the same run: the numpy twin of the step loop (same maths, one vectorised
+  numpy step at a time), with an equality check, so the speed-up survives a noisy machine;
+* a fresh interpreter doing the same run, with the numba cache as it is and with an empty
+  cache (compilation included).
+
+Also prints the checks a reader wants beside the times: static deflection against the beam on
+elastic foundation, the sleeper-passing line, and what a 800 Hz mode cut-off does to the
+smooth-track rail displacement spectrum.
+
+Usage: ``python3 bench/bench_track.py [--quick]`` (``--quick``: toy size, for CI).
+"""
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core: set before numpy loads BLAS
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from railvib_ros import _kernels  # noqa: E402
+from railvib_ros.track import (TrackParams, VehicleParams, boef_deflection,  # noqa: E402
+                               simulate)
+from railvib_ros.unevenness import Unevenness  # noqa: E402
+
+
+def _best(func, repeat):
+    """Best wall time (s) of ``repeat`` calls and the last result."""
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = func()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def _fresh_process(code, env_extra):
+    """Wall time (s) of a fresh interpreter running ``code``."""
+    env = dict(os.environ)
+    env.update(env_extra)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    return time.perf_counter() - t0
+
+
+def _bands(x, fs, centres):
+    spec = np.abs(np.fft.rfft(np.hanning(x.size) * x)) ** 2
+    f = np.fft.rfftfreq(x.size, 1.0 / fs)
+    return np.array([10 * np.log10(spec[(f >= c * 10 ** -0.05) & (f < c * 10 ** 0.05)].sum())
+                     for c in centres])
+
+
+def main(argv=None):
+    """Run the benchmark and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="toy size (CI)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        track = TrackParams(n_bays=24, mode_cutoff=1500.0)
+        vehicle = VehicleParams(name="single", axle_positions=(0.0,), axle_loads=(1e5,),
+                                wheelset_mass=1200.0, contact_stiffness=2.42e9)
+        laps, repeat = 1, 2
+    else:
+        track, vehicle, laps, repeat = TrackParams(), VehicleParams.passenger(), 4, 5
+    rough = Unevenness.default(seed=1)
+    run = dict(speed=25.0, laps=laps, unevenness=rough, static_loads=True)
+    print(f"numba installed: {_kernels.HAVE_NUMBA}")
+    simulate(track, vehicle, **dict(run, laps=1))  # warm-up (compilation, caches)
+    t_fast, fast = _best(lambda: simulate(track, vehicle, **run), repeat)
+    t_ref, ref = _best(lambda: simulate(track, vehicle, kernel="numpy", **run), 1)
+    simulated = fast.time[-1] + 1.0 / fast.fs
+    scale = np.max(np.abs(ref.contact_forces))
+    diff = max(np.max(np.abs(fast.contact_forces - ref.contact_forces)),
+               np.max(np.abs(fast.sleeper_forces - ref.sleeper_forces))) / scale
+    print(f"run: {track.n_bays} bays, {fast.n_modes} modes <= {track.mode_cutoff:g} Hz, "
+          f"{vehicle.n_axles} axles, {simulated:.2f} s simulated, dt = {fast.dt * 1e3:.3f} ms")
+    print(f"warm wall time (best of {repeat}): {t_fast:.3f} s = "
+          f"{simulated / t_fast:.1f} x real time")
+    print(f"reference (numpy twin, same maths): {t_ref:.3f} s; ratio {t_ref / t_fast:.1f} x; "
+          f"max difference {diff:.1e} of the peak force")
+    kind = "quick" if args.quick else "full"
+    code = ("import os; os.environ['OMP_NUM_THREADS']='1'; os.environ['OPENBLAS_NUM_THREADS']="
+            "'1'\nimport sys; sys.argv=['x'];\n"
+            "from bench.bench_track import _fresh_run; _fresh_run(%r)" % kind)
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {"PYTHONPATH": os.pathsep.join([repo, os.environ.get("PYTHONPATH", "")])}
+    t_warm_cache = _fresh_process(code, env)
+    with tempfile.TemporaryDirectory() as cache:
+        t_cold = _fresh_process(code, dict(env, NUMBA_CACHE_DIR=cache))
+    print(f"fresh process (imports + run): {t_warm_cache:.2f} s with the numba cache, "
+          f"{t_cold:.2f} s with an empty cache (compilation included)")
+    if args.quick:
+        return 0
+
+    smooth = simulate(track, vehicle, speed=25.0, laps=4)
+    u = smooth.rail_displacement(18.0)
+    circ = track.circumference
+    refu = sum(boef_deflection(np.mod(smooth.wheel_x[:, 0] - a - 18.0 + circ / 2, circ)
+                               - circ / 2, track, p)
+               for a, p in zip(vehicle.axle_positions, vehicle.axle_loads))
+    print(f"static deflection peak: {u.max() * 1e3:.3f} mm (BOEF {refu.max() * 1e3:.3f} mm), "
+          f"max deviation {np.max(np.abs(u - refu)) / refu.max() * 100:.2f} % of the peak")
+    total = sum(vehicle.axle_loads)
+    s = smooth.sleeper_forces.sum(axis=1) / total - 1.0
+    print(f"sum of sleeper forces / axle loads - 1: {s.min() * 100:+.3f} % .. "
+          f"{s.max() * 100:+.3f} %")
+    fc = smooth.contact_forces[:, 0] - smooth.contact_forces[:, 0].mean()
+    spec = np.abs(np.fft.rfft(fc)) * 2 / fc.size
+    f = np.fft.rfftfreq(fc.size, 1 / smooth.fs)
+    band = (f > 2) & (f < 500)
+    k = np.argmax(spec[band])
+    print(f"smooth-track contact force: largest line {f[band][k]:.2f} Hz "
+          f"({spec[band][k]:.0f} N amplitude); v/spacing = {25.0 / 0.6:.2f} Hz")
+    centres = 10.0 ** (np.arange(4, 25) / 10.0)
+    lv = {}
+    for cut in (800.0, 3000.0, math.inf):
+        r = simulate(TrackParams(mode_cutoff=cut), vehicle, speed=25.0, laps=4)
+        lv[cut] = _bands(r.rail_displacement(18.3), r.fs, centres)
+    print("smooth-track rail displacement (x = 18.3 m), one-third octave bands, "
+          "level re all modes, dB:")
+    print("  band Hz " + " ".join(f"{c:6.1f}" for c in centres))
+    print("  800 Hz  " + " ".join(f"{d:6.1f}" for d in lv[800.0] - lv[math.inf]))
+    print("  3 kHz   " + " ".join(f"{d:6.1f}" for d in lv[3000.0] - lv[math.inf]))
+    return 0
+
+
+def _fresh_run(kind):
+    """Body of the fresh-process timing: the same run as the benchmark, once."""
+    if kind == "quick":
+        track = TrackParams(n_bays=24, mode_cutoff=1500.0)
+        vehicle = VehicleParams(name="single", axle_positions=(0.0,), axle_loads=(1e5,),
+                                wheelset_mass=1200.0, contact_stiffness=2.42e9)
+        laps = 1
+    else:
+        track, vehicle, laps = TrackParams(), VehicleParams.passenger(), 4
+    simulate(track, vehicle, speed=25.0, laps=laps, unevenness=Unevenness.default(seed=1))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
