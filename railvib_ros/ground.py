@@ -44,6 +44,17 @@ For a unit total force,
   2π/Δk - r (≈ 500 m by default), where the attenuated field is negligible.
   Radii beyond ``max_radius`` are rejected.
 
+Accuracy (pinned in test/test_ground_*.py)
+------------------------------------------
+* Doubling every upper limit and halving every step changes H by < 2e-5 |H(0)| for
+  0 ≤ r ≤ 100 m, 1–250 Hz, i.e. < 0.1 dB and < 1° wherever |H(r)| is within 80 dB of the
+  driving point.  Further out (e.g. 30 m at 250 Hz on the soft ground, 135 dB below
+  the driving point) the relative error is not controlled: a real-axis rule cannot
+  resolve a result 1e-7 of the integrand it sums, and such values carry no weight in
+  any sum over load points.
+* Against scipy.integrate.quad of the same integral: < 1e-6 |H(0)| (bench/bench_ground.py).
+* Frequencies must be > 0 (mobility is 0 at 0 Hz; use e.g. 0.1 Hz for the static limit).
+
 References: Kausel & Roësset, Bull. Seismol. Soc. Am. 71 (1981) 1743–1761;
 Triepaischajonsak & Thompson, J. Sound Vib. 335 (2015) 147–173 (§3, §4.1, Table 1–2).
 """
@@ -476,8 +487,15 @@ class MobilityTable:
     profile (which carries the kink at the disc edge).  Unwrapping removes a reference
     propagation phase estimated from the table (see ``_unwrap_along``), which is what
     makes the 0.2 m grid usable at 250 Hz on the soft ground where the phase turns by
-    ~3 rad per step.  The accuracy
-    against direct evaluation is pinned in ``test/test_ground_table.py``.
+    ~3 rad per step.  Extra nodes at the disc edge r = d/2 (and d/2 ± d/12), where Y(r)
+    has a kink, are computed with the table and used for interpolation only.
+
+    Accuracy against direct evaluation at off-grid points (worst case, midpoints), where
+    |Y| is within 40 dB of the driving point, soft ground, 0.2 m / 0.5 Hz grid: ≤ 0.11 dB
+    and ≤ 0.4° up to 100 Hz, 0.23 dB / 1.6° at 150 Hz, 0.6 dB / 2° at 175 Hz, 4 dB / 20° at
+    250 Hz (the 0.45 m Rayleigh wavelength sampled at 2.2 points).  A 0.1 m grid gives
+    ≤ 0.3 dB / 1° up to 200 Hz and 1.5 dB / 6° at 250 Hz.  Pinned in
+    ``test/test_ground_table.py``.
     """
 
     ground: LayeredGround
@@ -529,9 +547,13 @@ class MobilityTable:
         # profile removes it before interpolating, and is multiplied back afterwards
         shape = np.log(_k.static_disc_displacement(d_all, 0.5 * ld))
         logmag = np.log(np.maximum(np.abs(v_all), _TINY)) - shape[None, :]
+        phase = _unwrap_along(v_all, d_all, axis=1)
         object.__setattr__(self, "_nodes", d_all)
-        object.__setattr__(self, "_logmag", logmag)
-        object.__setattr__(self, "_phase", _unwrap_along(v_all, d_all, axis=1))
+        object.__setattr__(self, "_phase", phase)
+        if d_all.size > 1:      # interpolants built once; mobility() only evaluates them
+            from scipy.interpolate import PchipInterpolator
+            object.__setattr__(self, "_interp_r", (PchipInterpolator(d_all, logmag, axis=1),
+                                                   PchipInterpolator(d_all, phase, axis=1)))
 
     def mobility(self, radii, freqs=None):
         """Interpolated transfer mobility.
@@ -557,7 +579,8 @@ class MobilityTable:
             y = np.repeat(self.values, r.size, axis=1)
         else:
             rq = np.minimum(r, d[-1])
-            y = _interp_polar(self._nodes, self._logmag, self._phase, rq, axis=1)
+            lm, ph = self._interp_r
+            y = np.exp(lm(rq) + 1j * ph(rq))
             y *= _k.static_disc_displacement(rq, 0.5 * self.load_diameter)[None, :]
         if freqs is None:
             return y
