@@ -16,7 +16,7 @@ FREQS = np.arange(0.5, 150.01, 0.5)               # 0.5 Hz grid (paper-like)
 
 @pytest.fixture(scope="module")
 def table(tmp_path_factory):
-    """The soft-ground table on the default 0.2 m grid, without touching the user cache."""
+    """Build the soft-ground table on the default 0.2 m grid, bypassing the user cache."""
     return MobilityTable(SOFT, FREQS, distances=np.arange(0.0, 100.01, 0.2), cache=False)
 
 
@@ -86,7 +86,7 @@ def test_phase_unwrapping_survives_three_radians_per_step():
 
 @pytest.fixture
 def cache_dir(tmp_path, monkeypatch):
-    """A private cache directory via RAILVIB_CACHE_DIR."""
+    """Point RAILVIB_CACHE_DIR at a private directory."""
     monkeypatch.setenv(cache.ENV_VAR, str(tmp_path))
     return tmp_path
 
@@ -137,6 +137,6 @@ def test_cache_directory_default_and_override(monkeypatch, tmp_path):
 
 
 def test_table_values_are_read_only(table):
-    """values is shared with the cache: it must not be modified in place."""
+    """Table values are shared with the cache: they must not be modified in place."""
     with pytest.raises(ValueError):
         table.values[0, 0] = 0.0
