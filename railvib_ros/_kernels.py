@@ -301,8 +301,13 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x,
     c = dt * dt / (4.0 * mass)
     p_ref = max(float(np.max(np.abs(loads))), 1.0)
     eye = np.eye(loads.size)
+    # contact points of all steps at once (the kernel finds them step by step, same rule)
+    steps = np.arange(n_steps + 1, dtype=float)[:, None]
+    dof_all, shp_all, _ = contact_points_numpy(x0[None, :] + steps * step_x, node_x,
+                                               elem_len, circumference)
     for s in range(1, n_steps + 1):
-        dof, shp, _ = contact_points_numpy(x0 + s * step_x, node_x, elem_len, circumference)
+        dof = dof_all[s]
+        shp = shp_all[s]
         es = R * eta + h * b
         zs = z + dt * zd + c * (2.0 * loads - force)
         w = np.einsum("ja,jam->j", shp, out[dof].real * es.real - out[dof].imag * es.imag)

@@ -4,25 +4,41 @@ Model
 -----
 * Both rails as one Euler-Bernoulli beam (``bending_stiffness`` EI, ``rail_mass`` m per metre,
   no rail damping), ``elements_per_bay`` Hermite beam elements per sleeper bay, ``n_bays`` bays
-  closed into a **circle** (the last node is the first node: same displacement and rotation).
+  closed into a **circle** (the last element ends on the first node: same displacement and
+  rotation).
 * At every sleeper: a rail pad (vertical ``pad_stiffness``, ``pad_damping`` between the rail
   node and the sleeper; ``pad_rotational_stiffness`` resisting the rail rotation about the
   transverse axis, the sleeper itself not rotating), the sleeper mass, and the **equivalent
   ballast + ground support** ``ballast_stiffness`` keq, ``ballast_damping`` ceq to a rigid base.
-* Track solved by modal summation: undamped modes up to ``mode_cutoff`` (3 kHz, as the paper)
-  with the non-proportional damping kept as the full modal damping matrix ``D = Phi^T C Phi``.
-  The first-order modal system ``d/dt [q, q'] = A [q, q'] + [0, Phi_c^T F]`` is diagonalised
-  once (complex modes ``A V = V Lambda``), so every step costs O(n_modes x n_wheels).
+* Track solved by modal summation: undamped modes up to ``mode_cutoff`` (3 kHz as in the paper:
+  147 modes for the reference track) with the non-proportional damping kept as the full modal
+  damping matrix ``D = Phi^T C Phi``. The first-order modal system
+  ``d/dt [q, q'] = [[0, I], [-Omega^2, -D]] [q, q'] + [0, Phi^T f]`` is diagonalised once
+  (complex modes), so a time step costs O(n_modes x n_wheels). On a uniformly spaced circle the
+  modes are found per circumferential wavenumber (Bloch waves: 60 problems of 9 DOFs instead of
+  one of 540; identical result, see ``_modal_cyclic``); otherwise from the whole model.
 * Wheelsets in physical coordinates: unsprung masses Mw carrying the static axle loads P on a
-  contact spring (linear kH, or Hertz ``F = C_H delta^{3/2}`` with loss of contact).
-  The rail displacement under a wheel and the distribution of the contact force to the rail
-  DOFs use the Hermite shape functions of the element under the moving contact point: this is
-  what creates the sleeper-passing excitation at ``speed / sleeper_spacing``.
-* Time integration: trapezoidal rule (Newmark average acceleration) applied to the whole
-  coupled system, with the contact forces at the end of each step solved implicitly (an
-  ``n_wheels`` x ``n_wheels`` linear system, or Newton for Hertz). The trapezoidal rule is
-  A-stable for the linear system, so the step is set by accuracy, not by the 3 kHz modes;
-  convergence in step and mode count is shown by the tests (``test_track_convergence.py``).
+  contact spring (linear kH, or Hertz ``F = C_H delta^{3/2}`` with loss of contact, ``C_H``
+  such that the linearisation at the static load is kH). The rail displacement under a wheel
+  and the distribution of the contact force to the rail DOFs use the Hermite shape functions of
+  the element under the moving contact point: this is what creates the sleeper-passing
+  excitation at ``speed / sleeper_spacing``.
+* Ground forces ``F_i = keq u_i + ceq du_i/dt`` under every sleeper (Eq. 4), compression > 0.
+
+Time integration
+----------------
+Trapezoidal rule (= Newmark average acceleration) applied to the whole coupled system (track
+modes and wheelsets), with the contact forces at the end of each step solved implicitly: an
+``n_wheels`` x ``n_wheels`` linear system, or Newton iterations for Hertz. For the linear system
+the rule is A-stable, so the step is set by accuracy, not by the 3 kHz modes. Default step:
+the largest integer fraction of the output interval <= 0.25 ms (``_DT_MAX``). Measured
+(tests and bench): halving it changes the sleeper forces by 0.11 % rms and the contact-force
+one-third octave bands 2.5-250 Hz by < 0.4 dB; modes to 3 kHz against all 540 modes change the
+sleeper forces by 0.11 % rms. A step coarser than ``1 / mode_cutoff`` is refused: the
+trapezoidal rule maps a mode of frequency f to ``atan(pi f dt) / (pi dt)``, and beyond
+``f dt = 1`` the kept high modes are pulled down into the band where the wheel/rail contact
+dynamics live (measured at dt = 1 ms, f dt = 3: 2.3 % rms on the sleeper forces, 3 dB on the
+contact-force bands).
 
 Signs and frames
 ----------------
@@ -35,10 +51,24 @@ Initial state
 -------------
 The run starts from the quasi-static moving state: track deflection of the truncated modal model
 under the axle loads at their initial positions, with the velocity of that shape convected at
-the train speed, wheels on their statically compressed contact springs. There is therefore no
-start-up transient from the axle loads; what remains (the small dynamic part of the moving load
-response and, with unevenness, the wheels starting on the profile at rest relative to it)
-dies out within the first ~0.1 s (track damping), much less than one lap.
+the train speed, wheels on their statically compressed contact springs (with unevenness: at rest
+relative to the profile under them). There is therefore no start-up transient from the axle
+loads (the sleeper-force sum stays within 0.15 % of the axle loads from the first sample);
+what remains, the small dynamic part of the moving-load response and the wheels picking up
+the profile, dies out within ~0.1 s (track damping), a fraction of one lap.
+
+Pad rotational stiffness
+------------------------
+Not given in the paper (it says only that it is included). Default ``kp a^2 / 12`` =
+3.94e5 N m/rad: the rotational stiffness of a uniform elastic pad of vertical stiffness kp =
+2.1e8 N/m spread over a length a = 0.15 m along the rail (about the rail-foot width of a UIC60
+rail, i.e. the size of a pad under a flat-bottom rail). Against zero it lowers the static
+deflection peak by 0.3 % (0.632 instead of 0.634 mm).
+
+Performance
+-----------
+4-lap passenger run (147 modes, 23 040 steps, 5.76 s simulated), one core: about 0.1 s once
+compiled (numba), 1-2 s with the numpy twin; numba compilation about 2.5 s CPU, cached.
 """
 
 from __future__ import annotations
@@ -108,7 +138,7 @@ class TrackParams:
         Pad stiffness against rail rotation about the transverse axis, per sleeper. Not in the
         paper (which says it is included but not its value); default ``kp a^2 / 12`` = 3.94e5
         for a uniform pad of length a = 0.15 m along the rail. Its effect on the results is
-        small (a few per cent on the static deflection peak).
+        small (-0.3 % on the static deflection peak against zero).
     sleeper_mass : float, kg
         Per sleeper (Table 2: 294).
     sleeper_spacing : float, m
@@ -157,9 +187,12 @@ class TrackParams:
                hi_open=True)
         _check("ballast_damping", self.ballast_damping, 0.0, math.inf, "N s/m",
                lo_open=False, hi_open=True)
-        fc = float(self.mode_cutoff)
-        if not (fc > 0.0):
-            raise ValueError(f"mode_cutoff = {self.mode_cutoff} Hz must be > 0 (or inf)")
+        try:
+            fc = float(self.mode_cutoff)
+        except (TypeError, ValueError):
+            fc = math.nan
+        if not fc > 0.0:  # also rejects nan
+            raise ValueError(f"mode_cutoff = {self.mode_cutoff!r} Hz must be in (0, inf]")
         for name in ("n_bays", "elements_per_bay"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v:
