@@ -259,8 +259,10 @@ class VehicleParams:
     contact : {"linear", "hertz"}
         ``"linear"``: F = kH delta (the paper's contact, may pull). ``"hertz"``:
         F = C_H max(delta, 0)^{3/2} with ``C_H`` such that dF/ddelta = kH at the static load.
-    length : float, m
-        Vehicle length used for the passage time (the paper averages over 23 m, §6.1).
+    length : float or None, m
+        Vehicle length used for the passage time (the paper averages its band levels over the
+        23 m coach, §6.1). ``None``: axle span plus the first axle spacing (one bogie
+        wheelbase), i.e. the length over which the axle pattern would repeat.
     """
 
     name: str

@@ -168,6 +168,10 @@ def test_unwrap_conserves_force_and_loads_each_sleeper_during_one_passage(smooth
         assert idx.size > 0
         assert idx[-1] - idx[0] + 1 == idx.size  # one contiguous passage
         assert idx.size <= 1441
+    # the circle is long enough: 15-18 m from the train centre (window edge 18 m) the forces
+    # have decayed to < 1e-3 of the peak (BOEF envelope e^{-beta x}: ~1e-7 at 15 m - 4.8 m)
+    d = np.abs(x[None, :] - smooth.train_centre()[:, None])
+    assert np.max(np.abs(forces[d > 15.0])) < 1e-3 * np.max(np.abs(forces))
     # the middle sleeper (x = +-0.3 m) sees the train pass in the middle of the run
     mid = forces[:, 150]
     assert abs(smooth.time[np.argmax(mid)] - smooth.time[-1] / 2) < 0.5
