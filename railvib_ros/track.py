@@ -333,7 +333,7 @@ class VehicleParams:
 
     @property
     def n_axles(self):
-        """Number of wheelsets."""
+        """Return the number of wheelsets."""
         return len(self.axle_positions)
 
     @property

@@ -21,7 +21,7 @@ def _rms_change(a, b):
 
 
 def _band_levels(x, fs, centres):
-    """dB band energies of a Hann-windowed record (arbitrary reference: differences only)."""
+    """Band energies in dB of a Hann-windowed record (arbitrary reference: differences only)."""
     spec = np.abs(np.fft.rfft(np.hanning(x.size) * x)) ** 2
     f = np.fft.rfftfreq(x.size, 1.0 / fs)
     return np.array([10 * np.log10(spec[(f >= c * 10 ** -0.05) & (f < c * 10 ** 0.05)].sum())
