@@ -71,10 +71,9 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x, node_
         Displacement shape (rail DOF -> complex modal coordinates, weights included).
     in_r, in_i : (n_dof, n) float
         Input shape (force at a rail DOF -> complex modal rate).
-    gfull : (period, n_dof) float
-        One-step rail flexibility ``G[a, b] = Re(out diag(h) in^T)[a, b]``, m/N, stored as the
-        first ``period`` rows of a block-circulant matrix: ``G[a, b] = gfull[a % period,
-        (b - (a - a % period)) % n_dof]`` (``period = n_dof`` stores the full matrix).
+    gfull : (n_dof, n_dof) float
+        One-step rail flexibility ``Re(out diag(h) in^T)``, m/N: rail displacement at the end
+        of a step per unit end-of-step force.
     x0 : (n_w,) m
         Contact positions at step 0 (unwrapped); at step s they are ``x0 + s * step_x``.
     step_x : float, m
@@ -96,8 +95,6 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x, node_
     n_steps = rough.shape[0] - 1
     n_w = loads.shape[0]
     n = rr.shape[0]
-    period = gfull.shape[0]
-    n_dof = gfull.shape[1]
     n_nodes = node_x.shape[0]
     c = dt * dt / (4.0 * mass)
     es_r = np.empty(n)
@@ -164,10 +161,8 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x, node_
                 g = 0.0
                 for q in range(4):
                     da = dofs[j, q]
-                    ra = da % period
                     for r in range(4):
-                        cb = (dofs[k, r] - (da - ra)) % n_dof
-                        g += shp[j, q] * shp[k, r] * gfull[ra, cb]
+                        g += shp[j, q] * shp[k, r] * gfull[da, dofs[k, r]]
                 hmat[j, k] = g
             hmat[j, j] += c
         # contact forces: linear (I + kh H) F = kh d0; Hertz by Newton from the last force
@@ -297,7 +292,6 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x,
     eta = eta_r + 1j * eta_i
     b = b_r + 1j * b_i
     n_steps = rough.shape[0] - 1
-    period, n_dof = gfull.shape
     c = dt * dt / (4.0 * mass)
     p_ref = max(float(np.max(np.abs(loads))), 1.0)
     eye = np.eye(loads.size)
@@ -312,9 +306,8 @@ def step_loop_numpy(rr, ri, hr, hi, out_r, out_i, in_r, in_i, gfull, x0, step_x,
         zs = z + dt * zd + c * (2.0 * loads - force)
         w = np.einsum("ja,jam->j", shp, out[dof].real * es.real - out[dof].imag * es.imag)
         d0 = zs - w + rough[s]
-        ra = dof % period
-        cb = (dof[None, None, :, :] - (dof - ra)[:, :, None, None]) % n_dof
-        hmat = np.einsum("ja,kb,jakb->jk", shp, shp, gfull[ra[:, :, None, None], cb]) + c * eye
+        hmat = np.einsum("ja,kb,jakb->jk", shp, shp,
+                         gfull[dof[:, :, None, None], dof[None, None, :, :]]) + c * eye
         f_new = _contact_numpy(law, d0, hmat, kh, ch, p_ref, force)
         zd += dt / (2.0 * mass) * (2.0 * loads - force - f_new)
         z[:] = zs - c * f_new

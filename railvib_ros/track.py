@@ -895,10 +895,15 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     den = 1.0 - 0.5 * dt * lam
     amp = (1.0 + 0.5 * dt * lam) / den  # trapezoidal amplification
     gain = 0.5 * dt / den
-    # one-step flexibility, m/N; block-circulant on a uniform circle: first block row only
+    # one-step flexibility, m/N. On a uniform circle it is block-circulant: compute the first
+    # block row only and tile it (the kernel then indexes a plain matrix)
     period = model.period
-    gfull = (out_dof[:period] * gain).real @ in_dof.T.real - (
+    g_rows = (out_dof[:period] * gain).real @ in_dof.T.real - (
         out_dof[:period] * gain).imag @ in_dof.T.imag
+    n_rail = out_dof.shape[0]
+    gfull = np.empty((n_rail, n_rail))
+    for blk in range(n_rail // period):
+        gfull[blk * period:(blk + 1) * period] = np.roll(g_rows, blk * period, axis=1)
 
     # ---- kinematics: wheel positions on the circle at every step
     n_out = int(round(laps * circ / speed * fs))
