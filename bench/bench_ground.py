@@ -52,7 +52,11 @@ def reference_loop(ground, freqs, radii, a=A):
     out = np.empty((len(freqs), len(radii)), dtype=complex)
     for i, f in enumerate(freqs):
         kmax = float(ground._k_max(np.array([f]), a)[0])
-        k, w = ground._grid(min(freqs), kmax, q.step_phase / q.max_radius)
+        # uniform Δk beyond the small-k grading (no knee, no coarse grid)
+        eta = min(lay.loss_factor for lay in ground.layers)
+        k_floor = 0.25 * 2 * math.pi * min(min(freqs), 0.1) / max(lay.cp for lay in ground.layers)
+        k, w = K.wavenumber_grid(kmax, q.step_phase / q.max_radius, q.rel_step_per_eta * eta,
+                                 k_floor)
         g = K.surface_compliance(k[1:], np.array([2 * math.pi * f]), h, G, rho, kp2u, ks2u)[0]
         F = np.concatenate([[-C], g * k[1:] - C])
         B = special.j0(np.outer(k, radii)) * (K.disc_factor(k, a) * w / (2 * math.pi))[:, None]

@@ -160,34 +160,44 @@ def surface_compliance(k, omega, h, G, rho, kp2_unit, ks2_unit):
     return b11 / (b11 * b22 - b12 * b12)
 
 
-def wavenumber_grid(k_max, dk_max, rel_step, k_floor):
+def wavenumber_grid(k_max, dk_max, rel_step, k_floor, k_knee=None, dk_far=np.inf):
     """Nodes and trapezoid weights of the graded wavenumber grid on [0, k_max].
 
-    The nodes are equally spaced in t(k) = asinh(k/k_floor)/rel_step + k/dk_max: the
-    spacing is ≈ rel_step·k at small k (resolving poles whose width is ∝ ηk) and
-    tends to dk_max at large k (resolving J0(kr) up to the largest r).  t is an odd,
-    analytic function of k, so the trapezoid rule in t keeps its accuracy at k = 0.
+    The nodes are equally spaced in
+
+        t(k) = asinh(k/k₀)/β + k/Δk_far + k_knee (1/Δk - 1/Δk_far) asinh(k/k_knee):
+
+    the spacing is ≈ β k at small k (resolving poles whose width is ∝ ηk), ≈ Δk between
+    there and k_knee (resolving J0(kr) up to the largest r where the integrand has its
+    poles) and tends to Δk_far beyond k_knee, where the integrand is smooth (for the
+    coarse compliance grid Δk_far = inf: a constant relative step Δk/k_knee).  t is an
+    odd, analytic function of k, so the trapezoid rule in t keeps its accuracy at k = 0.
 
     Returns
     -------
     k : (n_k,) rad/m, k[0] = 0
     w : (n_k,) rad/m, weights (dk/dt; the k = 0 node carries half weight)
     """
+    if k_knee is None:                    # no knee: uniform Δk at large k
+        k_knee, dk_far = 1.0, dk_max
+    c = k_knee * (1.0 / dk_max - 1.0 / dk_far)
+
     def t_of(kk):
-        return np.arcsinh(kk / k_floor) / rel_step + kk / dk_max
+        return np.arcsinh(kk / k_floor) / rel_step + kk / dk_far + c * np.arcsinh(kk / k_knee)
 
     def dt_dk(kk):
-        return 1.0 / (rel_step * np.sqrt(kk * kk + k_floor * k_floor)) + 1.0 / dk_max
+        return (1.0 / (rel_step * np.sqrt(kk * kk + k_floor * k_floor)) + 1.0 / dk_far
+                + c / np.sqrt(kk * kk + k_knee * k_knee))
 
     n = int(np.ceil(t_of(k_max)))
     t = np.arange(n + 1, dtype=float)
-    # Newton on t(k) = t from the inverse of the dominant term (t is convex-concave but
-    # monotone; a few iterations converge to rounding)
+    # start from the inverse of the small-k term, capped by the Δk line; Newton then
+    # converges monotonically (t is increasing and concave in k)
     kk = np.minimum(k_floor * np.sinh(np.minimum(t * rel_step, 700.0)), t * dk_max)
-    for _ in range(60):
+    for _ in range(100):
         step = (t_of(kk) - t) / dt_dk(kk)
         kk = np.maximum(kk - step, 0.0)
-        if np.max(np.abs(step) / (kk + k_floor)) < 1e-14:
+        if np.max(np.abs(step) / (kk + k_floor)) < 1e-13:
             break
     w = 1.0 / dt_dk(kk)
     w[0] *= 0.5

@@ -68,7 +68,7 @@ from railvib_ros import _ground_kernels as _k
 
 #: Version of the numerical algorithm; part of every digest (bump on any change that
 #: alters results).
-ALGORITHM_VERSION = "ground-kr81-1"
+ALGORITHM_VERSION = "ground-kr81-2"
 
 
 def _fmt(v):
@@ -150,6 +150,9 @@ class Quadrature:
     step_phase : float, rad
         Phase advance of J0(k r) per grid step at ``max_radius`` (Δk = step_phase /
         max_radius at large k).
+    far_step_phase : float, rad
+        The same beyond the knee k = tail_start · ω_max/cs_min, where the integrand is
+        smooth: its trapezoid sum aliases only near-field content, to 2π/Δk - r ≥ 84 m.
     rel_step_per_eta : float
         Relative step at small k is β = rel_step_per_eta · η_min.
     k_max_factor : float
@@ -176,6 +179,7 @@ class Quadrature:
 
     max_radius: float = 125.0
     step_phase: float = 1.25
+    far_step_phase: float = 3.75
     rel_step_per_eta: float = 0.125
     k_max_factor: float = 16.0
     k_max_layer: float = 12.0
@@ -193,6 +197,7 @@ class Quadrature:
     def refined(self, factor=2.0):
         """Return settings with the upper limit × factor and every step ÷ factor."""
         return dataclasses.replace(self, step_phase=self.step_phase / factor,
+                                   far_step_phase=self.far_step_phase / factor,
                                    rel_step_per_eta=self.rel_step_per_eta / factor,
                                    compliance_step=self.compliance_step / factor,
                                    tail_start=self.tail_start * factor,
@@ -324,13 +329,19 @@ class LayeredGround:
         d = _check_finite_positive("load_diameter", load_diameter, "m")
         return f, r, 0.5 * d
 
-    def _grid(self, f_min, k_top, step):
+    def _grid(self, f_min, f_max, k_top, step, dk_far):
         q = self.quadrature
         cp_max = max(lay.cp for lay in self.layers)
+        cs_min = min(lay.cs for lay in self.layers)
         eta_min = min(lay.loss_factor for lay in self.layers)
         # k0: well below the smallest wavenumber of any singularity (ω_min / cp_max)
         k_floor = 0.25 * 2.0 * np.pi * min(f_min, 0.1) / cp_max
-        return _k.wavenumber_grid(k_top, step, q.rel_step_per_eta * eta_min, k_floor)
+        # knee: past every pole of the highest frequency (and the layer scale 1/h)
+        finite = [lay.thickness for lay in self.layers[:-1]]
+        k_knee = max(q.tail_start * 2.0 * np.pi * f_max / cs_min,
+                     (4.0 / min(finite)) if finite else 0.0)
+        return _k.wavenumber_grid(k_top, step, q.rel_step_per_eta * eta_min, k_floor,
+                                  k_knee, dk_far)
 
     def _k_max(self, f, a):
         q = self.quadrature
@@ -362,9 +373,10 @@ class LayeredGround:
         q = self.quadrature
         kmax = self._k_max(f, a)
         # fine (Bessel) grid for J0(kr) up to max_radius; coarse grid for ĝ
-        kf, w = self._grid(f.min(), kmax.max(), q.step_phase / q.max_radius)
-        k, _ = self._grid(f.min(), kmax.max() * 1.0001,
-                          max(q.compliance_step, q.step_phase / q.max_radius))
+        dk = q.step_phase / q.max_radius
+        kf, w = self._grid(f.min(), f.max(), kmax.max(), dk, q.far_step_phase / q.max_radius)
+        k, _ = self._grid(f.min(), f.max(), kmax.max() * 1.0001, max(q.compliance_step, dk),
+                          np.inf)
         P = _k.lagrange_matrix(k, kf)
         if kernel == "centre":
             Q = P @ _k.hankel_matrix(kf, w, r, a)
@@ -529,31 +541,40 @@ class MobilityTable:
         edge = np.array([e for e in _edge_nodes(0.5 * ld, d) if not np.any(np.isclose(d, e))])
         key = _cache.digest("MobilityTable", self.ground.digest(), f, d, ld, edge)
 
+        d_all = np.concatenate([d, edge])
+        order = np.argsort(d_all, kind="stable")
+        d_all = d_all[order]
+
         def compute():
             y = self.ground.mobility(f, np.concatenate([d, edge]), ld)
-            return {"values": y[:, :d.size], "edge_values": y[:, d.size:]}
+            y_all = y[:, order]
+            # the disc edge (r = d/2) puts a logarithmic kink in |Y(r)| at every frequency
+            # (it is the quasi-static, large-k part of the response): dividing by the static
+            # disc profile removes it before interpolating; it is multiplied back afterwards
+            shape = np.log(_k.static_disc_displacement(d_all, 0.5 * ld))
+            # derived arrays are cached too, so that a cache hit costs one file read
+            return {"values": y[:, :d.size],
+                    "logmag": np.log(np.maximum(np.abs(y_all), _TINY)) - shape[None, :],
+                    "phase": _unwrap_along(y_all, d_all, axis=1)}
         arrays, hit = _cache.load_or_compute(key, compute, enabled=self.cache)
         v = np.asarray(arrays["values"])
         v.flags.writeable = False
         object.__setattr__(self, "values", v)
         object.__setattr__(self, "key", key)
         object.__setattr__(self, "from_cache", hit)
-        d_all = np.concatenate([d, edge])
-        order = np.argsort(d_all, kind="stable")
-        d_all = d_all[order]
-        v_all = np.concatenate([v, np.asarray(arrays["edge_values"])], axis=1)[:, order]
-        # the disc edge (r = d/2) puts a logarithmic kink in |Y(r)| at every frequency (it
-        # is the quasi-static, large-k part of the response): dividing by the static disc
-        # profile removes it before interpolating, and is multiplied back afterwards
-        shape = np.log(_k.static_disc_displacement(d_all, 0.5 * ld))
-        logmag = np.log(np.maximum(np.abs(v_all), _TINY)) - shape[None, :]
-        phase = _unwrap_along(v_all, d_all, axis=1)
         object.__setattr__(self, "_nodes", d_all)
-        object.__setattr__(self, "_phase", phase)
-        if d_all.size > 1:      # interpolants built once; mobility() only evaluates them
+        object.__setattr__(self, "_logmag", np.asarray(arrays["logmag"]))
+        object.__setattr__(self, "_phase", np.asarray(arrays["phase"]))
+        object.__setattr__(self, "_interp_r", None)
+
+    def _distance_interpolants(self):
+        """PCHIP interpolants of log|Y|/S and phase in distance, built on first use."""
+        if self._interp_r is None:
             from scipy.interpolate import PchipInterpolator
-            object.__setattr__(self, "_interp_r", (PchipInterpolator(d_all, logmag, axis=1),
-                                                   PchipInterpolator(d_all, phase, axis=1)))
+            object.__setattr__(self, "_interp_r", (
+                PchipInterpolator(self._nodes, self._logmag, axis=1),
+                PchipInterpolator(self._nodes, self._phase, axis=1)))
+        return self._interp_r
 
     def mobility(self, radii, freqs=None):
         """Interpolated transfer mobility.
@@ -579,7 +600,7 @@ class MobilityTable:
             y = np.repeat(self.values, r.size, axis=1)
         else:
             rq = np.minimum(r, d[-1])
-            lm, ph = self._interp_r
+            lm, ph = self._distance_interpolants()
             y = np.exp(lm(rq) + 1j * ph(rq))
             y *= _k.static_disc_displacement(rq, 0.5 * self.load_diameter)[None, :]
         if freqs is None:
