@@ -30,18 +30,28 @@ For a unit total force,
   path; it is rejected (``min_loss_factor``) rather than silently shifted, because the
   answer would then depend on an arbitrary numerical shift.  The layers' own
   vertical wavenumbers enter only through even functions (no branch cut).
-* **Grid.** Nodes equally spaced in t(k) = asinh(k/k₀)/β + k/Δk: spacing ≈ βk at small
-  k (β = ``rel_step_per_eta``·η_min, so a pole of half-width ηk/2 gets several nodes
-  whatever the frequency) and Δk = ``step_phase``/``max_radius`` at large k, so that
-  J0(kr) advances by at most ``step_phase`` rad per node at the largest radius.  The
-  trapezoid rule in t is used; t(k) is odd and analytic so k = 0 is not a spurious
-  end point.  The grid does not depend on frequency (only k₀ on the lowest
-  frequency), hence the matrix Q = w L J0(k r)/(2π) is computed once and each
-  frequency costs one row of a matrix product; each block of frequencies uses the
-  prefix of the grid up to its own k_max(f).
+* **Grid.** Nodes equally spaced in
+  t(k) = asinh(k/k₀)/β + k/Δk_far + k_knee (1/Δk - 1/Δk_far) asinh(k/k_knee):
+  spacing ≈ βk at small k (β = ``rel_step_per_eta``·η_min, so a pole of half-width
+  ηk/2 gets several nodes whatever the frequency), Δk = ``step_phase``/``max_radius``
+  up to the knee k_knee = ``tail_start``·ω_max/cₛ,min past the slowest pole (J0(kr)
+  advances by at most ``step_phase`` rad per node at the largest radius) and Δk_far
+  beyond, where the integrand is smooth.  The trapezoid rule in t is used; t(k) is odd
+  and analytic, so k = 0 is not a spurious end point.  The grid does not depend on the
+  frequency of a row (only on the lowest and highest frequency requested), so the
+  matrix Q = w L J0(k r)/(2π) is computed once and each frequency costs one row of a
+  matrix product.
+* **Two grids.** ĝ varies on scales ηk/2 and 1/h, far longer than the J0(kr) period at
+  100 m, so it is evaluated on a coarser grid of the same form (``compliance_step``,
+  relative step beyond the knee) and interpolated (4-point Lagrange) onto the Bessel
+  grid; the interpolation matrix is folded into Q.  Past each frequency block's own
+  last pole ĝ is evaluated only at nodes a relative ``tail_ratio`` apart and
+  interpolated.  Each block of frequencies uses the prefix of the grid up to its own
+  k_max(f).
 * **Large-r oscillation.** The J0(kr) oscillation is resolved by the step (not by an
   asymptotic or Filon rule); the trapezoid sum aliases the response at distance
-  2π/Δk - r (≈ 500 m by default), where the attenuated field is negligible.
+  2π/Δk - r (≥ 500 m below the knee, ≥ 84 m of smooth near-field content beyond it),
+  where the field is negligible.
   Radii beyond ``max_radius`` are rejected.
 
 Accuracy (pinned in test/test_ground_*.py)
@@ -49,9 +59,9 @@ Accuracy (pinned in test/test_ground_*.py)
 * Doubling every upper limit and halving every step changes H by < 2e-5 |H(0)| for
   0 ≤ r ≤ 100 m, 1–250 Hz, i.e. < 0.1 dB and < 1° wherever |H(r)| is within 80 dB of the
   driving point.  Further out (e.g. 30 m at 250 Hz on the soft ground, 135 dB below
-  the driving point) the relative error is not controlled: a real-axis rule cannot
-  resolve a result 1e-7 of the integrand it sums, and such values carry no weight in
-  any sum over load points.
+  the driving point) the relative error is not controlled: the absolute error floor
+  (≤ 2e-5 |H(0)|) exceeds such values, which carry no weight in any sum over load
+  points.
 * Against scipy.integrate.quad of the same integral: < 1e-6 |H(0)| (bench/bench_ground.py).
 * Frequencies must be > 0 (mobility is 0 at 0 Hz; use e.g. 0.1 Hz for the static limit).
 
