@@ -182,30 +182,33 @@ def record_psd(x, fs, window="rectangular", flat_fraction=0.6):
     return freqs, one_sided_psd(X, np.shape(x)[0], fs)
 
 
-def _trend_unwrap(phase):
-    """Unwrap ``phase`` (n, ...) along axis 0, each 2π branch nearest the local trend.
+def _trend_unwrap(phase=None, y=None):
+    """Unwrap a phase (n, ...) along axis 0, each 2π branch nearest the local trend.
 
     The trend is the circular mean of the wrapped increments over 9 steps (the local
     propagation delay seen in the data itself), so a wave turning the phase by close to π
-    per step is still followed. Vectorised over the trailing axes.
+    per step is still followed. Give ``phase`` or the complex values ``y`` themselves.
+    Vectorised over the trailing axes.
     """
-    p = np.asarray(phase, dtype=float)
-    if p.shape[0] < 2:
-        return p.copy()
-    inc = np.angle(np.exp(1j * np.diff(p, axis=0)))
-    c = np.cumsum(np.exp(1j * inc), axis=0)
-    c = np.concatenate([np.zeros((1,) + c.shape[1:], dtype=complex), c])
-    n = inc.shape[0]
+    if y is None:
+        y = np.exp(1j * np.asarray(phase, dtype=float))
+    y = np.asarray(y)
+    p0 = np.angle(y[:1])
+    if y.shape[0] < 2:
+        return p0
+    d = y[1:] * np.conj(y[:-1])                           # increments as unit-free phasors
+    u = d / np.maximum(np.abs(d), 1e-300)
+    c = np.concatenate([np.zeros((1,) + u.shape[1:], dtype=complex), np.cumsum(u, axis=0)])
+    n = u.shape[0]
     i = np.arange(n)
-    lo, hi = np.clip(i - 4, 0, n), np.clip(i + 5, 0, n)
-    trend = np.angle(c[hi] - c[lo])
-    steps = trend + np.angle(np.exp(1j * (inc - trend)))
-    return np.concatenate([p[:1], p[:1] + np.cumsum(steps, axis=0)])
+    sm = c[np.clip(i + 5, 0, n)] - c[np.clip(i - 4, 0, n)]  # 9-step window sums
+    steps = np.angle(sm) + np.angle(u * np.conj(sm))
+    return np.concatenate([p0, p0 + np.cumsum(steps, axis=0)])
 
 
 def _polar(y):
     """Return log|y| and the trend-unwrapped phase (along axis 0) of mobilities y."""
-    return np.log(np.maximum(np.abs(y), 1e-300)), _trend_unwrap(np.angle(y))
+    return np.log(np.maximum(np.abs(y), 1e-300)), _trend_unwrap(y=y)
 
 
 def _interp_frequency(ft, y, freqs, polar=None, groups=None):

@@ -1,0 +1,87 @@
+"""Benchmark of the coupling (S_vv at the receivers) against the full-matrix reference.
+
+Times, in one run:
+
+* ``spectral``: S_vv = |Σ_i Y_i F̃_i|²/T for the 300 sleepers of the default track and the 16
+  receivers of ``config/soft_passenger_16_receivers.yaml``, given the effective sleeper
+  mobilities (the coupling proper, paper Eq. 6; target ≤ 0.2 s);
+* ``transfer``: building those mobilities from the cached ground table (distance and
+  frequency interpolation, mean over the 4 load points);
+* ``reference``: the paper's Eq. (6) as written, Yᴴ S_FF Y with the full 1200 × 1200
+  load-point matrix per frequency, on a subset of bins (extrapolated to all bins);
+
+checks that both give the same S_vv on the subset (rtol 1e-9) and prints the ratio.
+``--quick`` (CI): 4 receivers, 4 reference bins.
+"""
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+
+def _best(fn, repeat):
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main(argv=None):
+    """Run the benchmark; return 0 if equal and within the target, else 1."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="toy size for CI")
+    args = ap.parse_args(argv)
+    from railvib_ros import coupling as cp
+    from railvib_ros.hybrid import Chain, load
+
+    scn = load(None if args.quick else "soft_passenger_16_receivers")
+    chain = Chain(scn)
+    chain.table
+    rec = chain.force_record("total")
+    n_t, n_s = rec.forces.shape
+    name, flat = scn.analysis.window_for("total")
+    repeat = 1 if args.quick else 3
+    t_tr, y = _best(lambda: cp.sleeper_mobility(chain.table, rec.sleeper_x, rec.load_offsets,
+                                                scn.receivers.xy, chain._f_rec(rec)), repeat)
+    t_sp, (freqs, s_vv) = _best(lambda: cp.spectral_response(rec.forces, rec.fs, y, name,
+                                                             flat), repeat)
+    # reference: full load-point matrix per frequency (Eq. 6 as written)
+    n_lp = rec.load_offsets.size
+    _, f_s = cp.spectrum(rec.forces, rec.fs, name, flat, n_f=len(freqs))
+    n_ref = 4 if args.quick else 12
+    ks = np.linspace(1, len(freqs) - 1, n_ref).astype(int)
+    t_rec = n_t / rec.fs
+    ref = np.empty((n_ref, len(scn.receivers)))
+    y_lp = []                                                  # (n_rec) × (n_ref, 1200)
+    for xr, yr in scn.receivers.xy:                            # not timed: the same table
+        r = np.hypot(np.repeat(rec.sleeper_x, n_lp) - xr, np.tile(rec.load_offsets, n_s) - yr)
+        y_lp.append(cp._interp_frequency(np.asarray(chain.table.freqs),
+                                         chain.table.mobility(r), freqs[ks]))
+    t0 = time.perf_counter()
+    for a, k in enumerate(ks):
+        f_lp = np.repeat(f_s[k], n_lp) / n_lp                  # (1200,) load-point forces
+        s_ff = np.outer(f_lp.conj(), f_lp) / t_rec              # (1200, 1200) S_FF
+        for j in range(len(scn.receivers)):
+            y = y_lp[j][a]
+            ref[a, j] = 2.0 * np.real(y.conj() @ s_ff @ y)      # Yᴴ S_FF Y, one-sided
+    t_ref = (time.perf_counter() - t0) * len(freqs) / n_ref
+    rel = np.max(np.abs(ref - s_vv[ks]) / np.abs(ref).max(axis=0))
+    ok_eq = rel < 1e-9
+    print(f"receivers {len(scn.receivers)}, sleepers {n_s}, load points {n_s * n_lp}, "
+          f"bins {len(freqs)} (T = {t_rec:.2f} s)")
+    print(f"spectral S_vv (coupling)      {t_sp * 1e3:8.1f} ms   target 200 ms")
+    print(f"transfer (table → Y_s)         {t_tr * 1e3:8.1f} ms")
+    print(f"reference Yᴴ S_FF Y (1200²)    {t_ref:8.1f} s  (extrapolated from {n_ref} bins)")
+    print(f"ratio reference / spectral     {t_ref / t_sp:8.0f} x; "
+          f"ratio reference / (spectral + transfer) {t_ref / (t_sp + t_tr):.0f} x")
+    print(f"max relative difference        {rel:.2e}   {'EQUAL' if ok_eq else 'DIFFERENT'}")
+    ok_t = args.quick or t_sp <= 0.2
+    return 0 if ok_eq and ok_t else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,110 @@
+"""Benchmark of the offline prediction: warm (cached ground table), cold, and Table 4.
+
+Times, in one run:
+
+* ``warm``: ``predict()`` of the default scenario (3 excitations, 300 sleepers,
+  4 receivers) with the ground table in the disk cache; bands only and with the velocity
+  time series (target ≤ 2 s);
+* ``cold``: the same in a fresh process with an empty cache directory, i.e. including the
+  ground mobility table (target ≤ 10 s);
+* ``reference``: a naive per-frequency loop over the sleepers and their load points
+  (interpolating the ground table bin by bin, summing Y_i F̃_i in Python) for the same
+  S_vv on a subset of bins, extrapolated; equality (rtol 1e-9) on that subset;
+* ``table4``: ``railvib_study table4`` (15 cases, 2 worker processes; target ≤ 60 s).
+
+``--quick`` (CI): one warm repeat, the cold run and Table 4 reduced to 2 cases.
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def _cold(quick):
+    """Time predict() in a fresh process with an empty cache; return seconds."""
+    code = ("import time; t0 = time.perf_counter(); from railvib_ros.hybrid import predict; "
+            "p = predict(None); print(time.perf_counter() - t0); "
+            "print(p.timings.get('table', 0.0))")
+    with tempfile.TemporaryDirectory() as d:
+        env = dict(os.environ, RAILVIB_CACHE_DIR=d)
+        out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                             capture_output=True, text=True).stdout.split()
+    return float(out[0]), float(out[1])
+
+
+def main(argv=None):
+    """Run the benchmark; return 0 if all checks pass."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="toy size for CI")
+    ap.add_argument("--no-cold", action="store_true")
+    ap.add_argument("--no-table4", action="store_true")
+    args = ap.parse_args(argv)
+    from railvib_ros import coupling as cp
+    from railvib_ros.hybrid import Chain, load, predict
+    from railvib_ros import study
+
+    predict(None, velocity=False)                               # fill the cache, JIT
+    repeat = 1 if args.quick else 3
+    warm_b = min(_timed(lambda: predict(None, velocity=False)) for _ in range(repeat))
+    warm_v = min(_timed(lambda: predict(None)) for _ in range(repeat))
+    print(f"warm predict, bands only          {warm_b:6.2f} s   target 2 s")
+    print(f"warm predict, bands + velocity    {warm_v:6.2f} s")
+    ok = True
+    # reference: naive per-frequency loop over the load points
+    scn = load(None)
+    chain = Chain(scn)
+    rec = chain.force_record("total")
+    name, flat = scn.analysis.window_for("total")
+    y = chain.transfer(rec)
+    freqs, s_vv = cp.spectral_response(rec.forces, rec.fs, y, name, flat)
+    _, f_s = cp.spectrum(rec.forces, rec.fs, name, flat, n_f=len(freqs))
+    n_ref = 3 if args.quick else 10
+    ks = np.linspace(10, len(freqs) - 1, n_ref).astype(int)
+    t0 = time.perf_counter()
+    ref = np.zeros((n_ref, len(scn.receivers)))
+    n_lp = rec.load_offsets.size
+    ft = np.asarray(chain.table.freqs)
+    for a, k in enumerate(ks):
+        for j, (xr, yr) in enumerate(scn.receivers.xy):
+            acc = 0j
+            for i, xs in enumerate(rec.sleeper_x):
+                r = np.hypot(xs - xr, rec.load_offsets - yr)
+                yk = cp._interp_frequency(ft, chain.table.mobility(r), freqs[k:k + 1])[0]
+                acc += np.sum(yk) / n_lp * f_s[k, i]
+            ref[a, j] = 2.0 * abs(acc) ** 2 / rec.record_time
+    t_ref = (time.perf_counter() - t0) * len(freqs) / n_ref
+    err = np.max(np.abs(ref - s_vv[ks]) / np.abs(ref).max(axis=0))
+    print(f"reference per-frequency loop      {t_ref:6.0f} s   (S_vv of one excitation, "
+          f"extrapolated from {n_ref} bins); ratio {t_ref / warm_b * 3:.0f} x per excitation")
+    print(f"max relative difference to S_vv   {err:8.1e}  "
+          f"{'EQUAL' if err < 1e-9 else 'DIFFERENT'} (tolerance 1e-9)")
+    ok &= err < 1e-9 and (args.quick or warm_b <= 2.0)
+    if not args.no_cold:
+        cold, t_table = _cold(args.quick)
+        print(f"cold predict (empty cache)        {cold:6.2f} s   target 10 s "
+              f"(ground table {t_table:.2f} s)")
+        ok &= args.quick or cold <= 10.0
+    if not args.no_table4:
+        cases = (study.CASES[0], study.CASES[-1]) if args.quick else study.CASES
+        t0 = time.perf_counter()
+        res, tim = study.table4(cases, workers=2)
+        t4 = time.perf_counter() - t0
+        print(f"Table 4, {len(cases)} cases, 2 workers     {t4:6.2f} s   target 60 s")
+        ok &= args.quick or t4 <= 60.0
+    print("OK" if ok else "FAILED a target or an equality check")
+    return 0 if ok else 1
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
