@@ -124,3 +124,28 @@ def test_wavenumber_integration_converged():
         d_deg = np.degrees(np.abs(np.angle(coarse / fine)))[live]
         assert d_db.max() < 0.1
         assert d_deg.max() < 1.0
+
+
+def test_three_layer_dispersion_matches_disba():
+    """Three layers over a half-space (the condensation applied three times) against disba.
+
+    Velocity increasing with depth, η = 0.05.  A 0.1 m disc is used: with the 0.6 m disc
+    the Rayleigh wavenumber at 200 Hz (k a ≈ 4) sits near the first zero of 2J1(ka)/(ka),
+    which suppresses the fundamental mode (physics, not error; measured +43 % there).
+    """
+    disba = pytest.importorskip("disba")
+    layers = [Layer(1.0, 200.0, 100.0, 1800.0, 0.05), Layer(2.0, 360.0, 180.0, 1850.0, 0.05),
+              Layer(4.0, 600.0, 300.0, 1900.0, 0.05), Layer(math.inf, 900.0, 450.0, 2000.0, 0.05)]
+    ground = LayeredGround(layers)
+    model = np.array([[lay.thickness / 1e3 if math.isfinite(lay.thickness) else 1.0,
+                       lay.cp / 1e3, lay.cs / 1e3, lay.rho / 1e3] for lay in layers])
+    f = np.array([50.0, 80.0, 120.0, 200.0])
+    curve = disba.PhaseDispersion(*model.T)(np.sort(1.0 / f), mode=0, wave="rayleigh")
+    c_ref = 1e3 * np.interp(f, 1.0 / curve.period[::-1], curve.velocity[::-1])
+    for fi, ci in zip(f, c_ref):
+        lam = ci / fi
+        r = np.linspace(4.0 * lam, 12.0 * lam, 120)
+        H = ground.receptance([fi], r, load_diameter=0.1)[0]
+        c = 2.0 * math.pi * fi / -np.polyfit(r, np.unwrap(np.angle(H)), 1)[0]
+        # measured ≤ 0.8 %; damping alone shifts phase speeds by +0.1 % at η = 0.05
+        assert c == pytest.approx(ci, rel=0.03), f"{fi} Hz"
