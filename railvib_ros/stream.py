@@ -127,17 +127,17 @@ class PassByInfo:
 
     @property
     def n_blocks(self):
-        """Number of blocks of the pass-by."""
+        """Return the number of blocks of the pass-by."""
         return n_blocks(self.n_samples, self.block_length)
 
     @property
     def record_time(self):
-        """Length of the record, s."""
+        """Return the length of the record, s."""
         return self.n_samples / self.sample_rate
 
     @property
     def end_time(self):
-        """Simulated time after the last sample, s."""
+        """Return the simulated time after the last sample, s."""
         return self.start_time + self.record_time
 
     def block_size(self, sequence):
@@ -173,7 +173,7 @@ class SequenceTracker:
 
     @property
     def complete(self):
-        """True while no block has been lost."""
+        """Return True while no block has been lost."""
         return not self.missing
 
     def check(self, sequence):
@@ -220,27 +220,27 @@ class BlockAssembler:
 
     @property
     def n_channels(self):
-        """Number of channels (receivers)."""
+        """Return the number of channels (receivers)."""
         return self.data.shape[1]
 
     @property
     def n_received(self):
-        """Blocks received so far."""
+        """Return the number of blocks received so far."""
         return self.tracker.received
 
     @property
     def samples_received(self):
-        """Samples up to the end of the latest block received."""
+        """Return the number of samples up to the end of the latest block received."""
         return min(self.info.n_samples, self.tracker.next * self.info.block_length)
 
     @property
     def finished(self):
-        """True once the last block arrived or all blocks did."""
+        """Return True once the last block arrived or all blocks did."""
         return self.last_seen or self.tracker.next >= self.info.n_blocks
 
     @property
     def complete(self):
-        """True if every block up to now arrived and upstream reported no loss."""
+        """Return True if every block so far arrived and upstream reported no loss."""
         return self.tracker.complete and self.upstream_complete
 
     def add(self, sequence, block, last=False, upstream_complete=True):
@@ -361,12 +361,12 @@ class CreditWindow:
 
     @property
     def in_flight(self):
-        """Blocks published but not yet acknowledged."""
+        """Return the number of blocks published but not yet acknowledged."""
         return self.n_sent - self.n_acked
 
     @property
     def open(self):
-        """True if another block may be published."""
+        """Return True if another block may be published."""
         return self.in_flight < self.size
 
 

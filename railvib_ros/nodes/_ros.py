@@ -42,7 +42,7 @@ from railvib_ros.stream import from_stamp, to_stamp
 
 __all__ = [
     "rclpy", "Node", "QOS", "declare_scenario", "run", "fill", "read", "stamp",
-    "stamp_to_float", "CounterPublisher", "consumers_ready",
+    "stamp_to_float", "stamp_from_ns", "CounterPublisher", "consumers_ready",
 ]
 
 
@@ -113,6 +113,13 @@ def stamp(t):
     from builtin_interfaces.msg import Time
     sec, ns = to_stamp(t)
     return Time(sec=sec, nanosec=ns)
+
+
+def stamp_from_ns(ns):
+    """Return the ``builtin_interfaces/Time`` of an integer number of nanoseconds."""
+    from builtin_interfaces.msg import Time
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def stamp_to_float(t):

@@ -35,7 +35,7 @@ import sys
 import time
 
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, consumers_ready,
-                                    declare_scenario, fill, run, stamp)
+                                    declare_scenario, fill, run, stamp, stamp_from_ns)
 from rclpy.duration import Duration
 from rclpy._rclpy_pybind11 import RCLError
 
@@ -138,14 +138,17 @@ class VehicleTrack(Node):
         wall = time.time()
         gap = self.scenario.stream.pass_interval
         prev = None if self.previous_end is None else self.previous_end + gap
-        t0 = self.clock.next_start(prev, wall)
+        # start on a whole nanosecond; every stamp is then that integer plus an offset, so
+        # block stamps are exactly one block apart (float seconds near 1.8e9 would not be)
+        t0_ns = int(round(self.clock.next_start(prev, wall) * 1e9))
+        t0 = t0_ns * 1e-9
         window, flat = scn.analysis.window_for(excitation)
         info = stream.PassByInfo(
             id=i, n_samples=n_t, block_length=self.block_length, sample_rate=float(rec.fs),
             start_time=t0, passage_time=float(rec.passage_time), excitation=excitation,
             window=window, window_flat_fraction=flat, config_digest=scn.digest, seed=seed)
         msg = PassBy()
-        msg.header.stamp = stamp(t0)
+        msg.header.stamp = stamp_from_ns(t0_ns)
         msg.header.frame_id = "track"
         msg.id = i
         msg.vehicle = str(scn.vehicle["name"])
@@ -154,8 +157,8 @@ class VehicleTrack(Node):
         msg.axle_loads = fill(scn.vehicle["axle_loads"])
         msg.excitation = excitation
         msg.seed = seed
-        msg.start_time = stamp(t0)
-        msg.end_time = stamp(info.end_time)
+        msg.start_time = stamp_from_ns(t0_ns)
+        msg.end_time = stamp_from_ns(t0_ns + _offset_ns(n_t, info.sample_rate))
         msg.sample_rate = info.sample_rate
         msg.n_samples = n_t
         msg.block_length = self.block_length
@@ -173,6 +176,7 @@ class VehicleTrack(Node):
             "info": info, "forces": forces, "sleeper_x": fill(rec.sleeper_x),
             "load_offsets": fill(rec.load_offsets), "next": 0,
             "slices": stream.block_slices(n_t, self.block_length), "n_s": n_s,
+            "t0_ns": t0_ns,
         }
         self.counters.inc("pass_bys")
         self.get_logger().info(
@@ -231,7 +235,7 @@ class VehicleTrack(Node):
                                       "not published (stream.drop_block)")
             return
         msg = SleeperForces()
-        msg.header.stamp = stamp(info.block_start_time(k))
+        msg.header.stamp = stamp_from_ns(cur["t0_ns"] + _offset_ns(sl.start, info.sample_rate))
         msg.header.frame_id = "track"
         msg.pass_by_id = info.id
         msg.sequence = k
@@ -271,6 +275,11 @@ class VehicleTrack(Node):
         self.get_logger().info(f"finished {self.index} pass-by(s); counters: "
                                f"{self.counters.summary()}")
         self.finished = True
+
+
+def _offset_ns(n_samples, fs):
+    """Return the duration of ``n_samples`` samples at ``fs`` Hz in integer nanoseconds."""
+    return int(round(n_samples * 1e9 / fs))
 
 
 def main(args=None):

@@ -1,0 +1,269 @@
+"""Benchmark of the node graph: start-up to results, live latency, soak without loss.
+
+Usage::
+
+    python bench/bench_graph.py [--quick] [--domain-id D] [--soak-rtf R]
+
+Runs ``railvib_launch`` as a user would (separate processes) and listens with rclpy:
+
+1. **one pass-by at real-time factor 0**, cached ground table: wall time from starting
+   ``railvib_launch`` to the last OctaveBands received (target <= 10 s, start-up
+   included), and to the launcher's exit; the streamed result is checked against the
+   offline chain of the same forces (velocity relative rms, band levels in dB);
+2. **live latency** at real-time factor 1.0 with 16 receivers: for every geophone block,
+   wall-clock receipt minus the wall-clock time of its last sample (the stamps are
+   wall-clock times at factor 1); target p95 <= 200 ms;
+3. **soak**: consecutive pass-bys (100; 10 with ``--quick``) at an accelerated real-time
+   factor (``--soak-rtf``, default 8: 100 live pass-bys would take ~12 min), 16 receivers:
+   every velocity block of every pass-by must arrive (no sequence gap) and every result
+   must be complete.
+
+Prints the figures and PASS/MISS per target; exits 1 if a correctness check (equality or
+no loss) fails, 0 otherwise (timings depend on the machine's load).
+"""
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+BIN = Path(sys.executable).parent
+
+
+def _env(domain_id):
+    env = dict(os.environ)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env.pop("LD_LIBRARY_PATH", None)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class Listener:
+    """rclpy subscriber node in its own context, spun in a thread."""
+
+    def __init__(self, topics):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.experimental import EventsExecutor
+        from railvib_ros.nodes._ros import QOS
+        self.rclpy = rclpy
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("bench_listener", context=self.ctx)
+        self.msgs = {t: [] for t in topics}
+        self.t_recv = {t: [] for t in topics}
+        for topic, cls in topics.items():
+            self.node.create_subscription(cls, topic, self._cb(topic), QOS[topic])
+        self.executor = EventsExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self._run = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _cb(self, topic):
+        def cb(msg):
+            self.t_recv[topic].append(time.time())
+            self.msgs[topic].append(msg)
+        return cb
+
+    def _spin(self):
+        while self._run and self.ctx.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        """Stop spinning and shut the context down."""
+        self._run = False
+        self.thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def _launch(env, *args):
+    return subprocess.Popen([str(BIN / "railvib_launch"), *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _finish(proc, timeout):
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+    return proc.returncode, out
+
+
+def _types():
+    from railvib_ros.msg import GeophoneArray, OctaveBands, SleeperForces
+    return GeophoneArray, OctaveBands, SleeperForces
+
+
+def bench_one_pass(env, runs):
+    """Figure 1: start-up to the last OctaveBands of one pass-by at factor 0."""
+    from railvib_ros import coupling, hybrid, octave
+    from railvib_ros.config import load_scenario
+    GeophoneArray, OctaveBands, SleeperForces = _types()
+    scn = load_scenario(None)
+    t0 = time.perf_counter()
+    hybrid.Chain(scn).table             # warm the on-disk ground-table cache
+    print(f"  ground table ready (cache warm) in {time.perf_counter() - t0:.2f} s")
+    times, exits, ok = [], [], True
+    for r in range(runs):
+        lis = Listener({"octave_bands": OctaveBands, "geophones/velocity": GeophoneArray,
+                        "sleeper_forces": SleeperForces})
+        t_start = time.time()
+        rc, out = _finish(_launch(env, "--passes", "1", "--real-time-factor", "0"), 300)
+        t_exit = time.time() - t_start
+        time.sleep(0.5)
+        lis.close()
+        bands = [m for m in lis.msgs["octave_bands"] if not m.running]
+        if rc != 0 or len(bands) != len(scn.receivers):
+            print(f"  run {r}: FAILED (status {rc}, {len(bands)} bands)\n{out[-3000:]}")
+            return None, None, False
+        t_last = max(lis.t_recv["octave_bands"]) - t_start
+        times.append(t_last)
+        exits.append(t_exit)
+        print(f"  run {r}: last OctaveBands {t_last:.2f} s after start, launcher exited "
+              f"after {t_exit:.2f} s")
+    # equality check of the last run against the offline chain of the same forces
+    n_s = len(lis.msgs["sleeper_forces"][0].sleeper_x)
+    f = np.vstack([np.frombuffer(m.forces).reshape(-1, n_s) for m in lis.msgs["sleeper_forces"]])
+    n_r = len(scn.receivers)
+    v = -np.vstack([np.frombuffer(m.velocities).reshape(-1, n_r)
+                    for m in lis.msgs["geophones/velocity"]])
+    rec = hybrid.force_record(scn, "total")
+    t0 = time.perf_counter()
+    chain = hybrid.Chain(scn)
+    h, _ = chain.impulse_responses(rec)
+    v_off = coupling.convolve(f, h)
+    t_off = time.perf_counter() - t0
+    rel = np.sqrt(np.mean((v - v_off) ** 2, axis=0) / np.mean(v_off ** 2, axis=0))
+    b = octave.third_octave_bands(scn.analysis.band_min, scn.analysis.band_max)
+    win, flat = scn.analysis.window_for("total")
+    ref = octave.record_band_levels(v_off, rec.fs, b, rec.passage_time, win, flat).levels
+    got = {m.receiver: np.array(m.levels) for m in bands}
+    ddb = max(np.max(np.abs(got[n] - ref[:, j])) for j, n in enumerate(scn.receivers.names))
+    spec = chain.band_levels(rec).levels
+    dspec = max(np.max(np.abs(got[n] - spec[:, j])) for j, n in enumerate(scn.receivers.names))
+    force_err = np.max(np.abs(f - rec.forces)) / np.max(np.abs(rec.forces))
+    print(f"  equality: forces max rel diff {force_err:.1e}; velocity rel rms vs offline "
+          f"convolution max {rel.max():.1e} (target 1e-6); bands vs offline record levels "
+          f"max {ddb:.2e} dB (target 0.1 dB); offline convolution took {t_off:.2f} s")
+    print(f"  (information) bands vs the spectral path S_vv = |sum Y F|^2/T: max "
+          f"{dspec:.2f} dB (velocity-windowed vs force-windowed record)")
+    ok = rel.max() < 1e-6 and ddb < 0.1 and force_err < 1e-9
+    return times, exits, ok
+
+
+def bench_latency(env, passes):
+    """Figure 2: latency of the geophone blocks at factor 1.0, 16 receivers."""
+    GeophoneArray, OctaveBands, _ = _types()
+    lis = Listener({"geophones/velocity": GeophoneArray, "octave_bands": OctaveBands})
+    rc, out = _finish(_launch(env, "--params-file", "soft_passenger_16_receivers",
+                              "--passes", str(passes), "--real-time-factor", "1.0"),
+                      120 + 30 * passes)
+    time.sleep(0.5)
+    lis.close()
+    lat = []
+    for m, t in zip(lis.msgs["geophones/velocity"], lis.t_recv["geophones/velocity"]):
+        t_end = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 + m.n_samples / m.sample_rate
+        lat.append(t - t_end)
+    lat = np.array(lat) * 1e3
+    gaps = _gaps(lis.msgs["geophones/velocity"])
+    n_rec = len(lis.msgs["geophones/velocity"][0].receiver_names) if lat.size else 0
+    return rc, lat, gaps, n_rec, out
+
+
+def _gaps(blocks):
+    by_pass = {}
+    for m in blocks:
+        by_pass.setdefault(m.pass_by_id, []).append(m.sequence)
+    lost = 0
+    for seqs in by_pass.values():
+        lost += (max(seqs) + 1) - len(set(seqs))
+    return lost
+
+
+def bench_soak(env, passes, rtf):
+    """Figure 3: consecutive pass-bys without a lost block."""
+    GeophoneArray, OctaveBands, _ = _types()
+    lis = Listener({"geophones/velocity": GeophoneArray, "octave_bands": OctaveBands})
+    t0 = time.time()
+    rc, out = _finish(_launch(env, "--params-file", "soft_passenger_16_receivers",
+                              "--passes", str(passes), "--real-time-factor", str(rtf)),
+                      120 + 20 * passes)
+    wall = time.time() - t0
+    time.sleep(0.5)
+    lis.close()
+    blocks = lis.msgs["geophones/velocity"]
+    by_pass = {}
+    for m in blocks:
+        by_pass.setdefault(m.pass_by_id, set()).add(m.sequence)
+    last = {m.pass_by_id: m.sequence for m in blocks if m.last}
+    complete_blocks = sum(1 for p, s in by_pass.items()
+                          if p in last and s == set(range(last[p] + 1)))
+    bands = [m for m in lis.msgs["octave_bands"] if not m.running]
+    n_complete = sum(1 for m in bands if m.complete)
+    return rc, wall, len(by_pass), complete_blocks, len(bands), n_complete, len(blocks), out
+
+
+def main(argv=None):
+    """Run the three measurements and print the figures."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="toy sizes for CI")
+    p.add_argument("--domain-id", type=int, default=None)
+    p.add_argument("--soak-rtf", type=float, default=8.0)
+    opts = p.parse_args(argv)
+    domain = opts.domain_id if opts.domain_id is not None else 150 + os.getpid() % 50
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    env = _env(domain)
+    ok = True
+    print(f"bench_graph ({'quick' if opts.quick else 'full'}), ROS_DOMAIN_ID={domain}, "
+          f"{os.cpu_count()} cores")
+
+    print("1. one pass-by, real-time factor 0, cached ground table")
+    times, exits, eq_ok = bench_one_pass(env, 1 if opts.quick else 3)
+    ok &= eq_ok
+    if times:
+        worst = max(times)
+        print(f"   start -> last OctaveBands: median {np.median(times):.2f} s, max {worst:.2f} s"
+              f" (target <= 10 s: {'PASS' if worst <= 10.0 else 'MISS'}); launcher exit "
+              f"median {np.median(exits):.2f} s")
+
+    n_live = 1 if opts.quick else 3
+    print(f"2. live latency, real-time factor 1.0, 16 receivers, {n_live} pass-by(s)")
+    rc, lat, gaps, n_rec, out = bench_latency(env, n_live)
+    if rc != 0 or lat.size == 0:
+        print(f"   FAILED (status {rc})\n{out[-3000:]}")
+        ok = False
+    else:
+        p95 = np.percentile(lat, 95)
+        print(f"   {lat.size} blocks x {n_rec} receivers: latency p50 {np.median(lat):.1f} ms, "
+              f"p95 {p95:.1f} ms, max {lat.max():.1f} ms (target p95 <= 200 ms: "
+              f"{'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {gaps}")
+        ok &= gaps == 0
+
+    n_soak = 10 if opts.quick else 100
+    print(f"3. soak: {n_soak} pass-bys at real-time factor {opts.soak_rtf:g}, 16 receivers")
+    soak = bench_soak(env, n_soak, opts.soak_rtf)
+    rc, wall, n_pass, n_full, n_bands, n_ok, n_blocks, out = soak
+    lost_ok = rc == 0 and n_pass == n_soak and n_full == n_soak and n_ok == n_bands == 16 * n_soak
+    print(f"   {wall:.0f} s wall: {n_blocks} velocity blocks, {n_full}/{n_soak} pass-bys with "
+          f"every block, {n_ok}/{16 * n_soak} complete band results, status {rc} "
+          f"({'PASS' if lost_ok else 'FAIL'}: no block lost)")
+    if not lost_ok:
+        print(out[-3000:])
+    ok &= lost_ok
+    print("bench_graph: " + ("all correctness checks passed" if ok else "CHECK FAILED"))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,425 @@
+"""Integration tests of the node graph: real processes started by railvib_launch.
+
+Each test starts ``railvib_launch`` (three node processes and the launcher) in this test
+run's own ROS domain (``ros_env`` from conftest), listens with rclpy in this process and
+checks what a consumer of a real installation would see.
+"""
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.requires_ros, pytest.mark.slow]
+
+BIN = Path(sys.executable).parent
+LAUNCH_TIMEOUT = 180.0   # s: a cold start computes the ground table (~10 s), CI is shared
+
+
+def _exe(name):
+    path = BIN / name
+    return str(path) if path.exists() else shutil.which(name)
+
+
+class Graph:
+    """A running ``railvib_launch`` with its output collected line by line."""
+
+    def __init__(self, env, *args):
+        self.args = [_exe("railvib_launch"), *args]
+        self.t_start = time.monotonic()
+        self.proc = subprocess.Popen(self.args, env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+        self.lines = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    @property
+    def output(self):
+        return "\n".join(self.lines)
+
+    def pids(self):
+        """Node name → list of pids the launcher reported starting."""
+        out = {}
+        for line in list(self.lines):
+            m = re.search(r"started (\w+) \(pid (\d+)\)", line)
+            if m:
+                out.setdefault(m.group(1), []).append(int(m.group(2)))
+        return out
+
+    def wait(self, timeout=LAUNCH_TIMEOUT):
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            raise AssertionError(f"railvib_launch did not finish in {timeout} s:\n"
+                                 f"{self.output[-5000:]}")
+        self._reader.join(5.0)
+        return rc
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+class Listener:
+    """An rclpy node in its own context, spun in a thread, recording messages by topic."""
+
+    def __init__(self, topics, namespace=""):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from railvib_ros.nodes._ros import QOS
+        self.rclpy = rclpy
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("test_listener", namespace=namespace or None,
+                                      context=self.ctx)
+        self.msgs = {t: [] for t in topics}
+        self.t_recv = {t: [] for t in topics}
+        for topic, cls in topics.items():
+            key = topic if topic in QOS else topic.rsplit("/", 1)[-1]
+            self.node.create_subscription(cls, topic, self._cb(topic),
+                                          QOS.get(key, QOS["counters"]))
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self._run = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _cb(self, topic):
+        def cb(msg):
+            self.msgs[topic].append(msg)
+            self.t_recv[topic].append(time.time())
+        return cb
+
+    def _spin(self):
+        while self._run and self.ctx.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_for(self, predicate, timeout, what):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if predicate():
+                return
+            time.sleep(0.05)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def close(self):
+        self._run = False
+        self.thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def _msg_types():
+    from railvib_ros.msg import (GeophoneArray, OctaveBands, PassBy, SleeperForces,
+                                 VibrationMetrics)
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import String
+    return dict(pass_by=PassBy, sleeper_forces=SleeperForces, velocity=GeophoneArray,
+                bands=OctaveBands, metrics=VibrationMetrics, levels=PointCloud2,
+                string=String)
+
+
+def _topics(*names, counters=()):
+    t = _msg_types()
+    table = {"pass_by": t["pass_by"], "sleeper_forces": t["sleeper_forces"],
+             "geophones/velocity": t["velocity"], "octave_bands": t["bands"],
+             "metrics": t["metrics"], "geophones/levels": t["levels"]}
+    out = {n: table[n] for n in names}
+    for node in counters:
+        out[f"/{node}/counters"] = t["string"]
+    return out
+
+
+def _final_bands(listener, pass_id=None):
+    return [m for m in listener.msgs["octave_bands"]
+            if not m.running and (pass_id is None or m.pass_by_id == pass_id)]
+
+
+def _counters(listener, node):
+    msgs = listener.msgs[f"/{node}/counters"]
+    return json.loads(msgs[-1].data) if msgs else {}
+
+
+def _assert_clean(graph, rc):
+    assert rc == 0, graph.output[-5000:]
+    assert "Traceback" not in graph.output, graph.output[-5000:]
+
+
+# --------------------------------------------------------------------------- tests
+
+def test_streamed_bands_equal_offline_bands(ros_env):
+    """Two pass-bys at real-time factor 0: forces, velocities and bands equal offline."""
+    from railvib_ros import coupling, hybrid, octave, stream
+    from railvib_ros.config import load_scenario
+
+    lis = Listener(_topics("pass_by", "sleeper_forces", "geophones/velocity", "octave_bands",
+                           "metrics", "geophones/levels"))
+    try:
+        g = Graph(ros_env, "--passes", "2", "--real-time-factor", "0")
+        rc = g.wait()
+        _assert_clean(g, rc)
+        lis.wait_for(lambda: len(_final_bands(lis)) >= 8 and
+                     len(lis.msgs["geophones/levels"]) >= 2, 10.0, "all results")
+    finally:
+        lis.close()
+    scn = load_scenario(None)
+    names = list(scn.receivers.names)
+    # the human summary of each pass-by
+    for name in names:
+        assert g.output.count(f"{name} (") == 2
+    passes = {m.id: m for m in lis.msgs["pass_by"]}
+    assert sorted(passes) == [0, 1]
+    # seed = base + pass index, and each PassBy carries the configuration that made it
+    for i in (0, 1):
+        pb = passes[i]
+        assert pb.seed == scn.unevenness_seed + i
+        again = load_scenario_from_text(pb.config_yaml)
+        assert again.digest == pb.config_digest
+        assert again.unevenness_seed == pb.seed
+    forces = {i: [m for m in lis.msgs["sleeper_forces"] if m.pass_by_id == i] for i in (0, 1)}
+    vel = {i: [m for m in lis.msgs["geophones/velocity"] if m.pass_by_id == i]
+           for i in (0, 1)}
+    for i in (0, 1):
+        n_blocks = passes[i].n_blocks
+        assert [m.sequence for m in forces[i]] == list(range(n_blocks))
+        assert [m.sequence for m in vel[i]] == list(range(n_blocks))
+        assert forces[i][-1].last and vel[i][-1].last
+        # stamps follow simulated time: exactly one block length (in ns) apart
+        stamps = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in forces[i]]
+        block_ns = round(scn.stream.block_length / scn.sample_rate * 1e9)
+        assert set(np.diff(stamps)) == {block_ns}
+        assert [m.header.stamp for m in vel[i]] == [m.header.stamp for m in forces[i]]
+        assert all(m.complete for m in vel[i])
+    # streamed forces = the offline force record of the same pass-by (same seed)
+    n_s = len(forces[0][0].sleeper_x)
+    f0 = np.vstack([np.frombuffer(m.forces).reshape(-1, n_s) for m in forces[0]])
+    scn0 = load_scenario_from_text(passes[0].config_yaml)
+    rec = hybrid.force_record(scn0, "total")
+    np.testing.assert_allclose(f0, rec.forces, rtol=0, atol=1e-9 * np.abs(rec.forces).max())
+    f1 = np.vstack([np.frombuffer(m.forces).reshape(-1, n_s) for m in forces[1]])
+    assert np.sqrt(np.mean((f1 - f0) ** 2)) > 1e-3 * np.sqrt(np.mean(f0 ** 2))  # seeds differ
+    # streamed velocity = offline convolution of the same forces (z-up in the message)
+    chain = hybrid.Chain(scn0)
+    h, _ = chain.impulse_responses(rec)
+    v_off = coupling.convolve(f0, h)                                # downward positive
+    v_str = -np.vstack([np.frombuffer(m.velocities).reshape(-1, len(names)) for m in vel[0]])
+    rel = np.sqrt(np.mean((v_str - v_off) ** 2, axis=0) / np.mean(v_off ** 2, axis=0))
+    assert np.all(rel < 1e-6), rel
+    # bands = offline band levels of the offline velocity, within 0.1 dB
+    bands = octave.third_octave_bands(scn.analysis.band_min, scn.analysis.band_max)
+    window, flat = scn.analysis.window_for("total")
+    ref = octave.record_band_levels(v_off, rec.fs, bands, rec.passage_time, window, flat)
+    got = {m.receiver: m for m in _final_bands(lis, 0)}
+    assert sorted(got) == sorted(names)
+    for j, name in enumerate(names):
+        m = got[name]
+        assert m.complete and not m.running and m.excitation == "total"
+        assert m.config_digest == passes[0].config_digest
+        np.testing.assert_allclose(m.frequencies, bands.nominal)
+        assert np.max(np.abs(np.array(m.levels) - ref.levels[:, j])) < 0.1
+        assert m.averaging_time == pytest.approx(rec.passage_time)
+    # metrics of the same record
+    from railvib_ros import metrics
+    mt = metrics.vibration_metrics(v_off, rec.fs, averaging_time=rec.passage_time)
+    met = {m.receiver: m for m in lis.msgs["metrics"] if m.pass_by_id == 0}
+    for j, name in enumerate(names):
+        assert met[name].peak_particle_velocity == pytest.approx(
+            mt.peak_particle_velocity[j], rel=1e-6)
+        assert met[name].vibration_dose_value == pytest.approx(
+            mt.vibration_dose_value[j], rel=1e-6)
+        assert met[name].complete
+    # PointCloud2 of the receivers with their overall level
+    pc = [m for m in lis.msgs["geophones/levels"]][0]
+    assert [f.name for f in pc.fields] == ["x", "y", "z", "level"]
+    pts = np.frombuffer(bytes(pc.data), np.float32).reshape(-1, 4)
+    np.testing.assert_allclose(pts[:, 1], scn.receivers.y)
+    lv0 = [stream.overall_level(got[n].levels) for n in names]
+    np.testing.assert_allclose(pts[:, 3], lv0, atol=1e-3)
+
+
+def load_scenario_from_text(text):
+    """Scenario of a ROS parameters YAML text (as carried by PassBy.config_yaml)."""
+    import yaml
+    from railvib_ros.config import load_scenario
+    return load_scenario(yaml.safe_load(text))
+
+
+def test_dropped_block_is_a_gap_and_marks_pass_by_incomplete(ros_env):
+    """stream.drop_block (fault injection) under a namespace: gap counted, results incomplete."""
+    lis = Listener(_topics("octave_bands", "metrics",
+                           counters=("site_a/ground_propagation", "site_a/analyser")),
+                   namespace="/site_a")
+    try:
+        g = Graph(ros_env, "--passes", "1", "--real-time-factor", "0",
+                  "--ros-args", "-r", "__ns:=/site_a", "-p", "stream.drop_block:=3")
+        rc = g.wait()
+        _assert_clean(g, rc)
+        lis.wait_for(lambda: len(_final_bands(lis)) >= 4, 10.0, "bands")
+        lis.wait_for(lambda: _counters(lis, "site_a/analyser").get("pass_bys_incomplete"),
+                     10.0, "analyser counters")
+    finally:
+        lis.close()
+    bands = _final_bands(lis)
+    assert len(bands) == 4 and all(not m.complete for m in bands)
+    assert all(not m.complete for m in lis.msgs["metrics"])
+    gc = _counters(lis, "site_a/ground_propagation")
+    assert gc["gaps"] == 1 and gc["blocks_lost"] == 1
+    ac = _counters(lis, "site_a/analyser")
+    assert ac["pass_bys_incomplete"] == 1 and ac["pass_bys_complete"] == 0
+    assert "INCOMPLETE" in g.output
+    assert "sequence gap" in g.output
+
+
+def test_malformed_messages_are_logged_counted_dropped(ros_env):
+    """Wrong sizes, NaN and unknown pass-bys are dropped; the graph keeps producing."""
+    from railvib_ros.nodes._ros import QOS, fill
+    t = _msg_types()
+    lis = Listener(_topics("pass_by", "octave_bands",
+                           counters=("ground_propagation", "analyser")))
+    pub_f = lis.node.create_publisher(t["sleeper_forces"], "sleeper_forces",
+                                      QOS["sleeper_forces"])
+    pub_v = lis.node.create_publisher(t["velocity"], "geophones/velocity",
+                                      QOS["geophones/velocity"])
+    g = Graph(ros_env, "--passes", "0", "--real-time-factor", "4")
+    try:
+        lis.wait_for(lambda: lis.msgs["pass_by"], LAUNCH_TIMEOUT, "the first pass-by")
+        pid = lis.msgs["pass_by"][-1].id
+
+        def forces(pass_id, n, n_s, values):
+            m = t["sleeper_forces"]()
+            m.pass_by_id, m.sequence, m.sample_rate, m.n_samples = pass_id, 1, 1000.0, n
+            m.sleeper_x = fill(np.arange(n_s, dtype=float))
+            m.load_offsets = fill([0.0])
+            m.forces = fill(values)
+            return m
+
+        pub_f.publish(forces(999, 100, 300, np.zeros(30000)))          # unknown pass-by
+        pub_f.publish(forces(pid, 100, 300, np.zeros(29999)))          # wrong length
+        bad = np.zeros(30000)
+        bad[7] = np.nan
+        pub_f.publish(forces(pid, 100, 300, bad))                      # NaN
+        v = t["velocity"]()
+        v.pass_by_id, v.sequence, v.n_samples, v.sample_rate = pid, 2, 100, 1000.0
+        v.receiver_names = ["geophone_00m", "geophone_08m", "geophone_16m", "geophone_32m"]
+        v.velocities = fill(np.full(400, np.nan))
+        pub_v.publish(v)                                               # NaN to the analyser
+        lis.wait_for(lambda: (_counters(lis, "ground_propagation").get("dropped_nan")
+                              and _counters(lis, "ground_propagation").get("dropped_size")
+                              and _counters(lis, "ground_propagation").get(
+                                  "dropped_unknown_pass_by")
+                              and _counters(lis, "analyser").get("dropped_nan")),
+                     30.0, "drop counters")
+        # the graph keeps running and delivers complete results of a later pass-by
+        lis.wait_for(lambda: any(m.pass_by_id > pid and m.complete
+                                 for m in _final_bands(lis)), 60.0, "a later pass-by")
+    finally:
+        g.stop()
+        rc = g.wait()
+        lis.close()
+    _assert_clean(g, rc)
+    gc = _counters(lis, "ground_propagation")
+    assert gc["dropped_unknown_pass_by"] == 1
+    assert gc["dropped_size"] == 1 and gc["dropped_nan"] == 1
+    assert _counters(lis, "analyser")["dropped_nan"] == 1
+    assert "unannounced pass-by 999" in g.output
+    for m in _final_bands(lis):
+        assert np.all(np.isfinite(m.levels))
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:   # a zombie is gone for our purpose
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_sigint_stops_the_whole_graph(ros_env):
+    """Ctrl-C on a live (real-time factor 1) graph: all gone within 2 s, status 0."""
+    lis = Listener(_topics("geophones/velocity"))
+    g = Graph(ros_env, "--passes", "0", "--real-time-factor", "1")
+    try:
+        lis.wait_for(lambda: len(lis.msgs["geophones/velocity"]) >= 5, LAUNCH_TIMEOUT,
+                     "live velocity blocks")
+    finally:
+        lis.close()
+    pids = [p for ps in g.pids().values() for p in ps]
+    assert len(pids) == 3
+    t0 = time.monotonic()
+    g.proc.send_signal(signal.SIGINT)
+    rc = g.wait(10.0)
+    dt = time.monotonic() - t0
+    assert dt < 2.0, f"stopped in {dt:.2f} s"
+    _assert_clean(g, rc)
+    assert not [p for p in pids if _alive(p)], "orphaned node processes"
+
+
+def test_ground_node_killed_and_restarted_rejoins_at_next_pass_by(ros_env):
+    """SIGKILL ground_propagation mid-stream; respawned, it delivers the next pass-bys."""
+    lis = Listener(_topics("pass_by", "geophones/velocity", "octave_bands",
+                           counters=("ground_propagation",)))
+    g = Graph(ros_env, "--passes", "0", "--real-time-factor", "2", "--respawn")
+    try:
+        lis.wait_for(lambda: len(lis.msgs["geophones/velocity"]) >= 10, LAUNCH_TIMEOUT,
+                     "streaming")
+        victim = lis.msgs["geophones/velocity"][-1].pass_by_id
+        ground = g.pids()["ground_propagation"][0]
+        os.kill(ground, signal.SIGKILL)
+        lis.wait_for(lambda: any(m.pass_by_id > victim and m.complete
+                                 for m in _final_bands(lis)), 120.0,
+                     "complete bands of a pass-by after the restart")
+    finally:
+        g.stop()
+        rc = g.wait()
+        lis.close()
+    _assert_clean(g, rc)
+    assert len(g.pids()["ground_propagation"]) == 2
+    assert "respawning" in g.output
+    victim_bands = _final_bands(lis, victim)
+    assert all(not m.complete for m in victim_bands)      # lost its tail: incomplete or none
+    after = [m for m in _final_bands(lis) if m.pass_by_id > victim and m.complete]
+    assert {m.receiver for m in after} >= {"geophone_00m", "geophone_32m"}
+    for m in after:
+        assert np.all(np.isfinite(m.levels))
+
+
+def test_launch_reports_configuration_error_and_failed_node(ros_env, tmp_path):
+    """A bad parameters file: status 2 before any node starts; a node failing: status 1."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    stream:\n      block_length: 0\n")
+    r = subprocess.run([_exe("railvib_launch"), "--params-file", str(bad)], env=ros_env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "stream.block_length = 0" in r.stderr
+    # a parameter the launcher does not see (given to the nodes only) makes them fail
+    r = subprocess.run([_exe("railvib_launch"), "--passes", "1", "--ros-args", "-p",
+                        "simulation.speed:=-1.0"], env=ros_env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 1, r.stdout[-3000:]
+    assert "configuration error" in r.stdout + r.stderr
+    assert "Traceback" not in r.stdout + r.stderr
