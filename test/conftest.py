@@ -74,7 +74,8 @@ def pytest_configure(config):
         raise pytest.UsageError(
             f'railvib_ros is imported from the source tree ({origin}), which has no generated '
             'messages: install it (`pip install ".[ros,test]"`) and run `pytest`, not '
-            '`python -m pytest` (that puts the current directory first on sys.path)')
+            '`python -m pytest` (that puts the current directory first on sys.path); '
+            'RAILVIB_TEST_SOURCE_TREE=1 allows it for a quick run of ROS-free tests')
     os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
 
 
