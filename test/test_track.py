@@ -205,6 +205,10 @@ def no_work(monkeypatch):
     (dict(vehicle="tgv"), "unknown"),
     (dict(laps=0), "laps"),
     (dict(static_loads=False), "nothing excites"),
+    (dict(kernel="cuda"), "kernel"),
+    (dict(modes="lanczos"), "modes"),
+    (dict(unevenness="rough"), "unevenness"),
+    (dict(dt=3e-4), "integer number of steps"),
 ])
 def test_bad_input_is_rejected_before_any_work(no_work, kwargs, match):
     args = dict(track=SOFT, vehicle=VehicleParams.passenger(), speed=25.0, laps=1)
