@@ -68,48 +68,45 @@ def layer_stiffness(k, h, G, rho, omega2, kp2, ks2):
     [[k11, k12, k13, k14], [k12, k22, -k14, k24], [k13, -k14, k11, -k12],
     [k14, k24, -k12, k22]].  Shapes (n_f, n_k), complex, N/m³.
     """
+    # complex divisions cost ~3 multiplications: every reciprocal is formed once
     k2 = k * k
+    inv_k = 1.0 / k
     nup = _nu(k2, kp2)
     nus = _nu(k2, ks2)
-    r = nup / k
-    s = nus / k
-    rs = r * s
-    omr = _one_minus_rs(k2, nup, nus, kp2, ks2) / k2        # 1 - rs, accurate
-    xp = nup * h
-    xs = nus * h
-    ep1 = np.exp(-xp)
-    es1 = np.exp(-xs)
+    r = nup * inv_k
+    s = nus * inv_k
+    inv_r = 1.0 / r
+    inv_s = 1.0 / s
+    omr = _one_minus_rs(k2, nup, nus, kp2, ks2) * (inv_k * inv_k)    # 1 - rs, accurate
+    ep1 = np.exp(-h * nup)
+    es1 = np.exp(-h * nus)
     Ep = ep1 * ep1
     Es = es1 * es1
-    den = (1.0 + Ep) * (1.0 + Es)
+    ip = 1.0 / (1.0 + Ep)
+    i_s = 1.0 / (1.0 + Es)
+    inv_den = ip * i_s                                      # 1 / ((1+Ep)(1+Es))
     # e^{-xp} - e^{-xs} via expm1 of the (accurately computed) difference xs - xp
     dx = h * (kp2 - ks2) / (nus + nup)                      # = xs - xp
     dpe = -ep1 * np.expm1(-dx)                              # e^{-xp} - e^{-xs}
     dE = -Ep * np.expm1(-2.0 * dx)                          # e^{-2xp} - e^{-2xs}
-    tp = (1.0 - Ep) / (1.0 + Ep)
-    ts = (1.0 - Es) / (1.0 + Es)
-    sp = 2.0 * ep1 / (1.0 + Ep)
-    ss = 2.0 * es1 / (1.0 + Es)
+    tp = (1.0 - Ep) * ip
+    ts = (1.0 - Es) * i_s
+    sp = 2.0 * ep1 * ip
+    ss = 2.0 * es1 * i_s
     tpts = tp * ts
     pexp = ep1 * es1
-    sq = 2.0 * dpe * dpe / den
+    sq = 2.0 * dpe * dpe * inv_den
     # D / (cosh cosh): (1-rs)²/(rs) tanh tanh - 2 (e^{-xp} - e^{-xs})² / den
-    Dn = omr * omr / rs * tpts - 2.0 * sq
-    q = rho * omega2 / k / Dn                               # kρc² / D, c = ω/k
-    ts_m_tp = 2.0 * dE / den                               # tanh xs - tanh xp
-    n11 = (ts_m_tp + tp * omr) / s
-    n22 = (-ts_m_tp + ts * omr) / r
-    n12 = omr * tpts + sq
-    tes = 2.0 * (-dpe) * (1.0 + pexp) / den                 # tp·ss - ts·sp
-    n13 = (-omr * tp * ss + tes) / s
-    n14 = 2.0 * dpe * (1.0 - pexp) / den                    # sp - ss
-    n24 = (-tes - omr * ts * sp) / r
-    k11 = q * n11
-    k12 = q * n12 - k * G * (1.0 + s * s)
-    k13 = q * n13
-    k14 = q * n14
-    k22 = q * n22
-    k24 = q * n24
+    Dn = omr * omr * (inv_r * inv_s) * tpts - 2.0 * sq
+    q = (rho * omega2) * inv_k / Dn                         # kρc² / D, c = ω/k
+    ts_m_tp = 2.0 * dE * inv_den                            # tanh xs - tanh xp
+    tes = -2.0 * dpe * (1.0 + pexp) * inv_den               # tp·ss - ts·sp
+    k11 = q * ((ts_m_tp + tp * omr) * inv_s)
+    k22 = q * ((ts * omr - ts_m_tp) * inv_r)
+    k12 = q * (omr * tpts + sq) - k * G * (1.0 + s * s)
+    k13 = q * ((tes - omr * tp * ss) * inv_s)
+    k14 = q * (2.0 * dpe * (1.0 - pexp) * inv_den)          # q · (sp - ss)
+    k24 = q * ((-tes - omr * ts * sp) * inv_r)
     return k11, k12, k13, k14, k22, k24
 
 
