@@ -39,7 +39,9 @@ A = 0.3                                   # disc radius of the 0.6 m load, m
 
 def _timed(fn):
     t0 = time.perf_counter()
+    c0 = time.process_time()
     out = fn()
+    _timed.cpu = time.process_time() - c0
     return out, time.perf_counter() - t0
 
 
@@ -105,11 +107,12 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         os.environ[cache.ENV_VAR] = tmp
         table, t_cold = _timed(lambda: MobilityTable(SOFT, freqs, distances=dist))
+        cpu_cold = _timed.cpu
         assert not table.from_cache
         hot, t_hot = _timed(lambda: MobilityTable(SOFT, freqs, distances=dist))
         assert hot.from_cache
     print(f"cold table           {t_cold:8.3f} s   ({1e3 * t_cold / freqs.size:.2f} ms per "
-          f"frequency for all {dist.size} distances)")
+          f"frequency for all {dist.size} distances; CPU {cpu_cold:.3f} s)")
     print(f"from cache           {t_hot:8.3f} s")
 
     # reference 1: per-frequency loop at evenly spread frequencies (cost grows with f)
