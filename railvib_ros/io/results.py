@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["BANDS_COLUMNS", "write_bands_csv", "write_velocity_npz", "write_config",
-           "plot_prediction", "write_prediction", "have_matplotlib"]
+           "plot_prediction", "write_prediction", "have_matplotlib", "plot_curves"]
 
 BANDS_COLUMNS = ("excitation", "receiver", "distance_m", "band_hz", "level_db",
                  "averaging_time_s", "record_time_s", "window", "flat_fraction")
@@ -175,3 +175,45 @@ def write_prediction(pred, out_dir, plots=True):
     out["summary"] = out_dir / "summary.json"
     out["summary"].write_text(json.dumps(summary, indent=2), encoding="utf-8")
     return out
+
+
+def plot_curves(path, curves, title, xlabel, ylabel, logx=False, logy=False, note=None):
+    """Write one PNG with several curves; return its path, or None without matplotlib.
+
+    Parameters
+    ----------
+    path : str or Path
+    curves : list of dict
+        Each ``{"x": (n,), "y": (n,), "label": str}`` plus optional matplotlib style keys
+        (``"ls"``, ``"marker"``, ``"color"``, ``"lw"``).
+    title, xlabel, ylabel : str
+    logx, logy : bool
+    note : str, optional
+        Small text under the title (digest, averaging time).
+    """
+    if not have_matplotlib():
+        return None
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.2, 4.2))
+    for c in curves:
+        style = {k: v for k, v in c.items() if k not in ("x", "y", "label")}
+        ax.plot(c["x"], c["y"], label=c.get("label"), **style)
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title + (f"\n{note}" if note else ""), fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    if any(c.get("label") for c in curves):
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
