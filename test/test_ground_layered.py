@@ -127,7 +127,7 @@ def test_wavenumber_integration_converged():
 
 
 def test_three_layer_dispersion_matches_disba():
-    """Three layers over a half-space (the condensation applied three times) against disba.
+    """Three layers over a half-space (condensation applied three times) match disba.
 
     Velocity increasing with depth, η = 0.05.  A 0.1 m disc is used: with the 0.6 m disc
     the Rayleigh wavenumber at 200 Hz (k a ≈ 4) sits near the first zero of 2J1(ka)/(ka),
@@ -149,3 +149,23 @@ def test_three_layer_dispersion_matches_disba():
         c = 2.0 * math.pi * fi / -np.polyfit(r, np.unwrap(np.angle(H)), 1)[0]
         # measured ≤ 0.8 %; damping alone shifts phase speeds by +0.1 % at η = 0.05
         assert c == pytest.approx(ci, rel=0.03), f"{fi} Hz"
+
+
+def test_response_hardly_depends_on_the_other_frequencies_requested():
+    """A value changes by the quadrature tolerance only when other frequencies are added.
+
+    The grid depends on the lowest and highest frequency of a call (k₀, knee, k_max):
+    < 2e-5 |H(0)|, measured 1.3e-5 at 100 Hz when 250 Hz is added, 1e-8 at 5 Hz.
+    """
+    r = np.arange(0.0, 100.01, 0.5)
+    for f in (1.0, 5.0, 20.0, 100.0):
+        alone = SOFT.receptance([f], r)[0]
+        batch = SOFT.receptance([0.5, f, 250.0], r)[1]
+        assert np.max(np.abs(alone - batch)) < 2e-5 * abs(batch[0])
+
+
+def test_mobility_is_i_omega_times_receptance():
+    """One code path: Y = iω H (e^{+iωt})."""
+    f, r = np.array([3.0, 40.0]), np.array([0.0, 8.0])
+    np.testing.assert_allclose(SOFT.mobility(f, r),
+                               2j * np.pi * f[:, None] * SOFT.receptance(f, r), rtol=1e-14)
