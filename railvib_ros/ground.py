@@ -316,6 +316,12 @@ class LayeredGround:
         -------
         H : complex ndarray (n_f, n_r), m/N
             Displacement per unit force, e^{+iωt}, downward positive.
+
+        Notes
+        -----
+        The wavenumber grid depends on the lowest and highest frequency of the call, so
+        a value may differ between calls by the quadrature tolerance (< 2e-5 |H(0)|).
+        Cost ~2 ms per frequency for 500 radii (one core).
         """
         f, r, a = self._check_inputs(freqs, radii, load_diameter)
         return self._receptance(f, r, a)
