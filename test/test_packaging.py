@@ -2,6 +2,7 @@
 
 import importlib.metadata
 import importlib.resources
+import os
 import re
 import sys
 import tomllib
@@ -63,6 +64,8 @@ def test_package_xml_is_an_interface_package():
 def test_console_scripts_installed():
     """The installed distribution declares exactly the console scripts of the issue."""
     assert PYPROJECT['project']['scripts'] == SCRIPTS
+    if os.environ.get('RAILVIB_NESTED_COLCON_TEST'):
+        pytest.skip('colcon installs lib/railvib_ros/ wrappers instead (test_colcon.py)')
     dist = importlib.metadata.distribution('railvib_ros')
     installed = {ep.name: ep.value for ep in dist.entry_points if ep.group == 'console_scripts'}
     assert installed == SCRIPTS
