@@ -24,6 +24,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import math  # noqa: E402
+import resource  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -48,12 +49,20 @@ def _best(func, repeat):
 
 
 def _fresh_process(code, env_extra):
-    """Wall time (s) of a fresh interpreter running ``code``."""
+    """Wall time and CPU time (s) of a fresh interpreter running ``code``.
+
+    The CPU time (user + system of the child) is what a quiet machine's wall time would be;
+    the wall time also counts the other processes competing for the cores.
+    """
     env = dict(os.environ)
     env.update(env_extra)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
 def _bands(x, fs, centres):
@@ -79,7 +88,9 @@ def main(argv=None):
     run = dict(speed=25.0, laps=laps, unevenness=rough, static_loads=True)
     print(f"numba installed: {_kernels.HAVE_NUMBA}")
     simulate(track, vehicle, **dict(run, laps=1))  # warm-up (compilation, caches)
+    cpu0 = time.process_time()
     t_fast, fast = _best(lambda: simulate(track, vehicle, **run), repeat)
+    cpu_mean = (time.process_time() - cpu0) / repeat
     t_ref, ref = _best(lambda: simulate(track, vehicle, kernel="numpy", **run), 1)
     simulated = fast.time[-1] + 1.0 / fast.fs
     scale = np.max(np.abs(ref.contact_forces))
@@ -88,7 +99,7 @@ def main(argv=None):
     print(f"run: {track.n_bays} bays, {fast.n_modes} modes <= {track.mode_cutoff:g} Hz, "
           f"{vehicle.n_axles} axles, {simulated:.2f} s simulated, dt = {fast.dt * 1e3:.3f} ms")
     print(f"warm wall time (best of {repeat}): {t_fast:.3f} s = "
-          f"{simulated / t_fast:.1f} x real time")
+          f"{simulated / t_fast:.1f} x real time (mean CPU {cpu_mean:.3f} s)")
     print(f"reference (numpy twin, same maths): {t_ref:.3f} s; ratio {t_ref / t_fast:.1f} x; "
           f"max difference {diff:.1e} of the peak force")
     kind = "quick" if args.quick else "full"
@@ -97,11 +108,13 @@ def main(argv=None):
             "from bench.bench_track import _fresh_run; _fresh_run(%r)" % kind)
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env = {"PYTHONPATH": os.pathsep.join([repo, os.environ.get("PYTHONPATH", "")])}
-    t_warm_cache = _fresh_process(code, env)
+    w_cached, c_cached = _fresh_process(code, env)
     with tempfile.TemporaryDirectory() as cache:
-        t_cold = _fresh_process(code, dict(env, NUMBA_CACHE_DIR=cache))
-    print(f"fresh process (imports + run): {t_warm_cache:.2f} s with the numba cache, "
-          f"{t_cold:.2f} s with an empty cache (compilation included)")
+        w_cold, c_cold = _fresh_process(code, dict(env, NUMBA_CACHE_DIR=cache))
+    print(f"fresh process (imports + run): {w_cached:.2f} s wall ({c_cached:.2f} s CPU) with "
+          f"the numba cache, {w_cold:.2f} s wall ({c_cold:.2f} s CPU) with an empty cache "
+          "(compilation included)")
+    print(f"load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     if args.quick:
         return 0
 
