@@ -541,7 +541,7 @@ def _bay_matrices(track):
     """
     epb = track.elements_per_bay
     nd = 2 * epb + 1
-    le = track.sleeper_spacing / epb
+    le = float(track.bays[0]) / epb
     ke, me = _element_matrices(track.bending_stiffness, track.rail_mass, le)
     kx = np.zeros((nd + 2, nd + 2))  # own DOFs + (w, theta) of the next bay's node 0
     mx = np.zeros((nd + 2, nd + 2))
@@ -633,7 +633,7 @@ def _modal_cyclic(track):
         sls.append(e_out[:, None] * (track.ballast_stiffness * top[s]
                                      + track.ballast_damping * bot[s])[None, :])
         lams.append(lam[keep])
-    elem_len = np.full(nb * epb, track.sleeper_spacing / epb)
+    elem_len = np.full(nb * epb, float(track.bays[0]) / epb)
     node_x = np.arange(nb * epb) * elem_len[0]
     mesh = _Mesh(node_x, elem_len, nb * epb, np.arange(nb) * epb, track.circumference)
     return _ModalModel(lam=np.concatenate(lams), out_dof=np.hstack(outs),
@@ -910,8 +910,9 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     n_steps = (n_out - 1) * n_sub
     t_step = np.arange(n_steps + 1) * dt
     a_pos = np.asarray(vehicle.axle_positions)
-    # train centre starts half a circumference... mapped so that straight sleeper i <-> circle
-    # sleeper i mod n_bays (see TrackResult.unwrap): centre_circle = centre_straight - x0_straight
+    # Start so that the train centre (middle of the axle span) runs from -laps C/2 to +laps C/2
+    # on the straight track, and straight sleeper i is circle sleeper i mod n_bays (see
+    # TrackResult.unwrap): circle position = straight position - x of straight sleeper 0.
     n_copies = laps + 1
     raw = (np.arange(n_copies)[:, None] * circ + track.sleeper_positions[None, :]).ravel()
     x0_straight = raw[0] - 0.5 * (raw[0] + raw[-1])
@@ -983,6 +984,5 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         time=time, sleeper_forces=sleeper_forces, contact_forces=force_out,
         roughness=rough_out, wheel_x=np.mod(wheel_x, circ), track=track,
         vehicle=vehicle, speed=speed, laps=laps, fs=fs, static_loads=bool(static_loads),
-        unevenness=unevenness, dt=dt, n_modes=model.n_modes, _eta_r=eta_out_r, _eta_i=eta_out_i,
-        _out_dof=out_dof,
-        _mesh=mesh)
+        unevenness=unevenness, dt=dt, n_modes=model.n_modes, _eta_r=eta_out_r,
+        _eta_i=eta_out_i, _out_dof=out_dof, _mesh=mesh)

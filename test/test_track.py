@@ -290,3 +290,15 @@ def test_cyclic_and_dense_modal_solutions_agree_to_rounding():
                                    atol=1e-9 * scale)
         np.testing.assert_allclose(a.rail_displacement(3.1), b.rail_displacement(3.1),
                                    rtol=0, atol=1e-9 * 1e-3)
+
+
+def test_uniform_bay_lengths_override_the_spacing():
+    # bay_lengths of 0.5 m everywhere (sleeper_spacing left at 0.6): the cyclic route must use
+    # 0.5 m, as the dense route does; the sleeper-passing line moves to 25 / 0.5 = 50 Hz.
+    tr = TrackParams(bay_lengths=(0.5,) * 72, n_bays=72)
+    a = simulate(tr, VehicleParams.passenger(), laps=1, modes="cyclic")
+    b = simulate(tr, VehicleParams.passenger(), laps=1, modes="dense")
+    np.testing.assert_allclose(a.sleeper_forces, b.sleeper_forces, rtol=0, atol=1e-4)
+    _, f, spec = _line_amplitude(a.contact_forces[:, 0], a.fs, 50.0)
+    band = (f > 2.0) & (f < 500.0)
+    assert f[band][np.argmax(spec[band])] == pytest.approx(50.0, abs=0.7)
