@@ -22,8 +22,8 @@ The paper's measured spectrum (its Fig. 8, a "relatively smooth" site) survives 
 paper's finding that unevenness dominates the sleeper-passing effect in the ground response
 (Table 4, 14-29 dB) depends on this level: each dB less unevenness at 0.63 m takes one dB off
 that margin. For comparison the ISO 3095:2013 rail-roughness limit is 17.1 dB at 0.4 m and
-4.9 dB at 0.1 m (:data:`ISO_3095_LIMIT`), i.e. the stand-in is 8-10 dB rougher than the
-limit spectrum where they overlap.
+4.9 dB at 0.1 m (:data:`ISO_3095_LIMIT`), i.e. the stand-in is about 10 dB rougher than the
+limit spectrum where they overlap (0.1-0.4 m: 15.0 vs 4.9 dB at 0.1 m, 27.0 vs 17.1 dB at 0.4 m).
 """
 
 from __future__ import annotations
