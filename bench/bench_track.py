@@ -48,8 +48,8 @@ def _best(func, repeat):
     return best, out
 
 
-def _fresh_process(code, env_extra):
-    """Wall time and CPU time (s) of a fresh interpreter running ``code``.
+def _fresh_process(kind, env_extra):
+    """Wall time and CPU time (s) of a fresh interpreter doing the ``kind`` run once.
 
     The CPU time (user + system of the child) is what a quiet machine's wall time would be;
     the wall time also counts the other processes competing for the cores.
@@ -58,7 +58,8 @@ def _fresh_process(code, env_extra):
     env.update(env_extra)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    subprocess.run([sys.executable, os.path.abspath(__file__), "--fresh", kind], check=True,
+                   env=env)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -76,7 +77,12 @@ def main(argv=None):
     """Run the benchmark and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="toy size (CI)")
+    parser.add_argument("--fresh", choices=("quick", "full"),
+                        help="internal: the run timed in a fresh process")
     args = parser.parse_args(argv)
+    if args.fresh:
+        _fresh_run(args.fresh)
+        return 0
     if args.quick:
         track = TrackParams(n_bays=24, mode_cutoff=1500.0)
         vehicle = VehicleParams(name="single", axle_positions=(0.0,), axle_loads=(1e5,),
@@ -102,15 +108,14 @@ def main(argv=None):
           f"{simulated / t_fast:.1f} x real time (mean CPU {cpu_mean:.3f} s)")
     print(f"reference (numpy twin, same maths): {t_ref:.3f} s; ratio {t_ref / t_fast:.1f} x; "
           f"max difference {diff:.1e} of the peak force")
+    ok = diff < 1e-9  # same maths, different order of additions: rounding only
+    print(f"equality check: {'OK' if ok else 'FAILED'}")
+    if not ok:
+        return 1
     kind = "quick" if args.quick else "full"
-    code = ("import os; os.environ['OMP_NUM_THREADS']='1'; os.environ['OPENBLAS_NUM_THREADS']="
-            "'1'\nimport sys; sys.argv=['x'];\n"
-            "from bench.bench_track import _fresh_run; _fresh_run(%r)" % kind)
-    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    env = {"PYTHONPATH": os.pathsep.join([repo, os.environ.get("PYTHONPATH", "")])}
-    w_cached, c_cached = _fresh_process(code, env)
+    w_cached, c_cached = _fresh_process(kind, {})
     with tempfile.TemporaryDirectory() as cache:
-        w_cold, c_cold = _fresh_process(code, dict(env, NUMBA_CACHE_DIR=cache))
+        w_cold, c_cold = _fresh_process(kind, {"NUMBA_CACHE_DIR": cache})
     print(f"fresh process (imports + run): {w_cached:.2f} s wall ({c_cached:.2f} s CPU) with "
           f"the numba cache, {w_cold:.2f} s wall ({c_cold:.2f} s CPU) with an empty cache "
           "(compilation included)")
