@@ -470,7 +470,7 @@ def _check_h(h):
     return h
 
 
-def convolve(forces, h, lead=0):
+def convolve(forces, h, lead=0, spectra=None):
     """Return the receiver velocities v[n] = Σ_i Σ_m h[m, i] F_i[n + lead − m] (FFT).
 
     Parameters
@@ -482,6 +482,9 @@ def convolve(forces, h, lead=0):
     lead : int
         The ``lead`` h was built with: the output is shifted back by it, so that v[n] is
         the velocity at time n/fs (forces after the record are zero).
+    spectra : dict, optional
+        A cache owned by the caller for the transforms of this ``h`` (keyed by FFT
+        size), reused by later calls with records of the same length.
 
     Returns
     -------
@@ -502,8 +505,13 @@ def convolve(forces, h, lead=0):
     n_fft = sfft.next_fast_len(n_t + h.shape[0] - 1, real=True)
     F = sfft.rfft(forces, n=n_fft, axis=0)                 # (n_f, n_s)
     V = np.empty((F.shape[0], h.shape[2]), dtype=complex)
-    for j in range(h.shape[2]):                            # one receiver at a time: memory
-        H = sfft.rfft(h[:, :, j], n=n_fft, axis=0)         # (n_f, n_s)
+    Hs = None if spectra is None else spectra.get(n_fft)
+    if Hs is None:
+        Hs = [sfft.rfft(h[:, :, j], n=n_fft, axis=0) for j in range(h.shape[2])]
+        if spectra is not None:
+            spectra.clear()                                # one size kept: bounded memory
+            spectra[n_fft] = Hs
+    for j, H in enumerate(Hs):                             # (n_f, n_s) per receiver
         V[:, j] = np.einsum("fs,fs->f", F, H)
     return sfft.irfft(V, n=n_fft, axis=0)[lead:lead + n_t]
 

@@ -249,7 +249,8 @@ class Chain:
         """Return the velocity (n_t, n_rec) m/s (downward positive) of unwindowed forces."""
         h, _ = self.impulse_responses(rec)
         t0 = _time.perf_counter()
-        v = coupling.convolve(rec.forces, h, lead=self.impulse_lead(rec.fs))
+        cache = self._transfer.setdefault(("H", id(h)), {})
+        v = coupling.convolve(rec.forces, h, lead=self.impulse_lead(rec.fs), spectra=cache)
         self.timings["convolve_" + rec.excitation] = _time.perf_counter() - t0
         return v
 

@@ -24,9 +24,9 @@ class ClosedFormTable:
     """
 
     def __init__(self, c=200.0, ell=30.0, r0=1.0, k=1e8, f0=20.0, zeta=0.2,
-                 f_max=450.0):
+                 f_max=450.0, freqs=None):
         self.c, self.ell, self.r0, self.k, self.f0, self.zeta = c, ell, r0, k, f0, zeta
-        self.freqs = np.linspace(0.5, f_max, 900)
+        self.freqs = np.linspace(0.5, f_max, 900) if freqs is None else np.asarray(freqs)
 
     def mobility(self, radii, freqs=None):
         """Return complex (n_f, n_r) m/(s·N)."""
@@ -73,13 +73,14 @@ def test_one_sided_psd_parseval():
 
 def test_single_segment_identity_equals_full_load_point_matrix():
     # S_vv = Yᴴ S_FF Y with S_FF,ij = F̃_i* F̃_j / T over every load point (each load point
-    # carries 1/4 of its sleeper force), built as a full matrix per frequency here.
-    table = ClosedFormTable()
+    # carries 1/4 of its sleeper force), built as a full matrix per frequency here. The
+    # table grid is the record's DFT bins, so that no interpolation enters either side.
     n_t, n_s = 256, 12
+    table = ClosedFormTable(freqs=cp.record_freqs(n_t, FS, 450.0)[1:])
     sx = (np.arange(n_s) - (n_s - 1) / 2) * 0.6
     rec = np.array([[0.0, 0.0], [1.3, 8.0]])
     forces = _forces(n_t, n_s)
-    freqs = cp.record_freqs(n_t, FS, table.freqs[-1])       # bins the table covers
+    freqs = cp.record_freqs(n_t, FS, 450.0)                 # bins the table covers
     y_s = cp.sleeper_mobility(table, sx, OFFSETS, rec, freqs)
     _, s_vv = cp.spectral_response(forces, FS, y_s, window="hann")
 

@@ -189,3 +189,20 @@ def test_cli_reports_configuration_errors(tmp_path, capsys):
     rc = cli.main(["--out", str(tmp_path), "--set", "simulation.speed=-1.0", "--quiet"])
     assert rc == 2
     assert "simulation.speed" in capsys.readouterr().err
+
+
+def test_window_on_velocity_vs_forces_is_small_where_unevenness_dominates(chain):
+    # The analyser windows the velocity record; the offline chain (like the paper) windows
+    # the forces. For the total response they differ by < 0.1 dB at 0 m and < 0.5 dB from
+    # 16 Hz up at every distance (validation.md quantifies all bands; below 10 Hz off the
+    # track the smooth field is sensitive to the window, as in the paper's Fig. 20).
+    rec = chain.force_record("total")
+    bl = chain.band_levels(rec)
+    h, _ = chain.impulse_responses(rec)
+    v = cp.convolve(rec.forces, h, chain.impulse_lead(rec.fs))
+    from railvib_ros.octave import record_band_levels
+    lv = record_band_levels(v, rec.fs, bl.bands, bl.averaging_time, bl.window,
+                            bl.flat_fraction)
+    diff = lv.levels - bl.levels
+    assert np.max(np.abs(diff[:, 0])) < 0.1
+    assert np.max(np.abs(diff[bl.nominal >= 16.0])) < 0.5

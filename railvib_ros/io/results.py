@@ -207,7 +207,9 @@ def plot_curves(path, curves, title, xlabel, ylabel, logx=False, logy=False, not
         ax.set_yscale("log")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title + (f"\n{note}" if note else ""), fontsize=9)
+    import textwrap
+    ax.set_title(title + ("\n" + "\n".join(textwrap.wrap(note, 90)) if note else ""),
+                 fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     if any(c.get("label") for c in curves):
         ax.legend(fontsize=7)
