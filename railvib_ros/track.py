@@ -40,6 +40,16 @@ trapezoidal rule maps a mode of frequency f to ``atan(pi f dt) / (pi dt)``, and 
 dynamics live (measured at dt = 1 ms, f dt = 3: 2.3 % rms on the sleeper forces, 3 dB on the
 contact-force bands).
 
+Element-passing artefact
+------------------------
+The Hermite interpolation makes the rail under a moving load slightly stiffer at the nodes
+than mid-element, a parametric excitation at ``speed / element length`` (166.7 Hz at 25 m/s
+with the paper's 4 elements of 0.15 m). It coincides with the 4th sleeper-passing harmonic:
+on the smooth track it raises the sleeper forces in the 160 Hz band by 5 dB with modes to
+3 kHz (16 dB with all modes) against 8 elements per bay, where the band is converged. That is
+still 54 dB below the unevenness response in that band, so totals are unaffected; use
+``elements_per_bay=8`` when the smooth-track spectrum above ~120 Hz itself matters.
+
 Signs and frames
 ----------------
 Displacements, velocities and forces are **positive downward** (compression), as in the paper
