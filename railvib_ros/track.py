@@ -77,8 +77,10 @@ deflection peak by 0.3 % (0.632 instead of 0.634 mm).
 
 Performance
 -----------
-4-lap passenger run (147 modes, 23 040 steps, 5.76 s simulated), one core: about 0.1 s once
-compiled (numba), 1-2 s with the numpy twin; numba compilation about 2.5 s CPU, cached.
+4-lap passenger run (147 modes, 23 040 steps of 0.25 ms, 5.76 s simulated), one core, measured
+by bench/bench_track.py on a shared 2-core machine (load 4-5): 0.08-0.12 s once compiled
+(50-70 x real time), 21 x faster than the numpy twin of the step loop; a fresh process takes
+1.1-1.9 s with the numba cache and about 4 s (CPU and wall) with an empty one (compilation).
 """
 
 from __future__ import annotations
