@@ -469,3 +469,43 @@ class SparseBlockConvolver:
         y[:self.n_taps - 1] += self._tail
         self._tail = y[n_b:].copy()
         return y[:n_b]
+
+
+class PendingBuffer:
+    """Holds items that arrived before their announcement, for at most ``max_age`` s.
+
+    A block can overtake the PassBy that announces it (they travel on different topics).
+    Consumers park such a block here under its pass-by id; :meth:`pop` returns the parked
+    items of an id in arrival order once the announcement arrives, :meth:`expire` those
+    whose announcement never came.
+    """
+
+    def __init__(self, max_age=2.0, max_items=1000):
+        """Keep items up to ``max_age`` seconds, at most ``max_items`` of them."""
+        self.max_age = float(max_age)
+        self.max_items = int(max_items)
+        self._items = []          # (time, key, item), in arrival order
+
+    def __len__(self):
+        return len(self._items)
+
+    def add(self, key, item, now):
+        """Park ``item`` under ``key``; return the items pushed out by the size limit."""
+        self._items.append((float(now), key, item))
+        over = len(self._items) - self.max_items
+        if over > 0:
+            out, self._items = self._items[:over], self._items[over:]
+            return [(k, it) for _, k, it in out]
+        return []
+
+    def pop(self, key):
+        """Remove and return the items parked under ``key``, in arrival order."""
+        out = [it for _, k, it in self._items if k == key]
+        self._items = [e for e in self._items if e[1] != key]
+        return out
+
+    def expire(self, now):
+        """Remove and return ``(key, item)`` of the items older than ``max_age``."""
+        old = [(k, it) for t, k, it in self._items if now - t > self.max_age]
+        self._items = [e for e in self._items if now - e[0] <= self.max_age]
+        return old

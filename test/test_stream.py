@@ -210,3 +210,17 @@ def test_sparse_block_convolver_equals_offline_convolution():
     np.testing.assert_allclose(sbc.process(forces[:64]), ref[:64], atol=1e-12 * np.abs(ref).max())
     with pytest.raises(ValueError, match="block_length"):
         sbc.process(forces[:65])
+
+
+def test_pending_buffer_releases_in_order_and_expires():
+    buf = stream.PendingBuffer(max_age=2.0, max_items=3)
+    assert buf.add(5, "a", now=0.0) == []
+    buf.add(6, "x", now=0.5)
+    buf.add(5, "b", now=1.0)
+    assert buf.pop(5) == ["a", "b"] and len(buf) == 1
+    assert buf.expire(now=2.4) == []              # "x" is 1.9 s old
+    assert buf.expire(now=2.6) == [(6, "x")] and len(buf) == 0
+    for k in range(3):
+        buf.add(k, k, now=10.0)
+    assert buf.add(9, 9, now=10.0) == [(0, 0)]     # size limit pushes out the oldest
+    assert buf.pop(0) == [] and buf.pop(9) == [9]

@@ -3,8 +3,8 @@
 ``ros2 run railvib_ros analyser``
 
 Subscribes ``pass_by`` (transient local) and ``geophones/velocity``; publishes, when a
-pass-by's record is complete (its last block arrived) or abandoned (a later pass-by
-started, or no block came for ``_STALE`` s):
+pass-by's record is complete (its last block arrived) or abandoned (a block of a later
+pass-by arrived, or no block came for ``_STALE`` s):
 
 * ``octave_bands`` (railvib_ros/OctaveBands, transient local, depth 100): one message per
   receiver, the one-third octave band levels of the velocity record, computed by
@@ -18,7 +18,9 @@ started, or no block came for ``_STALE`` s):
   fields x, y, z (m) and level (float32, dB re 1e-9 m/s: the energy sum of the bands).
 
 Results of a pass-by with a lost block (a sequence gap here, or ``complete = false`` from
-upstream) carry ``complete = false``. Bad input (unannounced pass-by, wrong sizes, NaN,
+upstream) carry ``complete = false``. A band without energy is published as -999 dB,
+never as NaN or -inf. Bad input (unannounced pass-by: a block that overtakes its PassBy
+is held for up to 2 s first; wrong sizes, NaN,
 other receivers than configured) is logged, counted on ``~/counters`` and dropped.
 """
 
@@ -63,6 +65,8 @@ class Analyser(Node):
                                                 QOS["geophones/levels"])
         self.diag = CounterPublisher(self, self.counters)
         self.passes = {}
+        self.pending = stream.PendingBuffer(max_age=2.0)   # blocks ahead of their PassBy
+        self.create_timer(0.25, self._expire_pending)
         self.current = None      # dict: asm, t_last, next_running
         self.done = set()
         self.skipping = None
@@ -86,20 +90,22 @@ class Analyser(Node):
         self.passes[info.id] = info
         while len(self.passes) > _KEEP_PASS_BYS:
             self.passes.pop(min(self.passes))
-        cur = self.current
-        if cur is not None and info.id > cur["asm"].info.id:
-            self.get_logger().warning(
-                f"pass-by {info.id} announced before pass-by {cur['asm'].info.id} ended: "
-                "closing it as incomplete")
-            self._finalise()
+        for m in self.pending.pop(info.id):      # blocks that overtook their announcement
+            self._on_velocity(m, counted=True)
+        # the announcement of the next pass-by does not close the current one: its last
+        # blocks may still be on their way through ground_propagation
 
-    def _on_velocity(self, msg):
-        self.counters.inc("blocks_in")
+    def _on_velocity(self, msg, counted=False):
+        if not counted:
+            self.counters.inc("blocks_in")
         pid, seq = msg.pass_by_id, msg.sequence
         info = self.passes.get(pid)
         if info is None:
-            self._drop("dropped_unknown_pass_by",
-                       f"velocity block {seq} of unannounced pass-by {pid} dropped")
+            if self.passes and pid <= max(self.passes):
+                self._unknown(pid, seq)           # older than what is announced: never will be
+            else:
+                for k, m in self.pending.add(pid, msg, time.monotonic()):
+                    self._unknown(k, m.sequence)
             return
         n_rec = len(self.receiver_names)
         if list(msg.receiver_names) != self.receiver_names:
@@ -119,6 +125,10 @@ class Analyser(Node):
         cur = self.current
         if cur is None or cur["asm"].info.id != pid:
             if cur is not None:
+                # blocks arrive in order: the rest of the current pass-by is lost
+                self.get_logger().warning(
+                    f"pass-by {pid} started before pass-by {cur['asm'].info.id} ended: "
+                    "closing it as incomplete")
                 self._finalise()
             if seq != 0:
                 self.skipping = pid
@@ -172,6 +182,7 @@ class Analyser(Node):
         levels = self._publish_bands(asm, running=False)
         self._publish_metrics(asm, complete)
         self._publish_levels(asm, levels)
+        self.diag.update(force=True)
         overall = ", ".join(f"{n} {stream.overall_level(levels[:, j]):.1f} dB"
                             for j, n in enumerate(self.receiver_names))
         self.get_logger().info(
@@ -257,6 +268,14 @@ class Analyser(Node):
         m.data = pts.tobytes()
         m.is_dense = True
         self.pub_levels.publish(m)
+
+    def _unknown(self, pid, seq):
+        self._drop("dropped_unknown_pass_by",
+                   f"velocity block {seq} of unannounced pass-by {pid} dropped")
+
+    def _expire_pending(self):
+        for pid, m in self.pending.expire(time.monotonic()):
+            self._unknown(pid, m.sequence)
 
     def _drop(self, counter, text):
         self.counters.inc(counter)

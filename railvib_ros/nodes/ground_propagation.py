@@ -19,7 +19,8 @@ is ready; it subscribes only once ``geophones/velocity`` has a subscriber (the a
 one is up in the namespace), so the velocity is not streamed into the void.
 
 Input checks, each logged, counted on ``~/counters`` and dropped without stopping the node:
-blocks of an unannounced pass-by, wrong array lengths, non-finite values, a sample rate or
+blocks of an unannounced pass-by (a block that overtakes its PassBy is held for up to 2 s
+first), wrong array lengths, non-finite values, a sample rate or
 sleeper layout other than announced, duplicates. A sequence gap is counted, the missing
 samples are taken as zero force (so later blocks keep their timing) and every later block
 of that pass-by is marked ``complete = false``. A node that joins in the middle of a
@@ -70,6 +71,7 @@ class _GroundModel:
         self._h = {}
         self._conv = None
         self.h_from_cache = False
+        self.n_layouts = 0
         if not scenario.track["bay_lengths"]:
             n = (scenario.laps + 1) * scenario.track["n_bays"]
             xs = (np.arange(n) - (n - 1) / 2.0) * scenario.track["sleeper_spacing"]
@@ -79,13 +81,17 @@ class _GroundModel:
     def impulse_responses(self, sleeper_x, load_offsets, fs):
         """Return h (n_taps, n_s, n_rec) for a sleeper layout (cached by layout)."""
         geo = _Geometry(sleeper_x, load_offsets, fs)
-        key = (geo.fs, geo.sleeper_x.tobytes(), geo.load_offsets.tobytes())
+        # positions to the nm: the layout predicted at start-up and the streamed one may
+        # differ by rounding
+        key = (geo.fs, np.round(geo.sleeper_x, 9).tobytes(),
+               np.round(geo.load_offsets, 9).tobytes())
         if key not in self._h:
             if len(self._h) >= 4:
                 self._h.clear()
             if geo.sleeper_x.size == 0 or geo.load_offsets.size == 0:
                 raise ValueError("no sleepers or no load points in the block")
             self._h[key] = self._cached_responses(geo)
+            self.n_layouts += 1
         return self._h[key]
 
     def _cached_responses(self, geo):
@@ -145,6 +151,8 @@ class GroundPropagation(Node):
                                          QOS["geophones/velocity"])
         self.diag = CounterPublisher(self, self.counters)
         self.passes = {}
+        self.pending = stream.PendingBuffer(max_age=2.0)   # blocks ahead of their PassBy
+        self.create_timer(0.25, self._expire_pending)
         self.current = None     # dict: info, tracker, convolver, complete
         self.skipping = None    # pass-by id joined mid-stream
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
@@ -180,14 +188,20 @@ class GroundPropagation(Node):
         self.passes[info.id] = info
         while len(self.passes) > _KEEP_PASS_BYS:
             self.passes.pop(min(self.passes))
+        for m in self.pending.pop(info.id):      # blocks that overtook their announcement
+            self._on_forces(m, counted=True)
 
-    def _on_forces(self, msg):
-        self.counters.inc("blocks_in")
+    def _on_forces(self, msg, counted=False):
+        if not counted:
+            self.counters.inc("blocks_in")
         pid, seq = msg.pass_by_id, msg.sequence
         info = self.passes.get(pid)
         if info is None:
-            self._drop("dropped_unknown_pass_by",
-                       f"block {seq} of unannounced pass-by {pid} dropped")
+            if self.passes and pid <= max(self.passes):
+                self._unknown(pid, seq)           # older than what is announced: never will be
+            else:
+                for k, m in self.pending.add(pid, msg, time.monotonic()):
+                    self._unknown(k, m.sequence)
             return
         n_s = len(msg.sleeper_x)
         try:
@@ -213,8 +227,13 @@ class GroundPropagation(Node):
                     f"joined pass-by {pid} at block {seq}: skipping to the next pass-by")
                 return
             try:
+                n_layouts, t0 = self.model.n_layouts, time.monotonic()
                 convolver = self.model.convolver(read(msg.sleeper_x), read(msg.load_offsets),
                                                  info.sample_rate, info.block_length)
+                if self.model.n_layouts != n_layouts:
+                    self.get_logger().warning(
+                        f"pass-by {pid}: sleeper layout other than predicted at start-up; "
+                        f"impulse responses made in {time.monotonic() - t0:.2f} s")
             except ValueError as exc:
                 self._drop("dropped_layout", f"pass-by {pid}: {exc}")
                 self.skipping = pid
@@ -256,8 +275,18 @@ class GroundPropagation(Node):
         out.velocities = fill(-v)    # physics: downward positive → message: z up
         self.pub.publish(out)
         self.counters.inc("blocks_out")
+        if msg.last or status.missing:
+            self.diag.update(force=True)
         if msg.last:
             self.current = None
+
+    def _unknown(self, pid, seq):
+        self._drop("dropped_unknown_pass_by",
+                   f"block {seq} of unannounced pass-by {pid} dropped")
+
+    def _expire_pending(self):
+        for pid, m in self.pending.expire(time.monotonic()):
+            self._unknown(pid, m.sequence)
 
     def _drop(self, counter, text):
         self.counters.inc(counter)

@@ -90,6 +90,17 @@ def _overrides(opts):
     return out
 
 
+def _node_command(name):
+    """Command that runs node ``name`` with this interpreter and the installed package.
+
+    Not ``python -m``: that puts the current directory first on ``sys.path``, and started
+    from a source checkout it would import the checkout (without generated messages).
+    """
+    code = ("import sys; sys.path[:] = [p for p in sys.path if p not in ('', '.')]; "
+            f"from railvib_ros.nodes.{name} import main; sys.exit(main())")
+    return [sys.executable, "-c", code]
+
+
 def _die_with_parent():
     """In the child: get SIGTERM if the launcher dies, so no node is orphaned."""
     try:
@@ -207,8 +218,8 @@ def main(argv=None):
          f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}")
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
-    children = [_Child(name, [sys.executable, "-m", f"railvib_ros.nodes.{name}",
-                              "--ros-args", "--params-file", str(params), *ros_args], env)
+    children = [_Child(name, [*_node_command(name), "--ros-args", "--params-file",
+                              str(params), *ros_args], env)
                 for name in NODES]
     # the monitor joins after the nodes are on their way (octave_bands is transient local)
     try:

@@ -54,6 +54,7 @@ class VehicleTrack(Node):
     def __init__(self, stop):
         """Declare parameters, validate the scenario and create the publishers."""
         super().__init__("vehicle_track")
+        self.stop = stop
         self.scenario = declare_scenario(self)
         s = self.scenario.stream
         self.rtf = s.real_time_factor
@@ -169,9 +170,9 @@ class VehicleTrack(Node):
         msg.config_digest = scn.digest
         msg.config_yaml = scn.to_yaml()
         msg.software_version = __version__
+        # no waiting for acknowledgements here (that can take a heartbeat period): a block
+        # that overtakes its announcement is parked by the consumers until it arrives
         self.pub_pass.publish(msg)
-        # let the announcement reach the subscribers before the first block
-        self.pub_pass.wait_for_all_acked(Duration(seconds=1.0))
         self.current = {
             "info": info, "forces": forces, "sleeper_x": fill(rec.sleeper_x),
             "load_offsets": fill(rec.load_offsets), "next": 0,
@@ -215,9 +216,10 @@ class VehicleTrack(Node):
             return True
         if self.count_publishers("geophones/velocity") == 0:
             # no ground_propagation to acknowledge: rely on the DDS acknowledgements
-            self.pub_forces.wait_for_all_acked(Duration(seconds=1.0))
-            self.credits.ack_all()
-            return True
+            if self.pub_forces.wait_for_all_acked(Duration(seconds=0.05)):
+                self.credits.ack_all()
+                return True
+            return False
         if time.monotonic() - self._t_last_ack > _STALL:
             self.counters.inc("window_stalls")
             self.get_logger().warning(
@@ -268,9 +270,13 @@ class VehicleTrack(Node):
         self.pub_clock.publish(self._clock_cls(clock=stamp(t)))
 
     def _finish(self):
-        # everything published must reach the subscribers before the process exits
-        self.pub_forces.wait_for_all_acked(Duration(seconds=5.0))
-        self.pub_pass.wait_for_all_acked(Duration(seconds=1.0))
+        # everything published must reach the subscribers before the process exits (in
+        # short slices: a SIGINT meanwhile still stops the node at once)
+        t_end = time.monotonic() + 5.0
+        while not self.stop.set and time.monotonic() < t_end:
+            if (self.pub_forces.wait_for_all_acked(Duration(seconds=0.05))
+                    and self.pub_pass.wait_for_all_acked(Duration(seconds=0.05))):
+                break
         self.diag.update(force=True)
         self.get_logger().info(f"finished {self.index} pass-by(s); counters: "
                                f"{self.counters.summary()}")
