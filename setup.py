@@ -52,7 +52,8 @@ def ros_prefixes():
 
     A ROS wheel installs its ament resource index under ``<prefix>/share/ament_index``; the
     prefix of each ``sys.path`` entry ``<prefix>/lib/pythonX.Y/site-packages`` is a candidate.
-    In pip's isolated build that is the build environment's overlay prefix.
+    In pip's isolated build that is the build environment's overlay prefix only (not the
+    target environment, whose site-packages is then not on ``sys.path``).
     """
     marker = Path('share', 'ament_index', 'resource_index', 'packages',
                   'rosidl_default_generators')
@@ -63,7 +64,6 @@ def ros_prefixes():
         path = Path(entry or '.').resolve()
         if path.name == 'site-packages' and len(path.parents) > 2:
             candidates.append(path.parents[2])
-    candidates.append(Path(sys.prefix))
     for prefix in candidates:
         if (prefix / marker).is_file() and prefix not in found:
             found.append(prefix)
