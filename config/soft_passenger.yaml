@@ -42,6 +42,7 @@
       name: passenger
       axle_positions: [0.0, 2.6, 7.0, 9.6]     # m
       axle_loads: [108.3e+3, 108.3e+3, 108.3e+3, 108.3e+3]   # N
+      length: 23.0                 # m, band levels averaged over length / speed
       wheelset_mass: 1200.0        # kg
       contact_stiffness: 2.42e+9   # N/m, linearised Hertz, two wheels
       contact: linear              # linear | hertz

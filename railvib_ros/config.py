@@ -202,6 +202,9 @@ PARAMETERS: Tuple[Param, ...] = (
        "increasing, first 0, in [0, 1000]"),
     _p("vehicle.axle_loads", "double[]", [108.3e3, 108.3e3, 108.3e3, 108.3e3], "N",
        "static load of each axle", _nonneg, ">= 0, one per axle"),
+    _p("vehicle.length", "double", 23.0, "m",
+       "vehicle length: band levels are averaged over the passage time length / speed "
+       "(the paper's 23 m coach)", _in_range(0.0, 10000.0, lo_open=True), "> axle span"),
     _p("vehicle.wheelset_mass", "double", 1200.0, "kg", "unsprung mass of each wheelset",
        _positive, "> 0"),
     _p("vehicle.contact_stiffness", "double", 2.42e9, "N/m",
@@ -453,7 +456,8 @@ class Scenario:
         return VehicleParams(name=v["name"], axle_positions=tuple(v["axle_positions"]),
                              axle_loads=tuple(v["axle_loads"]),
                              wheelset_mass=v["wheelset_mass"],
-                             contact_stiffness=v["contact_stiffness"], contact=v["contact"])
+                             contact_stiffness=v["contact_stiffness"], contact=v["contact"],
+                             length=v["length"])
 
     def unevenness(self, seed=None):
         """Return the :class:`railvib_ros.unevenness.Unevenness` (seed overridable)."""
@@ -465,10 +469,9 @@ class Scenario:
         return Unevenness(list(wl), list(lv), seed=s)
 
     @property
-    def train_length(self):
-        """Axle span of the vehicle, m (first to last axle)."""
-        pos = self.vehicle["axle_positions"]
-        return float(pos[-1] - pos[0])
+    def passage_time(self):
+        """Vehicle length / speed, s: the averaging time of the band levels (paper §7)."""
+        return self.vehicle["length"] / self.speed
 
 
 # --------------------------------------------------------------------------- loading
@@ -693,6 +696,9 @@ def _cross_check(v):
     if pos[0] != 0.0 or any(b <= a for a, b in zip(pos, pos[1:])):
         raise ConfigError("vehicle.axle_positions = %r m: must start at 0.0 and increase"
                           % (pos,))
+    if not v["vehicle.length"] > pos[-1]:
+        raise ConfigError("vehicle.length = %r m: must exceed the axle span "
+                          "vehicle.axle_positions[-1] = %r m" % (v["vehicle.length"], pos[-1]))
     if len(loads) != len(pos):
         raise ConfigError("vehicle.axle_loads has %d values: must have one per axle (%d, "
                           "vehicle.axle_positions)" % (len(loads), len(pos)))

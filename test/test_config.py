@@ -88,6 +88,7 @@ BAD = [
                                       r"\(write 1200\.0\)"),
     ({"vehicle.axle_loads": [1.0e5]}, r"vehicle\.axle_loads has 1 values: must have one per"),
     ({"vehicle.axle_positions": [0.0, 2.6, 2.0, 9.6]}, r"must start at 0\.0 and increase"),
+    ({"vehicle.length": 9.0}, r"vehicle\.length = 9\.0 m: must exceed the axle span"),
     ({"vehicle.contact": "rigid"}, r"vehicle\.contact = 'rigid': must be one of"),
     ({"simulation.speed": math.nan}, r"simulation\.speed = nan m/s: must be in \(0, 150\]"),
     ({"simulation.speed": math.inf}, r"simulation\.speed = inf m/s"),
@@ -159,3 +160,5 @@ def test_schema_defaults_agree_with_the_physics_dataclasses():
     assert tuple(vp.axle_loads) == s.vehicle["axle_loads"]
     assert vp.wheelset_mass == s.vehicle["wheelset_mass"]
     assert vp.contact_stiffness == s.vehicle["contact_stiffness"]
+    assert vp.length == s.vehicle["length"] == 23.0
+    assert s.vehicle_params() == vp
