@@ -272,7 +272,8 @@ def test_dropped_block_is_a_gap_and_marks_pass_by_incomplete(ros_env):
                    namespace="/site_a")
     try:
         g = Graph(ros_env, "--passes", "1", "--real-time-factor", "0",
-                  "--ros-args", "-r", "__ns:=/site_a", "-p", "stream.drop_block:=3")
+                  "--ros-args", "-r", "__ns:=/site_a", "-p", "stream.drop_block:=3",
+                  "-p", "analysis.running_interval:=2.0")
         rc = g.wait()
         _assert_clean(g, rc)
         lis.wait_for(lambda: len(_final_bands(lis)) >= 4, 10.0, "bands")
@@ -289,6 +290,14 @@ def test_dropped_block_is_a_gap_and_marks_pass_by_incomplete(ros_env):
     assert ac["pass_bys_incomplete"] == 1 and ac["pass_bys_complete"] == 0
     assert "INCOMPLETE" in g.output
     assert "sequence gap" in g.output
+    # running (interim) levels every 2 s of simulated time, before the pass-by result
+    running = [m for m in lis.msgs["octave_bands"] if m.running]
+    final_t = bands[0].record_time
+    n_running = int(np.ceil(final_t / 2.0)) - 1     # at 2, 4 s of a 5.76 s record
+    assert len(running) == 4 * n_running
+    assert sorted({round(m.record_time, 6) for m in running}) == [
+        2.0 * (k + 1) for k in range(n_running)]
+    assert all(not m.complete and m.averaging_time == m.record_time for m in running)
 
 
 def test_malformed_messages_are_logged_counted_dropped(ros_env):
@@ -301,7 +310,8 @@ def test_malformed_messages_are_logged_counted_dropped(ros_env):
                                       QOS["sleeper_forces"])
     pub_v = lis.node.create_publisher(t["velocity"], "geophones/velocity",
                                       QOS["geophones/velocity"])
-    g = Graph(ros_env, "--passes", "0", "--real-time-factor", "4")
+    g = Graph(ros_env, "--passes", "0", "--real-time-factor", "4",
+              "--excitation", "unevenness")
     try:
         lis.wait_for(lambda: lis.msgs["pass_by"], LAUNCH_TIMEOUT, "the first pass-by")
         pid = lis.msgs["pass_by"][-1].id
@@ -345,6 +355,8 @@ def test_malformed_messages_are_logged_counted_dropped(ros_env):
     assert "unannounced pass-by 999" in g.output
     for m in _final_bands(lis):
         assert np.all(np.isfinite(m.levels))
+        assert m.excitation == "unevenness"          # streamed on request
+    assert all(m.excitation == "unevenness" for m in lis.msgs["pass_by"])
 
 
 def _alive(pid):
@@ -361,13 +373,24 @@ def _alive(pid):
 
 def test_sigint_stops_the_whole_graph(ros_env):
     """Ctrl-C on a live (real-time factor 1) graph: all gone within 2 s, status 0."""
-    lis = Listener(_topics("geophones/velocity"))
-    g = Graph(ros_env, "--passes", "0", "--real-time-factor", "1")
+    from rosgraph_msgs.msg import Clock
+    topics = _topics("geophones/velocity")
+    topics["/clock"] = Clock
+    lis = Listener(topics)
+    g = Graph(ros_env, "--passes", "0", "--real-time-factor", "1",
+              "--domain-id", ros_env["ROS_DOMAIN_ID"],
+              "--ros-args", "-p", "stream.publish_clock:=true")
     try:
         lis.wait_for(lambda: len(lis.msgs["geophones/velocity"]) >= 5, LAUNCH_TIMEOUT,
                      "live velocity blocks")
     finally:
         lis.close()
+    # at real-time factor 1 the simulated clock is the wall clock (live installation)
+    clocks = lis.msgs["/clock"]
+    assert len(clocks) > 10
+    lag = [t - (c.clock.sec + 1e-9 * c.clock.nanosec)
+           for c, t in zip(clocks, lis.t_recv["/clock"])]
+    assert abs(float(np.median(lag))) < 0.5
     pids = [p for ps in g.pids().values() for p in ps]
     assert len(pids) == 3
     t0 = time.monotonic()
