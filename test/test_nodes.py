@@ -359,6 +359,40 @@ def test_malformed_messages_are_logged_counted_dropped(ros_env):
     assert all(m.excitation == "unevenness" for m in lis.msgs["pass_by"])
 
 
+def _set_parameter(node, executor, target, name, value):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    cli = node.create_client(SetParameters, f"/{target}/set_parameters")
+    assert cli.wait_for_service(timeout_sec=10.0)
+    req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    fut = cli.call_async(req)
+    executor.spin_until_future_complete(fut, timeout_sec=10.0)
+    return fut.result().results[0]
+
+
+def _check_parameter_validation():
+    """Runtime parameter changes on the live vehicle_track: validated by the schema."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_param_client", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        r = _set_parameter(node, ex, "vehicle_track", "stream.real_time_factor", -1.0)
+        assert not r.successful and "stream.real_time_factor = -1.0" in r.reason
+        r = _set_parameter(node, ex, "vehicle_track", "stream.block_length", 50)
+        assert not r.successful and "read-only" in r.reason.lower()
+        r = _set_parameter(node, ex, "vehicle_track", "stream.real_time_factor", 1.0)
+        assert r.successful
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def _alive(pid):
     try:
         os.kill(pid, 0)
@@ -385,6 +419,7 @@ def test_sigint_stops_the_whole_graph(ros_env):
                      "live velocity blocks")
     finally:
         lis.close()
+    _check_parameter_validation()
     # at real-time factor 1 the simulated clock is the wall clock (live installation)
     clocks = lis.msgs["/clock"]
     assert len(clocks) > 10

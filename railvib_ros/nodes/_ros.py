@@ -41,7 +41,7 @@ from railvib_ros import config
 from railvib_ros.stream import from_stamp, to_stamp
 
 __all__ = [
-    "rclpy", "Node", "QOS", "declare_scenario", "run", "fill", "read", "stamp",
+    "rclpy", "Node", "QOS", "declare_scenario", "watch_parameters", "run", "fill", "read", "stamp",
     "stamp_to_float", "stamp_from_ns", "CounterPublisher", "consumers_ready",
 ]
 
@@ -106,6 +106,42 @@ def declare_scenario(node):
         else:
             values[p.name] = node.declare_parameter(p.name, p.default, desc).value
     return config.scenario_from_parameters(values)
+
+
+def watch_parameters(node, apply):
+    """Validate runtime parameter changes against the schema; apply the accepted ones.
+
+    ``ros2 param set`` (or a SetParameters request) on a ``read_only`` schema parameter is
+    refused by rclpy; any other change is validated together with every other parameter
+    (:func:`railvib_ros.config.scenario_from_parameters`) and refused with the
+    configuration error as reason, or accepted: then ``apply(new_scenario)`` runs.
+    Install after :func:`declare_scenario` (rclpy runs these callbacks on declaration).
+    """
+    from rcl_interfaces.msg import SetParametersResult
+    accepted = []
+
+    def validate(params):
+        values = dict(node.scenario.values)
+        for p in params:
+            if p.name in config._BY_NAME:
+                v = p.value
+                values[p.name] = list(v) if isinstance(v, (list, tuple, array.array)) else v
+        try:
+            scn = config.scenario_from_parameters(values)
+        except config.ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        accepted[:] = [scn]
+        return SetParametersResult(successful=True)
+
+    def post(params):
+        if accepted:
+            scn = accepted.pop()
+            node.get_logger().info(
+                "parameters changed: " + ", ".join(f"{p.name} = {p.value!r}" for p in params))
+            apply(scn)
+
+    node.add_on_set_parameters_callback(validate)
+    node.add_post_set_parameters_callback(post)
 
 
 def stamp(t):

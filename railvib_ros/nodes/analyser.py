@@ -28,7 +28,7 @@ import sys
 import time
 
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario, fill,
-                                    read, run, stamp, stamp_to_float)
+                                    read, run, stamp, stamp_to_float, watch_parameters)
 
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
@@ -64,6 +64,7 @@ class Analyser(Node):
         self.pub_levels = self.create_publisher(PointCloud2, "geophones/levels",
                                                 QOS["geophones/levels"])
         self.diag = CounterPublisher(self, self.counters)
+        watch_parameters(self, self._apply)
         self.passes = {}
         self.pending = stream.PendingBuffer(max_age=2.0)   # blocks ahead of their PassBy
         self.create_timer(0.25, self._expire_pending)
@@ -76,6 +77,14 @@ class Analyser(Node):
         self.create_timer(1.0, self._check_stale)
 
     # ------------------------------------------------------------------ callbacks
+    def _apply(self, scenario):
+        # analysis.* may change at run time; they apply to the next result published
+        self.scenario = scenario
+        a = scenario.analysis
+        self.bands = octave.third_octave_bands(a.band_min, a.band_max)
+        self._nominal = fill(self.bands.nominal)
+        self._exact = fill(self.bands.exact)
+
     def _on_pass_by(self, msg):
         try:
             info = stream.PassByInfo(
@@ -87,6 +96,15 @@ class Analyser(Node):
         except ValueError as exc:
             self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
+        old = self.passes.get(info.id)
+        if old is not None and old != info:
+            # the same id announcing another pass-by: vehicle_track was restarted
+            self.get_logger().info(f"pass-by {info.id} announced anew: a new stream")
+            if self.current is not None and self.current["asm"].info.id == info.id:
+                self._finalise()
+            self.done.discard(info.id)
+            if self.skipping == info.id:
+                self.skipping = None
         self.passes[info.id] = info
         while len(self.passes) > _KEEP_PASS_BYS:
             self.passes.pop(min(self.passes))

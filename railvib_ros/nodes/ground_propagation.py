@@ -31,7 +31,8 @@ import sys
 import time
 
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, consumers_ready,
-                                    declare_scenario, fill, read, run)
+                                    declare_scenario, fill, read, run, stamp_to_float,
+                                    watch_parameters)
 
 import numpy as np
 
@@ -150,6 +151,7 @@ class GroundPropagation(Node):
         self.pub = self.create_publisher(GeophoneArray, "geophones/velocity",
                                          QOS["geophones/velocity"])
         self.diag = CounterPublisher(self, self.counters)
+        watch_parameters(self, self._apply)
         self.passes = {}
         self.pending = stream.PendingBuffer(max_age=2.0)   # blocks ahead of their PassBy
         self.create_timer(0.25, self._expire_pending)
@@ -176,15 +178,28 @@ class GroundPropagation(Node):
         self.get_logger().info("subscribed to sleeper_forces")
 
     # ------------------------------------------------------------------ callbacks
+    def _apply(self, scenario):
+        # everything this node uses is read_only; the others are validated and kept
+        self.scenario = scenario
+
     def _on_pass_by(self, msg):
         try:
             info = stream.PassByInfo(
                 id=msg.id, n_samples=msg.n_samples, block_length=msg.block_length,
-                sample_rate=msg.sample_rate, passage_time=msg.passage_time,
-                excitation=msg.excitation, config_digest=msg.config_digest, seed=msg.seed)
+                sample_rate=msg.sample_rate, start_time=stamp_to_float(msg.start_time),
+                passage_time=msg.passage_time, excitation=msg.excitation,
+                config_digest=msg.config_digest, seed=msg.seed)
         except ValueError as exc:
             self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
+        old = self.passes.get(info.id)
+        if old is not None and old != info:
+            # the same id announcing another pass-by: vehicle_track was restarted
+            self.get_logger().info(f"pass-by {info.id} announced anew: a new stream")
+            if self.skipping == info.id:
+                self.skipping = None
+            if self.current is not None and self.current["info"].id == info.id:
+                self.current = None
         self.passes[info.id] = info
         while len(self.passes) > _KEEP_PASS_BYS:
             self.passes.pop(min(self.passes))

@@ -29,13 +29,18 @@ only when its own consumer, the analyser, is subscribed): a recorder or an echo 
 not start the stream early.
 
 Fault injection for tests: ``stream.drop_block = k`` skips block k of every pass-by.
+
+Parameters: the whole schema of :mod:`railvib_ros.config`; the ``read_only`` ones cannot
+change at run time, the others are validated on set (refused with the reason) and apply
+from the next pass-by (``stream.real_time_factor``) or block (``stream.drop_block``).
 """
 
 import sys
 import time
 
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, consumers_ready,
-                                    declare_scenario, fill, run, stamp, stamp_from_ns)
+                                    declare_scenario, fill, run, stamp, stamp_from_ns,
+                                    watch_parameters)
 from rclpy.duration import Duration
 from rclpy._rclpy_pybind11 import RCLError
 
@@ -75,6 +80,7 @@ class VehicleTrack(Node):
         self.credits = stream.CreditWindow(_WINDOW)
         self.clock = stream.SimClock(self.rtf, wall_epoch=time.time())
         self.diag = CounterPublisher(self, self.counters)
+        watch_parameters(self, self._apply)
         self.index = 0
         self._prepared = None    # (index, seed, scenario, ForceRecord, compute time)
         self.current = None
@@ -89,6 +95,11 @@ class VehicleTrack(Node):
             f"{s.excitation}, real-time factor {self.rtf:g}, block {self.block_length}")
 
     # ------------------------------------------------------------------ callbacks
+    def _apply(self, scenario):
+        # read_only parameters cannot change; the others apply from the next pass-by
+        # (real-time factor) or the next block (fault injection)
+        self.scenario = scenario
+
     def _on_velocity(self, msg):
         self.credits.ack(msg.pass_by_id, msg.sequence)
         self._t_last_ack = time.monotonic()
@@ -128,6 +139,12 @@ class VehicleTrack(Node):
         self._prepared = (i, seed, scn, rec, time.monotonic() - t_compute)
 
     def _start_pass(self):
+        rtf = self.scenario.stream.real_time_factor
+        if rtf != self.rtf:           # changed at run time: re-anchor the simulated clock
+            wall = time.time()
+            sim = self.clock.now(wall) if self.rtf > 0 else (self.previous_end or wall)
+            self.rtf = rtf
+            self.clock = stream.SimClock(rtf, wall_epoch=wall, sim_epoch=sim)
         i = self.index
         if self._prepared is None or self._prepared[0] != i:
             self._prepare(i)
