@@ -536,12 +536,12 @@ class BlockConvolver:
 
     @property
     def n_sleepers(self):
-        """Number of force channels expected per sample."""
+        """Return the number of force channels expected per sample."""
         return self._h.shape[1]
 
     @property
     def n_receivers(self):
-        """Number of output channels."""
+        """Return the number of output channels."""
         return self._h.shape[2]
 
     def reset(self):

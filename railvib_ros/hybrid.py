@@ -89,7 +89,7 @@ class ForceRecord:
 
     @property
     def record_time(self):
-        """Record length n_t / fs, s."""
+        """Return the record length n_t / fs, s."""
         return self.forces.shape[0] / self.fs
 
 
@@ -127,7 +127,7 @@ class Chain:
 
     @property
     def table(self):
-        """The ground mobility table (computed or read from the cache on first use)."""
+        """Return the ground mobility table (computed or read from the cache on first use)."""
         if self._table is None:
             from railvib_ros.ground import MobilityTable
             t0 = _time.perf_counter()
@@ -295,12 +295,12 @@ class Prediction:
 
     @property
     def digest(self):
-        """Digest of the configuration that produced this result."""
+        """Return the digest of the configuration that produced this result."""
         return self.scenario.digest
 
     @property
     def receivers(self):
-        """The scenario's receivers (names, x, y, z)."""
+        """Return the scenario's receivers (names, x, y, z)."""
         return self.scenario.receivers
 
     def rows(self):

@@ -174,8 +174,13 @@ def table4_markdown(results, timings):
         "random-phase realisation (seed 1): the total-minus-smooth difference moves dB for "
         "dB with the unevenness level in that band. The smooth (sleeper-passing) "
         "response is deterministic and comparable between the two.",
-        "* The averaging time does not enter a difference of two levels averaged over the "
-        "same time.",
+        "* The stand-in is stated (unevenness.py) to lie about 10 dB above the ISO 3095 "
+        "rail-roughness limit, whereas the paper's site was \"relatively smooth\": a mean "
+        "offset of this order is expected, and the spread between cases (speed, ground, "
+        "pad, ballast) is the part that compares.",
+        "* The averaging time (passage time, `vehicle.length` / speed, 23 m for both "
+        "vehicles as in the paper, §6.1) does not enter a difference of two levels "
+        "averaged over the same time.",
         "",
         "## Per case",
         "",
@@ -423,6 +428,22 @@ def _v_coupling(fig_dir, lines, chain):
         "(test/test_coupling.py) and benches (bench/bench_coupling.py).",
         "",
     ]
+    rec = chain.force_record("smooth")
+    y = chain.transfer(rec)
+    curves = {0: [], 1: []}
+    for name, flat, ls in (("hann", 0.0, "-"), ("tukey", 0.6, "--"), ("tukey", 0.9, "-."),
+                           ("rectangular", 0.0, ":")):
+        f, s_vv = cp.spectral_response(rec.forces, rec.fs, y, name, flat)
+        bands = chain.bands()
+        lv = band_levels(f, s_vv, bands, rec.passage_time, rec.record_time)
+        label = name if name != "tukey" else f"Tukey ({100 * flat:.0f} % flat)"
+        for j in (0, 1):
+            curves[j].append({"x": bands.nominal, "y": lv[:, j], "ls": ls, "label": label})
+    for j in (0, 1):
+        d = abs(chain.scenario.receivers.y[j])
+        lines += [_fig(fig_dir, f"windows_smooth_{d:g}m.png", curves[j],
+                       f"Smooth track at {d:g} m: window on the forces (paper Fig. 20)",
+                       "Frequency, Hz", "Velocity level, dB re 1e-9 m/s", logx=True), ""]
     stats = {}
     for exc in ("smooth", "total"):
         rec = chain.force_record(exc)
@@ -527,6 +548,19 @@ def validation_report(fig_dir, doc_dir, quick=False, workers=2, progress=None):
     results, timings = table4(cases, workers)
     t4 = table4_markdown(results, timings).split("\n", 2)[2]
     lines += ["## 6. Table 4 side by side with the paper", "", t4]
+    speeds = [(float(r["label"].split(", ")[1].split(" ")[0]), r) for r in results
+              if r["label"].startswith("Soft ground, ") and r["label"].endswith(" m/s")
+              and "axle" not in r["label"]]
+    if len(speeds) > 1:
+        v = np.array([x for x, _ in speeds])
+        lines += ["", _fig(fig_dir, "sleeper_passing_vs_speed.png",
+                           [{"x": v, "y": [r["total"][1] for _, r in speeds], "marker": "o",
+                             "label": "total, 8 m"},
+                            {"x": v, "y": [r["smooth"][1] for _, r in speeds], "marker": "s",
+                             "label": "smooth (sleeper passing), 8 m"}],
+                           "Level in the sleeper-passing band at 8 m vs speed (paper Fig. 25)",
+                           "Train speed, m/s", "Velocity level, dB re 1e-9 m/s", logx=True),
+                  ""]
     prog(1.0, "done")
     return "\n".join(lines)
 

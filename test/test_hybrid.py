@@ -19,7 +19,7 @@ from railvib_ros.octave import V_REF, band_levels
 
 @pytest.fixture(scope="module")
 def chain():
-    """The reference scenario's physics (ground table from the disk cache if present)."""
+    """Build the reference scenario's physics (ground table from the disk cache if present)."""
     c = Chain(load(None))
     c._want_velocity = True
     return c
@@ -27,7 +27,7 @@ def chain():
 
 @pytest.fixture(scope="module")
 def pred(chain):
-    """predict() of the default scenario (soft ground, passenger, 25 m/s)."""
+    """Run predict() on the default scenario (soft ground, passenger, 25 m/s)."""
     return predict(None, table=chain.table)
 
 
