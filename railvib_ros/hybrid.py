@@ -22,6 +22,7 @@ unwrapped phase) to the DFT bins of the record; it is cached on disk (``io/cache
 """
 
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Mapping, Optional
 
@@ -359,17 +360,28 @@ def predict(config=None, overrides=None, *, table=None, excitations=None, veloci
     chain._want_velocity = bool(velocity)
     chain.table  # noqa: B018  (build or load it now, for the progress report)
     n = len(excitations)
-    bands, vel, losses = {}, {}, {}
-    rec = None
-    for i, exc in enumerate(excitations):
-        prog((i + 0.1) / n * 0.95, f"track model: {exc}")
-        rec = chain.force_record(exc)
-        prog((i + 0.6) / n * 0.95, f"ground response: {exc}")
-        bands[exc] = chain.band_levels(rec)
-        if velocity:
-            vel[exc] = chain.velocity(rec)
-            _, lo = chain.impulse_responses(rec)
-            losses = {k: float(np.max(a)) for k, a in lo.items()}
+    bands, vel, losses, recs = {}, {}, {}, {}
+    # The transfer depends only on the geometry of the first record: it is computed in a
+    # thread while the track model (numba, nogil) runs the other excitations.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        fut = None
+        for i, exc in enumerate(excitations):
+            prog((i + 0.1) / n * 0.7, f"track model: {exc}")
+            recs[exc] = chain.force_record(exc)
+            if fut is None:
+                fut = pool.submit(chain._mobilities, recs[exc], True, bool(velocity))
+        prog(0.75, "ground response")
+        fut.result()
+        jobs = {exc: pool.submit(chain.velocity, recs[exc]) for exc in excitations
+                if velocity}
+        for exc in excitations:
+            bands[exc] = chain.band_levels(recs[exc])
+        for exc, job in jobs.items():
+            vel[exc] = job.result()
+    if velocity:
+        _, lo = chain.impulse_responses(recs[excitations[0]])
+        losses = {k: float(np.max(a)) for k, a in lo.items()}
+    rec = recs[excitations[-1]] if excitations else None
     timings = dict(chain.timings)
     timings["total"] = _time.perf_counter() - t_start
     prog(1.0, "done")
