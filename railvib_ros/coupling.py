@@ -520,7 +520,10 @@ class BlockConvolver:
     """Causal block-wise (overlap-add) convolution with the impulse responses ``h``.
 
     Feeding the force record in blocks of any sizes gives the same velocities as
-    :func:`convolve` on the whole record (to rounding).
+    :func:`convolve` (``lead=0``) on the whole record (to rounding). With responses built
+    with a ``lead`` (:func:`impulse_responses`), output sample n is the velocity at time
+    (n − lead)/fs: the stream lags the forces by ``lead`` samples, and ``lead`` zero
+    samples of force after the last block flush the end of the pass-by.
 
     Parameters
     ----------

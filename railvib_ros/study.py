@@ -492,6 +492,35 @@ def _v_coupling(fig_dir, lines, chain):
         "why the offline bands do too.",
         "",
     ]
+    # the spectral path against the ground model evaluated directly at every DFT bin
+    from railvib_ros.octave import third_octave_bands
+    rec = chain.force_record("total")
+    bl = chain.band_levels(rec)
+    bd = third_octave_bands(1.0, 12.5)
+    f = cp.record_freqs(rec.forces.shape[0], rec.fs, bd.upper[-1] + 0.5)
+    rxy = chain.scenario.receivers.xy
+    rr = np.hypot(rec.sleeper_x[None, :, None] - rxy[:, 0, None, None],
+                  rec.load_offsets[None, None, :] - rxy[:, 1, None, None])
+    u, inv = np.unique(np.round(rr.ravel(), 12), return_inverse=True)
+    yd = np.zeros((f.size, u.size), dtype=complex)
+    yd[1:] = chain.ground.mobility(f[1:], u, chain.scenario.ground.load_diameter)
+    y_direct = yd[:, inv.ravel()].reshape((f.size,) + rr.shape).mean(axis=-1)
+    _, s_d = cp.spectral_response(rec.forces, rec.fs, y_direct, bl.window, bl.flat_fraction)
+    l_d = band_levels(f, s_d, bd, bl.averaging_time, rec.record_time)
+    dd = bl.levels[:len(bd)] - l_d
+    lines += [
+        "**Spectral path against the ground model evaluated at every DFT bin** (total, "
+        "1–12.5 Hz, where the off-track levels are lowest): band level with the "
+        "interpolated table − with direct evaluation, dB; the largest is "
+        f"{np.max(np.abs(dd)):.3f} dB. So the low-frequency off-track differences of the "
+        "time-domain path above are the floor of that path, not errors of S_vv.",
+        "",
+        "| band (Hz) | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for k, fb in enumerate(bd.nominal):
+        lines.append(f"| {fb:g} | " + " | ".join(f"{x:+.3f}" for x in dd[k]) + " |")
+    lines.append("")
     # interpolation accuracy of the ground table
     f = np.array([1.13, 2.17, 7.33, 16.1, 41.7, 99.9, 201.3])
     r = np.array([0.3, 0.95, 8.0, 16.3, 32.1, 60.7])

@@ -218,3 +218,26 @@ def test_bench_predict_runs_at_toy_size(chain):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     assert mod.main(["--quick", "--no-cold", "--no-table4"]) == 0
+
+
+def test_spectral_path_equals_direct_ground_evaluation_at_low_frequency(chain):
+    # S_vv with the interpolated table against S_vv with the ground model evaluated at
+    # every DFT bin (independent of the table and its interpolation), total excitation,
+    # 1-12.5 Hz where the off-track levels are 60-70 dB below the track: 0.1 dB (the
+    # pointwise interpolation error is ≤ 0.2 dB and averages out over a band; measured
+    # 0.03 dB).
+    from railvib_ros.octave import third_octave_bands
+    rec = chain.force_record("total")
+    bl = chain.band_levels(rec)
+    bd = third_octave_bands(1.0, 12.5)
+    f = cp.record_freqs(rec.forces.shape[0], rec.fs, bd.upper[-1] + 0.5)
+    rxy = chain.scenario.receivers.xy
+    r = np.hypot(rec.sleeper_x[None, :, None] - rxy[:, 0, None, None],
+                 rec.load_offsets[None, None, :] - rxy[:, 1, None, None])
+    u, inv = np.unique(np.round(r.ravel(), 12), return_inverse=True)
+    yd = np.zeros((f.size, u.size), dtype=complex)
+    yd[1:] = chain.ground.mobility(f[1:], u, chain.scenario.ground.load_diameter)
+    y = yd[:, inv.ravel()].reshape((f.size,) + r.shape).mean(axis=-1)
+    _, s = cp.spectral_response(rec.forces, rec.fs, y, bl.window, bl.flat_fraction)
+    ld = band_levels(f, s, bd, bl.averaging_time, rec.record_time)
+    assert np.max(np.abs(bl.levels[:len(bd)] - ld)) < 0.1
