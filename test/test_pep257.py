@@ -8,11 +8,15 @@ docstrings they do have follow the same convention.
 from pathlib import Path
 
 from pydocstyle import check
+from pydocstyle.config import ConfigurationParser
 from pydocstyle.violations import conventions
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_CODES = set(conventions.numpy) - {'D105'}  # as setup.cfg [pydocstyle]
 TEST_CODES = PACKAGE_CODES - {'D100', 'D101', 'D102', 'D103'}
+# As the pydocstyle command does: a property's docstring may describe it (no D401); check()
+# applies no property decorators unless given.
+PROPERTY_DECORATORS = set(ConfigurationParser.DEFAULT_PROPERTY_DECORATORS.split(','))
 
 
 def _python_files(folder):
@@ -26,7 +30,8 @@ def _python_files(folder):
 def _violations(files, codes):
     # check() yields the violations, and the exception for a file it could not parse.
     return [repr(e) if isinstance(e, Exception) else str(e)
-            for e in check(files, select=sorted(codes))]
+            for e in check(files, select=sorted(codes),
+                           property_decorators=PROPERTY_DECORATORS)]
 
 
 def test_pep257_package_and_bench():
