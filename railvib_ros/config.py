@@ -654,7 +654,7 @@ def _coerce(p, value):
 
 
 def _cross_check(v):
-    """Checks that tie parameters together; messages name every parameter involved."""
+    """Check the rules that tie parameters together, naming every parameter involved."""
     n = len(v["ground.thickness"])
     for key in ("ground.cp", "ground.cs", "ground.density", "ground.loss_factor"):
         if len(v[key]) != n + 1:
