@@ -13,8 +13,16 @@ passage time of the vehicle (``analysis.averaging: passage``: ``TrackResult.pass
 train length / speed) or by the record length (``record``); every result states it.
 
 Velocity time series: v(t) = Σ_i (h_i ∗ F_i)(t) with the *unwindowed* forces (what a
-geophone records; :func:`railvib_ros.coupling.convolve`), same length as the force record,
-positive downward (the nodes flip to z-up).
+geophone records; :func:`railvib_ros.coupling.convolve`), same length as the force record
+(the response after the last force sample is not kept), aligned in time, positive downward
+(the nodes flip to z-up). The impulse responses keep ``IMPULSE_LEAD_SECONDS`` before t = 0
+(the hysteretic, band-limited response is acausal) and ``IMPULSE_SECONDS`` in all; the
+energy they cut off is reported (``Prediction.impulse_losses``). Streaming (nodes) with the
+same h has a latency of the lead.
+
+The effective sleeper mobilities depend only on the geometry, so they are computed once per
+prediction (in a thread, while the track model runs the other excitations) and shared by
+the three excitations.
 
 The ground mobility table is computed on the grid ``ground.table_frequency_step`` up to
 ``ground.table_max_frequency`` at ``ground.table_step`` distances and interpolated (|Y| and
@@ -354,6 +362,10 @@ def predict(config=None, overrides=None, *, table=None, excitations=None, veloci
     scn = load(config, overrides)
     prog = progress or (lambda frac, msg: None)
     excitations = tuple(excitations or scn.analysis.excitations)
+    bad = [e for e in excitations if e not in EXCITATIONS]
+    if bad or not excitations:
+        raise ValueError(f"excitations = {list(excitations)!r}: each must be one of "
+                         f"{EXCITATIONS} (at least one)")
     t_start = _time.perf_counter()
     prog(0.0, "equivalent support")
     chain = Chain(scn, table=table, progress=prog)

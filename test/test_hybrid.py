@@ -93,11 +93,11 @@ def test_time_series_psd_equals_s_vv_per_band(chain):
     # on another frequency grid, truncated in time) against the spectral path S_vv for the
     # same window: within 0.2 dB per band (issue). Where it holds: every band at 0 m, and
     # at 8-32 m the bands from 6.3 Hz up that are within 35 dB of the receiver's highest
-    # band. Below that, the off-track smooth (quasi-static) field is the residue of a
-    # cancellation between sleepers 60-80 dB below the near-track level, and the
-    # truncations of h (≈0.4 % of its energy) set the floor of the time-domain path,
-    # measured at 35-40 dB below the peak band (the paper, §7.4, meets the same limit at
-    # low frequency off the track). Both excitations, with their paper windows.
+    # band. Below that (off-track smooth field, total below 6 Hz at 8-32 m: 60-80 dB under
+    # the near-track level) the two differ by the response after the end of the record,
+    # which the time series drops and the DFT product Y·F̃ wraps into the record; measured
+    # floor 35-40 dB under the peak band (validation.md; the paper, §7.4, meets the same
+    # limit). Both excitations, with their paper windows.
     for exc in ("smooth", "total"):
         rec = chain.force_record(exc)
         bl = chain.band_levels(rec)
@@ -241,3 +241,10 @@ def test_spectral_path_equals_direct_ground_evaluation_at_low_frequency(chain):
     _, s = cp.spectral_response(rec.forces, rec.fs, y, bl.window, bl.flat_fraction)
     ld = band_levels(f, s, bd, bl.averaging_time, rec.record_time)
     assert np.max(np.abs(bl.levels[:len(bd)] - ld)) < 0.1
+
+
+def test_predict_rejects_unknown_excitations_and_keywords():
+    with pytest.raises(ValueError, match="excitations"):
+        predict(None, excitations=["rough"])
+    with pytest.raises(TypeError):
+        predict(None, windows="hann")                       # not a keyword of predict
