@@ -548,6 +548,40 @@ def _v_coupling(fig_dir, lines, chain):
     lines.append("")
 
 
+def _run_bench(name, argv):
+    """Run bench/<name>.py main(argv) from the source tree; return (exit code, stdout)."""
+    import contextlib
+    import importlib.util
+    import io
+    path = Path(__file__).resolve().parents[1] / "bench" / f"{name}.py"
+    if not path.exists():
+        return None, f"(bench/{name}.py not found: run from the source tree)"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = mod.main(argv)
+    return rc, buf.getvalue()
+
+
+def _v_speed(lines, quick):
+    """Run the benches (without Table 4, timed in section 6) and quote their output."""
+    import os
+    lines += ["## 6. Speed (bench/, this machine, "
+              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start)",
+              "",
+              "Targets: default prediction with the ground table cached ≤ 2 s; from cold "
+              "≤ 10 s; coupling alone for 16 receivers ≤ 0.2 s; Table 4 ≤ 60 s with 2 "
+              "workers (section 7). Each bench times a reference in the same run and "
+              "checks equality.", ""]
+    for name, argv in (("bench_coupling", ["--quick"] if quick else []),
+                       ("bench_predict", ["--no-table4"] + (["--quick"] if quick else []))):
+        rc, out = _run_bench(name, argv)
+        lines += [f"`python bench/{name}.py {' '.join(argv)}` (exit {rc}):", "", "```",
+                  out.strip(), "```", ""]
+
+
 def validation_report(fig_dir, doc_dir, quick=False, workers=2, progress=None):
     """Compute the checks, draw the figures and return docs/validation.md text."""
     from railvib_ros import __version__
@@ -577,11 +611,13 @@ def validation_report(fig_dir, doc_dir, quick=False, workers=2, progress=None):
     _v_ground_bands(fig_dir, lines, preds)
     prog(0.6, "coupling checks")
     _v_coupling(fig_dir, lines, chain)
+    prog(0.65, "speed")
+    _v_speed(lines, quick)
     prog(0.7, "Table 4")
     cases = (CASES[3], CASES[8]) if quick else CASES
     results, timings = table4(cases, workers)
-    t4 = table4_markdown(results, timings).split("\n", 2)[2]
-    lines += ["## 6. Table 4 side by side with the paper", "", t4]
+    t4 = table4_markdown(results, timings).split("\n", 2)[2].replace("\n## ", "\n### ")
+    lines += ["## 7. Table 4 side by side with the paper", "", t4]
     speeds = [(float(r["label"].split(", ")[1].split(" ")[0]), r) for r in results
               if r["label"].startswith("Soft ground, ") and r["label"].endswith(" m/s")
               and "axle" not in r["label"]]
