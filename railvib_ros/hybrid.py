@@ -18,7 +18,11 @@ geophone records; :func:`railvib_ros.coupling.convolve`), same length as the for
 (the nodes flip to z-up). The impulse responses keep ``IMPULSE_LEAD_SECONDS`` before t = 0
 (the hysteretic, band-limited response is acausal) and ``IMPULSE_SECONDS`` in all; the
 energy they cut off is reported (``Prediction.impulse_losses``). Streaming (nodes) with the
-same h has a latency of the lead.
+same h has a latency of the lead. The unwrapped record starts (and ends) with the train on
+the track, i.e. with a step of the static loads: off the track the unwindowed time series
+shows a start transient (≈ 0.05 mm/s at 32 m within the first 0.5 s on the reference case,
+a third of the pass-by peak there); the band levels window the forces (or, in the analyser,
+the velocity), which removes it.
 
 The effective sleeper mobilities depend only on the geometry, so they are computed once per
 prediction (in a thread, while the track model runs the other excitations) and shared by
