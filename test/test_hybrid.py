@@ -248,3 +248,19 @@ def test_predict_rejects_unknown_excitations_and_keywords():
         predict(None, excitations=["rough"])
     with pytest.raises(TypeError):
         predict(None, windows="hann")                       # not a keyword of predict
+
+
+def test_streaming_equals_offline_velocity_with_latency(chain):
+    # The real responses (300 sleepers, 4 receivers), blocks of 100 samples as the nodes
+    # stream them: the stream lags by the lead; shifted back it equals the offline,
+    # time-aligned convolution within 1e-6 relative rms (issue; FFT rounding ~1e-13).
+    rec = chain.force_record("total")
+    h, _ = chain.impulse_responses(rec)
+    lead = chain.impulse_lead(rec.fs)
+    v_off = chain.velocity(rec)
+    bc = cp.BlockConvolver(h)
+    padded = np.vstack([rec.forces, np.zeros((lead, rec.forces.shape[1]))])  # flush
+    out = np.concatenate([bc.process(padded[i:i + 100]) for i in range(0, len(padded), 100)])
+    v_str = out[lead:lead + len(v_off)]
+    rel = np.sqrt(np.mean((v_str - v_off) ** 2, axis=0) / np.mean(v_off ** 2, axis=0))
+    assert np.all(rel < 1e-6), rel
