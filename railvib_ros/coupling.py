@@ -17,8 +17,13 @@ Conventions
   (numpy ``rfft`` times Δt, N·s), so that the continuous-time relation
   ṽ(f) = Σ_i Y_i(f) F̃_i(f) holds with Y in m/(s·N).
 * PSDs are one-sided, (m/s)²/Hz: S(f_k) = c_k |ṽ(f_k)|² / T with T = N·Δt the record
-  length and c_k = 2 except c_0 = 1 (and c_{N/2} = 1 for even N), so Σ_k S(f_k)/T is the
-  mean square over the record (Parseval).
+  length and c_k = 2 except c_0 = 1 (and c_{N/2} = 1 for even N), so Σ_k S(f_k)·Δf
+  (Δf = 1/T) is the mean square over the record (Parseval). Band levels (dB re 1e-9 m/s)
+  are formed by :func:`railvib_ros.octave.band_levels`.
+* The ground table is interpolated to the DFT bins in distance by the table itself and in
+  frequency here: log|Y| linear in lg f, the trend-unwrapped phase linear in f (exact for
+  a power law and a pure delay; never real/imaginary parts). Checked against direct
+  evaluation of the ground model in test/test_hybrid.py and docs/validation.md.
 * Forces and velocities are positive downward (the physics core); messages flip the
   velocity sign to z-up.
 * No window-power correction: the paper (§7.2) applies the window to the transient force
