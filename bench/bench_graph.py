@@ -142,7 +142,7 @@ def bench_one_pass(env, runs):
     t0 = time.perf_counter()
     chain = hybrid.Chain(scn)
     h, _ = chain.impulse_responses(rec)
-    v_off = coupling.convolve(f, h)
+    v_off = coupling.convolve(f, h, lead=chain.impulse_lead(rec.fs))   # = chain.velocity
     t_off = time.perf_counter() - t0
     rel = np.sqrt(np.mean((v - v_off) ** 2, axis=0) / np.mean(v_off ** 2, axis=0))
     b = octave.third_octave_bands(scn.analysis.band_min, scn.analysis.band_max)

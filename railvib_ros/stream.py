@@ -509,3 +509,66 @@ class PendingBuffer:
         old = [(k, it) for t, k, it in self._items if now - t > self.max_age]
         self._items = [e for e in self._items if now - e[0] <= self.max_age]
         return old
+
+
+class LeadAligner:
+    """Re-blocks a streamed convolution output that runs ``lead`` samples late.
+
+    Impulse responses stored with ``lead`` samples before t = 0 (the acausal part of a
+    hysteretically damped response, :func:`railvib_ros.coupling.impulse_responses`) make a
+    causal block convolver emit sample n of the velocity only with input sample
+    n + ``lead``. Pushing the convolver output here drops the first ``lead`` samples and
+    hands back the velocity in the blocks of the input (same numbering, same sizes), so
+    the stream equals :func:`railvib_ros.coupling.convolve` with that ``lead``. After the
+    last input block, feed ``remaining`` zero samples through the convolver to get the
+    rest.
+
+    Parameters
+    ----------
+    lead : int
+        Samples the output runs late.
+    n_samples : int
+        Samples of the record (of the pass-by).
+    block_length : int
+        Samples per block (the last one may be shorter).
+    n_channels : int
+        Output channels (receivers).
+    """
+
+    def __init__(self, lead, n_samples, block_length, n_channels):
+        """Start a record; nothing pushed yet."""
+        if int(lead) < 0:
+            raise ValueError(f"lead = {lead} must be >= 0")
+        self.lead = int(lead)
+        self.n_samples = int(n_samples)
+        self.block_length = int(block_length)
+        self._buf = np.zeros((0, int(n_channels)))
+        self._pushed = 0           # convolver output samples received
+        self._next = 0             # next block to hand out
+
+    @property
+    def remaining(self):
+        """Return the output samples still needed to complete the record."""
+        return max(0, self.n_samples + self.lead - self._pushed)
+
+    @property
+    def done(self):
+        """Return True once every block has been handed out."""
+        return self._next >= n_blocks(self.n_samples, self.block_length)
+
+    def push(self, y):
+        """Add convolver output (n, n_channels); return the completed ``[(sequence, block)]``."""
+        y = np.asarray(y, dtype=float)
+        start = self._pushed
+        self._pushed += y.shape[0]
+        skip = max(0, min(y.shape[0], self.lead - start))     # before t = 0
+        self._buf = np.vstack([self._buf, y[skip:]])
+        out = []
+        while not self.done:
+            size = block_size(self._next, self.n_samples, self.block_length)
+            if self._buf.shape[0] < size:
+                break
+            out.append((self._next, self._buf[:size].copy()))
+            self._buf = self._buf[size:]
+            self._next += 1
+        return out

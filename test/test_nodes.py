@@ -221,8 +221,10 @@ def test_streamed_bands_equal_offline_bands(ros_env):
     assert np.sqrt(np.mean((f1 - f0) ** 2)) > 1e-3 * np.sqrt(np.mean(f0 ** 2))  # seeds differ
     # streamed velocity = offline convolution of the same forces (z-up in the message)
     chain = hybrid.Chain(scn0)
+    v_off = chain.velocity(rec)                    # the offline chain, downward positive
     h, _ = chain.impulse_responses(rec)
-    v_off = coupling.convolve(f0, h)                                # downward positive
+    np.testing.assert_allclose(coupling.convolve(f0, h, lead=chain.impulse_lead(rec.fs)),
+                               v_off, rtol=0, atol=1e-12 * np.abs(v_off).max())
     v_str = -np.vstack([np.frombuffer(m.velocities).reshape(-1, len(names)) for m in vel[0]])
     rel = np.sqrt(np.mean((v_str - v_off) ** 2, axis=0) / np.mean(v_off ** 2, axis=0))
     assert np.all(rel < 1e-6), rel
@@ -315,6 +317,10 @@ def test_malformed_messages_are_logged_counted_dropped(ros_env):
     try:
         lis.wait_for(lambda: lis.msgs["pass_by"], LAUNCH_TIMEOUT, "the first pass-by")
         pid = lis.msgs["pass_by"][-1].id
+        # volatile topics: publish only once matched with ground_propagation and the
+        # analyser (vehicle_track subscribes to the velocity too)
+        lis.wait_for(lambda: pub_f.get_subscription_count() >= 1
+                     and pub_v.get_subscription_count() >= 2, 30.0, "matching")
 
         def forces(pass_id, n, n_s, values):
             m = t["sleeper_forces"]()

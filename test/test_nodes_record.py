@@ -59,6 +59,7 @@ def test_record_pass_by_to_mcap_and_read_back(ros_env, tmp_path):
                             stderr=subprocess.STDOUT, text=True)
     try:
         _wait_line(rec, "recording", 60.0)
+        time.sleep(2.0)   # let discovery settle: the nodes' endpoints match the recorder's
         g = h.Graph(ros_env, "--passes", "1", "--real-time-factor", "0")
         rc = g.wait()
         rec_out, _ = rec.communicate(timeout=60)

@@ -224,3 +224,27 @@ def test_pending_buffer_releases_in_order_and_expires():
         buf.add(k, k, now=10.0)
     assert buf.add(9, 9, now=10.0) == [(0, 0)]     # size limit pushes out the oldest
     assert buf.pop(0) == [] and buf.pop(9) == [9]
+
+
+@pytest.mark.parametrize("lead", [0, 37, 100, 250])
+def test_lead_aligner_undoes_the_lead_in_the_input_blocks(lead):
+    # a "convolver" that only delays by `lead` samples: the aligner must give the input
+    # back, block for block, once `remaining` zeros have been pushed after the last block
+    rng = np.random.default_rng(lead)
+    n, block, ch = 1050, 100, 2
+    x = rng.standard_normal((n, ch))
+    delayed = np.vstack([np.zeros((lead, ch)), x])       # output sample j = x[j - lead]
+    al = stream.LeadAligner(lead, n, block, ch)
+    got = []
+    pos = 0
+    for s in stream.block_slices(n, block):
+        got += al.push(delayed[pos:pos + (s.stop - s.start)])
+        pos += s.stop - s.start
+    while al.remaining:
+        k = min(block, al.remaining)
+        got += al.push(delayed[pos:pos + k])
+        pos += k
+    assert al.done
+    assert [k for k, _ in got] == list(range(11))
+    assert [b.shape[0] for _, b in got] == [100] * 10 + [50]
+    np.testing.assert_array_equal(np.vstack([b for _, b in got]), x)

@@ -42,7 +42,7 @@ from railvib_ros.stream import from_stamp, to_stamp
 
 __all__ = [
     "rclpy", "Node", "QOS", "declare_scenario", "watch_parameters", "run", "fill", "read", "stamp",
-    "stamp_to_float", "stamp_from_ns", "CounterPublisher", "consumers_ready",
+    "stamp_to_float", "stamp_from_ns", "CounterPublisher", "ConsumerGate",
 ]
 
 
@@ -173,22 +173,41 @@ def read(field):
     return np.frombuffer(field, dtype=np.float64) if len(field) else np.zeros(0)
 
 
-def consumers_ready(node, topic, consumer, ignore=()):
-    """Return True when ``topic`` has a subscriber, and ``consumer`` too if it is running.
+class ConsumerGate:
+    """Decides when a stream may start: its real consumer must be listening.
 
-    A node called ``consumer`` (e.g. ``ground_propagation``) that is up in this node's
-    namespace but has not subscribed yet (it is still computing its tables) makes this
-    False: any other subscriber (a recorder, an echo) must not start the stream early.
-    Subscriptions of the nodes named in ``ignore`` do not count.
+    Ready when a node called ``consumer`` (e.g. ``ground_propagation``) in this node's
+    namespace has subscribed to ``topic``. Other subscribers alone (a recorder, an echo, a
+    custom consumer when ``consumer`` is not part of the graph) make it ready only after
+    ``settle`` seconds in which no node called ``consumer`` showed up in the graph: node
+    discovery takes a moment, and a consumer still computing its tables is up but not yet
+    subscribed. Subscriptions of the nodes named in ``ignore`` never count.
     """
-    ns = node.get_namespace()
-    subs = [i for i in node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
-            if i.node_name not in ignore]
-    if not subs:
-        return False
-    running = any(n == consumer and s == ns for n, s in node.get_node_names_and_namespaces())
-    return not running or any(i.node_name == consumer and i.node_namespace == ns
-                              for i in subs)
+
+    def __init__(self, node, topic, consumer, ignore=(), settle=3.0):
+        """Watch ``topic`` for ``consumer``."""
+        self.node, self.topic, self.consumer = node, topic, consumer
+        self.ignore = tuple(ignore)
+        self.settle = float(settle)
+        self._others_since = None
+
+    def ready(self):
+        """Return True when the stream may start (see the class docstring)."""
+        node = self.node
+        ns = node.get_namespace()
+        subs = [i for i in node.get_subscriptions_info_by_topic(
+            node.resolve_topic_name(self.topic)) if i.node_name not in self.ignore]
+        if any(i.node_name == self.consumer and i.node_namespace == ns for i in subs):
+            return True
+        running = any(n == self.consumer and s == ns
+                      for n, s in node.get_node_names_and_namespaces())
+        if not subs or running:
+            self._others_since = None
+            return False
+        now = time.monotonic()
+        if self._others_since is None:
+            self._others_since = now
+        return now - self._others_since >= self.settle
 
 
 class CounterPublisher:

@@ -300,7 +300,11 @@ class Analyser(Node):
         self.get_logger().warning(text, throttle_duration_sec=1.0)
 
     def close(self):
-        """Log the counters on the way out."""
+        """Let the last results reach their subscribers (<= 0.6 s), log the counters."""
+        from rclpy.duration import Duration
+        self.diag.update(force=True)
+        for pub in (self.pub_bands, self.pub_metrics, self.pub_levels, self.diag.pub):
+            pub.wait_for_all_acked(Duration(seconds=0.15))
         self.get_logger().info(f"counters: {self.counters.summary()}")
 
 

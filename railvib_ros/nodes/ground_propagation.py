@@ -15,8 +15,18 @@ responses of the layered-ground transfer mobilities (those of the offline chain,
 :func:`railvib_ros.coupling.convolve` of the whole record. The mobility table and the
 impulse responses are computed (or read from the on-disk cache, ``io/cache.py``) at
 start-up, before the node subscribes to ``sleeper_forces``, so no block arrives before it
-is ready; it subscribes only once ``geophones/velocity`` has a subscriber (the analyser, if
-one is up in the namespace), so the velocity is not streamed into the void.
+is ready; it subscribes only once the analyser of its namespace listens to
+``geophones/velocity`` (or, without an analyser in the graph, another subscriber has for
+3 s: :class:`~railvib_ros.nodes._ros.ConsumerGate`), so the velocity is not streamed into
+the void.
+
+The responses keep the acausal part of the hysteretic ground response, ``lead`` =
+:data:`railvib_ros.hybrid.IMPULSE_LEAD_SECONDS` before t = 0 (so does the offline chain):
+the velocity at time t needs the forces up to t + lead. The node re-blocks its output
+(:class:`railvib_ros.stream.LeadAligner`) so that velocity block k covers exactly the
+samples of force block k, and after the last force block it flushes the remaining
+response; vehicle_track publishes the forces that much ahead of the simulated clock, so
+the geophone stream itself is live.
 
 Input checks, each logged, counted on ``~/counters`` and dropped without stopping the node:
 blocks of an unannounced pass-by (a block that overtakes its PassBy is held for up to 2 s
@@ -30,7 +40,7 @@ pass-by (restarted) skips to the next pass-by.
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, consumers_ready,
+from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
                                     declare_scenario, fill, read, run, stamp_to_float,
                                     watch_parameters)
 
@@ -79,6 +89,10 @@ class _GroundModel:
             self.convolver(xs, scenario.ballast.load_offsets, scenario.sample_rate,
                            scenario.stream.block_length)
 
+    def lead(self, fs):
+        """Return the samples the responses keep before t = 0 (the convolver's latency)."""
+        return self.chain.impulse_lead(fs)
+
     def impulse_responses(self, sleeper_x, load_offsets, fs):
         """Return h (n_taps, n_s, n_rec) for a sleeper layout (cached by layout)."""
         geo = _Geometry(sleeper_x, load_offsets, fs)
@@ -102,8 +116,9 @@ class _GroundModel:
         from railvib_ros.io import cache
         scn = self.chain.scenario
         key = cache.digest(
-            "ground_propagation impulse responses v1", self.chain.table.key, geo.sleeper_x,
+            "ground_propagation impulse responses v2", self.chain.table.key, geo.sleeper_x,
             geo.load_offsets, scn.receivers.xy, geo.fs, hybrid.IMPULSE_SECONDS,
+            self.chain.impulse_lead(geo.fs), inspect.getsource(coupling.impulse_from_mobility),
             scn.ground.table_max_frequency, inspect.getsource(coupling.impulse_responses),
             inspect.getsource(coupling.sleeper_mobility),
             inspect.getsource(hybrid.Chain.impulse_responses))
@@ -160,12 +175,14 @@ class GroundPropagation(Node):
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         self._forces_sub = None
         self._t_wait_log = time.monotonic()
+        # vehicle_track's velocity subscription only reads acknowledgements: not a consumer
+        self._gate = ConsumerGate(self, "geophones/velocity", "analyser",
+                                  ignore=("vehicle_track",))
         self._wait_timer = self.create_timer(0.02, self._subscribe_when_consumed)
 
     def _subscribe_when_consumed(self):
         # take force blocks only once the analyser (if it is up) listens to the velocity
-        if not consumers_ready(self, "geophones/velocity", "analyser",
-                               ignore=("vehicle_track",)):   # it only reads acknowledgements
+        if not self._gate.ready():
             if time.monotonic() - self._t_wait_log > 5.0:
                 self.get_logger().info("waiting for analyser (or another geophones/velocity "
                                        "subscriber)")
@@ -255,7 +272,10 @@ class GroundPropagation(Node):
                 return
             cur = self.current = {
                 "info": info, "tracker": stream.SequenceTracker(info.n_blocks),
-                "convolver": convolver, "n_s": n_s}
+                "convolver": convolver, "n_s": n_s, "headers": {},
+                "aligner": stream.LeadAligner(self.model.lead(info.sample_rate),
+                                              info.n_samples, info.block_length,
+                                              len(self.receiver_names))}
             self.counters.inc("pass_bys")
         if n_s != cur["n_s"]:
             self._drop("dropped_layout", f"pass-by {pid} block {seq}: {n_s} sleepers, "
@@ -265,6 +285,7 @@ class GroundPropagation(Node):
         if status.kind in ("old", "beyond"):
             self._drop("dropped_old", f"pass-by {pid} block {seq} dropped ({status.kind})")
             return
+        conv, aligner = cur["convolver"], cur["aligner"]
         if status.missing:
             self.counters.inc("gaps")
             self.counters.inc("blocks_lost", len(status.missing))
@@ -272,28 +293,40 @@ class GroundPropagation(Node):
                 f"pass-by {pid}: sequence gap, blocks {list(status.missing)} lost; results "
                 "of this pass-by are marked incomplete")
             for k in status.missing:   # keep the timing: the lost samples count as zero
-                cur["convolver"].process(np.zeros((info.block_size(k), n_s)))
-        n_b = block.shape[0]
-        v = cur["convolver"].process(block)
-        out = GeophoneArray()
-        out.header = msg.header
-        out.pass_by_id = pid
-        out.sequence = seq
-        out.last = bool(msg.last)
-        out.complete = cur["tracker"].complete
-        out.sample_rate = info.sample_rate
-        out.n_samples = n_b
-        out.receiver_names = self.receiver_names
-        out.receiver_x, out.receiver_y, out.receiver_z = self._rx, self._ry, self._rz
-        out.units = "m/s"
-        out.component = "z"
-        out.velocities = fill(-v)    # physics: downward positive → message: z up
-        self.pub.publish(out)
-        self.counters.inc("blocks_out")
+                zeros = np.zeros((info.block_size(k), n_s))
+                self._publish(cur, aligner.push(conv.process(zeros)))
+        cur["headers"][seq] = msg.header
+        self._publish(cur, aligner.push(conv.process(block)))
+        if msg.last or seq == info.n_blocks - 1:
+            while aligner.remaining:       # the response still due after the last force
+                n_z = min(info.block_length, aligner.remaining)
+                self._publish(cur, aligner.push(conv.process(np.zeros((n_z, n_s)))))
+            self.current = None
         if msg.last or status.missing:
             self.diag.update(force=True)
-        if msg.last:
-            self.current = None
+
+    def _publish(self, cur, blocks):
+        """Publish the velocity blocks completed by the aligner (not those of lost input)."""
+        info = cur["info"]
+        for k, v in blocks:
+            header = cur["headers"].pop(k, None)
+            if header is None:          # its force block was lost: nothing to publish
+                continue
+            out = GeophoneArray()
+            out.header = header
+            out.pass_by_id = info.id
+            out.sequence = k
+            out.last = k == info.n_blocks - 1
+            out.complete = cur["tracker"].complete
+            out.sample_rate = info.sample_rate
+            out.n_samples = v.shape[0]
+            out.receiver_names = self.receiver_names
+            out.receiver_x, out.receiver_y, out.receiver_z = self._rx, self._ry, self._rz
+            out.units = "m/s"
+            out.component = "z"
+            out.velocities = fill(-v)    # physics: downward positive → message: z up
+            self.pub.publish(out)
+            self.counters.inc("blocks_out")
 
     def _unknown(self, pid, seq):
         self._drop("dropped_unknown_pass_by",

@@ -250,6 +250,9 @@ def _supervise(children, monitor, stop, passes, opts):
             _say(f"{signal.Signals(stop.signum).name}: stopping the nodes")
             return 0
         if passes and len(monitor.complete_passes()) >= passes:
+            t_end = time.monotonic() + 0.3      # the other subscribers' copies, too
+            while time.monotonic() < t_end:
+                monitor.spin(0.05)
             return 0
         if opts.timeout and time.monotonic() - t_start > opts.timeout:
             _say(f"--timeout {opts.timeout:g} s reached: stopping")

@@ -18,15 +18,19 @@ pass-bys differ and each is reproducible from the YAML in its PassBy message.
 Timing: the simulated clock starts at the wall-clock time of start-up and runs at
 ``stream.real_time_factor`` (1.0: the stamps are wall-clock times, as from a live
 installation). A block is published when the simulated time reaches the end of its last
-sample. Pass-bys follow each other after ``stream.pass_interval`` s of simulated time (or
-later, if computing the next one took longer). With real-time factor 0 the stream runs as
+sample less the look-ahead :data:`railvib_ros.hybrid.IMPULSE_LEAD_SECONDS` (0.25 s): the
+ground response keeps an acausal part of that length, so ground_propagation needs the
+forces that much early to publish the velocity of time t at wall-clock t. Pass-bys follow
+each other after ``stream.pass_interval`` s of simulated time (or later, if computing the
+next one took longer). With real-time factor 0 the stream runs as
 fast as the consumers keep up: after the ``sleeper_forces`` subscribers are matched, at most
 ``_WINDOW`` blocks are in flight ahead of the last velocity block published by
 ground_propagation (if one is running; else each block waits for the DDS acknowledgements).
-Before each pass-by the node waits until ``sleeper_forces`` has a subscriber and, if a
-ground_propagation node is up in the namespace, until that one has subscribed (it does so
-only when its own consumer, the analyser, is subscribed): a recorder or an echo alone does
-not start the stream early.
+Before each pass-by the node waits until ground_propagation (in its namespace) has
+subscribed to ``sleeper_forces`` (it does so once its tables are ready and its own
+consumer, the analyser, listens); another subscriber alone starts the stream only after
+3 s without a ground_propagation node in the graph (:class:`~railvib_ros.nodes._ros.
+ConsumerGate`), so a recorder or an echo started first does not start it early.
 
 Fault injection for tests: ``stream.drop_block = k`` skips block k of every pass-by.
 
@@ -38,7 +42,7 @@ from the next pass-by (``stream.real_time_factor``) or block (``stream.drop_bloc
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, consumers_ready,
+from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
                                     declare_scenario, fill, run, stamp, stamp_from_ns,
                                     watch_parameters)
 from rclpy.duration import Duration
@@ -78,6 +82,9 @@ class VehicleTrack(Node):
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
                                  QOS["geophones/velocity"])
         self.credits = stream.CreditWindow(_WINDOW)
+        self.gate = ConsumerGate(self, "sleeper_forces", "ground_propagation")
+        from railvib_ros.hybrid import IMPULSE_LEAD_SECONDS
+        self.look_ahead = IMPULSE_LEAD_SECONDS    # s of simulated time
         self.clock = stream.SimClock(self.rtf, wall_epoch=time.time())
         self.diag = CounterPublisher(self, self.counters)
         watch_parameters(self, self._apply)
@@ -119,7 +126,7 @@ class VehicleTrack(Node):
             if self._prepared is None:
                 self._prepare(self.index)   # compute while the consumers come up
                 return 0.0
-            if not consumers_ready(self, "sleeper_forces", "ground_propagation"):
+            if not self.gate.ready():
                 if now - self._t_wait_log > 5.0:
                     self.get_logger().info("waiting for ground_propagation (or another "
                                            "sleeper_forces subscriber)")
@@ -211,7 +218,9 @@ class VehicleTrack(Node):
             sl = cur["slices"][k]
             t_end = info.start_time + sl.stop / info.sample_rate
             if self.rtf > 0.0:
-                delay = self.clock.wall_at(t_end) - time.time()
+                # ahead of the clock by the ground model's acausal lead: the velocity at t
+                # needs the forces up to t + lead (ground_propagation)
+                delay = self.clock.wall_at(t_end - self.look_ahead) - time.time()
                 if delay > 0.0:
                     return delay
             else:
