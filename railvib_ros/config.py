@@ -132,7 +132,7 @@ PARAMETERS: Tuple[Param, ...] = (
     _p("ground.cp", "double[]", [240.0, 700.0], "m/s",
        "P-wave speed of each layer then of the half-space", _positive, "> cs"),
     _p("ground.cs", "double[]", [120.0, 350.0], "m/s",
-       "S-wave speed of each layer then of the half-space", _positive, "(0, cp/sqrt(2)...)"),
+       "S-wave speed of each layer then of the half-space", _positive, "(0, cp sqrt(3)/2): Poisson ratio in (-1, 0.5)"),
     _p("ground.density", "double[]", [1800.0, 2000.0], "kg/m^3",
        "density of each layer then of the half-space", _positive, "> 0"),
     _p("ground.loss_factor", "double[]", [0.1, 0.1], "",
@@ -831,3 +831,24 @@ def parameter_descriptor_fields(p: Param):
 def parameters_for(prefixes: Sequence[str]):
     """Return the schema entries whose names start with one of ``prefixes``."""
     return tuple(p for p in PARAMETERS if any(p.name.startswith(x) for x in prefixes))
+
+
+def parameters_markdown():
+    """Return the parameter reference (docs/parameters.md) as a markdown table."""
+    lines = ["# Parameters", "",
+             "Generated from `railvib_ros.config.PARAMETERS` by "
+             "`python -m railvib_ros.config > docs/parameters.md`; defaults are the paper's",
+             "soft-ground passenger case (`config/soft_passenger.yaml`). Floats must be "
+             "written as floats (`1000.0`).", "",
+             "| parameter | type | default | unit | valid | description |",
+             "|---|---|---|---|---|---|"]
+    for p in PARAMETERS:
+        default = json.dumps(p.default) if not isinstance(p.default, str) else p.default
+        lines.append("| `%s` | %s | `%s` | %s | %s | %s%s |" % (
+            p.name, p.type, default, p.unit, p.valid.replace("|", "\\|"),
+            p.description.replace("|", "\\|"), "" if p.read_only else " (changeable at run time)"))
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(parameters_markdown(), end="")

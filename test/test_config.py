@@ -162,3 +162,14 @@ def test_schema_defaults_agree_with_the_physics_dataclasses():
     assert vp.contact_stiffness == s.vehicle["contact_stiffness"]
     assert vp.length == s.vehicle["length"] == 23.0
     assert s.vehicle_params() == vp
+
+
+def test_parameter_reference_document_is_current():
+    # docs/parameters.md is generated from the schema; a changed schema must regenerate it.
+    import pathlib
+    from railvib_ros.config import parameters_markdown
+    doc = pathlib.Path(__file__).resolve().parent.parent / "docs" / "parameters.md"
+    if not doc.exists():
+        pytest.skip("docs/ not present next to the tests")
+    assert doc.read_text() == parameters_markdown(), "run: python -m railvib_ros.config " \
+        "> docs/parameters.md"
