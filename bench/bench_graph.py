@@ -66,6 +66,7 @@ class Listener:
         self._run = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+        time.sleep(1.0)    # be discovered before the graph streams (not part of the timing)
 
     def _cb(self, topic):
         def cb(msg):

@@ -33,7 +33,10 @@ def _exe(name):
 class Graph:
     """A running ``railvib_launch`` with its output collected line by line."""
 
+    started = []
+
     def __init__(self, env, *args):
+        Graph.started.append(self)
         self.args = [_exe("railvib_launch"), *args]
         self.t_start = time.monotonic()
         self.proc = subprocess.Popen(self.args, env=env, stdout=subprocess.PIPE,
@@ -79,6 +82,14 @@ class Graph:
                 self.proc.wait()
 
 
+@pytest.fixture(autouse=True)
+def _no_graph_left_running():
+    """Whatever a test did, no graph of it outlives it (the next test shares the domain)."""
+    yield
+    while Graph.started:
+        Graph.started.pop().stop()
+
+
 class Listener:
     """An rclpy node in its own context, spun in a thread, recording messages by topic."""
 
@@ -103,6 +114,7 @@ class Listener:
         self._run = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+        time.sleep(1.0)    # let this participant be discovered before the graph streams
 
     def _cb(self, topic):
         def cb(msg):
@@ -414,21 +426,26 @@ def _alive(pid):
 def test_sigint_stops_the_whole_graph(ros_env):
     """Ctrl-C on a live (real-time factor 1) graph: all gone within 2 s, status 0."""
     from rosgraph_msgs.msg import Clock
-    topics = _topics("geophones/velocity")
-    topics["/clock"] = Clock
-    lis = Listener(topics)
+    lis = Listener(_topics("geophones/velocity"))
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    lis.node.create_subscription(Clock, "/clock", lis._cb("/clock"), QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    lis.msgs["/clock"], lis.t_recv["/clock"] = [], []
     g = Graph(ros_env, "--passes", "0", "--real-time-factor", "1",
               "--domain-id", ros_env["ROS_DOMAIN_ID"],
               "--ros-args", "-p", "stream.publish_clock:=true")
     try:
-        lis.wait_for(lambda: len(lis.msgs["geophones/velocity"]) >= 5, LAUNCH_TIMEOUT,
-                     "live velocity blocks")
+        lis.wait_for(lambda: len(lis.msgs["geophones/velocity"]) >= 5
+                     and len(lis.msgs["/clock"]) >= 10, LAUNCH_TIMEOUT,
+                     "live velocity blocks and /clock")
+        _check_parameter_validation()
+    except BaseException:
+        g.stop()
+        raise
     finally:
         lis.close()
-    _check_parameter_validation()
     # at real-time factor 1 the simulated clock is the wall clock (live installation)
     clocks = lis.msgs["/clock"]
-    assert len(clocks) > 10
     lag = [t - (c.clock.sec + 1e-9 * c.clock.nanosec)
            for c, t in zip(clocks, lis.t_recv["/clock"])]
     assert abs(float(np.median(lag))) < 0.5

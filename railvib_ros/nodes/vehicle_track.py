@@ -55,6 +55,7 @@ _WINDOW = 64           # blocks in flight at real-time factor 0
 _STALL = 3.0           # s without acknowledgement before the window is reopened
 _RETRIES = 200         # publish() attempts under overload (RCLError), 1 ms apart
 _SLICE = 0.02          # s of publishing per loop turn at real-time factor 0
+_SETTLE = 1.0          # s between the consumer subscribing and the first pass-by
 
 
 class VehicleTrack(Node):
@@ -93,6 +94,7 @@ class VehicleTrack(Node):
         self.current = None
         self.previous_end = None
         self._t_wait_log = 0.0
+        self._t_open = None
         self._t_last_ack = time.monotonic()
         self._t_clock = 0.0
         self.finished = False
@@ -127,11 +129,18 @@ class VehicleTrack(Node):
                 self._prepare(self.index)   # compute while the consumers come up
                 return 0.0
             if not self.gate.ready():
+                self._t_open = None
                 if now - self._t_wait_log > 5.0:
                     self.get_logger().info("waiting for ground_propagation (or another "
                                            "sleeper_forces subscriber)")
                     self._t_wait_log = now
                 return 0.05
+            if self.index == 0:
+                # before the first pass-by, give discovery a moment to match the other
+                # subscribers that came up with the graph (recorders, monitors)
+                self._t_open = self._t_open or now
+                if now - self._t_open < _SETTLE:
+                    return 0.05
             self._start_pass()
             return 0.0
         return self._stream_blocks()
