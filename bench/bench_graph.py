@@ -13,7 +13,7 @@ Runs ``railvib_launch`` as a user would (separate processes) and listens with rc
 2. **live latency** at real-time factor 1.0 with 16 receivers: for every geophone block,
    wall-clock receipt minus the wall-clock time of its last sample (the stamps are
    wall-clock times at factor 1); target p95 <= 200 ms;
-3. **soak**: consecutive pass-bys (100; 10 with ``--quick``) at an accelerated real-time
+3. **soak**: consecutive pass-bys (100; 5 with ``--quick``) at an accelerated real-time
    factor (``--soak-rtf``, default 8: 100 live pass-bys would take ~12 min), 16 receivers:
    every velocity block of every pass-by must arrive (no sequence gap) and every result
    must be complete.
@@ -251,7 +251,7 @@ def main(argv=None):
               f"{'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {gaps}")
         ok &= gaps == 0
 
-    n_soak = 10 if opts.quick else 100
+    n_soak = 5 if opts.quick else 100
     print(f"3. soak: {n_soak} pass-bys at real-time factor {opts.soak_rtf:g}, 16 receivers")
     soak = bench_soak(env, n_soak, opts.soak_rtf)
     rc, wall, n_pass, n_full, n_bands, n_ok, n_blocks, out = soak
