@@ -5,10 +5,12 @@ Times, in one run:
 * ``spectral``: S_vv = |Σ_i Y_i F̃_i|²/T for the 300 sleepers of the default track and the 16
   receivers of ``config/soft_passenger_16_receivers.yaml``, given the effective sleeper
   mobilities (the coupling proper, paper Eq. 6; target ≤ 0.2 s);
-* ``transfer``: building those mobilities from the cached ground table (distance and
-  frequency interpolation, mean over the 4 load points);
+* ``transfer``: building those mobilities on the bins of the padded record from the
+  impulse responses (exact-distance ground mobilities, cached on disk by geometry; the
+  transform of h, ``coupling.transfer_from_impulse``);
 * ``reference``: the paper's Eq. (6) as written, Yᴴ S_FF Y with the full 1200 × 1200
-  load-point matrix per frequency, on a subset of bins (extrapolated to all bins);
+  load-point matrix per frequency, on a subset of bins (extrapolated to all bins; each
+  load point carries its sleeper's effective mobility and a quarter of its force);
 
 checks that both give the same S_vv on the subset (rtol 1e-9) and prints the ratio.
 ``--quick`` (CI): 4 receivers, 4 reference bins.
@@ -45,22 +47,26 @@ def main(argv=None):
     n_t, n_s = rec.forces.shape
     name, flat = scn.analysis.window_for("total")
     repeat = 1 if args.quick else 3
-    t_tr, y = _best(lambda: cp.sleeper_mobility(chain.table, rec.sleeper_x, rec.load_offsets,
-                                                scn.receivers.xy, chain._f_rec(rec)), repeat)
+    chain.impulse_responses(rec)                               # ground (disk cache) and h
+    n_fft = chain.n_fft(rec)
+
+    def transfer():
+        chain._transfer.pop(("y", n_t, rec.fs, rec.sleeper_x.tobytes(),
+                             rec.load_offsets.tobytes()), None)
+        return chain.transfer(rec)
+    t_tr, y = _best(transfer, repeat)
     t_sp, (freqs, s_vv) = _best(lambda: cp.spectral_response(rec.forces, rec.fs, y, name,
-                                                             flat), repeat)
+                                                             flat, n_fft=n_fft), repeat)
     # reference: full load-point matrix per frequency (Eq. 6 as written)
     n_lp = rec.load_offsets.size
-    _, f_s = cp.spectrum(rec.forces, rec.fs, name, flat, n_f=len(freqs))
+    w = cp.window(name, n_t, flat)
+    f_s = np.fft.rfft(rec.forces * w[:, None], n=n_fft, axis=0)[:len(freqs)] / rec.fs
     n_ref = 4 if args.quick else 12
     ks = np.linspace(1, len(freqs) - 1, n_ref).astype(int)
-    t_rec = n_t / rec.fs
+    t_rec = n_fft / rec.fs
     ref = np.empty((n_ref, len(scn.receivers)))
-    y_lp = []                                                  # (n_rec) × (n_ref, 1200)
-    for xr, yr in scn.receivers.xy:                            # not timed: the same table
-        r = np.hypot(np.repeat(rec.sleeper_x, n_lp) - xr, np.tile(rec.load_offsets, n_s) - yr)
-        y_lp.append(cp._interp_frequency(np.asarray(chain.table.freqs),
-                                         chain.table.mobility(r), freqs[ks]))
+    # (n_rec) × (n_ref, 1200): each load point carries its sleeper's mobility
+    y_lp = [np.repeat(y[ks, j, :], n_lp, axis=1) for j in range(len(scn.receivers))]
     t0 = time.perf_counter()
     for a, k in enumerate(ks):
         f_lp = np.repeat(f_s[k], n_lp) / n_lp                  # (1200,) load-point forces
@@ -72,9 +78,9 @@ def main(argv=None):
     rel = np.max(np.abs(ref - s_vv[ks]) / np.abs(ref).max(axis=0))
     ok_eq = rel < 1e-9
     print(f"receivers {len(scn.receivers)}, sleepers {n_s}, load points {n_s * n_lp}, "
-          f"bins {len(freqs)} (T = {t_rec:.2f} s)")
+          f"bins {len(freqs)} (record {n_t / rec.fs:.2f} s zero-padded to T = {t_rec:.2f} s)")
     print(f"spectral S_vv (coupling)      {t_sp * 1e3:8.1f} ms   target 200 ms")
-    print(f"transfer (table → Y_s)         {t_tr * 1e3:8.1f} ms")
+    print(f"transfer (h → Y_s on the bins) {t_tr * 1e3:8.1f} ms")
     print(f"reference Yᴴ S_FF Y (1200²)    {t_ref:8.1f} s  (extrapolated from {n_ref} bins)")
     print(f"ratio reference / spectral     {t_ref / t_sp:8.0f} x; "
           f"ratio reference / (spectral + transfer) {t_ref / (t_sp + t_tr):.0f} x")

@@ -6,10 +6,10 @@ Times, in one run:
   4 receivers) with the ground table in the disk cache; bands only and with the velocity
   time series (target ≤ 2 s);
 * ``cold``: the same in a fresh process with an empty cache directory, i.e. including the
-  ground mobility table (target ≤ 10 s);
-* ``reference``: a naive per-frequency loop over the sleepers and their load points
-  (interpolating the ground table bin by bin, summing Y_i F̃_i in Python) for the same
-  S_vv on a subset of bins, extrapolated; equality (rtol 1e-9) on that subset;
+  ground mobilities at the exact load-point distances (target ≤ 10 s);
+* ``reference``: a naive per-frequency loop over the sleepers (the transform of each
+  impulse response at the bin, Σ_m h[m] e^{-iω(m - lead)/fs}, times F̃_i, summed in
+  Python) for the same S_vv on a subset of bins, extrapolated; equality (rtol 1e-9);
 * ``table4``: ``railvib_study table4`` (15 cases, 2 worker processes; target ≤ 60 s).
 
 ``--quick`` (CI): one warm repeat, the cold run and Table 4 reduced to 2 cases.
@@ -29,7 +29,7 @@ def _cold(quick):
     """Time predict() in a fresh process with an empty cache; return seconds."""
     code = ("import time; t0 = time.perf_counter(); from railvib_ros.hybrid import predict; "
             "p = predict(None); print(time.perf_counter() - t0); "
-            "print(p.timings.get('table', 0.0))")
+            "print(p.timings.get('mobility', 0.0))")
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, RAILVIB_CACHE_DIR=d)
         out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
@@ -61,22 +61,24 @@ def main(argv=None):
     rec = chain.force_record("total")
     name, flat = scn.analysis.window_for("total")
     y = chain.transfer(rec)
-    freqs, s_vv = cp.spectral_response(rec.forces, rec.fs, y, name, flat)
-    _, f_s = cp.spectrum(rec.forces, rec.fs, name, flat, n_f=len(freqs))
+    n_fft = chain.n_fft(rec)
+    freqs, s_vv = cp.spectral_response(rec.forces, rec.fs, y, name, flat, n_fft=n_fft)
+    w = cp.window(name, rec.forces.shape[0], flat)
+    f_s = np.fft.rfft(rec.forces * w[:, None], n=n_fft, axis=0)[:len(freqs)] / rec.fs
+    h, _ = chain.impulse_responses(rec)
+    lead = chain.impulse_lead(rec.fs)
     n_ref = 3 if args.quick else 10
     ks = np.linspace(10, len(freqs) - 1, n_ref).astype(int)
     t0 = time.perf_counter()
     ref = np.zeros((n_ref, len(scn.receivers)))
-    n_lp = rec.load_offsets.size
-    ft = np.asarray(chain.table.freqs)
+    m = np.arange(h.shape[0]) - lead
     for a, k in enumerate(ks):
-        for j, (xr, yr) in enumerate(scn.receivers.xy):
+        e = np.exp(-2j * np.pi * k * m / n_fft)          # the transform of h at bin k
+        for j in range(len(scn.receivers)):
             acc = 0j
-            for i, xs in enumerate(rec.sleeper_x):
-                r = np.hypot(xs - xr, rec.load_offsets - yr)
-                yk = cp._interp_frequency(ft, chain.table.mobility(r), freqs[k:k + 1])[0]
-                acc += np.sum(yk) / n_lp * f_s[k, i]
-            ref[a, j] = 2.0 * abs(acc) ** 2 / rec.record_time
+            for i in range(len(rec.sleeper_x)):
+                acc += np.dot(h[:, i, j], e) * f_s[k, i]
+            ref[a, j] = 2.0 * abs(acc) ** 2 / (n_fft / rec.fs)
     t_ref = (time.perf_counter() - t0) * len(freqs) / n_ref
     err = np.max(np.abs(ref - s_vv[ks]) / np.abs(ref).max(axis=0))
     print(f"reference per-frequency loop      {t_ref:6.0f} s   (S_vv of one excitation, "
@@ -87,7 +89,7 @@ def main(argv=None):
     if not args.no_cold:
         cold, t_table = _cold(args.quick)
         print(f"cold predict (empty cache)        {cold:6.2f} s   target 10 s "
-              f"(ground table {t_table:.2f} s)")
+              f"(exact-distance ground mobilities {t_table:.2f} s)")
         ok &= args.quick or cold <= 10.0
     if not args.no_table4:
         cases = (study.CASES[0], study.CASES[-1]) if args.quick else study.CASES

@@ -51,7 +51,7 @@ from scipy.signal import windows as sw
 __all__ = ["WINDOWS", "window", "record_freqs", "spectrum", "one_sided_psd", "record_psd",
            "sleeper_mobility", "sleeper_mobilities", "spectral_response", "taper_weights",
            "impulse_grid", "impulse_responses", "impulse_from_mobility",
-           "convolve", "BlockConvolver"]
+           "direct_sleeper_mobility", "transfer_from_impulse", "convolve", "BlockConvolver"]
 
 WINDOWS = ("rectangular", "hann", "tukey")
 """Window names accepted by :func:`window`."""
@@ -87,6 +87,9 @@ def window(name, n, flat_fraction=0.6):
             raise ValueError(f"flat_fraction = {flat_fraction} must be in [0, 1]")
         return sw.tukey(n, alpha=1.0 - flat_fraction, sym=True)
     raise ValueError(f"unknown window {name!r}; expected one of {WINDOWS}")
+
+
+_window = window                                           # for functions with a `window` argument
 
 
 def record_freqs(n_t, fs, f_max=None):
@@ -313,17 +316,7 @@ def sleeper_mobilities(table, sleeper_x, load_offsets, receivers_xy, grids):
 
     The table is interpolated in distance once for all the grids.
     """
-    sx = np.asarray(sleeper_x, dtype=float)
-    lo = np.asarray(load_offsets, dtype=float)
-    rxy = np.atleast_2d(np.asarray(receivers_xy, dtype=float))
-    if rxy.shape[1] != 2:
-        raise ValueError(f"receivers_xy must have shape (n_rec, 2), got {rxy.shape}")
-    dx = sx[None, :, None] - rxy[:, 0, None, None]
-    dy = lo[None, None, :] - rxy[:, 1, None, None]
-    r = np.hypot(dx, dy)                                   # (n_rec, n_s, n_lp)
-    u, inv = np.unique(np.round(r.ravel(), 12), return_inverse=True)
-    n_rec, n_s, n_lp = r.shape
-    groups = inv.reshape(n_rec * n_s, n_lp)                # load points of each sleeper
+    u, groups, (n_rec, n_s) = _distances(sleeper_x, load_offsets, receivers_xy)
     ft = np.asarray(table.freqs, dtype=float)
     y_t = np.asarray(table.mobility(u))                    # (n_ft, n_u)
     polar = _polar(y_t)
@@ -334,7 +327,7 @@ def sleeper_mobilities(table, sleeper_x, load_offsets, receivers_xy, grids):
     return out
 
 
-def spectral_response(forces, fs, transfer, window="hann", flat_fraction=0.6):
+def spectral_response(forces, fs, transfer, window="hann", flat_fraction=0.6, n_fft=None):
     """Return the one-sided response PSD S_vv = |Σ_i Y_i F̃_i|²/T at each receiver.
 
     Parameters
@@ -349,24 +342,36 @@ def spectral_response(forces, fs, transfer, window="hann", flat_fraction=0.6):
     window : str
         Window applied to the force histories (see :func:`window`).
     flat_fraction : float
+    n_fft : int or None
+        DFT length >= n_t: the windowed forces are zero-padded to it (T = n_fft/fs, bins
+        k·fs/n_fft, ``transfer`` on those bins). With n_fft >= n_t + (length of the
+        response) the DFT product is the spectrum of the whole linear response (nothing
+        wraps round the record); None is n_t (the record's own bins).
 
     Returns
     -------
     freqs : (n_f,) Hz
     S_vv : (n_f, n_rec) (m/s)²/Hz
         One-sided; the single-segment rank-one form of Yᴴ S_FF Y (no matrix formed).
+        Σ S_vv·Δf·T is the energy of the response (pass T = n_fft/fs as the record time
+        of :func:`railvib_ros.octave.band_levels`).
     """
     forces = np.asarray(forces, dtype=float)
     transfer = np.asarray(transfer)
     n_t, n_s = forces.shape
+    n_fft = n_t if n_fft is None else int(n_fft)
+    if n_fft < n_t:
+        raise ValueError(f"n_fft = {n_fft} must be >= the record length {n_t}")
     n_f = transfer.shape[0]
     if transfer.ndim != 3 or transfer.shape[2] != n_s:
         raise ValueError(f"transfer must have shape (n_f, n_rec, {n_s}), got {transfer.shape}")
-    if n_f > n_t // 2 + 1:
-        raise ValueError(f"transfer has {n_f} bins, the record only {n_t // 2 + 1}")
-    freqs, F = spectrum(forces, fs, window, flat_fraction, n_f=n_f)
-    v = np.matmul(transfer, F[:, :, None])[:, :, 0]       # (n_f, n_rec)
-    return freqs, one_sided_psd(v, n_t, fs)
+    if n_f > n_fft // 2 + 1:
+        raise ValueError(f"transfer has {n_f} bins, the record only {n_fft // 2 + 1}")
+    w = _window(window, n_t, flat_fraction)
+    F = sfft.rfft(forces * w[:, None], n=n_fft, axis=0)[:n_f] / fs
+    freqs = sfft.rfftfreq(n_fft, 1.0 / fs)[:n_f]
+    v = np.einsum("frs,fs->fr", transfer, F)              # (n_f, n_rec)
+    return freqs, one_sided_psd(v, n_fft, fs)
 
 
 def taper_weights(freqs, taper):
@@ -379,8 +384,65 @@ def taper_weights(freqs, taper):
 
 
 def impulse_grid(fs, n_taps):
-    """Return the frequency grid (Hz) the impulse responses are built on: 2·n_taps bins."""
-    return sfft.rfftfreq(2 * int(n_taps), 1.0 / fs)
+    """Return the frequency grid (Hz) the impulse responses are built on: k·fs/n_taps.
+
+    One period: h (n_taps samples) is the whole inverse DFT of Y on this grid, so its
+    transform reproduces Y exactly at these frequencies and interpolates between them by
+    time limitation (see :func:`transfer_from_impulse`).
+    """
+    return sfft.rfftfreq(int(n_taps), 1.0 / fs)
+
+
+def _distances(sleeper_x, load_offsets, receivers_xy):
+    """Return the unique load-point distances and the groups of each sleeper-receiver pair.
+
+    Returns ``u`` (n_u,) m, ``groups`` int (n_rec·n_s, n_lp) indices into ``u`` and
+    ``(n_rec, n_s)``.
+    """
+    sx = np.asarray(sleeper_x, dtype=float)
+    lo = np.asarray(load_offsets, dtype=float)
+    rxy = np.atleast_2d(np.asarray(receivers_xy, dtype=float))
+    if rxy.shape[1] != 2:
+        raise ValueError(f"receivers_xy must have shape (n_rec, 2), got {rxy.shape}")
+    dx = sx[None, :, None] - rxy[:, 0, None, None]
+    dy = lo[None, None, :] - rxy[:, 1, None, None]
+    r = np.hypot(dx, dy)                                   # (n_rec, n_s, n_lp)
+    u, inv = np.unique(np.round(r.ravel(), 12), return_inverse=True)
+    n_rec, n_s, n_lp = r.shape
+    return u, inv.reshape(n_rec * n_s, n_lp), (n_rec, n_s)
+
+
+def direct_sleeper_mobility(mobility, sleeper_x, load_offsets, receivers_xy, n_f):
+    """Return the effective sleeper mobilities with the ground evaluated at exact distances.
+
+    No interpolation in distance or frequency: ``mobility(radii)`` is the ground model
+    itself on the caller's frequency grid (e.g. ``lambda r: ground.mobility(f, r, d)``),
+    called once with the unique load-point distances of the geometry.
+
+    Parameters
+    ----------
+    mobility : callable(radii (n_u,) m) -> complex (n_f, n_u) m/(s·N)
+    sleeper_x : (n_s,) m
+    load_offsets : (n_lp,) m
+    receivers_xy : (n_rec, 2) m
+    n_f : int
+        Number of frequencies ``mobility`` returns.
+
+    Returns
+    -------
+    Y : complex (n_f, n_rec, n_s) m/(s·N)
+        Mean over the load points of each sleeper (as :func:`sleeper_mobility`).
+    """
+    u, groups, (n_rec, n_s) = _distances(sleeper_x, load_offsets, receivers_xy)
+    y = np.asarray(mobility(u))
+    if y.shape != (int(n_f), u.size):
+        raise ValueError(f"mobility(radii) returned shape {y.shape}, expected "
+                         f"({int(n_f)}, {u.size})")
+    acc = y[:, groups[:, 0]].copy()
+    for k in range(1, groups.shape[1]):
+        acc += y[:, groups[:, k]]
+    acc /= groups.shape[1]
+    return acc.reshape(int(n_f), n_rec, n_s)
 
 
 def impulse_responses(table, sleeper_x, load_offsets, receivers_xy, fs, n_taps,
@@ -398,14 +460,14 @@ def impulse_responses(table, sleeper_x, load_offsets, receivers_xy, fs, n_taps,
     fs : float
         Hz, sample rate of the forces (taper[1] must be below fs/2).
     n_taps : int
-        Length of h (samples); the response is computed on 2·n_taps bins
-        (:func:`impulse_grid`) and truncated to t in [0, n_taps/fs).
+        Length of h (samples) = one period of the inverse DFT of Y on
+        :func:`impulse_grid` (fs/n_taps Hz apart).
     taper : (float, float)
         Hz, cos² roll-off of Y to zero.
     lead : int
         Samples of response kept before t = 0 (see :func:`impulse_from_mobility`).
     return_losses : bool
-        Also return the relative energy cut off by the truncation.
+        Also return the relative energy at the ends of the period.
 
     Returns
     -------
@@ -425,47 +487,97 @@ def impulse_responses(table, sleeper_x, load_offsets, receivers_xy, fs, n_taps,
 def impulse_from_mobility(y, fs, n_taps, taper=(300.0, 450.0), lead=0, return_losses=False):
     """Return the impulse responses from mobilities on :func:`impulse_grid` ``(fs, n_taps)``.
 
+    h is one whole period of the inverse DFT of the tapered Y, rotated by ``lead`` so that
+    index m is time (m − lead)/fs: nothing is cut off, and the DTFT of h equals the tapered
+    Y at every grid frequency. What the period cannot hold (the hysteretic response's
+    slowly decaying precursor before −lead/fs and tail after (n_taps − lead)/fs) is
+    aliased into it; ``losses`` measure the energy at the two ends of the period, where
+    that aliasing lands.
+
     Parameters
     ----------
-    y : complex (n_taps + 1, n_rec, n_s) m/(s·N)
-        Effective sleeper mobilities on the grid k·fs/(2·n_taps).
+    y : complex (n_taps//2 + 1, n_rec, n_s) m/(s·N)
+        Effective sleeper mobilities on the grid k·fs/n_taps.
     fs : float
         Hz.
     n_taps : int
     taper : (float, float)
         Hz, cos² roll-off of Y to zero; taper[1] < fs/2.
+    lead : int
+        Samples kept before t = 0, 0 <= lead < n_taps/2.
     return_losses : bool
 
     Returns
     -------
     h : (n_taps, n_s, n_rec) m/(s·N) per sample
     losses : dict, only if ``return_losses``
-        ``"acausal"``: (n_s, n_rec) energy at t < 0 (the last n_taps/2 samples of the
-        periodic response) / total energy; ``"tail"``: (n_s, n_rec) energy for
-        n_taps <= n < 3·n_taps/2 / total.
+        ``"acausal"``: (n_s, n_rec) energy in the first ⌈lead/2⌉ samples (t < −lead/(2fs))
+        / total; ``"tail"``: (n_s, n_rec) energy in the last n_taps/8 samples / total.
     """
     n_taps = int(n_taps)
     if not taper[1] < 0.5 * fs:
         raise ValueError(f"taper end {taper[1]} Hz must be below Nyquist {0.5 * fs} Hz")
-    n_fft = 2 * n_taps
     f = impulse_grid(fs, n_taps)
     if y.shape[0] != f.size:
         raise ValueError(f"y has {y.shape[0]} bins, the grid of n_taps = {n_taps} has {f.size}")
-    spec = y * taper_weights(f, taper)[:, None, None]
-    h_full = sfft.irfft(spec, n=n_fft, axis=0)             # (n_fft, n_rec, n_s)
     lead = int(lead)
     if not 0 <= lead < n_taps // 2:
         raise ValueError(f"lead = {lead} samples must be in [0, n_taps/2 = {n_taps // 2})")
-    h_full = np.roll(h_full, lead, axis=0)                 # index m is time (m - lead)/fs
-    h = np.ascontiguousarray(h_full[:n_taps].transpose(0, 2, 1))
+    spec = y * taper_weights(f, taper)[:, None, None]
+    h = sfft.irfft(spec, n=n_taps, axis=0)                 # (n_taps, n_rec, n_s)
+    h = np.roll(h, lead, axis=0)                           # index m is time (m - lead)/fs
+    h = np.ascontiguousarray(h.transpose(0, 2, 1))
     if not return_losses:
         return h
-    e = h_full ** 2
+    e = h ** 2
     total = e.sum(axis=0)
     total = np.where(total > 0, total, 1.0)
-    losses = {"acausal": (e[n_fft - n_taps // 2 + lead:].sum(axis=0) / total).T,
-              "tail": (e[n_taps:n_fft - n_taps // 2 + lead].sum(axis=0) / total).T}
+    losses = {"acausal": e[:(lead + 1) // 2].sum(axis=0) / total,
+              "tail": e[n_taps - n_taps // 8:].sum(axis=0) / total}
     return h, losses
+
+
+def transfer_from_impulse(h, fs, n_t, n_f, lead=0):
+    """Return the transform of impulse responses at the first ``n_f`` DFT bins of a record.
+
+    Y_h(f_k) = Σ_m h[m] e^{-2πi f_k (m − lead)/fs}, f_k = k·fs/n_t: the exact
+    frequency response of the convolution :func:`convolve` performs, sampled at the
+    bins of a record of ``n_t`` samples. For h from :func:`impulse_from_mobility` it is
+    the tapered Y at the grid frequencies and, in between, its time-limited
+    (band-limited-in-time) interpolation. This interpolation is *linear* in Y with
+    coefficients that do not depend on distance, so a field that cancels in the sum over
+    the sleepers (the quasi-static field of a moving load, far below the individual
+    terms) still cancels after it; interpolating |Y| and phase separately does not.
+
+    Parameters
+    ----------
+    h : (n_taps, n_s, n_rec) m/(s·N) per sample
+    fs : float
+        Hz.
+    n_t : int
+        Samples of the record whose bins are wanted.
+    n_f : int
+        Bins kept (<= n_t//2 + 1).
+    lead : int
+        The lead h was built with.
+
+    Returns
+    -------
+    complex (n_f, n_rec, n_s) m/(s·N)
+        Layout of :func:`sleeper_mobility`, for :func:`spectral_response`.
+    """
+    h = _check_h(h)
+    n_t, n_f, lead = int(n_t), int(n_f), int(lead)
+    if not 0 < n_f <= n_t // 2 + 1:
+        raise ValueError(f"n_f = {n_f} must be in [1, n_t//2 + 1 = {n_t // 2 + 1}]")
+    m = -(-h.shape[0] // n_t)                              # zero-pad to a multiple of n_t
+    out = np.empty((n_f, h.shape[2], h.shape[1]), dtype=complex)
+    k = np.arange(n_f)
+    shift = np.exp(2j * np.pi * k * lead / n_t)
+    for j in range(h.shape[2]):                            # (n_f, n_s) per receiver
+        H = sfft.rfft(h[:, :, j], n=m * n_t, axis=0)[:m * n_f:m]
+        out[:, j, :] = H * shift[:, None]
+    return out
 
 
 def _check_h(h):

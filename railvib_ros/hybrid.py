@@ -48,8 +48,13 @@ __all__ = ["ForceRecord", "Prediction", "Chain", "force_record", "predict",
            "sleeper_passing_difference", "load"]
 
 EXCITATIONS = ("smooth", "unevenness", "total")
-IMPULSE_SECONDS = 2.0
-"""Length of the impulse responses, s (the slowest wave, ≈110 m/s, crosses 100 m in 0.9 s)."""
+IMPULSE_SECONDS = 4.0
+"""Length of the impulse responses, s: one period of the response on a 0.25 Hz grid.
+
+The slowest wave (≈110 m/s) crosses 100 m in 0.9 s; the rest of the period holds the slowly
+decaying hysteretic tail, so that little is aliased (2 s: up to 0.4 dB against direct
+evaluation off the track at 1-2 Hz; 4 s: ≤ 0.2 dB, docs/validation.md).
+"""
 IMPULSE_LEAD_SECONDS = 0.25
 """Part of the (acausal, hysteretic) impulse responses kept before t = 0, s.
 
@@ -184,57 +189,108 @@ class Chain:
         """Return the samples kept before t = 0 in :meth:`impulse_responses` (the latency)."""
         return int(round(IMPULSE_LEAD_SECONDS * fs))
 
-    def _f_rec(self, rec):
-        top = self.scenario.ground.table_max_frequency
-        return coupling.record_freqs(rec.forces.shape[0], rec.fs,
-                                     min(self.bands().upper[-1], top))
+    def n_fft(self, rec):
+        """DFT length of the spectral path: record + impulse-response length (a fast size).
 
-    def _mobilities(self, rec, want_transfer, want_h):
-        """Fill the caches of :meth:`transfer` and :meth:`impulse_responses` (one pass)."""
+        The windowed forces are zero-padded by IMPULSE_SECONDS, so that the DFT product
+        Σ_i Y_i F̃_i is the spectrum of the whole response to them (the response after the
+        record does not wrap round onto its start) and equals the spectrum of the velocity
+        time series :func:`coupling.convolve` computes from the same windowed forces.
+        """
+        from scipy import fft as sfft
+        n = rec.forces.shape[0] + int(round(IMPULSE_SECONDS * rec.fs))
+        return sfft.next_fast_len(n, real=True)
+
+    def _n_f(self, rec):
+        """Bins kept: up to the upper edge of the highest band (within the table)."""
+        top = self.scenario.ground.table_max_frequency
+        return coupling.record_freqs(self.n_fft(rec), rec.fs,
+                                     min(self.bands().upper[-1], top)).size
+
+    def taper(self):
+        """Return the cos² roll-off of the responses to zero, Hz: above the highest band."""
+        top = self.scenario.ground.table_max_frequency
+        edge = float(self.bands().upper[-1])
+        return (edge if 0.9 * top < edge < top else 0.9 * top), top
+
+    def _grid_mobility(self, fs, sleeper_x, load_offsets):
+        """Effective sleeper mobilities on :func:`coupling.impulse_grid`, exact distances.
+
+        The ground model is evaluated at the exact load-point distances of this geometry
+        (no interpolation in distance or frequency) on the impulse grid, for 0 < f <=
+        ``ground.table_max_frequency`` (zero elsewhere); cached on disk, keyed by the ground,
+        the grid and the geometry.
+        """
+        from railvib_ros.io import cache
+        n_taps = int(round(IMPULSE_SECONDS * fs))
+        f = coupling.impulse_grid(fs, n_taps)
+        sel = (f > 0) & (f <= self.scenario.ground.table_max_frequency)
+        d = self.scenario.ground.load_diameter
+        rxy = np.asarray(self.scenario.receivers.xy, dtype=float)
+        key = cache.digest("hybrid sleeper mobility, exact distances v1", self.ground.digest(),
+                           f[sel], np.asarray(sleeper_x, dtype=float),
+                           np.asarray(load_offsets, dtype=float), rxy, float(d))
+
+        def compute():
+            fe = f[sel]
+            return {"y": coupling.direct_sleeper_mobility(
+                lambda r: self.ground.mobility(fe, r, d), sleeper_x, load_offsets, rxy,
+                fe.size)}
+        arrays, _ = cache.load_or_compute(key, compute)
+        y = np.asarray(arrays["y"])
+        full = np.zeros((f.size,) + y.shape[1:], dtype=complex)
+        full[sel] = y
+        return full
+
+    def _mobilities(self, rec, want_transfer=True, want_h=True):
+        """Fill the caches of :meth:`impulse_responses` and :meth:`transfer` (one pass).
+
+        Both derive from the same exact-distance mobilities: h is one period of their
+        inverse DFT, the transfer on the record bins is the transform of that h
+        (:func:`coupling.transfer_from_impulse`), so spectrum and time series share one
+        response. ``want_h`` is accepted for compatibility (h is always needed).
+        """
         geo = (rec.fs, rec.sleeper_x.tobytes(), rec.load_offsets.tobytes())
-        kt, kh = ("y", rec.forces.shape[0]) + geo, ("h",) + geo
-        grids, keys = [], []
-        n_taps = int(round(IMPULSE_SECONDS * rec.fs))
+        kh = ("h",) + geo
+        lead = self.impulse_lead(rec.fs)
+        if kh not in self._transfer:
+            t0 = _time.perf_counter()
+            y = self._grid_mobility(rec.fs, rec.sleeper_x, rec.load_offsets)
+            self.timings["mobility"] = _time.perf_counter() - t0
+            t0 = _time.perf_counter()
+            n_taps = int(round(IMPULSE_SECONDS * rec.fs))
+            self._transfer[kh] = coupling.impulse_from_mobility(
+                y, rec.fs, n_taps, taper=self.taper(), lead=lead, return_losses=True)
+            self.timings["impulse"] = _time.perf_counter() - t0
+        kt = ("y", rec.forces.shape[0]) + geo
         if want_transfer and kt not in self._transfer:
-            grids.append(self._f_rec(rec))
-            keys.append(kt)
-        if want_h and kh not in self._transfer:
-            grids.append(coupling.impulse_grid(rec.fs, n_taps))
-            keys.append(kh)
-        if not grids:
-            return
-        t0 = _time.perf_counter()
-        ys = coupling.sleeper_mobilities(self.table, rec.sleeper_x, rec.load_offsets,
-                                         self.scenario.receivers.xy, grids)
-        self.timings["transfer"] = _time.perf_counter() - t0
-        for k, y in zip(keys, ys):
-            if k[0] == "h":
-                t0 = _time.perf_counter()
-                top = self.scenario.ground.table_max_frequency
-                y = coupling.impulse_from_mobility(y, rec.fs, n_taps, taper=(0.9 * top, top),
-                                                   lead=self.impulse_lead(rec.fs),
-                                                   return_losses=True)
-                self.timings["impulse"] = _time.perf_counter() - t0
-            self._transfer[k] = y
+            t0 = _time.perf_counter()
+            self._transfer[kt] = coupling.transfer_from_impulse(
+                self._transfer[kh][0], rec.fs, self.n_fft(rec), self._n_f(rec), lead)
+            self.timings["transfer"] = _time.perf_counter() - t0
 
     def transfer(self, rec):
-        """Effective sleeper mobilities (n_f, n_rec, n_s) on the record's DFT bins.
+        """Effective sleeper mobilities (n_f, n_rec, n_s) on the DFT bins of :meth:`n_fft`.
 
-        Computed once per record geometry (length, sleepers) and reused by every
-        excitation; bins up to the upper edge of the highest band (within the table).
+        The transform of :meth:`impulse_responses` at the bins k·fs/n_fft up to the upper edge
+        of the highest band (within the table): the exact-distance ground mobility,
+        interpolated in frequency by time limitation (linear in Y). Computed once per
+        record geometry (length, sleepers) and reused by every excitation.
         """
-        self._mobilities(rec, True, self._want_velocity)
+        self._mobilities(rec, True, True)
         return self._transfer[("y", rec.forces.shape[0], rec.fs, rec.sleeper_x.tobytes(),
                                rec.load_offsets.tobytes())]
 
     def impulse_responses(self, rec):
         """Return ``(h, losses)`` for the record's sleepers and the scenario receivers.
 
-        h (n_taps, n_s, n_rec) m/(s·N) per sample, n_taps = IMPULSE_SECONDS·fs, h[m] the
-        response at (m − lead)/fs with lead = :meth:`impulse_lead` (IMPULSE_LEAD_SECONDS);
-        Y tapered (cos²) to zero between 0.9 and 1 times ``ground.table_max_frequency``.
-        ``losses``: see :func:`railvib_ros.coupling.impulse_from_mobility`. Only
-        ``rec.fs``, ``rec.sleeper_x`` and ``rec.load_offsets`` are used.
+        h (n_taps, n_s, n_rec) m/(s·N) per sample, n_taps = IMPULSE_SECONDS·fs: one whole
+        period of the inverse DFT of the exact-distance mobilities on the grid
+        fs/n_taps (0.25 Hz at 1 kHz), h[m] the response at (m − lead)/fs with lead =
+        :meth:`impulse_lead` (IMPULSE_LEAD_SECONDS); Y tapered (cos²) to zero over
+        :meth:`taper`. ``losses``: energy at the ends of the period, see
+        :func:`railvib_ros.coupling.impulse_from_mobility`. Only ``rec.fs``,
+        ``rec.sleeper_x`` and ``rec.load_offsets`` are used.
         """
         self._mobilities(rec, False, True)
         return self._transfer[("h", rec.fs, rec.sleeper_x.tobytes(),
@@ -250,10 +306,11 @@ class Chain:
         """Return the :class:`BandLevels` of a force record by the spectral path."""
         t0 = _time.perf_counter()
         name, flat = self.scenario.analysis.window_for(rec.excitation)
+        n_fft = self.n_fft(rec)
         freqs, s_vv = coupling.spectral_response(rec.forces, rec.fs, self.transfer(rec),
-                                                 window=name, flat_fraction=flat)
+                                                 window=name, flat_fraction=flat, n_fft=n_fft)
         bands = self.bands()
-        lv = band_levels(freqs, s_vv, bands, self.averaging_time(rec), rec.record_time)
+        lv = band_levels(freqs, s_vv, bands, self.averaging_time(rec), n_fft / rec.fs)
         self.timings["spectral_" + rec.excitation] = _time.perf_counter() - t0
         return BandLevels(bands, lv, self.averaging_time(rec), rec.record_time, name,
                           flat if name == "tukey" else 0.0, "forces")
@@ -374,7 +431,6 @@ def predict(config=None, overrides=None, *, table=None, excitations=None, veloci
     prog(0.0, "equivalent support")
     chain = Chain(scn, table=table, progress=prog)
     chain._want_velocity = bool(velocity)
-    chain.table  # noqa: B018  (build or load it now, for the progress report)
     n = len(excitations)
     bands, vel, losses, recs = {}, {}, {}, {}
     # The transfer depends only on the geometry of the first record: it is computed in a

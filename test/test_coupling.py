@@ -144,24 +144,57 @@ def _geometry(n_s=40):
     return sx, rec
 
 
-def test_impulse_response_of_a_pure_delay_is_causal_and_reported():
-    # Causal closed form: the only energy at t < 0 comes from the band-limiting taper;
-    # its kernel (cos² roll-off over 150 Hz) is ~10 ms long, and the shortest delay here
-    # (r = 0.3 m at 200 m/s) is 1.5 ms, so a few 1e-3 at most may be cut off; the tail
-    # beyond n_taps = 1024 (1 s) of a 20 Hz resonance with ζ = 0.2 (decay 40 ms) is nil.
+def test_impulse_response_is_one_period_that_reproduces_y_on_its_grid():
+    # h is the whole inverse DFT of the tapered Y on the grid fs/n_taps, rotated by the
+    # lead: its transform is Y on that grid to rounding. Causal closed form: the only
+    # energy before t = 0 comes from the band-limiting taper (cos² over 150 Hz, a kernel
+    # of ~10 ms), so before -16 ms (the first lead/2 samples) there is < 1e-4 of it; the
+    # 20 Hz resonance (ζ = 0.2, decay 40 ms) leaves nothing in the last 1/8 of the 1 s
+    # period. Between the grid points the transform is the time-limited interpolation,
+    # exact for a response that fits the period: 1e-3 relative here.
     table = ClosedFormTable()
     sx, rec = _geometry()
-    h, loss = cp.impulse_responses(table, sx, OFFSETS, rec, FS, 1024, return_losses=True)
+    lead = 32
+    h, loss = cp.impulse_responses(table, sx, OFFSETS, rec, FS, 1024, lead=lead,
+                                   return_losses=True)
     assert h.shape == (1024, len(sx), len(rec))
-    assert loss["acausal"].max() < 5e-3
+    assert loss["acausal"].max() < 1e-4
     assert loss["tail"].max() < 1e-8
-    # the transform of h reproduces Y below the taper (to the truncation losses)
-    f = np.fft.rfftfreq(2048, 1 / FS)
-    keep = (f > 0) & (f < 300.0)
-    y = cp.sleeper_mobility(table, sx, OFFSETS, rec, f[keep])
-    yh = np.fft.rfft(h, n=2048, axis=0)[keep].transpose(0, 2, 1)
-    err = np.sqrt(np.sum(np.abs(yh - y) ** 2) / np.sum(np.abs(y) ** 2))
-    assert err < 0.05
+    f = cp.impulse_grid(FS, 1024)
+    y = cp.sleeper_mobility(table, sx, OFFSETS, rec, f) * cp.taper_weights(
+        f, (300.0, 450.0))[:, None, None]
+    yh = cp.transfer_from_impulse(h, FS, 1024, f.size, lead)
+    assert np.max(np.abs(yh - y)) < 1e-10 * np.max(np.abs(y))
+    f2 = cp.record_freqs(3001, FS, 290.0)                   # off the grid
+    y2 = cp.sleeper_mobility(table, sx, OFFSETS, rec, f2)
+    yh2 = cp.transfer_from_impulse(h, FS, 3001, f2.size, lead)
+    err = np.sqrt(np.sum(np.abs(yh2 - y2) ** 2) / np.sum(np.abs(y2) ** 2))
+    assert err < 1e-3
+
+
+def test_transfer_from_impulse_is_the_transform_of_the_delayed_response():
+    # Naive DTFT Σ_m h[m] e^{-2πi f_k (m - lead)/fs}, also for a record shorter than h.
+    rng = np.random.default_rng(3)
+    h = rng.normal(size=(50, 3, 2))
+    for n_t, lead in ((64, 5), (20, 7)):
+        k = np.arange(n_t // 2 + 1)
+        m = np.arange(50)
+        e = np.exp(-2j * np.pi * np.outer(k, m - lead) / n_t)        # (n_f, n_taps)
+        ref = np.einsum("fm,msr->frs", e, h)
+        got = cp.transfer_from_impulse(h, FS, n_t, k.size, lead)
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+
+
+def test_direct_sleeper_mobility_is_the_mean_over_exact_load_point_distances():
+    table = ClosedFormTable()
+    sx, rec = _geometry(7)
+    f = np.array([2.0, 31.0, 140.0])
+    y = cp.direct_sleeper_mobility(lambda r: table.mobility(r, freqs=f), sx, OFFSETS, rec,
+                                   f.size)
+    for j, (xr, yr) in enumerate(rec):
+        for i, xs in enumerate(sx):
+            ref = table.mobility(np.hypot(xs - xr, OFFSETS - yr), freqs=f).mean(axis=1)
+            np.testing.assert_allclose(y[:, j, i], ref, rtol=1e-9)   # r rounded to 1e-12 m
 
 
 def test_convolve_equals_direct_time_domain_convolution():
@@ -200,25 +233,35 @@ def test_block_convolver_equals_convolve(sizes):
 
 
 def test_time_series_psd_equals_s_vv_per_band():
-    # v = Σ h_i ∗ (w F_i) over the record, its rectangular periodogram, against S_vv of
-    # the same windowed forces. They differ only by the truncations (h beyond n_taps, the
-    # t < 0 taper leakage, the response after the record ends, which the Hann window
-    # makes negligible): 0.2 dB per band (issue).
+    # v = Σ h_i ∗ (w F_i), the whole response (forces zero-padded by the response length
+    # and the lead), its rectangular periodogram, against S_vv of the same windowed forces
+    # on the bins of the same padded length with the transform of the same h: the same
+    # quantity by two routes (time-domain FFT convolution, DFT product), equal to
+    # rounding; 0.2 dB per band is the issue's tolerance. And against S_vv with the closed
+    # form Y itself (no impulse response): the time-limited interpolation and the taper
+    # (above 300 Hz, outside the bands) leave < 0.05 dB.
     table = ClosedFormTable()
     sx, rec = _geometry(60)
-    n_t = 4000
+    n_t, n_taps, lead = 4000, 1024, 32
     forces = _forces(n_t, len(sx), seed=4)
     w = cp.window("hann", n_t)
-    h = cp.impulse_responses(table, sx, OFFSETS, rec, FS, 1024)
-    v = cp.convolve(forces * w[:, None], h)
+    h = cp.impulse_responses(table, sx, OFFSETS, rec, FS, n_taps, lead=lead)
+    n_fft = n_t + n_taps
+    padded = np.vstack([np.zeros((lead, len(sx))), forces * w[:, None],
+                        np.zeros((n_fft - n_t - lead, len(sx)))])
+    v = cp.convolve(padded, h, lead)                             # times -lead/fs ...
     b = third_octave_bands(2.0, 250.0)
-    freqs = cp.record_freqs(n_t, FS, 290.0)
-    y_s = cp.sleeper_mobility(table, sx, OFFSETS, rec, freqs)
-    f1, s_vv = cp.spectral_response(forces, FS, y_s, window="hann")
+    freqs = cp.record_freqs(n_fft, FS, 290.0)
+    y_h = cp.transfer_from_impulse(h, FS, n_fft, freqs.size, lead)
+    f1, s_vv = cp.spectral_response(forces, FS, y_h, window="hann", n_fft=n_fft)
     f2, s_ts = cp.record_psd(v, FS, "rectangular")
-    l1 = band_levels(f1, s_vv, b, 1.0, n_t / FS)
-    l2 = band_levels(f2[:len(f1)], s_ts[:len(f1)], b, 1.0, n_t / FS)
-    assert np.max(np.abs(l1 - l2)) < 0.2
+    l1 = band_levels(f1, s_vv, b, 1.0, n_fft / FS)
+    l2 = band_levels(f2[:len(f1)], s_ts[:len(f1)], b, 1.0, n_fft / FS)
+    assert np.max(np.abs(l1 - l2)) < 1e-6
+    y_s = cp.sleeper_mobility(table, sx, OFFSETS, rec, freqs)
+    _, s_y = cp.spectral_response(forces, FS, y_s, window="hann", n_fft=n_fft)
+    l3 = band_levels(f1, s_y, b, 1.0, n_fft / FS)
+    assert np.max(np.abs(l3 - l2)) < 0.05
 
 
 def test_errors_name_the_argument():

@@ -89,27 +89,34 @@ def test_freight_spacing_moves_the_low_frequency_peak_to_4_hz(chain, pred):
 
 
 def test_time_series_psd_equals_s_vv_per_band(chain):
-    # The time-domain path (v = Σ h_i ∗ (w F_i), FFT convolution of impulse responses built
-    # on another frequency grid, truncated in time) against the spectral path S_vv for the
-    # same window: within 0.2 dB per band (issue). Where it holds: every band at 0 m, and
-    # at 8-32 m the bands from 6.3 Hz up that are within 35 dB of the receiver's highest
-    # band. Below that (off-track smooth field, total below 6 Hz at 8-32 m: 60-80 dB under
-    # the near-track level) the two differ by the response after the end of the record,
-    # which the time series drops and the DFT product Y·F̃ wraps into the record; measured
-    # floor 35-40 dB under the peak band (validation.md; the paper, §7.4, meets the same
-    # limit). Both excitations, with their paper windows.
+    # The time-domain path (v = Σ h_i ∗ (w F_i), FFT convolution of the impulse responses
+    # with the windowed forces, the whole response: the forces zero-padded by the lead
+    # before and the response length after) against the spectral path S_vv for the same
+    # window (DFT product of the same padded length): 0.2 dB per band (issue), in every
+    # band 1-250 Hz at every receiver, smooth and total, down to the lowest levels (the
+    # smooth field at 32 m, -67 dB re 1e-9 m/s; no numerical floor was found above it,
+    # docs/validation.md). Both use one response: h is one period of the exact-distance
+    # mobilities' inverse DFT and the spectral transfer is its transform, so the two paths
+    # agree to rounding. (A time series cut to the record length instead differs where the
+    # response outlasts the record: the smooth field off the track, the total below 8 Hz
+    # there; an S_vv on the record's own bins differs from the whole response there too.)
     for exc in ("smooth", "total"):
         rec = chain.force_record(exc)
         bl = chain.band_levels(rec)
         h, _ = chain.impulse_responses(rec)
-        w = cp.window(bl.window, rec.forces.shape[0], bl.flat_fraction)
-        v = cp.convolve(rec.forces * w[:, None], h, chain.impulse_lead(rec.fs))
+        lead = chain.impulse_lead(rec.fs)
+        n_t, n_s = rec.forces.shape
+        n_fft = chain.n_fft(rec)
+        w = cp.window(bl.window, n_t, bl.flat_fraction)
+        padded = np.vstack([np.zeros((lead, n_s)), rec.forces * w[:, None],
+                            np.zeros((n_fft - n_t - lead, n_s))])
+        v = cp.convolve(padded, h, lead)                      # from -lead/fs, n_fft samples
         f, s = cp.record_psd(v, rec.fs)
-        lv = band_levels(f, s, bl.bands, bl.averaging_time, rec.record_time)
+        lv = band_levels(f, s, bl.bands, bl.averaging_time, n_fft / rec.fs)
         diff = lv - bl.levels
-        assert np.max(np.abs(diff[:, 0])) < 0.2, (exc, diff[:, 0])
-        ok = (bl.nominal[:, None] >= 6.3) & (bl.levels >= bl.levels.max(axis=0) - 35.0)
-        assert np.max(np.abs(diff[ok])) < 0.2, (exc, diff)
+        if exc == "smooth":
+            assert bl.levels.min() < -40.0                    # the weakest field is in
+        assert np.max(np.abs(diff)) < 0.2, (exc, diff)
 
 
 def test_velocity_parseval_and_record_length(pred):
@@ -126,12 +133,14 @@ def test_velocity_parseval_and_record_length(pred):
     assert np.all(np.abs(total - 10 * np.log10(np.mean(v ** 2, axis=0))) < 0.1)
 
 
-def test_impulse_response_truncation_is_small(pred):
-    # With the lead (0.25 s kept before t = 0) and 2 s of response, the energy cut off is
-    # a fraction of a per cent (without the lead it is ≈8 % for the nearest sleeper).
-    assert pred.impulse_losses["acausal"] < 5e-3
-    assert pred.impulse_losses["tail"] < 1e-2
+def test_impulse_response_period_holds_the_response(pred):
+    # h is one 4 s period (0.25 Hz grid) with 0.25 s before t = 0: the energy at its two
+    # ends (before -0.125 s, the last 0.5 s), where the aliased precursor and tail of the
+    # hysteretic response land, is < 1e-5 of the total (measured 1e-7 and 1e-8).
+    assert pred.impulse_losses["acausal"] < 1e-5
+    assert pred.impulse_losses["tail"] < 1e-5
     assert hybrid.IMPULSE_LEAD_SECONDS * pred.fs == 250
+    assert hybrid.IMPULSE_SECONDS * pred.fs == 4000
 
 
 def test_interpolated_table_matches_the_ground_model(chain):
@@ -193,9 +202,12 @@ def test_cli_reports_configuration_errors(tmp_path, capsys):
 
 def test_window_on_velocity_vs_forces_is_small_where_unevenness_dominates(chain):
     # The analyser windows the velocity record; the offline chain (like the paper) windows
-    # the forces. For the total response they differ by < 0.1 dB at 0 m and < 0.5 dB from
-    # 16 Hz up at every distance (validation.md quantifies all bands; below 10 Hz off the
-    # track the smooth field is sensitive to the window, as in the paper's Fig. 20).
+    # the forces. For the total response they differ by < 0.35 dB at 0 m (measured 0.30 dB
+    # in the 2 Hz band: the analyser's periodogram has the record's 0.17 Hz bins, 1.3-2
+    # per band at 1.25-2 Hz, the spectral path the finer bins of the padded record) and
+    # < 0.5 dB from 16 Hz up at every distance (validation.md quantifies all bands; below
+    # 10 Hz off the track the smooth field is sensitive to the window, as in the paper's
+    # Fig. 20).
     rec = chain.force_record("total")
     bl = chain.band_levels(rec)
     h, _ = chain.impulse_responses(rec)
@@ -204,7 +216,7 @@ def test_window_on_velocity_vs_forces_is_small_where_unevenness_dominates(chain)
     lv = record_band_levels(v, rec.fs, bl.bands, bl.averaging_time, bl.window,
                             bl.flat_fraction)
     diff = lv.levels - bl.levels
-    assert np.max(np.abs(diff[:, 0])) < 0.1
+    assert np.max(np.abs(diff[:, 0])) < 0.35
     assert np.max(np.abs(diff[bl.nominal >= 16.0])) < 0.5
 
 
@@ -220,27 +232,35 @@ def test_bench_predict_runs_at_toy_size(chain):
     assert mod.main(["--quick", "--no-cold", "--no-table4"]) == 0
 
 
-def test_spectral_path_equals_direct_ground_evaluation_at_low_frequency(chain):
-    # S_vv with the interpolated table against S_vv with the ground model evaluated at
-    # every DFT bin (independent of the table and its interpolation), total excitation,
-    # 1-12.5 Hz where the off-track levels are 60-70 dB below the track: 0.1 dB (the
-    # pointwise interpolation error is ≤ 0.2 dB and averages out over a band; measured
-    # 0.03 dB).
+def test_quasi_static_field_off_the_track_equals_direct_ground_evaluation(chain):
+    # The smooth track is a moving constant load at 25 m/s, far below the ground's wave
+    # speeds: off the track its field is evanescent, Σ_i Y(r_i) F̃_i cancels to ~1e-4 of
+    # Σ|Y_i F̃_i|, so any error in Y that is not itself a wave field (not smooth in r and
+    # f) shows. Reference: S_vv with the ground model evaluated at every DFT bin and every
+    # exact load-point distance (independent of the impulse responses; its quadrature is
+    # converged: 2x refined settings change the bands by <= 0.06 dB). Bands 1-63 Hz
+    # (the cancelling regime), 0-32 m, smooth and total. Interpolating |Y| and phase (the
+    # old table path) put these bands 25-50 dB too high; the exact-distance mobilities with
+    # time-limited interpolation in frequency are within 0.07 dB (docs/validation.md).
+    # Tolerance 0.3 dB in every band (the issue asks 0.5 dB where the level is > 0 dB).
     from railvib_ros.octave import third_octave_bands
-    rec = chain.force_record("total")
-    bl = chain.band_levels(rec)
-    bd = third_octave_bands(1.0, 12.5)
-    f = cp.record_freqs(rec.forces.shape[0], rec.fs, bd.upper[-1] + 0.5)
-    rxy = chain.scenario.receivers.xy
-    r = np.hypot(rec.sleeper_x[None, :, None] - rxy[:, 0, None, None],
-                 rec.load_offsets[None, None, :] - rxy[:, 1, None, None])
-    u, inv = np.unique(np.round(r.ravel(), 12), return_inverse=True)
-    yd = np.zeros((f.size, u.size), dtype=complex)
-    yd[1:] = chain.ground.mobility(f[1:], u, chain.scenario.ground.load_diameter)
-    y = yd[:, inv.ravel()].reshape((f.size,) + r.shape).mean(axis=-1)
-    _, s = cp.spectral_response(rec.forces, rec.fs, y, bl.window, bl.flat_fraction)
-    ld = band_levels(f, s, bd, bl.averaging_time, rec.record_time)
-    assert np.max(np.abs(bl.levels[:len(bd)] - ld)) < 0.1
+    bd = third_octave_bands(1.0, 63.0)
+    for exc in ("smooth", "total"):
+        rec = chain.force_record(exc)
+        bl = chain.band_levels(rec)
+        n_fft = chain.n_fft(rec)
+        f = cp.record_freqs(n_fft, rec.fs, bd.upper[-1] + 0.5)
+        if exc == "smooth":
+            y = np.zeros((f.size,) + chain.transfer(rec).shape[1:], dtype=complex)
+            y[1:] = cp.direct_sleeper_mobility(
+                lambda r: chain.ground.mobility(f[1:], r, chain.scenario.ground.load_diameter),
+                rec.sleeper_x, rec.load_offsets, chain.scenario.receivers.xy, f.size - 1)
+        _, s = cp.spectral_response(rec.forces, rec.fs, y, bl.window, bl.flat_fraction,
+                                    n_fft=n_fft)
+        ld = band_levels(f, s, bd, bl.averaging_time, n_fft / rec.fs)
+        if exc == "smooth":
+            assert ld[12:15, 1:].max() < 0.0                  # 16-25 Hz at 8-32 m: evanescent
+        assert np.max(np.abs(bl.levels[:len(bd)] - ld)) < 0.3, (exc, bl.levels[:len(bd)] - ld)
 
 
 def test_predict_rejects_unknown_excitations_and_keywords():
