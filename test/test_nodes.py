@@ -514,3 +514,28 @@ def test_bench_graph_runs_at_toy_size():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     assert mod.main(["--quick", "--domain-id", os.environ["ROS_DOMAIN_ID"]]) == 0
+
+
+def test_node_stops_cleanly_while_building_its_tables(ros_env, tmp_path):
+    """SIGINT during ground_propagation's cold start (ground table computed): clean exit."""
+    env = dict(ros_env, RAILVIB_CACHE_DIR=str(tmp_path / "cache"))   # cold: ~10 s of work
+    lis = Listener({})
+    proc = subprocess.Popen([_exe("ground_propagation")], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        lis.wait_for(lambda: "ground_propagation" in lis.node.get_node_names(), 60.0,
+                     "the node in the graph")
+        time.sleep(0.5)
+        assert proc.poll() is None
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=10.0)
+        dt = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        lis.close()
+    assert proc.returncode == 0, out
+    assert dt < 2.0, f"stopped in {dt:.2f} s"
+    assert "Traceback" not in out
+    assert "ground model ready" not in out          # it was interrupted, not finished

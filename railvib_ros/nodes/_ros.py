@@ -244,15 +244,24 @@ class CounterPublisher:
 
 
 class _StopFlag:
-    """Set by SIGINT/SIGTERM; the run loop checks it between executor slices."""
+    """Set by SIGINT/SIGTERM; the run loop checks it between executor slices.
+
+    While the node is still being built (tables computed, caches read) there is no loop
+    to check it: then the signal interrupts the construction at once (KeyboardInterrupt,
+    handled as a clean stop).
+    """
 
     def __init__(self):
         self.set = False
         self.signum = None
+        self.interrupt = True
 
     def __call__(self, signum, frame):
         self.set = True
         self.signum = signum
+        if self.interrupt:
+            self.interrupt = False
+            raise KeyboardInterrupt
 
 
 def run(node_class, args=None):
@@ -273,6 +282,7 @@ def run(node_class, args=None):
     code = 0
     try:
         node = node_class(stop)
+        stop.interrupt = False
         executor = _Executor()
         executor.add_node(node)
         step = getattr(node, "step", None)
