@@ -20,10 +20,19 @@ Conventions
   length and c_k = 2 except c_0 = 1 (and c_{N/2} = 1 for even N), so Σ_k S(f_k)·Δf
   (Δf = 1/T) is the mean square over the record (Parseval). Band levels (dB re 1e-9 m/s)
   are formed by :func:`railvib_ros.octave.band_levels`.
-* The ground table is interpolated to the DFT bins in distance by the table itself and in
-  frequency here: log|Y| linear in lg f, the trend-unwrapped phase linear in f (exact for
-  a power law and a pure delay; never real/imaginary parts). Checked against direct
-  evaluation of the ground model in test/test_hybrid.py and docs/validation.md.
+* Ground mobilities: the chain (:mod:`railvib_ros.hybrid`) evaluates the ground model at
+  the exact load-point distances (:func:`direct_sleeper_mobility`) on the impulse grid and
+  reaches the DFT bins through the transform of the impulse responses
+  (:func:`transfer_from_impulse`): a *linear* interpolation in frequency with weights
+  independent of distance. That matters: off the track the smooth-track field is the
+  evanescent field of a slowly moving load, Σ_i Y_i F̃_i cancels to ~1e-4 of Σ|Y_i F̃_i|, and
+  only an error that is itself a wave field cancels with it. :func:`sleeper_mobility`
+  (a table interpolated in distance by the table and in frequency here, log|Y| linear in
+  lg f, the trend-unwrapped phase linear in f; ≤ 0.2 dB pointwise) has errors of ~1e-3
+  that are not: it put those bands 25-50 dB too high, and is kept for tables and tests.
+* The windowed forces may be zero-padded before the DFT (``spectral_response(...,
+  n_fft)``): with n_fft ≥ n_t + response length the product is the spectrum of the whole
+  response, which outlasts the record (on the record's own bins it wraps round).
 * Forces and velocities are positive downward (the physics core); messages flip the
   velocity sign to z-up.
 * No window-power correction: the paper (§7.2) applies the window to the transient force
@@ -32,14 +41,16 @@ Conventions
 Impulse responses
 -----------------
 h is the discrete-time impulse response of Y_s: v[n] = Σ_i Σ_m h_i[m] F_i[n − m]
-(units m/(s·N) per sample). It is the inverse DFT of Y_s sampled on a grid of 2·n_taps
-bins, band-limited by a cos² taper to zero between ``taper[0]`` and ``taper[1]`` Hz (below
-Nyquist). Hysteretic damping (and the band limit) make Y_s slightly acausal: h keeps
-``lead`` samples before t = 0 (h is stored delayed by ``lead``; :func:`convolve` shifts back,
-a streaming :class:`BlockConvolver` has a latency of ``lead`` samples); what lies before
-−lead/fs or after (n_taps − lead)/fs is truncated, and its relative energy is returned by
-``impulse_responses(..., return_losses=True)``. The velocity record has the length of the
-force record (the response after the last force sample is not kept).
+(units m/(s·N) per sample). It is one whole period of the inverse DFT of Y_s sampled on
+the grid k·fs/n_taps (:func:`impulse_grid`), band-limited by a cos² taper to zero between
+``taper[0]`` and ``taper[1]`` Hz (below Nyquist): nothing is truncated, its transform is Y_s
+at the grid frequencies, and what the period cannot hold is aliased into it. Hysteretic
+damping (and the band limit) make Y_s slightly acausal: h keeps ``lead`` samples before
+t = 0 (h is stored delayed by ``lead``; :func:`convolve` shifts back, a streaming
+:class:`BlockConvolver` has a latency of ``lead`` samples); the energy at the two ends of
+the period, where aliasing lands, is returned by ``impulse_responses(...,
+return_losses=True)``. :func:`convolve` returns a record of the length of its force input
+(pad the forces to keep the response after the record).
 """
 
 from concurrent.futures import ThreadPoolExecutor

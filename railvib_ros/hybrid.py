@@ -8,29 +8,53 @@ for unevenness and total, §7.2, from ``analysis.*``), forms S_vv = |Σ_i Y_i F�
 receiver (:mod:`railvib_ros.coupling`) and reduces it to band levels
 (:func:`railvib_ros.octave.band_levels`).
 
-Averaging time: band mean squares are the band energy over the record divided by the
-passage time of the vehicle (``analysis.averaging: passage``: ``TrackResult.passage_time``,
-train length / speed) or by the record length (``record``); every result states it.
+Ground response (one for spectrum and time series)
+--------------------------------------------------
+The ground model is evaluated at the *exact* load-point distances of the geometry
+(:func:`coupling.direct_sleeper_mobility`, 2080 distances for the reference case, cached on
+disk keyed by ground, grid and geometry) on the impulse grid fs/n_taps (0.25 Hz for
+``IMPULSE_SECONDS`` = 4 s) up to ``ground.table_max_frequency``, tapered above the highest
+band (:meth:`Chain.taper`). The impulse responses h are one whole period of its inverse DFT
+(:func:`coupling.impulse_from_mobility`), stored ``IMPULSE_LEAD_SECONDS`` late; the spectral
+transfer at the DFT bins is the transform of that same h
+(:func:`coupling.transfer_from_impulse`), i.e. the exact values interpolated in frequency by
+time limitation, which is linear in Y with distance-independent weights.
+
+Why: off the track the smooth-track field is the evanescent field of a load moving far
+below the ground's wave speeds; Σ_i Y_i F̃_i cancels to ~1e-4 of Σ|Y_i F̃_i|. The former path
+(the 0.2 m × 0.5 Hz ``MobilityTable`` interpolated in distance and frequency in log|Y| and
+unwrapped phase) made errors of ~1e-3 in Y that are not a wave field and so do not cancel:
+the smooth bands 10-25 and 63 Hz at 8-32 m came out 25-50 dB too high. Now the spectral
+path is within 0.15 dB of the converged direct evaluation in every band (validation.md).
+
+Spectral sampling: the windowed forces are zero-padded to :meth:`Chain.n_fft` (record +
+IMPULSE_SECONDS) before the DFT, so Σ_i Y_i F̃_i is the spectrum of the whole response to
+them, which outlasts the record by the propagation time and the hysteretic tail. On the
+record's own bins the response after the record wraps round onto its start and the
+band energy is sampled at 1/T only; that changed the smooth field at 8-32 m by ~10 dB and
+the total below 8 Hz there by ≤ 2 dB against the whole response. The band levels are the
+band energy of the whole response over the averaging time.
+
+Averaging time: band mean squares are the band energy divided by the passage time of the
+vehicle (``analysis.averaging: passage``: ``TrackResult.passage_time``, train length /
+speed) or by the record length (``record``); every result states it.
 
 Velocity time series: v(t) = Σ_i (h_i ∗ F_i)(t) with the *unwindowed* forces (what a
 geophone records; :func:`railvib_ros.coupling.convolve`), same length as the force record
 (the response after the last force sample is not kept), aligned in time, positive downward
-(the nodes flip to z-up). The impulse responses keep ``IMPULSE_LEAD_SECONDS`` before t = 0
-(the hysteretic, band-limited response is acausal) and ``IMPULSE_SECONDS`` in all; the
-energy they cut off is reported (``Prediction.impulse_losses``). Streaming (nodes) with the
-same h has a latency of the lead. The unwrapped record starts (and ends) with the train on
-the track, i.e. with a step of the static loads: off the track the unwindowed time series
-shows a start transient (≈ 0.05 mm/s at 32 m within the first 0.5 s on the reference case,
-a third of the pass-by peak there); the band levels window the forces (or, in the analyser,
-the velocity), which removes it.
+(the nodes flip to z-up). The energy at the ends of the period of h, where its aliasing
+lands, is reported (``Prediction.impulse_losses``, ~1e-7). Streaming (nodes) with the same
+h has a latency of the lead. The unwrapped record starts (and ends) with the train on the
+track, i.e. with a step of the static loads: off the track the unwindowed time series shows
+a start transient (≈ 0.05 mm/s at 32 m within the first 0.5 s on the reference case, a
+third of the pass-by peak there); the band levels window the forces (or, in the analyser,
+the velocity), which removes it. The whole response to the windowed forces, computed by
+:func:`coupling.convolve`, has exactly the band levels of the spectral path.
 
 The effective sleeper mobilities depend only on the geometry, so they are computed once per
 prediction (in a thread, while the track model runs the other excitations) and shared by
-the three excitations.
-
-The ground mobility table is computed on the grid ``ground.table_frequency_step`` up to
-``ground.table_max_frequency`` at ``ground.table_step`` distances and interpolated (|Y| and
-unwrapped phase) to the DFT bins of the record; it is cached on disk (``io/cache.py``).
+the three excitations. ``Chain.table`` (the ``MobilityTable``) is still built on demand
+(the ground_propagation node keys its cache by it) but the prediction no longer uses it.
 """
 
 import time as _time
@@ -59,8 +83,9 @@ IMPULSE_LEAD_SECONDS = 0.25
 """Part of the (acausal, hysteretic) impulse responses kept before t = 0, s.
 
 h is stored delayed by this much: offline :func:`coupling.convolve` shifts back, streaming
-(nodes) has this latency. With 0 the truncated precursor (≈8 % of the energy of the
-nearest sleeper's response at 0 m) costs up to 9 dB at 1 Hz; with 0.25 s ≤ 0.1 dB.
+(nodes) has this latency. The precursor (≈8 % of the energy of the nearest sleeper's
+response at 0 m) must not wrap round onto the end of the period of h; with 0.25 s the
+energy before −0.125 s is ~1e-7 of the total.
 """
 
 
@@ -409,7 +434,8 @@ def predict(config=None, overrides=None, *, table=None, excitations=None, veloci
     overrides : mapping, optional
         Dotted parameter names → values, e.g. ``{"simulation.speed": 40.0}``.
     table : MobilityTable, optional
-        Precomputed ground table (must match the scenario's ground).
+        Precomputed ground table (must match the scenario's ground); kept for the API,
+        the prediction evaluates the ground at the exact distances instead.
     excitations : sequence of str, optional
         Default ``analysis.excitations`` (smooth, unevenness, total).
     velocity : bool
