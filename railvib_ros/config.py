@@ -450,8 +450,8 @@ class Scenario:
         return TrackParams(ballast_stiffness=float(keq), ballast_damping=float(ceq), **kw)
 
     def vehicle_params(self):
-        """Return the :class:`railvib_ros.track.VehicleParams` of the scenario."""
-        from railvib_ros.track import VehicleParams
+        """Return the :class:`railvib_ros.vehicle.VehicleParams` of the scenario."""
+        from railvib_ros.vehicle import VehicleParams
         v = self.vehicle
         return VehicleParams(name=v["name"], axle_positions=tuple(v["axle_positions"]),
                              axle_loads=tuple(v["axle_loads"]),

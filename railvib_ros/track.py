@@ -1,28 +1,38 @@
 """Vehicle/track interaction in the time domain (§2 of Triepaischajonsak & Thompson 2015).
 
+Layout
+------
+This module is the time-domain simulation and its inputs and outputs: :class:`TrackParams`,
+:func:`simulate` with its input validation, :class:`TrackResult` (``unwrap``,
+``rail_displacement``, ``passage_time``), :func:`excitation_arguments` and the closed-form
+:func:`boef_deflection`. It composes three lower layers, none of which imports it:
+
+* :mod:`railvib_ros.vehicle`: :class:`VehicleParams` (the wheelsets, their presets and the
+  contact-law constants), re-exported here because the public API fixed by the issue is
+  ``from railvib_ros.track import TrackParams, VehicleParams, simulate``;
+* :mod:`railvib_ros._track_fe`: finite-element assembly of the circular track, its modes
+  (per Bloch wavenumber on a uniform circle, or from the whole model), the damped first-order
+  modal model and the shape functions at the contact point; ``track_modes`` is re-exported;
+* :mod:`railvib_ros._kernels`: the compiled time-stepping loop (with its numpy twin).
+
 Model
 -----
-* Both rails as one Euler-Bernoulli beam (``bending_stiffness`` EI, ``rail_mass`` m per metre,
-  no rail damping), ``elements_per_bay`` Hermite beam elements per sleeper bay, ``n_bays`` bays
-  closed into a **circle** (the last element ends on the first node: same displacement and
-  rotation).
-* At every sleeper: a rail pad (vertical ``pad_stiffness``, ``pad_damping`` between the rail
-  node and the sleeper; ``pad_rotational_stiffness`` resisting the rail rotation about the
-  transverse axis, the sleeper itself not rotating), the sleeper mass, and the **equivalent
-  ballast + ground support** ``ballast_stiffness`` keq, ``ballast_damping`` ceq to a rigid base.
-* Track solved by modal summation: undamped modes up to ``mode_cutoff`` (3 kHz as in the paper:
-  147 modes for the reference track) with the non-proportional damping kept as the full modal
-  damping matrix ``D = Phi^T C Phi``. The first-order modal system
-  ``d/dt [q, q'] = [[0, I], [-Omega^2, -D]] [q, q'] + [0, Phi^T f]`` is diagonalised once
-  (complex modes), so a time step costs O(n_modes x n_wheels). On a uniformly spaced circle the
-  modes are found per circumferential wavenumber (Bloch waves: 60 problems of 9 DOFs instead of
-  one of 540; identical result, see ``_modal_cyclic``); otherwise from the whole model.
-* Wheelsets in physical coordinates: unsprung masses Mw carrying the static axle loads P on a
-  contact spring (linear kH, or Hertz ``F = C_H delta^{3/2}`` with loss of contact, ``C_H``
-  such that the linearisation at the static load is kH). The rail displacement under a wheel
-  and the distribution of the contact force to the rail DOFs use the Hermite shape functions of
-  the element under the moving contact point: this is what creates the sleeper-passing
-  excitation at ``speed / sleeper_spacing``.
+* Track (details in :mod:`railvib_ros._track_fe`): both rails as one Euler-Bernoulli beam of
+  Hermite elements on rail pads, sleeper masses and the **equivalent ballast + ground
+  support** keq, ceq per sleeper, ``n_bays`` bays closed into a **circle**; solved by modal
+  summation, undamped modes up to ``mode_cutoff`` (3 kHz as in the paper: 147 modes for the
+  reference track) with the non-proportional damping kept as the full modal damping matrix,
+  diagonalised once as a first-order system so that a time step costs
+  O(n_modes x n_wheels).
+* Wheelsets in physical coordinates (:mod:`railvib_ros.vehicle`): unsprung masses Mw carrying
+  the static axle loads P on a contact spring (linear kH, or Hertz ``F = C_H delta^{3/2}`` with
+  loss of contact, ``C_H`` such that the linearisation at the static load is kH). The rail
+  displacement under a wheel and the distribution of the contact force to the rail DOFs use
+  the Hermite shape functions of the element under the moving contact point: this is what
+  creates the sleeper-passing excitation at ``speed / sleeper_spacing`` (and a small
+  element-passing artefact at ``speed / element length``, quantified in
+  :mod:`railvib_ros._track_fe`; use ``elements_per_bay=8`` when the smooth-track spectrum
+  above ~120 Hz itself matters).
 * Ground forces ``F_i = keq u_i + ceq du_i/dt`` under every sleeper (Eq. 4), compression > 0.
 
 Time integration
@@ -39,16 +49,6 @@ trapezoidal rule maps a mode of frequency f to ``atan(pi f dt) / (pi dt)``, and 
 ``f dt = 1`` the kept high modes are pulled down into the band where the wheel/rail contact
 dynamics live (measured at dt = 1 ms, f dt = 3: 2.3 % rms on the sleeper forces, 3 dB on the
 contact-force bands).
-
-Element-passing artefact
-------------------------
-The Hermite interpolation makes the rail under a moving load slightly stiffer at the nodes
-than mid-element, a parametric excitation at ``speed / element length`` (166.7 Hz at 25 m/s
-with the paper's 4 elements of 0.15 m). It coincides with the 4th sleeper-passing harmonic:
-on the smooth track it raises the sleeper forces in the 160 Hz band by 5 dB with modes to
-3 kHz (16 dB with all modes) against 8 elements per bay, where the band is converged. That is
-still 54 dB below the unevenness response in that band, so totals are unaffected; use
-``elements_per_bay=8`` when the smooth-track spectrum above ~120 Hz itself matters.
 
 Signs and frames
 ----------------
@@ -89,10 +89,12 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from . import _kernels
+from ._checks import check_range
+from ._track_fe import Mesh, modal_model, track_modes
 from .unevenness import Unevenness
+from .vehicle import VehicleParams
 
 __all__ = ["TrackParams", "VehicleParams", "TrackResult", "simulate", "excitation_arguments",
            "boef_deflection", "track_modes"]
@@ -114,22 +116,6 @@ _DT_MAX = 2.5e-4
 
 # Largest dt * mode_cutoff accepted (see simulate).
 _MAX_STEP_CUTOFF = 1.0
-
-
-def _check(name, value, lo, hi, unit, lo_open=True, hi_open=False):
-    """Raise ValueError naming ``name`` if ``value`` is not a finite float in the range."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r} must be a number ({unit})") from None
-    above = v > lo if lo_open else v >= lo
-    below = v < hi if hi_open else v <= hi
-    ok = math.isfinite(v) and above and below
-    if not ok:
-        lb = "(" if lo_open else "["
-        rb = ")" if hi_open else "]"
-        raise ValueError(f"{name} = {value} {unit} must be in {lb}{lo}, {hi}{rb}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -185,20 +171,19 @@ class TrackParams:
     bay_lengths: tuple | None = None
 
     def __post_init__(self):
-        _check("bending_stiffness", self.bending_stiffness, 0.0, math.inf, "N m^2",
-               hi_open=True)
-        _check("rail_mass", self.rail_mass, 0.0, math.inf, "kg/m", hi_open=True)
-        _check("pad_stiffness", self.pad_stiffness, 0.0, math.inf, "N/m", hi_open=True)
-        _check("pad_damping", self.pad_damping, 0.0, math.inf, "N s/m", lo_open=False,
-               hi_open=True)
-        _check("pad_rotational_stiffness", self.pad_rotational_stiffness, 0.0, math.inf,
-               "N m/rad", lo_open=False, hi_open=True)
-        _check("sleeper_mass", self.sleeper_mass, 0.0, math.inf, "kg", hi_open=True)
-        _check("sleeper_spacing", self.sleeper_spacing, 0.0, 10.0, "m")
-        _check("ballast_stiffness", self.ballast_stiffness, 0.0, math.inf, "N/m",
-               hi_open=True)
-        _check("ballast_damping", self.ballast_damping, 0.0, math.inf, "N s/m",
-               lo_open=False, hi_open=True)
+        inf = math.inf
+        check_range("bending_stiffness", self.bending_stiffness, 0.0, inf, "N m^2", hi_open=True)
+        check_range("rail_mass", self.rail_mass, 0.0, inf, "kg/m", hi_open=True)
+        check_range("pad_stiffness", self.pad_stiffness, 0.0, inf, "N/m", hi_open=True)
+        check_range("pad_damping", self.pad_damping, 0.0, inf, "N s/m", lo_open=False,
+                    hi_open=True)
+        check_range("pad_rotational_stiffness", self.pad_rotational_stiffness, 0.0, inf,
+                    "N m/rad", lo_open=False, hi_open=True)
+        check_range("sleeper_mass", self.sleeper_mass, 0.0, inf, "kg", hi_open=True)
+        check_range("sleeper_spacing", self.sleeper_spacing, 0.0, 10.0, "m")
+        check_range("ballast_stiffness", self.ballast_stiffness, 0.0, inf, "N/m", hi_open=True)
+        check_range("ballast_damping", self.ballast_damping, 0.0, inf, "N s/m", lo_open=False,
+                    hi_open=True)
         try:
             fc = float(self.mode_cutoff)
         except (TypeError, ValueError):
@@ -252,117 +237,6 @@ class TrackParams:
         return kp * kb / (kp + kb) / self.mean_spacing
 
 
-@dataclass(frozen=True)
-class VehicleParams:
-    """Unsprung masses of a vehicle (Table 3 of the paper), one wheelset per axle.
-
-    Parameters
-    ----------
-    name : str
-        Label.
-    axle_positions : tuple of float, m
-        Distance of each axle behind the leading axle (first value 0, increasing).
-    axle_loads : tuple of float or float, N
-        Static load of each axle (a scalar applies to all).
-    wheelset_mass : float, kg
-        Unsprung mass Mw per wheelset (> 0).
-    contact_stiffness : float, N/m
-        Linearised Hertz stiffness kH of the two wheels of a wheelset at the static load.
-    contact : {"linear", "hertz"}
-        ``"linear"``: F = kH delta (the paper's contact, may pull). ``"hertz"``:
-        F = C_H max(delta, 0)^{3/2} with ``C_H`` such that dF/ddelta = kH at the static load.
-    length : float or None, m
-        Vehicle length used for the passage time (the paper averages its band levels over the
-        23 m coach, §6.1). ``None``: axle span plus the first axle spacing (one bogie
-        wheelbase), i.e. the length over which the axle pattern would repeat.
-    """
-
-    name: str
-    axle_positions: tuple
-    axle_loads: tuple
-    wheelset_mass: float
-    contact_stiffness: float
-    contact: str = "linear"
-    length: float | None = None
-
-    def __post_init__(self):
-        pos = np.asarray(self.axle_positions, dtype=float).ravel()
-        if pos.size == 0 or not np.all(np.isfinite(pos)):
-            raise ValueError(f"axle_positions = {self.axle_positions!r} m must be finite, "
-                             "at least one")
-        if pos[0] != 0.0 or np.any(np.diff(pos) <= 0.0):
-            raise ValueError(f"axle_positions = {pos.tolist()} m must start at 0 and increase")
-        loads = np.broadcast_to(np.asarray(self.axle_loads, dtype=float), pos.shape).copy()
-        if not np.all(np.isfinite(loads)) or np.any(loads <= 0.0):
-            raise ValueError(f"axle_loads = {loads.tolist()} N must all be finite and > 0")
-        _check("wheelset_mass", self.wheelset_mass, 0.0, math.inf, "kg", hi_open=True)
-        _check("contact_stiffness", self.contact_stiffness, 0.0, math.inf, "N/m",
-               hi_open=True)
-        if self.contact not in ("linear", "hertz"):
-            raise ValueError(f"contact = {self.contact!r} must be 'linear' or 'hertz'")
-        length = self.length
-        if length is None:
-            length = float(pos[-1] + (pos[1] - pos[0] if pos.size > 1 else 0.0)) or 1.0
-        _check("length", length, 0.0, math.inf, "m", hi_open=True)
-        object.__setattr__(self, "axle_positions", tuple(pos.tolist()))
-        object.__setattr__(self, "axle_loads", tuple(loads.tolist()))
-        object.__setattr__(self, "length", float(length))
-
-    @classmethod
-    def passenger(cls, **changes):
-        """Table 3: bogies of two adjacent 23 m coaches, axles at 0, 2.6, 7.0, 9.6 m.
-
-        Mw = 1200 kg, 108.3 kN per axle, kH = 2.42e9 N/m; ``length`` = 23 m (the coach length
-        the paper averages over, §6.1). Keyword ``changes`` override fields.
-        """
-        values = dict(name="passenger", axle_positions=(0.0, 2.6, 7.0, 9.6),
-                      axle_loads=(108.3e3,) * 4, wheelset_mass=1200.0,
-                      contact_stiffness=2.42e9, contact="linear", length=23.0)
-        values.update(changes)
-        return cls(**values)
-
-    @classmethod
-    def freight(cls, **changes):
-        """§8.2: wheelbase 1.8 m, 4.2 m between axles 2 and 3 (0, 1.8, 6.0, 7.8 m), 100 kN.
-
-        The paper gives no unsprung mass or contact stiffness for it: the passenger values
-        (1200 kg, 2.42e9 N/m) are kept, as the paper changes only the axle spacing and load.
-        ``length`` = 23 m too, so that passage times compare with the reference vehicle.
-        """
-        values = dict(name="freight", axle_positions=(0.0, 1.8, 6.0, 7.8),
-                      axle_loads=(100.0e3,) * 4, wheelset_mass=1200.0,
-                      contact_stiffness=2.42e9, contact="linear", length=23.0)
-        values.update(changes)
-        return cls(**values)
-
-    @classmethod
-    def from_name(cls, name, **changes):
-        """``"passenger"`` or ``"freight"``; anything else is a ValueError."""
-        makers = {"passenger": cls.passenger, "freight": cls.freight}
-        if name not in makers:
-            raise ValueError(f"vehicle = {name!r} is unknown; known: {sorted(makers)}")
-        return makers[name](**changes)
-
-    @property
-    def n_axles(self):
-        """Return the number of wheelsets."""
-        return len(self.axle_positions)
-
-    @property
-    def span(self):
-        """Distance from the first to the last axle, m."""
-        return self.axle_positions[-1]
-
-    def hertz_constant(self):
-        """``C_H`` (N/m^1.5) of ``F = C_H delta^{3/2}`` with dF/ddelta = kH at the mean load.
-
-        ``kH = 1.5 C_H delta0^{1/2}`` and ``P = C_H delta0^{3/2}`` give ``delta0 = 1.5 P / kH``.
-        """
-        p = float(np.mean(self.axle_loads))
-        d0 = 1.5 * p / self.contact_stiffness
-        return p / d0 ** 1.5
-
-
 def excitation_arguments(excitation, seed=1):
     """Map a run name of §6 to ``simulate`` keyword arguments.
 
@@ -400,266 +274,6 @@ def boef_deflection(x, track, load=1.0):
     beta = (s / (4.0 * track.bending_stiffness)) ** 0.25
     ax = np.abs(np.asarray(x, dtype=float))
     return load * beta / (2.0 * s) * np.exp(-beta * ax) * (np.cos(beta * ax) + np.sin(beta * ax))
-
-
-# ---------------------------------------------------------------------------------------------
-# Finite elements and modes
-
-
-def _element_matrices(ei, m, le):
-    """Hermite beam element stiffness and consistent mass, DOFs (w1, th1, w2, th2)."""
-    k = ei / le ** 3 * np.array([[12.0, 6 * le, -12.0, 6 * le],
-                                 [6 * le, 4 * le ** 2, -6 * le, 2 * le ** 2],
-                                 [-12.0, -6 * le, 12.0, -6 * le],
-                                 [6 * le, 2 * le ** 2, -6 * le, 4 * le ** 2]])
-    mm = m * le / 420.0 * np.array([[156.0, 22 * le, 54.0, -13 * le],
-                                    [22 * le, 4 * le ** 2, 13 * le, -3 * le ** 2],
-                                    [54.0, 13 * le, 156.0, -22 * le],
-                                    [-13 * le, -3 * le ** 2, -22 * le, 4 * le ** 2]])
-    return k, mm
-
-
-@dataclass(frozen=True)
-class _Mesh:
-    node_x: np.ndarray     # (n_nodes,) m
-    elem_len: np.ndarray   # (n_el,) m
-    n_nodes: int
-    sleeper_nodes: np.ndarray  # (n_bays,)
-    circumference: float
-
-
-def _assemble(track):
-    """Dense K, M, C of the circular track; rail DOFs 2i (w), 2i+1 (theta); sleepers after."""
-    nb, epb = track.n_bays, track.elements_per_bay
-    n_nodes = nb * epb
-    elem_len = np.repeat(track.bays / epb, epb)
-    node_x = np.concatenate([[0.0], np.cumsum(elem_len)[:-1]])
-    ndof = 2 * n_nodes + nb
-    K = np.zeros((ndof, ndof))
-    M = np.zeros((ndof, ndof))
-    C = np.zeros((ndof, ndof))
-    for e in range(n_nodes):
-        ke, me = _element_matrices(track.bending_stiffness, track.rail_mass, elem_len[e])
-        e2 = (e + 1) % n_nodes  # circular: the last element ends on node 0
-        idx = np.array([2 * e, 2 * e + 1, 2 * e2, 2 * e2 + 1])
-        K[np.ix_(idx, idx)] += ke
-        M[np.ix_(idx, idx)] += me
-    sleeper_nodes = np.arange(nb) * epb
-    for k, node in enumerate(sleeper_nodes):
-        r, th, s = 2 * node, 2 * node + 1, 2 * n_nodes + k
-        kp, cp = track.pad_stiffness, track.pad_damping
-        K[r, r] += kp
-        K[s, s] += kp
-        K[r, s] -= kp
-        K[s, r] -= kp
-        C[r, r] += cp
-        C[s, s] += cp
-        C[r, s] -= cp
-        C[s, r] -= cp
-        K[th, th] += track.pad_rotational_stiffness
-        K[s, s] += track.ballast_stiffness
-        C[s, s] += track.ballast_damping
-        M[s, s] += track.sleeper_mass
-    mesh = _Mesh(node_x, elem_len, n_nodes, sleeper_nodes, float(np.sum(elem_len)))
-    return K, M, C, mesh
-
-
-def track_modes(track, mode_cutoff=None):
-    """Undamped modes of the circular track up to ``mode_cutoff``.
-
-    Parameters
-    ----------
-    track : TrackParams
-    mode_cutoff : float, Hz, optional
-        Defaults to ``track.mode_cutoff``; ``math.inf`` keeps all modes.
-
-    Returns
-    -------
-    freqs : (n_m,) Hz
-    phi : (n_dof, n_m)
-        Mass-normalised mode shapes (``phi^T M phi = I``).
-    damping : (n_m, n_m) 1/s
-        Full modal damping matrix ``phi^T C phi``.
-    mesh : _Mesh
-    """
-    K, M, C, mesh = _assemble(track)
-    fc = track.mode_cutoff if mode_cutoff is None else mode_cutoff
-    if math.isinf(fc):
-        w2, phi = scipy.linalg.eigh(K, M)
-    else:
-        w2, phi = scipy.linalg.eigh(K, M, subset_by_value=(-np.inf, (2 * np.pi * fc) ** 2))
-    freqs = np.sqrt(np.maximum(w2, 0.0)) / (2 * np.pi)
-    return freqs, phi, phi.T @ C @ phi, mesh
-
-
-@dataclass(frozen=True)
-class _ModalModel:
-    """Complex (damped, first-order) modal model of the truncated track.
-
-    The state ``y = [q, q']`` of the undamped modal coordinates is ``y = Re(V w eta)`` over the
-    kept complex modes (one of each conjugate pair, weight ``w`` = 2; real eigenvalues weight
-    1), ``d eta / dt = lam eta + in^T f`` for physical forces ``f`` on the rail DOFs.
-    """
-
-    lam: np.ndarray          # (n,) complex eigenvalues, 1/s
-    out_dof: np.ndarray      # (n_rail, n) rail DOF displacement = Re(out_dof @ eta)
-    in_dof: np.ndarray       # (n_rail, n) d eta/dt contribution of a unit force at a DOF
-    init_d: np.ndarray       # (n_rail, n) eta of the static response to a unit force
-    init_v: np.ndarray       # (n_rail, n) eta of the modal velocity Omega^-2 Phi^T df/dt
-    sleeper_map: np.ndarray  # (n_bays, n) ground force keq u + ceq u' = Re(map @ eta)
-    n_modes: int             # undamped modes kept
-    mesh: _Mesh
-    period: int              # rail DOFs per repeating block (all rail DOFs if not cyclic)
-
-
-def _state_modes(w2, dmat):
-    """Eigen-decomposition of ``[[0, I], [-diag(w2), -D]]``: eigenvalues, V, V^-1."""
-    n = w2.size
-    a_mat = np.zeros((2 * n, 2 * n), dtype=np.result_type(dmat, float))
-    a_mat[:n, n:] = np.eye(n)
-    a_mat[n:, :n] = -np.diag(w2)
-    a_mat[n:, n:] = -dmat
-    lam, vec = scipy.linalg.eig(a_mat, overwrite_a=True, check_finite=False)
-    left = scipy.linalg.inv(vec, check_finite=False)
-    return lam, vec, left
-
-
-def _modal_dense(track):
-    """Modal model from the whole finite-element model (any spacing)."""
-    freqs, phi, dmat, mesh = track_modes(track)
-    n_m = freqs.size
-    w2 = (2 * np.pi * freqs) ** 2
-    lam, vec, left = _state_modes(w2, dmat)
-    keep = lam.imag >= 0.0  # real eigenvalues: real vectors, weight 1
-    weight = np.where(lam.imag[keep] > 0.0, 2.0, 1.0)
-    n_rail = 2 * mesh.n_nodes
-    phi_rail, phi_sl = phi[:n_rail], phi[n_rail:]
-    v_top = vec[:n_m, keep] * weight
-    v_bot = vec[n_m:, keep] * weight
-    left = left[keep]
-    sleeper_map = (track.ballast_stiffness * (phi_sl @ v_top)
-                   + track.ballast_damping * (phi_sl @ v_bot))
-    return _ModalModel(
-        lam=lam[keep], out_dof=phi_rail @ v_top, in_dof=phi_rail @ left[:, n_m:].T,
-        init_d=phi_rail @ (left[:, :n_m] / w2).T, init_v=phi_rail @ (left[:, n_m:] / w2).T,
-        sleeper_map=sleeper_map, n_modes=n_m, mesh=mesh, period=n_rail)
-
-
-def _bay_matrices(track):
-    """Bay blocks of the uniform circle: K0, M0, C0 (own DOFs) and K1, M1 (to the next bay).
-
-    DOFs of a bay: (w, theta) of its ``elements_per_bay`` rail nodes (node 0 over the
-    sleeper), then the sleeper. The last element ends on node 0 of the next bay.
-    """
-    epb = track.elements_per_bay
-    nd = 2 * epb + 1
-    le = float(track.bays[0]) / epb
-    ke, me = _element_matrices(track.bending_stiffness, track.rail_mass, le)
-    kx = np.zeros((nd + 2, nd + 2))  # own DOFs + (w, theta) of the next bay's node 0
-    mx = np.zeros((nd + 2, nd + 2))
-    for e in range(epb):
-        idx = np.array([2 * e, 2 * e + 1, 2 * e + 2, 2 * e + 3])
-        if e == epb - 1:
-            idx[2:] = [nd, nd + 1]
-        kx[np.ix_(idx, idx)] += ke
-        mx[np.ix_(idx, idx)] += me
-    blocks = []
-    for x in (kx, mx):
-        own = x[:nd, :nd].copy()
-        own[:2, :2] += x[nd:, nd:]  # the next bay's node-0 terms, by translation, are ours
-        couple = np.zeros((nd, nd))
-        couple[:, :2] = x[:nd, nd:]
-        blocks.append((own, couple))
-    (k0, k1), (m0, m1) = blocks
-    c0 = np.zeros((nd, nd))
-    s, kp, cp = nd - 1, track.pad_stiffness, track.pad_damping
-    k0[0, 0] += kp
-    k0[s, s] += kp + track.ballast_stiffness
-    k0[0, s] -= kp
-    k0[s, 0] -= kp
-    k0[1, 1] += track.pad_rotational_stiffness
-    m0[s, s] += track.sleeper_mass
-    c0[0, 0] += cp
-    c0[s, s] += cp + track.ballast_damping
-    c0[0, s] -= cp
-    c0[s, 0] -= cp
-    return k0, m0, c0, k1, m1
-
-
-def _modal_cyclic(track):
-    """Modal model of a uniformly spaced circle by Bloch waves (rotational symmetry).
-
-    With ``u_j = N^-1/2 sum_p e^{i theta_p j} u_p`` (bay j, ``theta_p = 2 pi p / N``) the
-    block-circulant K, M, C become Hermitian ``X_p = X0 + X1 e^{i theta_p} + X1^T
-    e^{-i theta_p}`` per wavenumber p. Each block's undamped modes below the cut-off are the
-    same modes as those of the whole model (degenerate +-p pairs span the same space as the
-    real cos/sin pairs), and C couples only modes of the same p, so the truncated damped problem
-    splits exactly into one small problem per p. Same result as :func:`_modal_dense` up to
-    rounding (a test checks it), for a fraction of the cost.
-    """
-    nb, epb = track.n_bays, track.elements_per_bay
-    nd = 2 * epb + 1
-    k0, m0, c0, k1, m1 = _bay_matrices(track)
-    theta = 2 * np.pi * np.arange(nb) / nb
-    ph = np.exp(1j * theta)[:, None, None]
-    kp_ = k0 + k1 * ph + k1.T * ph.conj()
-    mp_ = m0 + m1 * ph + m1.T * ph.conj()
-    # generalised Hermitian eigenproblems, batched: M = L L^H, L^-1 K L^-H y = w2 y
-    chol = np.linalg.cholesky(mp_)
-    linv = np.linalg.inv(chol)
-    w2_all, y = np.linalg.eigh(linv @ kp_ @ np.conj(np.swapaxes(linv, 1, 2)))
-    psi_all = np.conj(np.swapaxes(linv, 1, 2)) @ y  # (nb, nd, nd), psi^H M psi = I
-    wc2 = (2 * np.pi * track.mode_cutoff) ** 2
-    j = np.arange(nb)
-    outs, ins, ids, ivs, sls, lams = [], [], [], [], [], []
-    n_modes = 0
-    s = nd - 1
-    for p in range(nb):
-        sel = w2_all[p] <= wc2
-        n_p = int(sel.sum())
-        if n_p == 0:
-            continue
-        n_modes += n_p
-        w2 = np.maximum(w2_all[p][sel], 0.0)
-        psi = psi_all[p][:, sel]
-        dmat = psi.conj().T @ c0 @ psi  # C is real and bay-local: C_p = C0
-        lam, vec, left = _state_modes(w2, dmat)
-        # one of each conjugate pair over the whole circle: eigenvalue (p, lam) pairs with
-        # (nb - p, conj lam); real eigenvalues pair p with nb - p (self-paired at 0, nb/2)
-        self_paired = p == 0 or 2 * p == nb
-        real = lam.imag == 0.0
-        keep = (lam.imag > 0.0) | (real & (self_paired | (2 * p < nb)))
-        weight = np.where(real[keep] & self_paired, 1.0, 2.0)
-        top = psi @ vec[:n_p, keep] * weight      # (nd, n_k) bay displacement shapes
-        bot = psi @ vec[n_p:, keep] * weight
-        lk = left[keep]
-        inp = (lk[:, n_p:] @ psi.conj().T).T      # (nd, n_k)
-        ini_d = ((lk[:, :n_p] / w2) @ psi.conj().T).T
-        ini_v = ((lk[:, n_p:] / w2) @ psi.conj().T).T
-        e_out = np.exp(1j * theta[p] * j) / np.sqrt(nb)  # (nb,)
-        e_in = e_out.conj()
-        outs.append((e_out[:, None, None] * top[None, :2 * epb]).reshape(nb * 2 * epb, -1))
-        ins.append((e_in[:, None, None] * inp[None, :2 * epb]).reshape(nb * 2 * epb, -1))
-        ids.append((e_in[:, None, None] * ini_d[None, :2 * epb]).reshape(nb * 2 * epb, -1))
-        ivs.append((e_in[:, None, None] * ini_v[None, :2 * epb]).reshape(nb * 2 * epb, -1))
-        sls.append(e_out[:, None] * (track.ballast_stiffness * top[s]
-                                     + track.ballast_damping * bot[s])[None, :])
-        lams.append(lam[keep])
-    elem_len = np.full(nb * epb, float(track.bays[0]) / epb)
-    node_x = np.arange(nb * epb) * elem_len[0]
-    mesh = _Mesh(node_x, elem_len, nb * epb, np.arange(nb) * epb, track.circumference)
-    return _ModalModel(lam=np.concatenate(lams), out_dof=np.hstack(outs),
-                       in_dof=np.hstack(ins), init_d=np.hstack(ids), init_v=np.hstack(ivs),
-                       sleeper_map=np.hstack(sls), n_modes=n_modes, mesh=mesh,
-                       period=2 * epb)
-
-
-def _modal_model(track, modes="auto"):
-    """Modal model by the cyclic (uniform spacing) or the dense route."""
-    uniform = track.bay_lengths is None or np.ptp(track.bays) == 0.0
-    if modes == "dense" or not uniform:
-        return _modal_dense(track)
-    return _modal_cyclic(track)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -711,7 +325,7 @@ class TrackResult:
     _eta_r: np.ndarray = field(repr=False)       # (n_t, n) complex modal state history, real
     _eta_i: np.ndarray = field(repr=False)       # and imaginary parts
     _out_dof: np.ndarray = field(repr=False)     # (n_dof_rail, n) complex
-    _mesh: _Mesh = field(repr=False)
+    _mesh: Mesh = field(repr=False)
 
     @property
     def passage_time(self):
@@ -735,8 +349,7 @@ class TrackResult:
         (n_t,) m
         """
         mesh = self._mesh
-        dofs, n, _ = _kernels.contact_points_numpy(np.array([float(x)]), mesh.node_x,
-                                                   mesh.elem_len, mesh.circumference)
+        dofs, n, _ = mesh.contact_points(np.array([float(x)]))
         psi = n[0] @ self._out_dof[dofs[0]]  # (n,) complex
         return self._eta_r @ psi.real - self._eta_i @ psi.imag
 
@@ -857,8 +470,8 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         raise ValueError(f"track = {track!r} must be a TrackParams")
     if not isinstance(vehicle, VehicleParams):
         raise ValueError(f"vehicle = {vehicle!r} must be a VehicleParams or a vehicle name")
-    speed = _check("speed", speed, 0.0, 400.0, "m/s")
-    fs = _check("fs", fs, 0.0, 1e6, "Hz")
+    speed = check_range("speed", speed, 0.0, 400.0, "m/s")
+    fs = check_range("fs", fs, 0.0, 1e6, "Hz")
     if isinstance(laps, bool) or int(laps) != laps or laps < 1:
         raise ValueError(f"laps = {laps!r} must be an integer >= 1")
     laps = int(laps)
@@ -890,7 +503,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     if dt is None:
         dt, n_sub = _default_dt(fs, speed, unevenness)
     else:
-        dt = _check("dt", dt, 0.0, 1.0 / fs, "s")
+        dt = check_range("dt", dt, 0.0, 1.0 / fs, "s")
         n_sub = int(round(1.0 / (fs * dt)))
         if abs(n_sub * dt * fs - 1.0) > 1e-9:
             raise ValueError(f"dt = {dt} s must divide the output interval 1/fs = {1 / fs} s "
@@ -901,7 +514,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
             f"dt * mode_cutoff must be <= {_MAX_STEP_CUTOFF}")
 
     # ---- track modes, diagonalised damped first-order system
-    model = _modal_model(track, modes)
+    model = modal_model(track, modes)
     lam, out_dof, in_dof, mesh = model.lam, model.out_dof, model.in_dof, model.mesh
     sleeper_map = model.sleeper_map
     den = 1.0 - 0.5 * dt * lam
@@ -931,8 +544,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     centre0 = -0.5 * laps * circ - x0_straight
     lead0 = centre0 + 0.5 * vehicle.span
     x0 = lead0 - a_pos                      # contact positions at t = 0 (unwrapped), m
-    dofs0, shp0, dshp0 = _kernels.contact_points_numpy(x0, mesh.node_x, mesh.elem_len,
-                                                       mesh.circumference)
+    dofs0, shp0, dshp0 = mesh.contact_points(x0)
     wheel_x = x0[None, :] + speed * (np.arange(n_out) / fs)[:, None]  # at output times
 
     # ---- unevenness along the distance each wheel rolls (no repetition between laps)
@@ -964,11 +576,8 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     kh = vehicle.contact_stiffness
     ch = vehicle.hertz_constant()
     law = _kernels.HERTZ if vehicle.contact == "hertz" else _kernels.LINEAR
-    if law == _kernels.HERTZ:
-        delta0 = (loads / ch) ** (2.0 / 3.0)
-    else:
-        delta0 = loads / kh
-    z = w0 + delta0 - rough[0]
+    # wheels on their statically compressed contact springs: no start-up transient from P
+    z = w0 + vehicle.static_compression(loads) - rough[0]
     zd = wd0 - rough_rate0
     force = loads.copy()
 
