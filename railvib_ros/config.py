@@ -132,7 +132,8 @@ PARAMETERS: Tuple[Param, ...] = (
     _p("ground.cp", "double[]", [240.0, 700.0], "m/s",
        "P-wave speed of each layer then of the half-space", _positive, "> cs"),
     _p("ground.cs", "double[]", [120.0, 350.0], "m/s",
-       "S-wave speed of each layer then of the half-space", _positive, "(0, cp sqrt(3)/2): Poisson ratio in (-1, 0.5)"),
+       "S-wave speed of each layer then of the half-space", _positive,
+       "(0, cp sqrt(3)/2): Poisson ratio in (-1, 0.5)"),
     _p("ground.density", "double[]", [1800.0, 2000.0], "kg/m^3",
        "density of each layer then of the half-space", _positive, "> 0"),
     _p("ground.loss_factor", "double[]", [0.1, 0.1], "",
@@ -844,9 +845,10 @@ def parameters_markdown():
              "|---|---|---|---|---|---|"]
     for p in PARAMETERS:
         default = json.dumps(p.default) if not isinstance(p.default, str) else p.default
+        note = "" if p.read_only else " (changeable at run time)"
         lines.append("| `%s` | %s | `%s` | %s | %s | %s%s |" % (
             p.name, p.type, default, p.unit, p.valid.replace("|", "\\|"),
-            p.description.replace("|", "\\|"), "" if p.read_only else " (changeable at run time)"))
+            p.description.replace("|", "\\|"), note))
     return "\n".join(lines) + "\n"
 
 

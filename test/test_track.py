@@ -193,8 +193,9 @@ def test_unwrap_generalises_to_other_lap_counts():
 def no_work(monkeypatch):
     """Make any track computation fail loudly: errors must come before any work."""
     def boom(*args, **kwargs):
-        raise AssertionError("track_modes called before the input was validated")
-    monkeypatch.setattr(track_mod, "track_modes", boom)
+        raise AssertionError("the modal model was built before the input was validated")
+    # simulate builds the track's modal model first thing once the input is accepted.
+    monkeypatch.setattr(track_mod, "modal_model", boom)
 
 
 @pytest.mark.parametrize("kwargs, match", [
