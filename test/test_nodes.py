@@ -539,3 +539,15 @@ def test_node_stops_cleanly_while_building_its_tables(ros_env, tmp_path):
     assert dt < 2.0, f"stopped in {dt:.2f} s"
     assert "Traceback" not in out
     assert "ground model ready" not in out          # it was interrupted, not finished
+
+
+def test_receivers_given_to_the_nodes_only_are_followed_by_the_launcher(ros_env):
+    """Receivers set with -p (not in the file): the launcher learns them from PassBy."""
+    r = subprocess.run([_exe("railvib_launch"), "--passes", "1", "--real-time-factor", "0",
+                        "--ros-args", "-p", "receivers.names:=[near, far]",
+                        "-p", "receivers.x:=[0.0, 0.0]", "-p", "receivers.y:=[4.0, 24.0]",
+                        "-p", "receivers.z:=[0.0, 0.0]"],
+                       env=ros_env, capture_output=True, text=True, timeout=LAUNCH_TIMEOUT)
+    assert r.returncode == 0, r.stdout[-3000:]
+    assert "near (4 m): overall" in r.stdout and "far (24 m): overall" in r.stdout
+    assert "geophone_08m (" not in r.stdout

@@ -145,11 +145,25 @@ class _Monitor:
         self.node = rclpy.create_node("railvib_launch")
         self.receivers = list(receivers)
         self.results = {}          # pass id → {receiver: msg}
+        self.expected = {}         # pass id → receiver names announced in its PassBy
         self.node.create_subscription(OctaveBands, "octave_bands", self._on_bands,
                                       QOS["octave_bands"])
+        from railvib_ros.msg import PassBy
+        self.node.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         from rclpy.executors import SingleThreadedExecutor
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
+
+    def _on_pass_by(self, msg):
+        # the receivers of this very pass-by (a -p override may differ from the file)
+        import yaml
+        from railvib_ros.config import flatten_ros_yaml
+        try:
+            names = flatten_ros_yaml(yaml.safe_load(msg.config_yaml)).get("receivers.names")
+        except Exception:  # noqa: BLE001 - fall back to the scenario file's receivers
+            names = None
+        if names:
+            self.expected[msg.id] = list(names)
 
     def _on_bands(self, msg):
         if not msg.running:
@@ -158,23 +172,23 @@ class _Monitor:
     def complete_passes(self):
         """Pass-by ids whose bands arrived for every receiver."""
         return sorted(pid for pid, r in self.results.items()
-                      if all(n in r for n in self.receivers))
+                      if all(n in r for n in self.expected.get(pid, self.receivers)))
 
     def spin(self, timeout):
         self.executor.spin_once(timeout_sec=timeout)
 
-    def summary(self, receivers_y):
+    def summary(self):
         from railvib_ros.stream import BandSummary, summarise_pass_by
         import numpy as np
         lines = []
         for pid in sorted(self.results):
             bands = []
-            for name in self.receivers:
+            for name in self.expected.get(pid, self.receivers):
                 m = self.results[pid].get(name)
                 if m is None:
                     continue
                 bands.append(BandSummary(name, np.array(m.frequencies), np.array(m.levels),
-                                         bool(m.complete), abs(receivers_y[name])))
+                                         bool(m.complete), abs(m.receiver_y)))
             exc = next(iter(self.results[pid].values())).excitation
             lines.append(summarise_pass_by(pid, bands, exc))
         return "\n".join(lines)
@@ -230,8 +244,7 @@ def main(argv=None):
         return 1
     code = _supervise(children, monitor, stop, passes, opts)
     code = max(code, _stop_all(children))
-    ys = dict(zip(scn.receivers.names, scn.receivers.y))
-    text = monitor.summary(ys)
+    text = monitor.summary()
     if text:
         print(text, flush=True)
     n_done = len(monitor.complete_passes())
