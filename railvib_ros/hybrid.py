@@ -252,15 +252,24 @@ class Chain:
         sel = (f > 0) & (f <= self.scenario.ground.table_max_frequency)
         d = self.scenario.ground.load_diameter
         rxy = np.asarray(self.scenario.receivers.xy, dtype=float)
-        key = cache.digest("hybrid sleeper mobility, exact distances v1", self.ground.digest(),
-                           f[sel], np.asarray(sleeper_x, dtype=float),
+        key = cache.digest("hybrid sleeper mobility, exact distances v2 (two ranges)",
+                           self.ground.digest(), f[sel], np.asarray(sleeper_x, dtype=float),
                            np.asarray(load_offsets, dtype=float), rxy, float(d))
 
+        fe = f[sel]
+        # two frequency ranges of about equal cost (the wavenumber range grows with f above
+        # ~100 Hz), one per core: the ground kernels release the GIL (BLAS, numpy)
+        split = fe <= 0.6 * fe[-1]
+        ranges = [m for m in (split, ~split) if m.any()]
+
+        def ground_mobility(r):
+            with ThreadPoolExecutor(max_workers=len(ranges)) as ex:
+                parts = list(ex.map(lambda m: self.ground.mobility(fe[m], r, d), ranges))
+            return np.concatenate(parts)
+
         def compute():
-            fe = f[sel]
-            return {"y": coupling.direct_sleeper_mobility(
-                lambda r: self.ground.mobility(fe, r, d), sleeper_x, load_offsets, rxy,
-                fe.size)}
+            return {"y": coupling.direct_sleeper_mobility(ground_mobility, sleeper_x,
+                                                          load_offsets, rxy, fe.size)}
         arrays, _ = cache.load_or_compute(key, compute)
         y = np.asarray(arrays["y"])
         full = np.zeros((f.size,) + y.shape[1:], dtype=complex)

@@ -414,52 +414,122 @@ def _v_ground_bands(fig_dir, lines, preds):
         lines.append("")
 
 
-def _v_coupling(fig_dir, lines, chain):
-    """Time series against S_vv, window on velocity against window on forces."""
+def _direct_transfer(chain, rec, f, ground=None):
+    """Effective sleeper mobilities with the ground model at every bin f and exact distance."""
     from railvib_ros import coupling as cp
-    from railvib_ros.octave import band_levels
+    g = chain.ground if ground is None else ground
+    d = chain.scenario.ground.load_diameter
+    y = np.zeros((f.size, len(chain.scenario.receivers), rec.sleeper_x.size), dtype=complex)
+    y[1:] = cp.direct_sleeper_mobility(lambda r: g.mobility(f[1:], r, d), rec.sleeper_x,
+                                       rec.load_offsets, chain.scenario.receivers.xy,
+                                       f.size - 1)
+    return y
+
+
+def _v_coupling(fig_dir, lines, chain, quick=False):
+    """Spectral path against direct evaluation, time series against S_vv, windows."""
+    import dataclasses
+
+    from railvib_ros import coupling as cp
+    from railvib_ros.octave import band_levels, third_octave_bands
     lines += [
         "## 5. Coupling checks (soft ground, 25 m/s)",
         "",
-        "Time series against spectrum: v = Σ h_i ∗ (w F_i) (impulse responses, FFT "
-        "convolution) analysed with a rectangular window, minus the band levels from "
-        "S_vv = |Σ Y_i F̃_i|²/T for the same window w on the forces (dB). The "
+        "One ground response serves both paths: the ground model at the exact load-point "
+        "distances (2080 for this geometry) on the 0.25 Hz impulse grid; h is one 4 s period "
+        "of its inverse DFT (0.25 s before t = 0) and the spectral transfer is the transform "
+        "of h at the DFT bins of the windowed forces zero-padded by 4 s (hybrid.py). The "
         "single-segment identity, Parseval and the full-matrix equality are tests "
         "(test/test_coupling.py) and benches (bench/bench_coupling.py).",
         "",
     ]
+    names = [f"{abs(y):g} m" for y in chain.scenario.receivers.y]
     rec = chain.force_record("smooth")
-    y = chain.transfer(rec)
-    curves = {0: [], 1: []}
-    for name, flat, ls in (("hann", 0.0, "-"), ("tukey", 0.6, "--"), ("tukey", 0.9, "-."),
-                           ("rectangular", 0.0, ":")):
-        f, s_vv = cp.spectral_response(rec.forces, rec.fs, y, name, flat)
-        bands = chain.bands()
-        lv = band_levels(f, s_vv, bands, rec.passage_time, rec.record_time)
-        label = name if name != "tukey" else f"Tukey ({100 * flat:.0f} % flat)"
-        for j in (0, 1):
-            curves[j].append({"x": bands.nominal, "y": lv[:, j], "ls": ls, "label": label})
-    for j in (0, 1):
-        d = abs(chain.scenario.receivers.y[j])
-        lines += [_fig(fig_dir, f"windows_smooth_{d:g}m.png", curves[j],
-                       f"Smooth track at {d:g} m: window on the forces (paper Fig. 20)",
-                       "Frequency, Hz", "Velocity level, dB re 1e-9 m/s", logx=True), ""]
+    n_fft = chain.n_fft(rec)
+    bands = chain.bands()
+    # the spectral path against the ground model evaluated directly at every DFT bin
+    bd = third_octave_bands(1.0, 63.0) if quick else bands
+    f = cp.record_freqs(n_fft, rec.fs, bd.upper[-1] + 0.5)
+    y_direct = _direct_transfer(chain, rec, f)
+    y_table = cp.sleeper_mobility(chain.table, rec.sleeper_x, rec.load_offsets,
+                                  chain.scenario.receivers.xy, f)
+    bdc = third_octave_bands(1.0, 63.0)
+    fc = f[f <= bdc.upper[-1] + 0.5]
+    g1 = dataclasses.replace(chain.ground, quadrature=chain.ground.quadrature.refined(2.0))
+    y_ref = None if quick else _direct_transfer(chain, rec, fc, g1)
+    res = {}
+    for exc in ("smooth", "total"):
+        r = chain.force_record(exc)
+        bl = chain.band_levels(r)
+
+        def lev(y, bb=bd, fr=f):
+            _, s = cp.spectral_response(r.forces, r.fs, y, bl.window, bl.flat_fraction,
+                                        n_fft=n_fft)
+            return band_levels(fr, s, bb, bl.averaging_time, n_fft / r.fs)
+        ld = lev(y_direct)
+        conv = None if y_ref is None else lev(y_direct[:fc.size], bdc, fc) - lev(y_ref, bdc, fc)
+        res[exc] = (ld, bl.levels[:len(bd)] - ld, lev(y_table) - ld, conv)
+    lines += [
+        "**Spectral path against the ground model evaluated at every DFT bin and every exact "
+        "load-point distance** (the reference, independent of the impulse responses): "
+        "level of the reference (dB re 1e-9 m/s), the chain − reference, and the former "
+        "table path (0.2 m × 0.5 Hz MobilityTable interpolated in distance and frequency in "
+        "log|Y| and unwrapped phase, `coupling.sleeper_mobility`) − reference, dB.",
+        "",
+    ]
+    for exc in ("smooth", "total"):
+        ld, dn, do, conv = res[exc]
+        lines += [f"*{exc}*", "",
+                  "| band (Hz) | " + " | ".join(f"{n}: level / chain / former" for n in names)
+                  + " |", "|---|" + "---|" * len(names)]
+        for k, fb in enumerate(bd.nominal):
+            lines.append(f"| {fb:g} | " + " | ".join(
+                f"{ld[k, j]:.1f} / {dn[k, j]:+.2f} / {do[k, j]:+.1f}"
+                for j in range(len(names))) + " |")
+        lines.append("")
+    worst = {e: (np.max(np.abs(res[e][1])), np.max(np.abs(res[e][1][res[e][0] > 0.0])),
+                 np.max(np.abs(res[e][2]))) for e in res}
+    lines += [
+        f"Reading: the chain is within {worst['smooth'][0]:.2f} dB (smooth) and "
+        f"{worst['total'][0]:.2f} dB (total) of the reference in every band listed, at every "
+        f"receiver, down to the lowest levels ({min(res['smooth'][0].min(), 0):.0f} dB): no "
+        "numerical floor appears above them. The former table path was up to "
+        f"{worst['smooth'][2]:.0f} dB off (smooth, 8-32 m, 10-25 and 63 Hz): off the track the "
+        "smooth field is the evanescent field of a load moving far below the ground's wave "
+        "speeds, Σ_i Y_i F̃_i cancels to ~1e-4 of Σ|Y_i F̃_i|, and interpolating |Y| and phase "
+        "separately makes errors of ~1e-3 that are not a wave field and do not cancel "
+        "(neither a 0.1 m nor a 0.125 Hz table removes them). Evaluating the exact distances "
+        "removes the distance interpolation; the transform of h interpolates in frequency "
+        "linearly in Y with distance-independent weights, which keeps a cancelling sum "
+        "cancelled.",
+        "",
+    ]
+    if y_ref is not None:
+        lines += ["Convergence of the reference (quadrature refined 2x: steps halved, limits "
+                  "doubled), 1-63 Hz: largest change of a band level "
+                  f"{max(np.max(np.abs(res[e][3])) for e in res):.3f} dB.", ""]
+    # time series against the spectral path
     stats = {}
     for exc in ("smooth", "total"):
-        rec = chain.force_record(exc)
-        bl = chain.band_levels(rec)
-        h, losses = chain.impulse_responses(rec)
-        w = cp.window(bl.window, rec.forces.shape[0], bl.flat_fraction)
-        lead = chain.impulse_lead(rec.fs)
-        v = cp.convolve(rec.forces * w[:, None], h, lead)
-        f, s = cp.record_psd(v, rec.fs)
-        l_ts = band_levels(f, s, bl.bands, bl.averaging_time, rec.record_time)
-        v0 = cp.convolve(rec.forces, h, lead)
-        f, s = cp.record_psd(v0, rec.fs, bl.window, bl.flat_fraction)
-        l_vw = band_levels(f, s, bl.bands, bl.averaging_time, rec.record_time)
-        names = [f"{abs(y):g} m" for y in chain.scenario.receivers.y]
-        for title, arr in ((f"{exc}: time series − S_vv (window {bl.window} on forces)",
-                            l_ts - bl.levels),
+        r = chain.force_record(exc)
+        bl = chain.band_levels(r)
+        h, losses = chain.impulse_responses(r)
+        n_t, n_s = r.forces.shape
+        w = cp.window(bl.window, n_t, bl.flat_fraction)
+        lead = chain.impulse_lead(r.fs)
+        padded = np.vstack([np.zeros((lead, n_s)), r.forces * w[:, None],
+                            np.zeros((n_fft - n_t - lead, n_s))])
+        v = cp.convolve(padded, h, lead)
+        fq, s = cp.record_psd(v, r.fs)
+        l_ts = band_levels(fq, s, bl.bands, bl.averaging_time, n_fft / r.fs)
+        v_cut = cp.convolve(r.forces * w[:, None], h, lead)
+        fq, s = cp.record_psd(v_cut, r.fs)
+        l_cut = band_levels(fq, s, bl.bands, bl.averaging_time, r.record_time)
+        v0 = cp.convolve(r.forces, h, lead)
+        fq, s = cp.record_psd(v0, r.fs, bl.window, bl.flat_fraction)
+        l_vw = band_levels(fq, s, bl.bands, bl.averaging_time, r.record_time)
+        for title, arr in ((f"{exc}: time series (whole response) − S_vv (window {bl.window} "
+                            "on forces)", l_ts - bl.levels),
                            (f"{exc}: window on the velocity − window on the forces "
                             f"({bl.window})", l_vw - bl.levels)):
             lines += [f"**{title}**, dB", "",
@@ -469,63 +539,49 @@ def _v_coupling(fig_dir, lines, chain):
                 lines.append(f"| {fb:g} | {bl.levels[k, 0]:.1f} | "
                              + " | ".join(f"{x:+.2f}" for x in arr[k]) + " |")
             lines.append("")
-        stats[exc] = (np.max(np.abs(l_ts - bl.levels)[:, 0]),
+        stats[exc] = (np.max(np.abs(l_ts - bl.levels)),
                       np.max(np.abs(l_vw - bl.levels)[:, 0]),
                       np.max(np.abs(l_vw - bl.levels)[bl.nominal >= 16.0]),
-                      np.max(np.abs(l_vw - bl.levels)[bl.nominal >= 10.0]))
-        lines += [f"Impulse-response truncation ({exc}): largest energy fraction cut before "
-                  f"−{lead / rec.fs:.2f} s {losses['acausal'].max():.2e}, after "
-                  f"{(h.shape[0] - lead) / rec.fs:.2f} s {losses['tail'].max():.2e}.", ""]
-    ts0 = max(stats[e][0] for e in stats)
+                      np.max(np.abs(l_vw - bl.levels)[bl.nominal >= 10.0]),
+                      np.max(np.abs(l_cut - bl.levels), axis=0))
+        lines += [f"Impulse responses ({exc}): {h.shape[0]} taps, largest energy fraction "
+                  f"at the ends of the period (before −{lead / (2 * r.fs):.3f} s) "
+                  f"{losses['acausal'].max():.1e} and (last {h.shape[0] // 8 / r.fs:.1f} s) "
+                  f"{losses['tail'].max():.1e}.", ""]
+    cut = ", ".join(f"{n} {stats['smooth'][4][j]:.1f}/{stats['total'][4][j]:.1f}"
+                    for j, n in enumerate(names))
     lines += [
-        f"Reading: at 0 m both paths agree within {ts0:.2f} dB in every band. Off the track "
-        "they agree within 0.2 dB where the level is within ~35 dB of the receiver's "
-        "highest band. Below that (the smooth, quasi-static field at 8–32 m and the "
-        "total below 6 Hz there, 60–80 dB below the near-track level) they differ by "
-        "the response *after the end of the record*: the time series (same length as the "
-        "force record) drops it, the single-segment DFT product Y·F̃ is the transform of "
-        "the whole response and wraps it into the record. It is small in absolute terms "
-        "but not next to an in-record field this weak; it is not a truncation of h (6 s "
-        "responses with a 2 s lead change it little) and not an error of S_vv (see the "
-        "direct evaluation below). The paper meets the same limit at low frequency off the "
-        "track (§7.4). Windowing the velocity instead of the "
-        "forces (what the analyser node does), total response: at most "
-        f"{stats['total'][1]:.2f} dB at 0 m in any band, {stats['total'][2]:.2f} dB from "
-        f"16 Hz up and {stats['total'][3]:.2f} dB from 10 Hz up at any distance; below "
+        "Reading: the whole response to the windowed forces (forces zero-padded by the lead "
+        "and the response length, FFT convolution with h) has the band levels of S_vv "
+        f"within {max(stats[e][0] for e in stats):.1e} dB in every band at every receiver, "
+        "smooth and total (the two routes share one response, so they agree to rounding). "
+        "Cut to the record length instead, the time series differs by up to (smooth/total, "
+        f"dB) {cut}: where the response outlasts the record (the weak smooth field off the "
+        "track, the total below 8 Hz there) the cut loses its end; likewise an S_vv on the "
+        "record's own bins (period T) wraps the response after the record onto its start "
+        "and samples the band energy at 1/T only, which is why the chain pads. Windowing "
+        "the velocity instead of the forces (what the analyser node does), total response: "
+        f"at most {stats['total'][1]:.2f} dB at 0 m in any band, {stats['total'][2]:.2f} dB "
+        f"from 16 Hz up and {stats['total'][3]:.2f} dB from 10 Hz up at any distance; below "
         "10 Hz off the track, and for the smooth response far from the track, it differs "
         "by up to tens of dB — which is why the paper windows the forces (its Fig. 20) and "
         "why the offline bands do too.",
         "",
     ]
-    # the spectral path against the ground model evaluated directly at every DFT bin
-    from railvib_ros.octave import third_octave_bands
-    rec = chain.force_record("total")
-    bl = chain.band_levels(rec)
-    bd = third_octave_bands(1.0, 12.5)
-    f = cp.record_freqs(rec.forces.shape[0], rec.fs, bd.upper[-1] + 0.5)
-    rxy = chain.scenario.receivers.xy
-    rr = np.hypot(rec.sleeper_x[None, :, None] - rxy[:, 0, None, None],
-                  rec.load_offsets[None, None, :] - rxy[:, 1, None, None])
-    u, inv = np.unique(np.round(rr.ravel(), 12), return_inverse=True)
-    yd = np.zeros((f.size, u.size), dtype=complex)
-    yd[1:] = chain.ground.mobility(f[1:], u, chain.scenario.ground.load_diameter)
-    y_direct = yd[:, inv.ravel()].reshape((f.size,) + rr.shape).mean(axis=-1)
-    _, s_d = cp.spectral_response(rec.forces, rec.fs, y_direct, bl.window, bl.flat_fraction)
-    l_d = band_levels(f, s_d, bd, bl.averaging_time, rec.record_time)
-    dd = bl.levels[:len(bd)] - l_d
-    lines += [
-        "**Spectral path against the ground model evaluated at every DFT bin** (total, "
-        "1–12.5 Hz, where the off-track levels are lowest): band level with the "
-        "interpolated table − with direct evaluation, dB; the largest is "
-        f"{np.max(np.abs(dd)):.3f} dB. So the low-frequency off-track differences of the "
-        "time-domain path above are the floor of that path, not errors of S_vv.",
-        "",
-        "| band (Hz) | " + " | ".join(names) + " |",
-        "|---|" + "---|" * len(names),
-    ]
-    for k, fb in enumerate(bd.nominal):
-        lines.append(f"| {fb:g} | " + " | ".join(f"{x:+.3f}" for x in dd[k]) + " |")
-    lines.append("")
+    curves = {0: [], 1: []}
+    y = chain.transfer(rec)
+    for name, flat, ls in (("hann", 0.0, "-"), ("tukey", 0.6, "--"), ("tukey", 0.9, "-."),
+                           ("rectangular", 0.0, ":")):
+        fq, s_vv = cp.spectral_response(rec.forces, rec.fs, y, name, flat, n_fft=n_fft)
+        lv = band_levels(fq, s_vv, bands, rec.passage_time, n_fft / rec.fs)
+        label = name if name != "tukey" else f"Tukey ({100 * flat:.0f} % flat)"
+        for j in (0, 1):
+            curves[j].append({"x": bands.nominal, "y": lv[:, j], "ls": ls, "label": label})
+    for j in (0, 1):
+        d = abs(chain.scenario.receivers.y[j])
+        lines += [_fig(fig_dir, f"windows_smooth_{d:g}m.png", curves[j],
+                       f"Smooth track at {d:g} m: window on the forces (paper Fig. 20)",
+                       "Frequency, Hz", "Velocity level, dB re 1e-9 m/s", logx=True), ""]
     # interpolation accuracy of the ground table
     f = np.array([1.13, 2.17, 7.33, 16.1, 41.7, 99.9, 201.3])
     r = np.array([0.3, 0.95, 8.0, 16.3, 32.1, 60.7])
@@ -536,9 +592,11 @@ def _v_coupling(fig_dir, lines, chain):
     lines += [
         f"Ground table: {len(chain.table.freqs)} frequencies ({g.table_frequency_step:g} Hz "
         f"step to {g.table_max_frequency:g} Hz) × {len(chain.table.distances)} distances "
-        f"({g.table_step:g} m); interpolated to the DFT bins (log|Y| in lg f, unwrapped "
-        "phase in f) and in distance (table). Error against direct evaluation at off-grid "
-        "points, dB (phase errors ≤ 0.06 rad up to 32 m):",
+        f"({g.table_step:g} m), interpolated in frequency (log|Y| in lg f, unwrapped "
+        "phase in f) and in distance (table) by `coupling.sleeper_mobility` — the former "
+        "path, no longer used by the chain (above): accurate pointwise, not for cancelling "
+        "sums. Error against direct evaluation at off-grid points, dB (phase errors "
+        "≤ 0.06 rad up to 32 m):",
         "",
         "| f (Hz) | " + " | ".join(f"{x:g} m" for x in r) + " |",
         "|---|" + "---|" * r.size,
@@ -610,7 +668,7 @@ def validation_report(fig_dir, doc_dir, quick=False, workers=2, progress=None):
              "stiff": predict(_scenario(CASES[8]), velocity=False)}
     _v_ground_bands(fig_dir, lines, preds)
     prog(0.6, "coupling checks")
-    _v_coupling(fig_dir, lines, chain)
+    _v_coupling(fig_dir, lines, chain, quick)
     prog(0.65, "speed")
     _v_speed(lines, quick)
     prog(0.7, "Table 4")
