@@ -551,3 +551,22 @@ def test_receivers_given_to_the_nodes_only_are_followed_by_the_launcher(ros_env)
     assert r.returncode == 0, r.stdout[-3000:]
     assert "near (4 m): overall" in r.stdout and "far (24 m): overall" in r.stdout
     assert "geophone_08m (" not in r.stdout
+
+
+def test_two_installations_side_by_side_in_namespaces(ros_env):
+    """Two sites (soft and stiff ground) in one domain, each under its own namespace."""
+    a = Graph(ros_env, "--passes", "1", "--real-time-factor", "0",
+              "--ros-args", "-r", "__ns:=/site_a")
+    b = Graph(ros_env, "--passes", "1", "--real-time-factor", "0", "--params-file",
+              "stiff_passenger", "--ros-args", "-r", "__ns:=/site_b")
+    ra, rb = a.wait(), b.wait()
+    _assert_clean(a, ra)
+    _assert_clean(b, rb)
+
+    def overall(g):
+        return [float(m) for m in re.findall(r"overall\s+([\d.]+) dB", g.output)]
+
+    la, lb = overall(a), overall(b)
+    assert len(la) == len(lb) == 4
+    assert max(abs(x - y) for x, y in zip(la, lb)) > 1.0     # different grounds
+    assert "INCOMPLETE" not in a.output + b.output
