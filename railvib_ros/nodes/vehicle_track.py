@@ -55,7 +55,7 @@ _WINDOW = 64           # blocks in flight at real-time factor 0
 _STALL = 3.0           # s without acknowledgement before the window is reopened
 _RETRIES = 200         # publish() attempts under overload (RCLError), 1 ms apart
 _SLICE = 0.02          # s of publishing per loop turn at real-time factor 0
-_SETTLE = 1.0          # s between the consumer subscribing and the first pass-by
+_SETTLE = 0.5          # s between the consumer subscribing and the first pass-by
 
 
 class VehicleTrack(Node):
