@@ -20,7 +20,7 @@ pass-by arrived, or no block came for ``_STALE`` s):
 Results of a pass-by with a lost block (a sequence gap here, or ``complete = false`` from
 upstream) carry ``complete = false``. A band without energy is published as -999 dB,
 never as NaN or -inf. Bad input (unannounced pass-by: a block that overtakes its PassBy
-is held for up to 2 s first; wrong sizes, NaN,
+is held for up to 10 s first; wrong sizes, NaN,
 other receivers than configured) is logged, counted on ``~/counters`` and dropped.
 """
 
@@ -38,6 +38,7 @@ from railvib_ros.msg import GeophoneArray, OctaveBands, PassBy, VibrationMetrics
 
 _STALE = 10.0          # s of wall time without a block before a pass-by is closed
 _KEEP_PASS_BYS = 20
+_HOLD = 10.0           # s a block may wait for its PassBy (beyond a 3 s DDS heartbeat)
 
 
 class Analyser(Node):
@@ -66,7 +67,7 @@ class Analyser(Node):
         self.diag = CounterPublisher(self, self.counters)
         watch_parameters(self, self._apply)
         self.passes = {}
-        self.pending = stream.PendingBuffer(max_age=2.0)   # blocks ahead of their PassBy
+        self.pending = stream.PendingBuffer(max_age=_HOLD)   # blocks ahead of their PassBy
         self.create_timer(0.25, self._expire_pending)
         self.current = None      # dict: asm, t_last, next_running
         self.done = set()

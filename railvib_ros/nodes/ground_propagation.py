@@ -29,7 +29,7 @@ response; vehicle_track publishes the forces that much ahead of the simulated cl
 the geophone stream itself is live.
 
 Input checks, each logged, counted on ``~/counters`` and dropped without stopping the node:
-blocks of an unannounced pass-by (a block that overtakes its PassBy is held for up to 2 s
+blocks of an unannounced pass-by (a block that overtakes its PassBy is held for up to 10 s
 first), wrong array lengths, non-finite values, a sample rate or
 sleeper layout other than announced, duplicates. A sequence gap is counted, the missing
 samples are taken as zero force (so later blocks keep their timing) and every later block
@@ -50,6 +50,7 @@ from railvib_ros import stream
 from railvib_ros.msg import GeophoneArray, PassBy, SleeperForces
 
 _KEEP_PASS_BYS = 20    # announcements remembered (the transient-local depth is 10)
+_HOLD = 10.0           # s a block may wait for its PassBy (beyond a 3 s DDS heartbeat)
 
 
 class _Geometry:
@@ -112,16 +113,15 @@ class _GroundModel:
     def _cached_responses(self, geo):
         # keyed by every input of Chain.impulse_responses and the code that computes it
         import inspect
-        from railvib_ros import coupling, hybrid
+        from railvib_ros import coupling, ground, hybrid
         from railvib_ros.io import cache
         scn = self.chain.scenario
+        # the whole source of the modules that compute h: any change there recomputes it
         key = cache.digest(
-            "ground_propagation impulse responses v2", self.chain.table.key, geo.sleeper_x,
+            "ground_propagation impulse responses v3", self.chain.table.key, geo.sleeper_x,
             geo.load_offsets, scn.receivers.xy, geo.fs, hybrid.IMPULSE_SECONDS,
-            self.chain.impulse_lead(geo.fs), inspect.getsource(coupling.impulse_from_mobility),
-            scn.ground.table_max_frequency, inspect.getsource(coupling.impulse_responses),
-            inspect.getsource(coupling.sleeper_mobility),
-            inspect.getsource(hybrid.Chain.impulse_responses))
+            self.chain.impulse_lead(geo.fs), scn.ground.table_max_frequency,
+            inspect.getsource(coupling), inspect.getsource(hybrid), inspect.getsource(ground))
         arrays, self.h_from_cache = cache.load_or_compute(
             key, lambda: {"h": self.chain.impulse_responses(geo)[0]})
         return arrays["h"]
@@ -168,7 +168,7 @@ class GroundPropagation(Node):
         self.diag = CounterPublisher(self, self.counters)
         watch_parameters(self, self._apply)
         self.passes = {}
-        self.pending = stream.PendingBuffer(max_age=2.0)   # blocks ahead of their PassBy
+        self.pending = stream.PendingBuffer(max_age=_HOLD)   # blocks ahead of their PassBy
         self.create_timer(0.25, self._expire_pending)
         self.current = None     # dict: info, tracker, convolver, complete
         self.skipping = None    # pass-by id joined mid-stream
