@@ -66,7 +66,7 @@ class Listener:
         self._run = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
-        time.sleep(1.0)    # be discovered before the graph streams (not part of the timing)
+        time.sleep(2.0)    # be discovered before the graph streams (not part of the timing)
 
     def _cb(self, topic):
         def cb(msg):
@@ -116,7 +116,8 @@ def bench_one_pass(env, runs):
     hybrid.Chain(scn).table             # warm the on-disk ground-table cache
     print(f"  ground table ready (cache warm) in {time.perf_counter() - t0:.2f} s")
     times, exits, ok = [], [], True
-    for r in range(runs):
+    r = retries = 0
+    while r < runs:
         lis = Listener({"octave_bands": OctaveBands, "geophones/velocity": GeophoneArray,
                         "sleeper_forces": SleeperForces})
         t_start = time.time()
@@ -124,6 +125,13 @@ def bench_one_pass(env, runs):
         t_exit = time.time() - t_start
         time.sleep(0.5)
         lis.close()
+        n_f, n_v = len(lis.msgs["sleeper_forces"]), len(lis.msgs["geophones/velocity"])
+        if rc == 0 and (n_f != n_v or n_f == 0) and retries < 2:
+            # this listener was not matched in time (DDS discovery), not a graph fault
+            print(f"  run {r}: bench listener got {n_f} force / {n_v} velocity blocks: "
+                  "not discovered in time, run repeated")
+            retries += 1
+            continue
         bands = [m for m in lis.msgs["octave_bands"] if not m.running]
         if rc != 0 or len(bands) != len(scn.receivers):
             print(f"  run {r}: FAILED (status {rc}, {len(bands)} bands)\n{out[-3000:]}")
@@ -133,6 +141,7 @@ def bench_one_pass(env, runs):
         exits.append(t_exit)
         print(f"  run {r}: last OctaveBands {t_last:.2f} s after start, launcher exited "
               f"after {t_exit:.2f} s")
+        r += 1
     # equality check of the last run against the offline chain of the same forces
     n_s = len(lis.msgs["sleeper_forces"][0].sleeper_x)
     f = np.vstack([np.frombuffer(m.forces).reshape(-1, n_s) for m in lis.msgs["sleeper_forces"]])

@@ -114,7 +114,7 @@ class Listener:
         self._run = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
-        time.sleep(1.0)    # let this participant be discovered before the graph streams
+        time.sleep(2.0)    # let this participant be discovered before the graph streams
 
     def _cb(self, topic):
         def cb(msg):
