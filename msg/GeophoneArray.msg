@@ -1,5 +1,14 @@
 # One block of ground velocity at the virtual geophones, for one pass-by.
-# Published by ground_propagation on `geophones/velocity`.
+# Published by ground_propagation on two topics:
+# * `geophones/velocity` (window = ""): the sensor stream, the response to the
+#   UNWINDOWED forces, what a geophone records; blocks aligned with the force blocks
+#   (block k covers the samples of force block k).
+# * `geophones/analysis` (window = "hann", "tukey" or "rectangular"): the analysis stream,
+#   the response to the forces multiplied by the pass-by's analysis window (PassBy.window
+#   over PassBy.n_samples), continued with zero force until the whole response is out.
+#   Its record starts `lead` (0.25 s) before the first force sample and has the length of
+#   the offline spectral DFT (hybrid.spectral_length: record + 4 s response, a fast size),
+#   so its periodogram (no further window) is the offline S_vv = |sum_i Y_i F_i|^2/T.
 #
 # header.stamp:    simulated time of the first sample of the block
 # header.frame_id: the track frame (see SleeperForces)
@@ -9,6 +18,9 @@ uint32 pass_by_id          # matches PassBy.id
 uint32 sequence            # block number within the pass-by, 0, 1, 2, ... (gaps = data loss)
 bool last                  # true on the final block of the pass-by
 bool complete              # false if an input gap was detected upstream in this pass-by
+string window              # "" = sensor stream (unwindowed forces); else the force window
+                           # of the analysis stream: "hann", "tukey" or "rectangular"
+float64 window_flat_fraction  # flat fraction of the Tukey force window (0 otherwise)
 
 float64 sample_rate        # Hz
 uint32 n_samples           # samples in this block

@@ -212,7 +212,7 @@ class Chain:
 
     def impulse_lead(self, fs):
         """Return the samples kept before t = 0 in :meth:`impulse_responses` (the latency)."""
-        return int(round(IMPULSE_LEAD_SECONDS * fs))
+        return impulse_lead(fs)
 
     def n_fft(self, rec):
         """DFT length of the spectral path: record + impulse-response length (a fast size).
@@ -222,9 +222,7 @@ class Chain:
         record does not wrap round onto its start) and equals the spectrum of the velocity
         time series :func:`coupling.convolve` computes from the same windowed forces.
         """
-        from scipy import fft as sfft
-        n = rec.forces.shape[0] + int(round(IMPULSE_SECONDS * rec.fs))
-        return sfft.next_fast_len(n, real=True)
+        return spectral_length(rec.forces.shape[0], rec.fs)
 
     def _n_f(self, rec):
         """Bins kept: up to the upper edge of the highest band (within the table)."""
@@ -417,6 +415,21 @@ class Prediction:
             for j, name in enumerate(rec.names):
                 for b, f in enumerate(bl.nominal):
                     yield exc, name, abs(rec.y[j]), float(f), float(bl.levels[b, j])
+
+
+def impulse_lead(fs):
+    """Return the samples the impulse responses keep before t = 0 at ``fs`` Hz."""
+    return int(round(IMPULSE_LEAD_SECONDS * fs))
+
+
+def spectral_length(n_samples, fs):
+    """DFT length of the spectral path for a record of ``n_samples`` at ``fs`` Hz.
+
+    :meth:`Chain.n_fft`: record + IMPULSE_SECONDS, a fast size. Also the length of the
+    analysis stream of the nodes (the whole response to the windowed forces).
+    """
+    from scipy import fft as sfft
+    return sfft.next_fast_len(int(n_samples) + int(round(IMPULSE_SECONDS * fs)), real=True)
 
 
 def force_record(scenario, excitation):

@@ -442,6 +442,13 @@ class SparseBlockConvolver:
             sfft.rfft(h, n=self.n_fft, axis=0).transpose(1, 0, 2))
         self.reset()
 
+    def twin(self):
+        """Return a second convolver of the same responses (shared), in zero state."""
+        import copy
+        other = copy.copy(self)
+        other.reset()
+        return other
+
     def reset(self):
         """Forget the past: the next block starts from zero state."""
         self._tail = np.zeros((self.n_taps - 1, self.n_receivers))
@@ -469,6 +476,48 @@ class SparseBlockConvolver:
         y[:self.n_taps - 1] += self._tail
         self._tail = y[n_b:].copy()
         return y[:n_b]
+
+
+class BlockWindow:
+    """A record's analysis window applied block by block at the blocks' sample offsets.
+
+    ``apply(block, start)`` returns ``block * w[start:start + n]`` (per channel), with
+    ``w`` = :func:`railvib_ros.coupling.window` (``name``, ``n_samples``,
+    ``flat_fraction``): the blocks of a record windowed one by one equal the windowed
+    record.
+    """
+
+    def __init__(self, name, n_samples, flat_fraction=0.0):
+        """Build the window of a record of ``n_samples``."""
+        from railvib_ros.coupling import window
+        self.name = str(name)
+        self.flat_fraction = float(flat_fraction) if self.name == "tukey" else 0.0
+        self.w = window(self.name, int(n_samples), float(flat_fraction))
+
+    def apply(self, block, start):
+        """Return ``block`` (n, n_channels) times the window at samples start … start+n."""
+        block = np.asarray(block, dtype=float)
+        start = int(start)
+        if start < 0 or start + block.shape[0] > self.w.size:
+            raise ValueError(f"block of {block.shape[0]} samples at {start} is outside the "
+                             f"record of {self.w.size} samples")
+        return block * self.w[start:start + block.shape[0], None]
+
+
+def analysis_info(info, n_samples, lead):
+    """PassByInfo of the analysis stream of pass-by ``info``.
+
+    The whole response to the windowed forces, ``n_samples`` long (the spectral DFT
+    length, :func:`railvib_ros.hybrid.spectral_length`), starting ``lead`` samples before
+    the first force sample; same id, block length, sample rate and window.
+    """
+    import dataclasses
+    n_samples, lead = int(n_samples), int(lead)
+    if n_samples < info.n_samples + lead:
+        raise ValueError(f"analysis record of {n_samples} samples is shorter than the "
+                         f"record + lead = {info.n_samples + lead}")
+    return dataclasses.replace(info, n_samples=n_samples,
+                               start_time=info.start_time - lead / info.sample_rate)
 
 
 class PendingBuffer:

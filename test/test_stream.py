@@ -248,3 +248,45 @@ def test_lead_aligner_undoes_the_lead_in_the_input_blocks(lead):
     assert [k for k, _ in got] == list(range(11))
     assert [b.shape[0] for _, b in got] == [100] * 10 + [50]
     np.testing.assert_array_equal(np.vstack([b for _, b in got]), x)
+
+
+@pytest.mark.parametrize("name,flat", [("hann", 0.0), ("tukey", 0.6), ("rectangular", 0.0)])
+def test_windowed_blocks_through_a_twin_convolver_give_the_padded_analysis_record(name, flat):
+    # what ground_propagation streams on geophones/analysis: each force block times the
+    # record's window at its offsets, through a second convolver of the same responses,
+    # re-blocked to the analysis record (lead 0: the raw output), zero input after the
+    # last block until the record is full = convolve() of the windowed forces padded by
+    # the lead before and to n_fft after (test_hybrid's construction, PSD = S_vv)
+    from railvib_ros.coupling import convolve, window
+    rng = np.random.default_rng(3)
+    n_t, n_s, n_rec, n_taps, lead, bl = 530, 6, 3, 80, 20, 64
+    forces = rng.standard_normal((n_t, n_s))
+    forces[:, 0] = 0.0
+    h = rng.standard_normal((n_taps, n_s, n_rec))
+    n_fft = n_t + n_taps + 7
+    info = stream.PassByInfo(id=1, n_samples=n_t, block_length=bl, sample_rate=100.0,
+                             start_time=5.0, window=name, window_flat_fraction=flat)
+    ainfo = stream.analysis_info(info, n_fft, lead)
+    assert ainfo.n_samples == n_fft and ainfo.start_time == pytest.approx(5.0 - 0.2)
+    assert ainfo.block_length == bl and ainfo.window == name
+    conv = stream.SparseBlockConvolver(h, bl)
+    aconv = conv.twin()
+    assert aconv._H is conv._H
+    bw = stream.BlockWindow(name, n_t, flat)
+    aligner = stream.LeadAligner(0, n_fft, bl, n_rec)
+    out = []
+    for sl in stream.block_slices(n_t, bl):
+        conv.process(forces[sl])             # the sensor stream's state is separate
+        out += aligner.push(aconv.process(bw.apply(forces[sl], sl.start)))
+    while aligner.remaining:
+        out += aligner.push(aconv.process(np.zeros((min(bl, aligner.remaining), n_s))))
+    assert [k for k, _ in out] == list(range(ainfo.n_blocks))
+    v = np.vstack([b for _, b in out])
+    w = window(name, n_t, flat)
+    padded = np.vstack([np.zeros((lead, n_s)), forces * w[:, None],
+                        np.zeros((n_fft - n_t - lead, n_s))])
+    np.testing.assert_allclose(v, convolve(padded, h, lead), atol=1e-10)
+    with pytest.raises(ValueError):
+        bw.apply(forces[:10], n_t - 5)
+    with pytest.raises(ValueError):
+        stream.analysis_info(info, n_t + lead - 1, lead)
