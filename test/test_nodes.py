@@ -148,6 +148,7 @@ def _msg_types():
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import String
     return dict(pass_by=PassBy, sleeper_forces=SleeperForces, velocity=GeophoneArray,
+                analysis=GeophoneArray,
                 bands=OctaveBands, metrics=VibrationMetrics, levels=PointCloud2,
                 string=String)
 
@@ -155,7 +156,8 @@ def _msg_types():
 def _topics(*names, counters=()):
     t = _msg_types()
     table = {"pass_by": t["pass_by"], "sleeper_forces": t["sleeper_forces"],
-             "geophones/velocity": t["velocity"], "octave_bands": t["bands"],
+             "geophones/velocity": t["velocity"], "geophones/analysis": t["analysis"],
+             "octave_bands": t["bands"],
              "metrics": t["metrics"], "geophones/levels": t["levels"]}
     out = {n: table[n] for n in names}
     for node in counters:
@@ -181,12 +183,17 @@ def _assert_clean(graph, rc):
 # --------------------------------------------------------------------------- tests
 
 def test_streamed_bands_equal_offline_bands(ros_env):
-    """Two pass-bys at real-time factor 0: forces, velocities and bands equal offline."""
+    """Two pass-bys at real-time factor 0: forces, velocities and bands equal offline.
+
+    The bands of every receiver of both pass-bys equal the offline spectral path
+    (hybrid.Chain.band_levels: forces → S_vv = |Σ Y_i F̃_i|²/T → bands) of the same
+    pass-by's forces (same seed) within 0.1 dB.
+    """
     from railvib_ros import coupling, hybrid, octave, stream
     from railvib_ros.config import load_scenario
 
-    lis = Listener(_topics("pass_by", "sleeper_forces", "geophones/velocity", "octave_bands",
-                           "metrics", "geophones/levels"))
+    lis = Listener(_topics("pass_by", "sleeper_forces", "geophones/velocity",
+                           "geophones/analysis", "octave_bands", "metrics", "geophones/levels"))
     try:
         g = Graph(ros_env, "--passes", "2", "--real-time-factor", "0")
         rc = g.wait()
@@ -240,19 +247,49 @@ def test_streamed_bands_equal_offline_bands(ros_env):
     v_str = -np.vstack([np.frombuffer(m.velocities).reshape(-1, len(names)) for m in vel[0]])
     rel = np.sqrt(np.mean((v_str - v_off) ** 2, axis=0) / np.mean(v_off ** 2, axis=0))
     assert np.all(rel < 1e-6), rel
-    # bands = offline band levels of the offline velocity, within 0.1 dB
-    bands = octave.third_octave_bands(scn.analysis.band_min, scn.analysis.band_max)
+    assert all(m.window == "" for m in vel[0])           # the sensor stream
+    # the analysis stream: the whole response to the windowed forces, from -lead, n_fft long
     window, flat = scn.analysis.window_for("total")
-    ref = octave.record_band_levels(v_off, rec.fs, bands, rec.passage_time, window, flat)
+    lead, n_fft = chain.impulse_lead(rec.fs), chain.n_fft(rec)
+    ana = [m for m in lis.msgs["geophones/analysis"] if m.pass_by_id == 0]
+    bl_len = scn.stream.block_length
+    assert [m.sequence for m in ana] == list(range(-(-n_fft // bl_len)))
+    assert ana[-1].last and all(m.complete for m in ana)
+    assert all(m.window == window for m in ana)
+    t0 = stamp_s(passes[0].start_time) - lead / rec.fs
+    assert stamp_s(ana[0].header.stamp) == pytest.approx(t0, abs=1e-9)
+    a_str = -np.vstack([np.frombuffer(m.velocities).reshape(-1, len(names)) for m in ana])
+    w = coupling.window(window, rec.forces.shape[0], flat)
+    n_t = rec.forces.shape[0]
+    padded = np.vstack([np.zeros((lead, n_s)), rec.forces * w[:, None],
+                        np.zeros((n_fft - n_t - lead, n_s))])
+    a_off = coupling.convolve(padded, h, lead)
+    rel = np.sqrt(np.mean((a_str - a_off) ** 2, axis=0) / np.mean(a_off ** 2, axis=0))
+    assert np.all(rel < 1e-6), rel
+    # bands = the offline spectral path (S_vv) of the same forces, within 0.1 dB, every
+    # receiver of both pass-bys (pass-by 1: its own seed)
+    bands = octave.third_octave_bands(scn.analysis.band_min, scn.analysis.band_max)
+    diffs = []
+    for i in (0, 1):
+        scn_i = load_scenario_from_text(passes[i].config_yaml)
+        chain_i = chain if i == 0 else hybrid.Chain(scn_i)
+        rec_i = rec if i == 0 else chain_i.force_record("total")
+        ref = chain_i.band_levels(rec_i)
+        got = {m.receiver: m for m in _final_bands(lis, i)}
+        assert sorted(got) == sorted(names)
+        for j, name in enumerate(names):
+            m = got[name]
+            assert m.complete and not m.running and m.excitation == "total"
+            assert m.config_digest == passes[i].config_digest
+            assert m.window == ref.window
+            assert m.window_flat_fraction == pytest.approx(ref.flat_fraction)
+            np.testing.assert_allclose(m.frequencies, bands.nominal)
+            diffs.append(np.max(np.abs(np.array(m.levels) - ref.levels[:, j])))
+            assert diffs[-1] < 0.1, (i, name, np.array(m.levels) - ref.levels[:, j])
+            assert m.averaging_time == pytest.approx(ref.averaging_time)
+            assert m.record_time == pytest.approx(chain_i.n_fft(rec_i) / rec_i.fs)
+    print(f"analyser vs S_vv path: max |difference| {max(diffs):.2e} dB")
     got = {m.receiver: m for m in _final_bands(lis, 0)}
-    assert sorted(got) == sorted(names)
-    for j, name in enumerate(names):
-        m = got[name]
-        assert m.complete and not m.running and m.excitation == "total"
-        assert m.config_digest == passes[0].config_digest
-        np.testing.assert_allclose(m.frequencies, bands.nominal)
-        assert np.max(np.abs(np.array(m.levels) - ref.levels[:, j])) < 0.1
-        assert m.averaging_time == pytest.approx(rec.passage_time)
     # metrics of the same record
     from railvib_ros import metrics
     mt = metrics.vibration_metrics(v_off, rec.fs, averaging_time=rec.passage_time)
@@ -268,8 +305,15 @@ def test_streamed_bands_equal_offline_bands(ros_env):
     assert [f.name for f in pc.fields] == ["x", "y", "z", "level"]
     pts = np.frombuffer(bytes(pc.data), np.float32).reshape(-1, 4)
     np.testing.assert_allclose(pts[:, 1], scn.receivers.y)
-    lv0 = [stream.overall_level(got[n].levels) for n in names]
+    # its level: the energy sum of the bands of the sensor stream (windowed velocity)
+    ref_v = octave.record_band_levels(v_off, rec.fs, bands, rec.passage_time, window, flat)
+    lv0 = [stream.overall_level(ref_v.levels[:, j]) for j in range(len(names))]
     np.testing.assert_allclose(pts[:, 3], lv0, atol=1e-3)
+
+
+def stamp_s(t):
+    """Float seconds of a builtin_interfaces/Time."""
+    return t.sec + t.nanosec * 1e-9
 
 
 def load_scenario_from_text(text):

@@ -61,6 +61,7 @@ QOS = {
     "pass_by": _qos(10, transient_local=True),
     "sleeper_forces": _qos(1000),
     "geophones/velocity": _qos(1000),
+    "geophones/analysis": _qos(1000),
     "octave_bands": _qos(100, transient_local=True),
     "metrics": _qos(100, transient_local=True),
     "geophones/levels": _qos(10),

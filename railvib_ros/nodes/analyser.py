@@ -2,26 +2,34 @@
 
 ``ros2 run railvib_ros analyser``
 
-Subscribes ``pass_by`` (transient local) and ``geophones/velocity``; publishes, when a
-pass-by's record is complete (its last block arrived) or abandoned (a block of a later
-pass-by arrived, or no block came for ``_STALE`` s):
+Subscribes ``pass_by`` (transient local), ``geophones/velocity`` (the sensor stream: the
+response to the unwindowed forces) and ``geophones/analysis`` (the response to the
+windowed forces, :mod:`railvib_ros.nodes.ground_propagation`); publishes, when both streams
+of a pass-by are complete (their last blocks arrived) or abandoned (a block of a later
+pass-by arrived on a stream not yet finished, or no block came for ``_STALE`` s):
 
 * ``octave_bands`` (railvib_ros/OctaveBands, transient local, depth 100): one message per
-  receiver, the one-third octave band levels of the velocity record, computed by
-  :func:`railvib_ros.octave.record_band_levels` with the window announced in the PassBy
-  and the averaging time of ``analysis.averaging`` (the passage time by default);
-  with ``analysis.running_interval`` = N > 0 also interim levels (``running = true``) of
-  the record so far every N s of simulated time (averaging time = the time so far);
-* ``metrics`` (railvib_ros/VibrationMetrics): PPV, rms over the passage time, maximum 1 s
-  running rms and its level, VDV (:func:`railvib_ros.metrics.vibration_metrics`);
+  receiver, the one-third octave band levels of the analysis record with no further
+  window (:func:`railvib_ros.octave.record_band_levels`, rectangular; averaging time of
+  ``analysis.averaging``, the passage time by default; record time = the analysis record,
+  :func:`railvib_ros.hybrid.spectral_length` samples): equal to the offline spectral path
+  :meth:`railvib_ros.hybrid.Chain.band_levels` (forces → S_vv → bands) of the same forces.
+  ``window``/``window_flat_fraction`` state the window on the forces. With
+  ``analysis.running_interval`` = N > 0 also interim levels (``running = true``) of the
+  analysis record so far every N s of it (averaging time = record time = the time so far);
+* ``metrics`` (railvib_ros/VibrationMetrics), from the sensor stream: PPV, rms over the
+  passage time, maximum 1 s running rms and its level, VDV
+  (:func:`railvib_ros.metrics.vibration_metrics`);
 * ``geophones/levels`` (sensor_msgs/PointCloud2, frame ``track``): one point per receiver,
-  fields x, y, z (m) and level (float32, dB re 1e-9 m/s: the energy sum of the bands).
+  fields x, y, z (m) and level (float32, dB re 1e-9 m/s: the energy sum of the bands of
+  the sensor stream's record, windowed by the pass-by's window).
 
-Results of a pass-by with a lost block (a sequence gap here, or ``complete = false`` from
-upstream) carry ``complete = false``. A band without energy is published as -999 dB,
-never as NaN or -inf. Bad input (unannounced pass-by: a block that overtakes its PassBy
-is held for up to 10 s first; wrong sizes, NaN,
-other receivers than configured) is logged, counted on ``~/counters`` and dropped.
+Results of a pass-by with a lost block (a sequence gap in either stream here, or
+``complete = false`` from upstream) carry ``complete = false``. A band without energy is
+published as -999 dB, never as NaN or -inf. Bad input (unannounced pass-by: a block that
+overtakes its PassBy is held for up to 10 s first; wrong sizes, NaN, other receivers than
+configured, an analysis block of another window than announced) is logged, counted on
+``~/counters`` and dropped.
 """
 
 import sys
@@ -33,7 +41,7 @@ from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenari
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from railvib_ros import metrics, octave, stream
+from railvib_ros import hybrid, metrics, octave, stream
 from railvib_ros.msg import GeophoneArray, OctaveBands, PassBy, VibrationMetrics
 
 _STALE = 10.0          # s of wall time without a block before a pass-by is closed
@@ -56,7 +64,8 @@ class Analyser(Node):
         self.receiver_names = list(rec.names)
         self.receiver_xyz = np.column_stack([rec.x, rec.y, rec.z]).astype(float)
         self.counters = stream.Counters(
-            "blocks_in", "dropped_unknown_pass_by", "dropped_size", "dropped_nan",
+            "blocks_in", "analysis_blocks_in", "dropped_unknown_pass_by", "dropped_size",
+            "dropped_nan",
             "dropped_length", "dropped_receivers", "dropped_old", "dropped_mid_pass_by",
             "gaps", "blocks_lost", "pass_bys_complete", "pass_bys_incomplete",
             "running_results")
@@ -69,12 +78,15 @@ class Analyser(Node):
         self.passes = {}
         self.pending = stream.PendingBuffer(max_age=_HOLD)   # blocks ahead of their PassBy
         self.create_timer(0.25, self._expire_pending)
-        self.current = None      # dict: asm, t_last, next_running
+        self.ainfo = {}          # pass-by id → PassByInfo of its analysis stream
+        self.open = {}           # pass-by id → dict: v, a (assemblers), t_last, next_running
         self.done = set()
         self.skipping = None
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
                                  QOS["geophones/velocity"])
+        self.create_subscription(GeophoneArray, "geophones/analysis", self._on_analysis,
+                                 QOS["geophones/analysis"])
         self.create_timer(1.0, self._check_stale)
 
     # ------------------------------------------------------------------ callbacks
@@ -94,6 +106,9 @@ class Analyser(Node):
                 passage_time=msg.passage_time, excitation=msg.excitation,
                 window=msg.window, window_flat_fraction=msg.window_flat_fraction,
                 config_digest=msg.config_digest, seed=msg.seed)
+            ainfo = stream.analysis_info(
+                info, hybrid.spectral_length(info.n_samples, info.sample_rate),
+                hybrid.impulse_lead(info.sample_rate))
         except ValueError as exc:
             self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
@@ -101,39 +116,53 @@ class Analyser(Node):
         if old is not None and old != info:
             # the same id announcing another pass-by: vehicle_track was restarted
             self.get_logger().info(f"pass-by {info.id} announced anew: a new stream")
-            if self.current is not None and self.current["asm"].info.id == info.id:
-                self._finalise()
+            if info.id in self.open:
+                self._finalise(info.id)
             self.done.discard(info.id)
             if self.skipping == info.id:
                 self.skipping = None
         self.passes[info.id] = info
+        self.ainfo[info.id] = ainfo
         while len(self.passes) > _KEEP_PASS_BYS:
+            self.ainfo.pop(min(self.passes), None)
             self.passes.pop(min(self.passes))
-        for m in self.pending.pop(info.id):      # blocks that overtook their announcement
-            self._on_velocity(m, counted=True)
+        for key, m in self.pending.pop(info.id):  # blocks that overtook their announcement
+            self._on_block(m, key, counted=True)
         # the announcement of the next pass-by does not close the current one: its last
         # blocks may still be on their way through ground_propagation
 
     def _on_velocity(self, msg, counted=False):
+        self._on_block(msg, "v", counted)
+
+    def _on_analysis(self, msg, counted=False):
+        self._on_block(msg, "a", counted)
+
+    def _on_block(self, msg, key, counted=False):
+        """Take a block of the sensor (``key`` "v") or analysis (``key`` "a") stream."""
         if not counted:
-            self.counters.inc("blocks_in")
+            self.counters.inc("blocks_in" if key == "v" else "analysis_blocks_in")
         pid, seq = msg.pass_by_id, msg.sequence
         info = self.passes.get(pid)
         if info is None:
             if self.passes and pid <= max(self.passes):
                 self._unknown(pid, seq)           # older than what is announced: never will be
             else:
-                for k, m in self.pending.add(pid, msg, time.monotonic()):
-                    self._unknown(k, m.sequence)
+                for k, m in self.pending.add(pid, (key, msg), time.monotonic()):
+                    self._unknown(k, m[1].sequence)
             return
+        sinfo = info if key == "v" else self.ainfo[pid]
         n_rec = len(self.receiver_names)
         if list(msg.receiver_names) != self.receiver_names:
             self._drop("dropped_receivers", f"pass-by {pid} block {seq}: receivers "
                        f"{list(msg.receiver_names)}, configured {self.receiver_names}")
             return
         try:
+            if key == "a" and msg.window != info.window:
+                raise stream.MalformedBlock(
+                    "size", f"analysis block with window {msg.window!r}, announced "
+                    f"{info.window!r}")
             block = stream.check_block(read(msg.velocities), msg.n_samples, n_rec,
-                                       expected_n_samples=info.block_size(seq),
+                                       expected_n_samples=sinfo.block_size(seq),
                                        what="velocities")
         except stream.MalformedBlock as exc:
             self._drop("dropped_" + exc.reason, f"pass-by {pid} block {seq} dropped: {exc}")
@@ -141,14 +170,8 @@ class Analyser(Node):
         if pid in self.done or self.skipping == pid:
             self.counters.inc("dropped_old")
             return
-        cur = self.current
-        if cur is None or cur["asm"].info.id != pid:
-            if cur is not None:
-                # blocks arrive in order: the rest of the current pass-by is lost
-                self.get_logger().warning(
-                    f"pass-by {pid} started before pass-by {cur['asm'].info.id} ended: "
-                    "closing it as incomplete")
-                self._finalise()
+        cur = self.open.get(pid)
+        if cur is None:
             if seq != 0:
                 self.skipping = pid
                 self.counters.inc("dropped_mid_pass_by")
@@ -156,75 +179,95 @@ class Analyser(Node):
                     f"joined pass-by {pid} at block {seq}: skipping to the next pass-by")
                 return
             interval = self.scenario.analysis.running_interval
-            cur = self.current = {"asm": stream.BlockAssembler(info, n_rec),
-                                  "next_running": interval if interval > 0 else np.inf}
+            cur = self.open[pid] = {
+                "v": stream.BlockAssembler(info, n_rec),
+                "a": stream.BlockAssembler(self.ainfo[pid], n_rec),
+                "next_running": interval if interval > 0 else np.inf}
+        for q in sorted(self.open):
+            if q < pid and not self.open[q][key].finished:
+                # blocks of one stream arrive in order: the rest of pass-by q is lost
+                self.get_logger().warning(
+                    f"pass-by {pid} started before pass-by {q} ended: closing it as "
+                    "incomplete")
+                self._finalise(q)
         cur["t_last"] = time.monotonic()
-        status = cur["asm"].add(seq, block, last=msg.last, upstream_complete=msg.complete)
+        asm = cur[key]
+        status = asm.add(seq, block, last=msg.last, upstream_complete=msg.complete)
         if status.kind in ("old", "beyond"):
             self._drop("dropped_old", f"pass-by {pid} block {seq} dropped ({status.kind})")
             return
         if status.missing:
             self.counters.inc("gaps")
             self.counters.inc("blocks_lost", len(status.missing))
+            what = "velocity" if key == "v" else "analysis"
             self.get_logger().warning(
-                f"pass-by {pid}: sequence gap, velocity blocks {list(status.missing)} lost; "
+                f"pass-by {pid}: sequence gap, {what} blocks {list(status.missing)} lost; "
                 "results marked incomplete")
-        asm = cur["asm"]
-        if asm.finished:
-            self._finalise()
+        if cur["v"].finished and cur["a"].finished:
+            self._finalise(pid)
+            return
+        if key != "a":
             return
         elapsed = asm.samples_received / info.sample_rate
         if elapsed >= cur["next_running"]:
             interval = self.scenario.analysis.running_interval
             cur["next_running"] = (np.floor(elapsed / interval) + 1) * interval
-            self._publish_bands(asm, running=True)
+            self._publish_bands(cur, running=True)
             self.counters.inc("running_results")
 
     def _check_stale(self):
-        cur = self.current
-        if cur is not None and time.monotonic() - cur.get("t_last", 0.0) > _STALE:
-            self.get_logger().warning(
-                f"pass-by {cur['asm'].info.id}: no block for {_STALE:g} s, closing it as "
-                "incomplete")
-            self._finalise()
+        for pid in sorted(self.open):
+            if time.monotonic() - self.open[pid].get("t_last", 0.0) > _STALE:
+                self.get_logger().warning(
+                    f"pass-by {pid}: no block for {_STALE:g} s, closing it as incomplete")
+                self._finalise(pid)
 
     # ------------------------------------------------------------------ results
-    def _finalise(self):
-        asm = self.current["asm"]
-        self.current = None
+    def _finalise(self, pid):
+        cur = self.open.pop(pid)
+        asm = cur["v"]
         info = asm.info
         self.done.add(info.id)
         if len(self.done) > 4 * _KEEP_PASS_BYS:
             self.done.discard(min(self.done))
-        complete = asm.finish()
+        complete_v, complete_a = asm.finish(), cur["a"].finish()
+        complete = complete_v and complete_a
         self.counters.inc("pass_bys_complete" if complete else "pass_bys_incomplete")
-        levels = self._publish_bands(asm, running=False)
+        levels = self._publish_bands(cur, running=False)
         self._publish_metrics(asm, complete)
-        self._publish_levels(asm, levels)
+        self._publish_levels(asm)
         self.diag.update(force=True)
         overall = ", ".join(f"{n} {stream.overall_level(levels[:, j]):.1f} dB"
                             for j, n in enumerate(self.receiver_names))
+        n_got = asm.n_received + cur["a"].n_received
+        n_all = info.n_blocks + cur["a"].info.n_blocks
         self.get_logger().info(
             f"pass-by {info.id} ({info.excitation}, {'complete' if complete else 'INCOMPLETE'}"
-            f", {asm.n_received}/{info.n_blocks} blocks): {overall}")
+            f", {n_got}/{n_all} blocks): {overall}")
 
     def _averaging_time(self, info):
         if self.scenario.analysis.averaging == "passage" and info.passage_time > 0:
             return info.passage_time
         return info.record_time
 
-    def _publish_bands(self, asm, running):
-        info = asm.info
-        n = asm.samples_received if running else info.n_samples
-        v = asm.data[:n]
-        t_rec = n / info.sample_rate
+    def _publish_bands(self, cur, running):
+        """Bands of the analysis record (the response to the windowed forces), no window.
+
+        Its periodogram is the offline S_vv; the band energy over the averaging time with
+        the record time of the record (:func:`railvib_ros.octave.record_band_levels`,
+        rectangular): the levels of :meth:`railvib_ros.hybrid.Chain.band_levels`.
+        """
+        asm = cur["a"]
+        ainfo, info = asm.info, cur["v"].info
+        n = asm.samples_received if running else ainfo.n_samples
+        t_rec = n / ainfo.sample_rate
         t_avg = t_rec if running else self._averaging_time(info)
-        bl = octave.record_band_levels(v, info.sample_rate, self.bands, t_avg,
-                                       window=info.window,
-                                       flat_fraction=info.window_flat_fraction)
+        bl = octave.record_band_levels(asm.data[:n], ainfo.sample_rate, self.bands, t_avg,
+                                       window="rectangular")
         levels = np.where(np.isfinite(bl.levels), bl.levels, -999.0)   # never publish NaN
-        complete = asm.complete if running else asm.finish()
-        t_end = stamp(info.start_time + t_rec)
+        complete = asm.complete and cur["v"].complete
+        t_end = stamp(ainfo.start_time + t_rec)
+        flat = float(info.window_flat_fraction) if info.window == "tukey" else 0.0
         for j, name in enumerate(self.receiver_names):
             m = OctaveBands()
             m.header.stamp = t_end
@@ -239,8 +282,8 @@ class Analyser(Node):
             m.reference_velocity = float(bl.reference_velocity)
             m.averaging_time = float(t_avg)
             m.record_time = float(t_rec)
-            m.window = bl.window
-            m.window_flat_fraction = float(bl.flat_fraction)
+            m.window = info.window              # the window on the forces
+            m.window_flat_fraction = flat
             m.running = bool(running)
             m.complete = bool(complete)
             m.config_digest = info.config_digest
@@ -270,7 +313,14 @@ class Analyser(Node):
             m.config_digest = info.config_digest
             self.pub_metrics.publish(m)
 
-    def _publish_levels(self, asm, levels):
+    def _publish_levels(self, asm):
+        # from the sensor stream: the energy sum of the bands of the geophone record (the
+        # velocity windowed by the pass-by's window), what a trackside monitor shows
+        info = asm.info
+        bl = octave.record_band_levels(asm.data, info.sample_rate, self.bands,
+                                       self._averaging_time(info), window=info.window,
+                                       flat_fraction=info.window_flat_fraction)
+        levels = np.where(np.isfinite(bl.levels), bl.levels, -999.0)
         overall = np.array([stream.overall_level(levels[:, j])
                             for j in range(levels.shape[1])])
         pts = np.column_stack([self.receiver_xyz, overall]).astype(np.float32)
@@ -293,7 +343,7 @@ class Analyser(Node):
                    f"velocity block {seq} of unannounced pass-by {pid} dropped")
 
     def _expire_pending(self):
-        for pid, m in self.pending.expire(time.monotonic()):
+        for pid, (_, m) in self.pending.expire(time.monotonic()):
             self._unknown(pid, m.sequence)
 
     def _drop(self, counter, text):

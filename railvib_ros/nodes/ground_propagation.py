@@ -6,7 +6,20 @@ Subscribes ``pass_by`` (transient local) and ``sleeper_forces``; publishes
 ``geophones/velocity`` (railvib_ros/GeophoneArray, reliable, depth 1000): per force block
 one velocity block with the same pass-by id, sequence number and stamp, the vertical
 velocity at every configured receiver, **positive upward** (REP 103 z; the physics core is
-downward positive, the sign is flipped here when packing).
+downward positive, the sign is flipped here when packing): the sensor stream, the response to
+the unwindowed forces (``window = ""``).
+
+It also publishes ``geophones/analysis`` (GeophoneArray, same QoS, ``window`` =
+PassBy.window): the response to the forces multiplied by the pass-by's analysis window
+(:class:`railvib_ros.stream.BlockWindow`, PassBy.window over PassBy.n_samples), through a
+second convolver of the same responses, continued with zero force after the last block
+until the whole response is out. That record (:func:`railvib_ros.stream.analysis_info`)
+starts ``lead`` samples before the first force sample and is
+:func:`railvib_ros.hybrid.spectral_length` samples long: the one whose periodogram is the
+offline S_vv of :meth:`railvib_ros.hybrid.Chain.band_levels`. Its blocks have the pass-by's
+block length, numbered from 0, stamped at their own start (``start - lead`` for block 0);
+block k needs only force blocks 0 … k, so it has no lead latency. The blocks of lost force
+blocks (k < n_blocks) are not published, in either stream.
 
 The velocity is the causal, streaming FFT convolution of the forces with the impulse
 responses of the layered-ground transfer mobilities (those of the offline chain,
@@ -41,8 +54,8 @@ import sys
 import time
 
 from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
-                                    declare_scenario, fill, read, run, stamp_to_float,
-                                    watch_parameters)
+                                    declare_scenario, fill, read, run, stamp,
+                                    stamp_to_float, watch_parameters)
 
 import numpy as np
 
@@ -150,8 +163,8 @@ class GroundPropagation(Node):
         super().__init__("ground_propagation")
         self.scenario = declare_scenario(self)
         self.counters = stream.Counters(
-            "blocks_in", "blocks_out", "dropped_unknown_pass_by", "dropped_size",
-            "dropped_nan", "dropped_length", "dropped_layout", "dropped_old",
+            "blocks_in", "blocks_out", "analysis_blocks_out", "dropped_unknown_pass_by",
+            "dropped_size", "dropped_nan", "dropped_length", "dropped_layout", "dropped_old",
             "dropped_mid_pass_by", "gaps", "blocks_lost", "pass_bys")
         rec = self.scenario.receivers
         self.receiver_names = list(rec.names)
@@ -165,6 +178,8 @@ class GroundPropagation(Node):
             f"receivers, digest {self.scenario.digest}")
         self.pub = self.create_publisher(GeophoneArray, "geophones/velocity",
                                          QOS["geophones/velocity"])
+        self.pub_analysis = self.create_publisher(GeophoneArray, "geophones/analysis",
+                                                  QOS["geophones/analysis"])
         self.diag = CounterPublisher(self, self.counters)
         watch_parameters(self, self._apply)
         self.passes = {}
@@ -180,9 +195,18 @@ class GroundPropagation(Node):
                                   ignore=("vehicle_track",))
         self._wait_timer = self.create_timer(0.02, self._subscribe_when_consumed)
 
+    def _analysis_pending(self):
+        """Return True while this namespace's analyser is up but not on geophones/analysis."""
+        ns = self.get_namespace()
+        if not any(n == "analyser" and s == ns for n, s in self.get_node_names_and_namespaces()):
+            return False
+        subs = self.get_subscriptions_info_by_topic(
+            self.resolve_topic_name("geophones/analysis"))
+        return not any(i.node_name == "analyser" and i.node_namespace == ns for i in subs)
+
     def _subscribe_when_consumed(self):
-        # take force blocks only once the analyser (if it is up) listens to the velocity
-        if not self._gate.ready():
+        # take force blocks only once the analyser (if it is up) listens to both streams
+        if not self._gate.ready() or self._analysis_pending():
             if time.monotonic() - self._t_wait_log > 5.0:
                 self.get_logger().info("waiting for analyser (or another geophones/velocity "
                                        "subscriber)")
@@ -205,7 +229,9 @@ class GroundPropagation(Node):
                 id=msg.id, n_samples=msg.n_samples, block_length=msg.block_length,
                 sample_rate=msg.sample_rate, start_time=stamp_to_float(msg.start_time),
                 passage_time=msg.passage_time, excitation=msg.excitation,
+                window=msg.window, window_flat_fraction=msg.window_flat_fraction,
                 config_digest=msg.config_digest, seed=msg.seed)
+            stream.BlockWindow(info.window, info.n_samples, info.window_flat_fraction)
         except ValueError as exc:
             self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
@@ -270,12 +296,20 @@ class GroundPropagation(Node):
                 self._drop("dropped_layout", f"pass-by {pid}: {exc}")
                 self.skipping = pid
                 return
+            from railvib_ros.hybrid import spectral_length
+            lead = self.model.lead(info.sample_rate)
+            ainfo = stream.analysis_info(info, spectral_length(info.n_samples,
+                                                               info.sample_rate), lead)
+            n_rec = len(self.receiver_names)
             cur = self.current = {
                 "info": info, "tracker": stream.SequenceTracker(info.n_blocks),
                 "convolver": convolver, "n_s": n_s, "headers": {},
-                "aligner": stream.LeadAligner(self.model.lead(info.sample_rate),
-                                              info.n_samples, info.block_length,
-                                              len(self.receiver_names))}
+                "aligner": stream.LeadAligner(lead, info.n_samples, info.block_length, n_rec),
+                # the analysis stream: windowed forces through a second convolver
+                "ainfo": ainfo, "aconvolver": convolver.twin(), "lost": set(),
+                "window": stream.BlockWindow(info.window, info.n_samples,
+                                             info.window_flat_fraction),
+                "aaligner": stream.LeadAligner(0, ainfo.n_samples, info.block_length, n_rec)}
             self.counters.inc("pass_bys")
         if n_s != cur["n_s"]:
             self._drop("dropped_layout", f"pass-by {pid} block {seq}: {n_s} sleepers, "
@@ -293,14 +327,21 @@ class GroundPropagation(Node):
                 f"pass-by {pid}: sequence gap, blocks {list(status.missing)} lost; results "
                 "of this pass-by are marked incomplete")
             for k in status.missing:   # keep the timing: the lost samples count as zero
+                cur["lost"].add(k)
                 zeros = np.zeros((info.block_size(k), n_s))
                 self._publish(cur, aligner.push(conv.process(zeros)))
+                self._publish_analysis(cur, zeros)
         cur["headers"][seq] = msg.header
         self._publish(cur, aligner.push(conv.process(block)))
+        self._publish_analysis(cur, cur["window"].apply(block, seq * info.block_length))
         if msg.last or seq == info.n_blocks - 1:
             while aligner.remaining:       # the response still due after the last force
                 n_z = min(info.block_length, aligner.remaining)
                 self._publish(cur, aligner.push(conv.process(np.zeros((n_z, n_s)))))
+            aaligner = cur["aaligner"]
+            while aaligner.remaining:      # the whole response to the windowed forces
+                n_z = min(info.block_length, aaligner.remaining)
+                self._publish_analysis(cur, np.zeros((n_z, n_s)))
             self.current = None
         if msg.last or status.missing:
             self.diag.update(force=True)
@@ -327,6 +368,32 @@ class GroundPropagation(Node):
             out.velocities = fill(-v)    # physics: downward positive → message: z up
             self.pub.publish(out)
             self.counters.inc("blocks_out")
+
+    def _publish_analysis(self, cur, windowed):
+        """Convolve windowed forces (n, n_s); publish the analysis blocks they complete."""
+        ainfo = cur["ainfo"]
+        for k, v in cur["aaligner"].push(cur["aconvolver"].process(windowed)):
+            if k in cur["lost"]:        # the block of a lost force block: not published
+                continue
+            out = GeophoneArray()
+            out.header.stamp = stamp(ainfo.block_start_time(k))
+            out.header.frame_id = "track"
+            out.pass_by_id = ainfo.id
+            out.sequence = k
+            out.last = k == ainfo.n_blocks - 1
+            out.complete = cur["tracker"].complete
+            out.window = ainfo.window
+            out.window_flat_fraction = float(
+                ainfo.window_flat_fraction if ainfo.window == "tukey" else 0.0)
+            out.sample_rate = ainfo.sample_rate
+            out.n_samples = v.shape[0]
+            out.receiver_names = self.receiver_names
+            out.receiver_x, out.receiver_y, out.receiver_z = self._rx, self._ry, self._rz
+            out.units = "m/s"
+            out.component = "z"
+            out.velocities = fill(-v)    # physics: downward positive → message: z up
+            self.pub_analysis.publish(out)
+            self.counters.inc("analysis_blocks_out")
 
     def _unknown(self, pid, seq):
         self._drop("dropped_unknown_pass_by",
