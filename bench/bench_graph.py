@@ -9,7 +9,8 @@ Runs ``railvib_launch`` as a user would (separate processes) and listens with rc
 1. **one pass-by at real-time factor 0**, cached ground table: wall time from starting
    ``railvib_launch`` to the last OctaveBands received (target <= 10 s, start-up
    included), and to the launcher's exit; the streamed result is checked against the
-   offline chain of the same forces (velocity relative rms, band levels in dB);
+   offline chain of the same forces (velocity relative rms against the convolution; band
+   levels in dB against the spectral path S_vv = |Σ Y_i F̃_i|²/T, hybrid.Chain.band_levels);
 2. **live latency** at real-time factor 1.0 with 16 receivers: for every geophone block,
    wall-clock receipt minus the wall-clock time of its last sample (the stamps are
    wall-clock times at factor 1); target p95 <= 200 ms;
@@ -108,7 +109,7 @@ def _types():
 
 def bench_one_pass(env, runs):
     """Figure 1: start-up to the last OctaveBands of one pass-by at factor 0."""
-    from railvib_ros import coupling, hybrid, octave
+    from railvib_ros import coupling, hybrid
     from railvib_ros.config import load_scenario
     GeophoneArray, OctaveBands, SleeperForces = _types()
     scn = load_scenario(None)
@@ -155,19 +156,18 @@ def bench_one_pass(env, runs):
     v_off = coupling.convolve(f, h, lead=chain.impulse_lead(rec.fs))   # = chain.velocity
     t_off = time.perf_counter() - t0
     rel = np.sqrt(np.mean((v - v_off) ** 2, axis=0) / np.mean(v_off ** 2, axis=0))
-    b = octave.third_octave_bands(scn.analysis.band_min, scn.analysis.band_max)
-    win, flat = scn.analysis.window_for("total")
-    ref = octave.record_band_levels(v_off, rec.fs, b, rec.passage_time, win, flat).levels
-    got = {m.receiver: np.array(m.levels) for m in bands}
-    ddb = max(np.max(np.abs(got[n] - ref[:, j])) for j, n in enumerate(scn.receivers.names))
+    # the bands against the offline spectral path S_vv = |sum Y F|^2/T of the same forces
+    # (hybrid.Chain.band_levels: the window on the forces)
+    t0 = time.perf_counter()
     spec = chain.band_levels(rec).levels
-    dspec = max(np.max(np.abs(got[n] - spec[:, j])) for j, n in enumerate(scn.receivers.names))
+    t_spec = time.perf_counter() - t0
+    got = {m.receiver: np.array(m.levels) for m in bands}
+    ddb = max(np.max(np.abs(got[n] - spec[:, j])) for j, n in enumerate(scn.receivers.names))
     force_err = np.max(np.abs(f - rec.forces)) / np.max(np.abs(rec.forces))
     print(f"  equality: forces max rel diff {force_err:.1e}; velocity rel rms vs offline "
-          f"convolution max {rel.max():.1e} (target 1e-6); bands vs offline record levels "
-          f"max {ddb:.2e} dB (target 0.1 dB); offline convolution took {t_off:.2f} s")
-    print(f"  (information) bands vs the spectral path S_vv = |sum Y F|^2/T: max "
-          f"{dspec:.2f} dB (velocity-windowed vs force-windowed record)")
+          f"convolution max {rel.max():.1e} (target 1e-6); bands vs the offline spectral "
+          f"path S_vv max {ddb:.2e} dB (target 0.1 dB); offline convolution took "
+          f"{t_off:.2f} s, S_vv path {t_spec:.2f} s")
     ok = rel.max() < 1e-6 and ddb < 0.1 and force_err < 1e-9
     return times, exits, ok
 

@@ -505,7 +505,7 @@ class BlockWindow:
 
 
 def analysis_info(info, n_samples, lead):
-    """PassByInfo of the analysis stream of pass-by ``info``.
+    """Return the :class:`PassByInfo` of the analysis stream of pass-by ``info``.
 
     The whole response to the windowed forces, ``n_samples`` long (the spectral DFT
     length, :func:`railvib_ros.hybrid.spectral_length`), starting ``lead`` samples before
