@@ -41,7 +41,7 @@ from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenari
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from railvib_ros import hybrid, metrics, octave, stream
+from railvib_ros import metrics, octave, stream
 from railvib_ros.msg import GeophoneArray, OctaveBands, PassBy, VibrationMetrics
 
 _STALE = 10.0          # s of wall time without a block before a pass-by is closed
@@ -56,6 +56,9 @@ class Analyser(Node):
         """Validate the scenario, build the bands, create publishers and subscriptions."""
         super().__init__("analyser")
         self.scenario = declare_scenario(self)
+        # imported here (~0.8 s: scipy.signal), where a stop signal is a clean stop
+        from railvib_ros import hybrid
+        self._hybrid = hybrid
         a = self.scenario.analysis
         self.bands = octave.third_octave_bands(a.band_min, a.band_max)
         self._nominal = fill(self.bands.nominal)
@@ -107,8 +110,8 @@ class Analyser(Node):
                 window=msg.window, window_flat_fraction=msg.window_flat_fraction,
                 config_digest=msg.config_digest, seed=msg.seed)
             ainfo = stream.analysis_info(
-                info, hybrid.spectral_length(info.n_samples, info.sample_rate),
-                hybrid.impulse_lead(info.sample_rate))
+                info, self._hybrid.spectral_length(info.n_samples, info.sample_rate),
+                self._hybrid.impulse_lead(info.sample_rate))
         except ValueError as exc:
             self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
