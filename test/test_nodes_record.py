@@ -102,6 +102,11 @@ def test_record_pass_by_to_mcap_and_read_back(ros_env, tmp_path):
     bag_f = np.concatenate([m.forces for m in in_order])
     np.testing.assert_array_equal(bag_f, live_f)
     assert [m.sequence for m in got["/geophones/velocity"]] == list(range(pb.n_blocks))
+    # the analysis stream (response to the windowed forces) is recorded whole, in order
+    ana = got["/geophones/analysis"]
+    assert len(ana) > pb.n_blocks
+    assert [m.sequence for m in ana] == list(range(len(ana)))
+    assert {m.window for m in ana} == {pb.window} and ana[-1].last
 
     # railvib_echo printed the four receivers' band levels
     lines = [ln for ln in echo_out.splitlines() if ln.startswith("OctaveBands")]

@@ -23,12 +23,13 @@ import sys
 import time
 from datetime import datetime
 
-DEFAULT_TOPICS = ("pass_by", "sleeper_forces", "geophones/velocity", "octave_bands",
-                  "metrics", "geophones/levels")
+DEFAULT_TOPICS = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
+                  "octave_bands", "metrics", "geophones/levels")
 _TYPES = {
     "pass_by": "railvib_ros/msg/PassBy",
     "sleeper_forces": "railvib_ros/msg/SleeperForces",
     "geophones/velocity": "railvib_ros/msg/GeophoneArray",
+    "geophones/analysis": "railvib_ros/msg/GeophoneArray",
     "octave_bands": "railvib_ros/msg/OctaveBands",
     "metrics": "railvib_ros/msg/VibrationMetrics",
     "geophones/levels": "sensor_msgs/msg/PointCloud2",
