@@ -61,6 +61,7 @@ import numpy as np
 
 from railvib_ros import stream
 from railvib_ros.msg import GeophoneArray, PassBy, SleeperForces
+from std_msgs.msg import Header
 
 _KEEP_PASS_BYS = 20    # announcements remembered (the transient-local depth is 10)
 _HOLD = 10.0           # s a block may wait for its PassBy (beyond a 3 s DDS heartbeat)
@@ -353,21 +354,27 @@ class GroundPropagation(Node):
             header = cur["headers"].pop(k, None)
             if header is None:          # its force block was lost: nothing to publish
                 continue
-            out = GeophoneArray()
-            out.header = header
-            out.pass_by_id = info.id
-            out.sequence = k
-            out.last = k == info.n_blocks - 1
-            out.complete = cur["tracker"].complete
-            out.sample_rate = info.sample_rate
-            out.n_samples = v.shape[0]
-            out.receiver_names = self.receiver_names
-            out.receiver_x, out.receiver_y, out.receiver_z = self._rx, self._ry, self._rz
-            out.units = "m/s"
-            out.component = "z"
-            out.velocities = fill(-v)    # physics: downward positive → message: z up
-            self.pub.publish(out)
+            self.pub.publish(self._geophones(header, info, k, v, cur))
             self.counters.inc("blocks_out")
+
+    def _geophones(self, header, info, k, v, cur, window="", flat_fraction=0.0):
+        """Pack velocity block ``k`` (n, n_rec), downward positive, into a GeophoneArray."""
+        out = GeophoneArray()
+        out.header = header
+        out.pass_by_id = info.id
+        out.sequence = k
+        out.last = k == info.n_blocks - 1
+        out.complete = cur["tracker"].complete
+        out.window = window
+        out.window_flat_fraction = float(flat_fraction)
+        out.sample_rate = info.sample_rate
+        out.n_samples = v.shape[0]
+        out.receiver_names = self.receiver_names
+        out.receiver_x, out.receiver_y, out.receiver_z = self._rx, self._ry, self._rz
+        out.units = "m/s"
+        out.component = "z"
+        out.velocities = fill(-v)    # physics: downward positive → message: z up
+        return out
 
     def _publish_analysis(self, cur, windowed):
         """Convolve windowed forces (n, n_s); publish the analysis blocks they complete."""
@@ -375,24 +382,10 @@ class GroundPropagation(Node):
         for k, v in cur["aaligner"].push(cur["aconvolver"].process(windowed)):
             if k in cur["lost"]:        # the block of a lost force block: not published
                 continue
-            out = GeophoneArray()
-            out.header.stamp = stamp(ainfo.block_start_time(k))
-            out.header.frame_id = "track"
-            out.pass_by_id = ainfo.id
-            out.sequence = k
-            out.last = k == ainfo.n_blocks - 1
-            out.complete = cur["tracker"].complete
-            out.window = ainfo.window
-            out.window_flat_fraction = float(
-                ainfo.window_flat_fraction if ainfo.window == "tukey" else 0.0)
-            out.sample_rate = ainfo.sample_rate
-            out.n_samples = v.shape[0]
-            out.receiver_names = self.receiver_names
-            out.receiver_x, out.receiver_y, out.receiver_z = self._rx, self._ry, self._rz
-            out.units = "m/s"
-            out.component = "z"
-            out.velocities = fill(-v)    # physics: downward positive → message: z up
-            self.pub_analysis.publish(out)
+            header = Header(stamp=stamp(ainfo.block_start_time(k)), frame_id="track")
+            flat = ainfo.window_flat_fraction if ainfo.window == "tukey" else 0.0
+            self.pub_analysis.publish(
+                self._geophones(header, ainfo, k, v, cur, ainfo.window, flat))
             self.counters.inc("analysis_blocks_out")
 
     def _unknown(self, pid, seq):
