@@ -16,7 +16,7 @@ string excitation          # "smooth", "unevenness" or "total"
 
 float64[] frequencies      # Hz, nominal band centres
 float64[] exact_frequencies  # Hz, exact base-10 mid-band frequencies
-float64[] levels           # dB re reference_velocity
+float64[] levels           # dB re reference_velocity; -999.0 marks a band with no energy (never NaN/-inf)
 float64 reference_velocity # m/s (1e-9)
 float64 averaging_time     # s, time over which the band mean squares are averaged
 float64 record_time        # s, length of the analysed record
