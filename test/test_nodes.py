@@ -257,7 +257,8 @@ def test_streamed_bands_equal_offline_bands(ros_env):
     assert ana[-1].last and all(m.complete for m in ana)
     assert all(m.window == window for m in ana)
     t0 = stamp_s(passes[0].start_time) - lead / rec.fs
-    assert stamp_s(ana[0].header.stamp) == pytest.approx(t0, abs=1e-9)
+    # float seconds near 1.8e9 resolve only 2.4e-7 s: compare to 1 µs (a block is 0.1 s)
+    assert stamp_s(ana[0].header.stamp) == pytest.approx(t0, abs=1e-6)
     a_str = -np.vstack([np.frombuffer(m.velocities).reshape(-1, len(names)) for m in ana])
     w = coupling.window(window, rec.forces.shape[0], flat)
     n_t = rec.forces.shape[0]
