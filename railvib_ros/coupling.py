@@ -53,11 +53,12 @@ return_losses=True)``. :func:`convolve` returns a record of the length of its fo
 (pad the forces to keep the response after the record).
 """
 
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy import fft as sfft
 from scipy.signal import windows as sw
+
+from railvib_ros import _parallel
 
 __all__ = ["WINDOWS", "window", "record_freqs", "spectrum", "one_sided_psd", "record_psd",
            "sleeper_mobility", "sleeper_mobilities", "spectral_response", "taper_weights",
@@ -284,8 +285,7 @@ def _interp_frequency(ft, y, freqs, polar=None, groups=None):
     step = 128
     chunks = [slice(i, min(inside.size, i + step)) for i in range(0, inside.size, step)]
     if len(chunks) > 1:                                     # numpy ufuncs release the GIL
-        with ThreadPoolExecutor(max_workers=2) as ex:
-            list(ex.map(fill, chunks))
+        _parallel.thread_map(fill, chunks)
     else:
         fill(chunks[0])
     return out

@@ -58,14 +58,13 @@ the three excitations. ``Chain.table`` (the ``MobilityTable``) is still built on
 """
 
 import time as _time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Mapping, Optional
 
 import numpy as np
 
 from railvib_ros import __version__
-from railvib_ros import coupling
+from railvib_ros import _parallel, coupling
 from railvib_ros.octave import BandLevels, band_levels, third_octave_bands
 
 __all__ = ["ForceRecord", "Prediction", "Chain", "force_record", "predict",
@@ -261,9 +260,8 @@ class Chain:
         ranges = [m for m in (split, ~split) if m.any()]
 
         def ground_mobility(r):
-            with ThreadPoolExecutor(max_workers=len(ranges)) as ex:
-                parts = list(ex.map(lambda m: self.ground.mobility(fe[m], r, d), ranges))
-            return np.concatenate(parts)
+            return np.concatenate(_parallel.thread_map(
+                lambda m: self.ground.mobility(fe[m], r, d), ranges))
 
         def compute():
             return {"y": coupling.direct_sleeper_mobility(ground_mobility, sleeper_x,
@@ -483,21 +481,22 @@ def predict(config=None, overrides=None, *, table=None, excitations=None, veloci
     bands, vel, losses, recs = {}, {}, {}, {}
     # The transfer depends only on the geometry of the first record: it is computed in a
     # thread while the track model (numba, nogil) runs the other excitations.
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        fut = None
-        for i, exc in enumerate(excitations):
-            prog((i + 0.1) / n * 0.7, f"track model: {exc}")
-            recs[exc] = chain.force_record(exc)
-            if fut is None:
-                fut = pool.submit(chain._mobilities, recs[exc], True, bool(velocity))
-        prog(0.75, "ground response")
-        fut.result()
-        jobs = {exc: pool.submit(chain.velocity, recs[exc]) for exc in excitations
-                if velocity}
-        for exc in excitations:
-            bands[exc] = chain.band_levels(recs[exc])
-        for exc, job in jobs.items():
-            vel[exc] = job.result()
+    fut = None
+    for i, exc in enumerate(excitations):
+        prog((i + 0.1) / n * 0.7, f"track model: {exc}")
+        recs[exc] = chain.force_record(exc)
+        if fut is None:
+            fut = _parallel.Background(chain._mobilities, recs[exc], True, bool(velocity))
+    prog(0.75, "ground response")
+    fut.result()
+    if velocity:
+        # one worker: the velocities in the background while the bands are formed here
+        job = _parallel.Background(
+            lambda: {exc: chain.velocity(recs[exc]) for exc in excitations})
+    for exc in excitations:
+        bands[exc] = chain.band_levels(recs[exc])
+    if velocity:
+        vel = job.result()
     if velocity:
         _, lo = chain.impulse_responses(recs[excitations[0]])
         losses = {k: float(np.max(a)) for k, a in lo.items()}

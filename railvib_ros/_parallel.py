@@ -1,0 +1,78 @@
+"""Two-core parallelism on daemon threads that a stop signal does not have to wait for.
+
+The heavy work here (BLAS products, numpy ufuncs, numba ``nogil`` kernels) releases the GIL,
+so threads give both cores without pickling. ``concurrent.futures.ThreadPoolExecutor`` is
+not used because its workers are joined at interpreter exit and its context manager waits
+for every queued task: a SIGINT during a multi-second task (a node building its ground
+responses) would then wait for the task. These workers are daemon threads and the caller
+waits on an event that a signal interrupts, so an interrupted caller returns at once and the
+abandoned work ends with the process. Nothing a worker computes is published or written to
+the cache unless the caller receives it.
+"""
+
+import itertools
+import threading
+
+__all__ = ["Background", "thread_map"]
+
+
+class Background:
+    """Run ``func(*args)`` on a daemon thread; :meth:`result` waits for it (interruptible)."""
+
+    def __init__(self, func, *args):
+        self._done = threading.Event()
+        self._value = None
+        self._error = None
+
+        def target():
+            try:
+                self._value = func(*args)
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the caller
+                self._error = exc
+            finally:
+                self._done.set()
+
+        threading.Thread(target=target, daemon=True, name="railvib-worker").start()
+
+    def result(self):
+        """Return the value, or raise what the function raised."""
+        # a timed wait in a loop: the main thread handles signals between the waits
+        while not self._done.wait(0.1):
+            pass
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+def thread_map(func, items, workers=2):
+    """Return ``[func(x) for x in items]``, computed by up to ``workers`` daemon threads.
+
+    Items are handed out in order to whichever worker is free, so put the costly ones
+    first. With one item or one worker the call runs in the caller's thread. The first
+    exception raised by ``func`` is raised here; the other items are then skipped.
+    """
+    items = list(items)
+    n = min(int(workers), len(items))
+    if n <= 1:
+        return [func(x) for x in items]
+    out = [None] * len(items)
+    counter = itertools.count()
+    lock = threading.Lock()
+    failed = threading.Event()
+
+    def work():
+        while not failed.is_set():
+            with lock:
+                i = next(counter)
+            if i >= len(items):
+                return
+            try:
+                out[i] = func(items[i])
+            except BaseException:
+                failed.set()
+                raise
+
+    jobs = [Background(work) for _ in range(n)]
+    for job in jobs:
+        job.result()
+    return out

@@ -1,0 +1,64 @@
+"""railvib_ros._parallel: results in order, errors raised, and a signal need not wait."""
+
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from railvib_ros import _parallel
+
+
+def test_thread_map_keeps_the_order_of_the_items():
+    items = list(range(23))
+    assert _parallel.thread_map(lambda x: x * x, items) == [x * x for x in items]
+    assert _parallel.thread_map(lambda x: x, []) == []
+    assert _parallel.thread_map(lambda x: -x, [4], workers=2) == [-4]
+
+
+def test_thread_map_uses_two_threads_for_gil_free_work():
+    """Four sleeps of 0.5 s (GIL released) on two workers: 1 s, not their 2 s sum."""
+    t0 = time.monotonic()
+    _parallel.thread_map(time.sleep, [0.5] * 4)
+    assert time.monotonic() - t0 < 1.6
+
+
+def test_errors_reach_the_caller():
+    def f(x):
+        if x == 3:
+            raise ValueError("item 3")
+        return x
+
+    with pytest.raises(ValueError, match="item 3"):
+        _parallel.thread_map(f, range(6))
+    job = _parallel.Background(np.linalg.inv, np.zeros((2, 2)))
+    with pytest.raises(np.linalg.LinAlgError):
+        job.result()
+    assert _parallel.Background(np.add, 2, 3).result() == 5
+
+
+def test_an_interrupted_caller_does_not_wait_for_the_workers():
+    """SIGINT while two workers are in 30 s tasks: the process ends in well under 30 s.
+
+    A ThreadPoolExecutor would wait for both tasks (its context manager and its exit hook
+    join the workers); a node stopping during its cold start must not.
+    """
+    script = textwrap.dedent("""
+        import signal, sys, time
+        from railvib_ros import _parallel
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        signal.signal(signal.SIGALRM, signal.default_int_handler)
+        try:
+            _parallel.thread_map(time.sleep, [30.0, 30.0, 30.0])
+        except KeyboardInterrupt:
+            sys.exit(0)
+        sys.exit(3)
+    """)
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       timeout=60)
+    dt = time.monotonic() - t0
+    assert r.returncode == 0, r.stderr
+    assert dt < 10.0, f"the interrupted process took {dt:.1f} s"
