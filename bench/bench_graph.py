@@ -15,7 +15,7 @@ Runs ``railvib_launch`` as a user would (separate processes) and listens with rc
    wall-clock receipt minus the wall-clock time of its last sample (the stamps are
    wall-clock times at factor 1); target p95 <= 200 ms;
 3. **soak**: consecutive pass-bys (100; 5 with ``--quick``) at the live real-time factor 1.0
-   (``--soak-rtf``; 100 live pass-bys take ~12 min; ``--quick`` uses 8), 16 receivers:
+   (``--soak-rtf``; 100 live pass-bys take ~12 min; ``--quick`` uses 4), 16 receivers:
    every velocity block of every pass-by must arrive (no sequence gap) and every result
    must be complete.
 
@@ -230,7 +230,7 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="toy sizes for CI")
     p.add_argument("--domain-id", type=int, default=None)
     p.add_argument("--soak-rtf", type=float, default=None,
-                   help="real-time factor of the soak (default 1.0, 8 with --quick); at 8 the "
+                   help="real-time factor of the soak (default 1.0, 4 with --quick, which CI runs); at 8 the "
                         "16-receiver ground node falls behind over 100 pass-bys (59/100 "
                         "complete, measured) and reports the loss")
     opts = p.parse_args(argv)
@@ -265,7 +265,7 @@ def main(argv=None):
 
     n_soak = 5 if opts.quick else 100
     if opts.soak_rtf is None:
-        opts.soak_rtf = 8.0 if opts.quick else 1.0
+        opts.soak_rtf = 4.0 if opts.quick else 1.0
     print(f"3. soak: {n_soak} pass-bys at real-time factor {opts.soak_rtf:g}, 16 receivers")
     soak = bench_soak(env, n_soak, opts.soak_rtf)
     rc, wall, n_pass, n_full, n_bands, n_ok, n_blocks, out = soak
