@@ -9,6 +9,8 @@ use the pieces here to
 * detect sequence gaps, duplicates and mid-pass-by joins (:class:`SequenceTracker`);
 * validate an incoming block before touching it (:func:`check_block`, raising
   :class:`MalformedBlock` with the reason);
+* take the blocks of a stream in, whatever the node does with them (:class:`BlockIntake`:
+  announcements, blocks ahead of theirs, malformed blocks, mid-stream joins, gaps);
 * count what was dropped (:class:`Counters`), pace a stream on a simulated clock
   (:class:`SimClock`) and bound the blocks in flight (:class:`CreditWindow`);
 * convert between float seconds and ROS ``(sec, nanosec)`` stamps.
@@ -621,3 +623,145 @@ class LeadAligner:
             self._buf = self._buf[size:]
             self._next += 1
         return out
+
+
+class BlockIntake:
+    """The intake of a block stream that every consumer of one makes, ROS-free.
+
+    Keeps the pass-by announcements (the latest ``keep``) and the blocks that overtook
+    theirs (:class:`PendingBuffer`, ``hold`` s), and, in the order a node applies them to a
+    block:
+
+    1. :meth:`announced`: the announcement of its pass-by, or none: the block is parked
+       until it comes, or counted ``dropped_unknown_pass_by`` if older than every
+       announced pass-by (that announcement never will come);
+    2. :meth:`valid`: the node's check of the block; a :class:`MalformedBlock` is counted
+       ``dropped_<reason>``;
+    3. :meth:`starts`: whether a block may open its pass-by; one that is not the first
+       (a node that joined mid-stream) makes it skip the pass-by (``skipping``), counted
+       ``dropped_mid_pass_by``;
+    4. :meth:`in_sequence`: the :class:`SeqStatus` of the block; duplicates and blocks past
+       the end are counted ``dropped_old``, gaps ``gaps`` and ``blocks_lost``.
+
+    Each drop is counted on ``counters`` and logged through ``log``.
+
+    Parameters
+    ----------
+    counters : Counters
+        The node's counters.
+    log : callable
+        ``log(text, level="warning", throttle=False)``, level "info" or "warning": the
+        node's logger; ``throttle`` for the drops, which may come in floods.
+    hold : float
+        Seconds a block may wait for its announcement.
+    keep : int
+        Announcements remembered.
+    noun : str
+        What a block is called in the log line of an unannounced one.
+    gap_note : str
+        What the log line of a sequence gap says follows from it.
+    """
+
+    def __init__(self, counters, log, hold=10.0, keep=20, noun="block",
+                 gap_note="results marked incomplete"):
+        """Start with no announcement and nothing parked."""
+        self.counters = counters
+        self.log = log
+        self.keep = int(keep)
+        self.noun = noun
+        self.gap_note = gap_note
+        self.passes = {}            # pass-by id -> announcement
+        self.pending = PendingBuffer(max_age=hold)
+        self.skipping = None        # pass-by id joined mid-stream
+
+    def announce(self, pass_by_id, info):
+        """Record the announcement ``info`` of a pass-by.
+
+        Returns
+        -------
+        renewed : bool
+            True if the id announced another pass-by before (its producer restarted): the
+            node drops what it holds of the old one.
+        parked : list
+            The items parked for this pass-by, in arrival order: the node takes them now.
+        """
+        old = self.passes.get(pass_by_id)
+        renewed = old is not None and old != info
+        if renewed:
+            self.log(f"pass-by {pass_by_id} announced anew: a new stream", level="info")
+            if self.skipping == pass_by_id:
+                self.skipping = None
+        self.passes[pass_by_id] = info
+        while len(self.passes) > self.keep:
+            self.passes.pop(min(self.passes))
+        return renewed, [item for _, item in self.pending.pop(pass_by_id)]
+
+    def announced(self, pass_by_id, sequence, item, now):
+        """Return the announcement of block ``sequence``'s pass-by, or None.
+
+        None: ``item`` is parked until the announcement comes (:meth:`announce` returns it)
+        or dropped as unknown, when older than every announced pass-by.
+        """
+        info = self.passes.get(pass_by_id)
+        if info is None:
+            if self.passes and pass_by_id <= max(self.passes):
+                self.unknown(pass_by_id, sequence)    # never will be announced
+            else:
+                for pid, (seq, _) in self.pending.add(pass_by_id, (sequence, item), now):
+                    self.unknown(pid, seq)
+        return info
+
+    def valid(self, pass_by_id, sequence, check, *args):
+        """Return ``check(*args)``, or None if it raises :class:`MalformedBlock` (dropped)."""
+        try:
+            return check(*args)
+        except MalformedBlock as exc:
+            self.drop("dropped_" + exc.reason,
+                      f"pass-by {pass_by_id} block {sequence} dropped: {exc}")
+            return None
+
+    def starts(self, pass_by_id, sequence):
+        """Return True if block ``sequence`` may open its pass-by: the first block.
+
+        A later block means the node joined the pass-by mid-stream: it skips to the next
+        one (``skipping``).
+        """
+        if sequence == 0:
+            return True
+        self.skipping = pass_by_id
+        self.counters.inc("dropped_mid_pass_by")
+        self.log(f"joined pass-by {pass_by_id} at block {sequence}: skipping to the next "
+                 "pass-by")
+        return False
+
+    def in_sequence(self, pass_by_id, sequence, status, what=""):
+        """Return False for a block to drop (``status`` "old" or "beyond"), else True.
+
+        A gap (``status.missing``) is counted and logged (``what``: the stream's name and
+        a space, or nothing).
+        """
+        if status.kind in ("old", "beyond"):
+            self.drop("dropped_old", f"pass-by {pass_by_id} block {sequence} dropped "
+                      f"({status.kind})")
+            return False
+        if status.missing:
+            self.counters.inc("gaps")
+            self.counters.inc("blocks_lost", len(status.missing))
+            self.log(f"pass-by {pass_by_id}: sequence gap, {what}blocks "
+                     f"{list(status.missing)} lost; {self.gap_note}")
+        return True
+
+    def expire(self, now):
+        """Drop the parked items whose announcement did not come in time (unknown)."""
+        for pid, (seq, _) in self.pending.expire(now):
+            self.unknown(pid, seq)
+
+    def unknown(self, pass_by_id, sequence):
+        """Drop block ``sequence`` of a pass-by never announced."""
+        self.drop("dropped_unknown_pass_by",
+                  f"{self.noun} {sequence} of unannounced pass-by {pass_by_id} dropped")
+
+    def drop(self, counter, text):
+        """Count a dropped message on ``counter`` and log ``text`` (throttled)."""
+        self.counters.inc(counter)
+        self.log(text, throttle=True)

@@ -290,3 +290,102 @@ def test_windowed_blocks_through_a_twin_convolver_give_the_padded_analysis_recor
         bw.apply(forces[:10], n_t - 5)
     with pytest.raises(ValueError):
         stream.analysis_info(info, n_t + lead - 1, lead)
+
+
+class _Log:
+    """Stands in for a node's logger: records (level, throttled, text)."""
+
+    def __init__(self):
+        self.lines = []
+
+    def __call__(self, text, level="warning", throttle=False):
+        self.lines.append((level, throttle, text))
+
+
+def _intake(**kwargs):
+    counters = stream.Counters()
+    log = _Log()
+    return stream.BlockIntake(counters, log, **kwargs), counters, log
+
+
+def test_intake_parks_blocks_ahead_of_their_announcement():
+    intake, c, log = _intake(hold=10.0)
+    assert intake.announced(3, 0, "blk0", now=0.0) is None
+    assert intake.announced(3, 1, "blk1", now=0.1) is None
+    assert c.as_dict() == {} and log.lines == []          # parked, not dropped
+    renewed, parked = intake.announce(3, "info3")
+    assert not renewed and parked == ["blk0", "blk1"]     # in arrival order
+    assert intake.announced(3, 2, "blk2", now=0.2) == "info3"
+    assert intake.announce(3, "info3") == (False, [])     # the same announcement again
+
+
+def test_intake_drops_blocks_never_announced():
+    intake, c, log = _intake(hold=10.0, noun="velocity block")
+    intake.announce(5, "info5")
+    # older than every announced pass-by: its announcement never will come
+    assert intake.announced(4, 7, "old", now=0.0) is None
+    assert c["dropped_unknown_pass_by"] == 1
+    assert log.lines == [("warning", True,
+                          "velocity block 7 of unannounced pass-by 4 dropped")]
+    # newer: held for 10 s, then dropped with its own sequence number
+    assert intake.announced(6, 2, "new", now=1.0) is None
+    intake.expire(now=10.5)
+    assert c["dropped_unknown_pass_by"] == 1
+    intake.expire(now=11.5)
+    assert c["dropped_unknown_pass_by"] == 2
+    assert log.lines[-1][2] == "velocity block 2 of unannounced pass-by 6 dropped"
+    assert intake.announce(6, "info6") == (False, [])     # nothing left parked
+
+
+def test_intake_remembers_the_latest_announcements():
+    intake, c, _ = _intake(keep=3)
+    for pid in range(5):
+        intake.announce(pid, f"info{pid}")
+    assert sorted(intake.passes) == [2, 3, 4]
+    assert intake.announced(1, 0, "b", now=0.0) is None   # forgotten: unknown now
+    assert c["dropped_unknown_pass_by"] == 1
+    assert intake.announced(2, 0, "b", now=0.0) == "info2"
+
+
+def test_intake_counts_malformed_blocks_by_reason():
+    intake, c, log = _intake()
+
+    def check(values):
+        return stream.check_block(values, 2, 2)
+
+    assert intake.valid(8, 3, check, [1.0, 2.0, 3.0]) is None
+    assert intake.valid(8, 4, check, [1.0, np.nan, 3.0, 4.0]) is None
+    assert c["dropped_size"] == 1 and c["dropped_nan"] == 1
+    assert log.lines[1][:2] == ("warning", True)
+    assert log.lines[1][2].startswith("pass-by 8 block 4 dropped: nan: ")
+    np.testing.assert_array_equal(intake.valid(8, 5, check, [1.0, 2.0, 3.0, 4.0]),
+                                  [[1.0, 2.0], [3.0, 4.0]])
+    assert len(c.as_dict()) == 2                           # a good block counts nothing
+
+
+def test_intake_skips_a_pass_by_joined_mid_stream_until_announced_anew():
+    intake, c, log = _intake()
+    intake.announce(2, "info2")
+    assert intake.starts(2, 0) and intake.skipping is None and c.as_dict() == {}
+    assert not intake.starts(2, 4)
+    assert intake.skipping == 2 and c["dropped_mid_pass_by"] == 1
+    assert log.lines == [("warning", False,
+                          "joined pass-by 2 at block 4: skipping to the next pass-by")]
+    # the producer restarted: pass-by 2 is another stream, no longer skipped
+    renewed, _ = intake.announce(2, "info2 again")
+    assert renewed and intake.skipping is None
+    assert log.lines[-1] == ("info", False, "pass-by 2 announced anew: a new stream")
+
+
+def test_intake_drops_old_blocks_and_counts_gaps():
+    intake, c, log = _intake(gap_note="results of this pass-by are marked incomplete")
+    tr = stream.SequenceTracker(6)
+    assert intake.in_sequence(1, 0, tr.check(0))
+    assert intake.in_sequence(1, 3, tr.check(3), "velocity ")
+    assert c["gaps"] == 1 and c["blocks_lost"] == 2
+    assert log.lines == [("warning", False, "pass-by 1: sequence gap, velocity blocks [1, 2] "
+                          "lost; results of this pass-by are marked incomplete")]
+    assert not intake.in_sequence(1, 3, tr.check(3))      # duplicate
+    assert not intake.in_sequence(1, 6, tr.check(6))      # past the end
+    assert c["dropped_old"] == 2 and c["gaps"] == 1
+    assert log.lines[-1] == ("warning", True, "pass-by 1 block 6 dropped (beyond)")
