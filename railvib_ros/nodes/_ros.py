@@ -37,12 +37,13 @@ except ImportError:  # pragma: no cover - older rclpy
 
 import numpy as np
 
-from railvib_ros import config
+from railvib_ros import config, stream
 from railvib_ros.stream import from_stamp, to_stamp
 
 __all__ = [
     "rclpy", "Node", "QOS", "declare_scenario", "watch_parameters", "run", "fill", "read", "stamp",
-    "stamp_to_float", "stamp_from_ns", "CounterPublisher", "ConsumerGate",
+    "stamp_to_float", "stamp_from_ns", "CounterPublisher", "ConsumerGate", "pass_by_info",
+    "block_intake",
 ]
 
 
@@ -172,6 +173,41 @@ def fill(a):
 def read(field):
     """Zero-copy float64 view of a message array field."""
     return np.frombuffer(field, dtype=np.float64) if len(field) else np.zeros(0)
+
+
+def pass_by_info(msg):
+    """Return the :class:`railvib_ros.stream.PassByInfo` a PassBy message announces.
+
+    Raises ValueError if it announces no valid record.
+    """
+    return stream.PassByInfo(
+        id=msg.id, n_samples=msg.n_samples, block_length=msg.block_length,
+        sample_rate=msg.sample_rate, start_time=stamp_to_float(msg.start_time),
+        passage_time=msg.passage_time, excitation=msg.excitation,
+        window=msg.window, window_flat_fraction=msg.window_flat_fraction,
+        config_digest=msg.config_digest, seed=msg.seed)
+
+
+def block_intake(node, counters, throttle_s=1.0, **kwargs):
+    """Return a :class:`railvib_ros.stream.BlockIntake` logging to ``node``'s logger.
+
+    Drops are logged at most every ``throttle_s`` s; a timer on ``node`` drops the parked
+    blocks whose announcement did not come in time. ``kwargs``: those of BlockIntake.
+    """
+    logger = node.get_logger()
+
+    def log(text, level="warning", throttle=False):
+        # one call per severity and filter: rclpy keys both to the calling line
+        if level == "info":
+            logger.info(text)
+        elif throttle:
+            logger.warning(text, throttle_duration_sec=throttle_s)
+        else:
+            logger.warning(text)
+
+    intake = stream.BlockIntake(counters, log, **kwargs)
+    node.create_timer(0.25, lambda: intake.expire(time.monotonic()))
+    return intake
 
 
 class ConsumerGate:

@@ -35,8 +35,9 @@ configured, an analysis block of another window than announced) is logged, count
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario, fill,
-                                    read, run, stamp, stamp_to_float, watch_parameters)
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, block_intake,
+                                    declare_scenario, fill, pass_by_info, read, run, stamp,
+                                    watch_parameters)
 
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
@@ -78,13 +79,12 @@ class Analyser(Node):
                                                 QOS["geophones/levels"])
         self.diag = CounterPublisher(self, self.counters)
         watch_parameters(self, self._apply)
-        self.passes = {}
-        self.pending = stream.PendingBuffer(max_age=_HOLD)   # blocks ahead of their PassBy
-        self.create_timer(0.25, self._expire_pending)
-        self.ainfo = {}          # pass-by id → PassByInfo of its analysis stream
+        # announcements (pass-by id → PassByInfo of both streams), blocks ahead of their
+        # PassBy, drops, joins mid-stream, gaps
+        self.intake = block_intake(self, self.counters, hold=_HOLD, keep=_KEEP_PASS_BYS,
+                                   noun="velocity block")
         self.open = {}           # pass-by id → dict: v, a (assemblers), t_last, next_running
         self.done = set()
-        self.skipping = None
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
                                  QOS["geophones/velocity"])
@@ -103,33 +103,20 @@ class Analyser(Node):
 
     def _on_pass_by(self, msg):
         try:
-            info = stream.PassByInfo(
-                id=msg.id, n_samples=msg.n_samples, block_length=msg.block_length,
-                sample_rate=msg.sample_rate, start_time=stamp_to_float(msg.start_time),
-                passage_time=msg.passage_time, excitation=msg.excitation,
-                window=msg.window, window_flat_fraction=msg.window_flat_fraction,
-                config_digest=msg.config_digest, seed=msg.seed)
+            info = pass_by_info(msg)
             ainfo = stream.analysis_info(
                 info, self._hybrid.spectral_length(info.n_samples, info.sample_rate),
                 self._hybrid.impulse_lead(info.sample_rate))
         except ValueError as exc:
-            self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
+            self.intake.drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
-        old = self.passes.get(info.id)
-        if old is not None and old != info:
+        renewed, parked = self.intake.announce(info.id, {"v": info, "a": ainfo})
+        if renewed:
             # the same id announcing another pass-by: vehicle_track was restarted
-            self.get_logger().info(f"pass-by {info.id} announced anew: a new stream")
             if info.id in self.open:
                 self._finalise(info.id)
             self.done.discard(info.id)
-            if self.skipping == info.id:
-                self.skipping = None
-        self.passes[info.id] = info
-        self.ainfo[info.id] = ainfo
-        while len(self.passes) > _KEEP_PASS_BYS:
-            self.ainfo.pop(min(self.passes), None)
-            self.passes.pop(min(self.passes))
-        for key, m in self.pending.pop(info.id):  # blocks that overtook their announcement
+        for key, m in parked:                    # blocks that overtook their announcement
             self._on_block(m, key, counted=True)
         # the announcement of the next pass-by does not close the current one: its last
         # blocks may still be on their way through ground_propagation
@@ -140,51 +127,46 @@ class Analyser(Node):
     def _on_analysis(self, msg, counted=False):
         self._on_block(msg, "a", counted)
 
+    def _check_velocities(self, msg, key, infos):
+        """Return the velocities of a block (n, n_rec); raise MalformedBlock if unusable."""
+        if key == "a" and msg.window != infos["v"].window:
+            raise stream.MalformedBlock(
+                "size", f"analysis block with window {msg.window!r}, announced "
+                f"{infos['v'].window!r}")
+        return stream.check_block(read(msg.velocities), msg.n_samples,
+                                  len(self.receiver_names),
+                                  expected_n_samples=infos[key].block_size(msg.sequence),
+                                  what="velocities")
+
     def _on_block(self, msg, key, counted=False):
         """Take a block of the sensor (``key`` "v") or analysis (``key`` "a") stream."""
         if not counted:
             self.counters.inc("blocks_in" if key == "v" else "analysis_blocks_in")
         pid, seq = msg.pass_by_id, msg.sequence
-        info = self.passes.get(pid)
-        if info is None:
-            if self.passes and pid <= max(self.passes):
-                self._unknown(pid, seq)           # older than what is announced: never will be
-            else:
-                for k, m in self.pending.add(pid, (key, msg), time.monotonic()):
-                    self._unknown(k, m[1].sequence)
+        intake = self.intake
+        infos = intake.announced(pid, seq, (key, msg), time.monotonic())
+        if infos is None:
             return
-        sinfo = info if key == "v" else self.ainfo[pid]
+        info = infos["v"]
         n_rec = len(self.receiver_names)
         if list(msg.receiver_names) != self.receiver_names:
-            self._drop("dropped_receivers", f"pass-by {pid} block {seq}: receivers "
-                       f"{list(msg.receiver_names)}, configured {self.receiver_names}")
+            intake.drop("dropped_receivers", f"pass-by {pid} block {seq}: receivers "
+                        f"{list(msg.receiver_names)}, configured {self.receiver_names}")
             return
-        try:
-            if key == "a" and msg.window != info.window:
-                raise stream.MalformedBlock(
-                    "size", f"analysis block with window {msg.window!r}, announced "
-                    f"{info.window!r}")
-            block = stream.check_block(read(msg.velocities), msg.n_samples, n_rec,
-                                       expected_n_samples=sinfo.block_size(seq),
-                                       what="velocities")
-        except stream.MalformedBlock as exc:
-            self._drop("dropped_" + exc.reason, f"pass-by {pid} block {seq} dropped: {exc}")
+        block = intake.valid(pid, seq, self._check_velocities, msg, key, infos)
+        if block is None:
             return
-        if pid in self.done or self.skipping == pid:
+        if pid in self.done or intake.skipping == pid:
             self.counters.inc("dropped_old")
             return
         cur = self.open.get(pid)
         if cur is None:
-            if seq != 0:
-                self.skipping = pid
-                self.counters.inc("dropped_mid_pass_by")
-                self.get_logger().warning(
-                    f"joined pass-by {pid} at block {seq}: skipping to the next pass-by")
+            if not intake.starts(pid, seq):
                 return
             interval = self.scenario.analysis.running_interval
             cur = self.open[pid] = {
                 "v": stream.BlockAssembler(info, n_rec),
-                "a": stream.BlockAssembler(self.ainfo[pid], n_rec),
+                "a": stream.BlockAssembler(infos["a"], n_rec),
                 "next_running": interval if interval > 0 else np.inf}
         for q in sorted(self.open):
             if q < pid and not self.open[q][key].finished:
@@ -196,16 +178,9 @@ class Analyser(Node):
         cur["t_last"] = time.monotonic()
         asm = cur[key]
         status = asm.add(seq, block, last=msg.last, upstream_complete=msg.complete)
-        if status.kind in ("old", "beyond"):
-            self._drop("dropped_old", f"pass-by {pid} block {seq} dropped ({status.kind})")
+        if not intake.in_sequence(pid, seq, status,
+                                  "velocity " if key == "v" else "analysis "):
             return
-        if status.missing:
-            self.counters.inc("gaps")
-            self.counters.inc("blocks_lost", len(status.missing))
-            what = "velocity" if key == "v" else "analysis"
-            self.get_logger().warning(
-                f"pass-by {pid}: sequence gap, {what} blocks {list(status.missing)} lost; "
-                "results marked incomplete")
         if cur["v"].finished and cur["a"].finished:
             self._finalise(pid)
             return
@@ -340,18 +315,6 @@ class Analyser(Node):
         m.data = pts.tobytes()
         m.is_dense = True
         self.pub_levels.publish(m)
-
-    def _unknown(self, pid, seq):
-        self._drop("dropped_unknown_pass_by",
-                   f"velocity block {seq} of unannounced pass-by {pid} dropped")
-
-    def _expire_pending(self):
-        for pid, (_, m) in self.pending.expire(time.monotonic()):
-            self._unknown(pid, m.sequence)
-
-    def _drop(self, counter, text):
-        self.counters.inc(counter)
-        self.get_logger().warning(text, throttle_duration_sec=1.0)
 
     def close(self):
         """Let the last results reach their subscribers (<= 0.6 s), log the counters."""

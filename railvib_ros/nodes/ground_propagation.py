@@ -54,8 +54,8 @@ import sys
 import time
 
 from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
-                                    declare_scenario, fill, read, run, stamp,
-                                    stamp_to_float, watch_parameters)
+                                    block_intake, declare_scenario, fill, pass_by_info,
+                                    read, run, stamp, watch_parameters)
 
 import numpy as np
 
@@ -183,11 +183,10 @@ class GroundPropagation(Node):
                                                   QOS["geophones/analysis"])
         self.diag = CounterPublisher(self, self.counters)
         watch_parameters(self, self._apply)
-        self.passes = {}
-        self.pending = stream.PendingBuffer(max_age=_HOLD)   # blocks ahead of their PassBy
-        self.create_timer(0.25, self._expire_pending)
+        # announcements, blocks ahead of their PassBy, drops, joins mid-stream, gaps
+        self.intake = block_intake(self, self.counters, hold=_HOLD, keep=_KEEP_PASS_BYS,
+                                   gap_note="results of this pass-by are marked incomplete")
         self.current = None     # dict: info, tracker, convolver, complete
-        self.skipping = None    # pass-by id joined mid-stream
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         self._forces_sub = None
         self._t_wait_log = time.monotonic()
@@ -226,64 +225,46 @@ class GroundPropagation(Node):
 
     def _on_pass_by(self, msg):
         try:
-            info = stream.PassByInfo(
-                id=msg.id, n_samples=msg.n_samples, block_length=msg.block_length,
-                sample_rate=msg.sample_rate, start_time=stamp_to_float(msg.start_time),
-                passage_time=msg.passage_time, excitation=msg.excitation,
-                window=msg.window, window_flat_fraction=msg.window_flat_fraction,
-                config_digest=msg.config_digest, seed=msg.seed)
+            info = pass_by_info(msg)
             stream.BlockWindow(info.window, info.n_samples, info.window_flat_fraction)
         except ValueError as exc:
-            self._drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
+            self.intake.drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
-        old = self.passes.get(info.id)
-        if old is not None and old != info:
-            # the same id announcing another pass-by: vehicle_track was restarted
-            self.get_logger().info(f"pass-by {info.id} announced anew: a new stream")
-            if self.skipping == info.id:
-                self.skipping = None
-            if self.current is not None and self.current["info"].id == info.id:
-                self.current = None
-        self.passes[info.id] = info
-        while len(self.passes) > _KEEP_PASS_BYS:
-            self.passes.pop(min(self.passes))
-        for m in self.pending.pop(info.id):      # blocks that overtook their announcement
+        renewed, parked = self.intake.announce(info.id, info)
+        # renewed: the same id announcing another pass-by: vehicle_track was restarted
+        if renewed and self.current is not None and self.current["info"].id == info.id:
+            self.current = None
+        for m in parked:                         # blocks that overtook their announcement
             self._on_forces(m, counted=True)
+
+    @staticmethod
+    def _check_forces(msg, info):
+        """Return the forces of a block (n, n_s); raise MalformedBlock if unusable."""
+        if msg.sample_rate != info.sample_rate:
+            raise stream.MalformedBlock(
+                "layout", f"sample rate {msg.sample_rate} Hz, announced {info.sample_rate} Hz")
+        return stream.check_block(read(msg.forces), msg.n_samples, len(msg.sleeper_x),
+                                  expected_n_samples=info.block_size(msg.sequence),
+                                  what="forces")
 
     def _on_forces(self, msg, counted=False):
         if not counted:
             self.counters.inc("blocks_in")
         pid, seq = msg.pass_by_id, msg.sequence
-        info = self.passes.get(pid)
+        intake = self.intake
+        info = intake.announced(pid, seq, msg, time.monotonic())
         if info is None:
-            if self.passes and pid <= max(self.passes):
-                self._unknown(pid, seq)           # older than what is announced: never will be
-            else:
-                for k, m in self.pending.add(pid, msg, time.monotonic()):
-                    self._unknown(k, m.sequence)
             return
-        n_s = len(msg.sleeper_x)
-        try:
-            if msg.sample_rate != info.sample_rate:
-                raise stream.MalformedBlock(
-                    "layout", f"sample rate {msg.sample_rate} Hz, announced "
-                    f"{info.sample_rate} Hz")
-            block = stream.check_block(read(msg.forces), msg.n_samples, n_s,
-                                       expected_n_samples=info.block_size(seq),
-                                       what="forces")
-        except stream.MalformedBlock as exc:
-            self._drop("dropped_" + exc.reason, f"pass-by {pid} block {seq} dropped: {exc}")
+        block = intake.valid(pid, seq, self._check_forces, msg, info)
+        if block is None:
             return
-        if self.skipping == pid:
+        if intake.skipping == pid:
             self.counters.inc("dropped_mid_pass_by")
             return
+        n_s = len(msg.sleeper_x)
         cur = self.current
         if cur is None or cur["info"].id != pid:
-            if seq != 0:
-                self.skipping = pid
-                self.counters.inc("dropped_mid_pass_by")
-                self.get_logger().warning(
-                    f"joined pass-by {pid} at block {seq}: skipping to the next pass-by")
+            if not intake.starts(pid, seq):
                 return
             try:
                 n_layouts, t0 = self.model.n_layouts, time.monotonic()
@@ -294,8 +275,8 @@ class GroundPropagation(Node):
                         f"pass-by {pid}: sleeper layout other than predicted at start-up; "
                         f"impulse responses made in {time.monotonic() - t0:.2f} s")
             except ValueError as exc:
-                self._drop("dropped_layout", f"pass-by {pid}: {exc}")
-                self.skipping = pid
+                intake.drop("dropped_layout", f"pass-by {pid}: {exc}")
+                intake.skipping = pid
                 return
             from railvib_ros.hybrid import spectral_length
             lead = self.model.lead(info.sample_rate)
@@ -313,25 +294,18 @@ class GroundPropagation(Node):
                 "aaligner": stream.LeadAligner(0, ainfo.n_samples, info.block_length, n_rec)}
             self.counters.inc("pass_bys")
         if n_s != cur["n_s"]:
-            self._drop("dropped_layout", f"pass-by {pid} block {seq}: {n_s} sleepers, "
-                       f"expected {cur['n_s']}")
+            intake.drop("dropped_layout", f"pass-by {pid} block {seq}: {n_s} sleepers, "
+                        f"expected {cur['n_s']}")
             return
         status = cur["tracker"].check(seq)
-        if status.kind in ("old", "beyond"):
-            self._drop("dropped_old", f"pass-by {pid} block {seq} dropped ({status.kind})")
+        if not intake.in_sequence(pid, seq, status):
             return
         conv, aligner = cur["convolver"], cur["aligner"]
-        if status.missing:
-            self.counters.inc("gaps")
-            self.counters.inc("blocks_lost", len(status.missing))
-            self.get_logger().warning(
-                f"pass-by {pid}: sequence gap, blocks {list(status.missing)} lost; results "
-                "of this pass-by are marked incomplete")
-            for k in status.missing:   # keep the timing: the lost samples count as zero
-                cur["lost"].add(k)
-                zeros = np.zeros((info.block_size(k), n_s))
-                self._publish(cur, aligner.push(conv.process(zeros)))
-                self._publish_analysis(cur, zeros)
+        for k in status.missing:       # keep the timing: the lost samples count as zero
+            cur["lost"].add(k)
+            zeros = np.zeros((info.block_size(k), n_s))
+            self._publish(cur, aligner.push(conv.process(zeros)))
+            self._publish_analysis(cur, zeros)
         cur["headers"][seq] = msg.header
         self._publish(cur, aligner.push(conv.process(block)))
         self._publish_analysis(cur, cur["window"].apply(block, seq * info.block_length))
@@ -387,18 +361,6 @@ class GroundPropagation(Node):
             self.pub_analysis.publish(
                 self._geophones(header, ainfo, k, v, cur, ainfo.window, flat))
             self.counters.inc("analysis_blocks_out")
-
-    def _unknown(self, pid, seq):
-        self._drop("dropped_unknown_pass_by",
-                   f"block {seq} of unannounced pass-by {pid} dropped")
-
-    def _expire_pending(self):
-        for pid, m in self.pending.expire(time.monotonic()):
-            self._unknown(pid, m.sequence)
-
-    def _drop(self, counter, text):
-        self.counters.inc(counter)
-        self.get_logger().warning(text, throttle_duration_sec=1.0)
 
 
 def main(args=None):
