@@ -28,11 +28,12 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
+
+from railvib_ros.nodes._probe import Listener
 
 BIN = Path(sys.executable).parent
 
@@ -46,46 +47,12 @@ def _env(domain_id):
     return env
 
 
-class Listener:
-    """rclpy subscriber node in its own context, spun in a thread."""
+def _listener(topics):
+    """Return a probe listening to ``topics`` (EventsExecutor: receipt times are timed).
 
-    def __init__(self, topics):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.experimental import EventsExecutor
-        from railvib_ros.nodes._ros import QOS
-        self.rclpy = rclpy
-        self.ctx = Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("bench_listener", context=self.ctx)
-        self.msgs = {t: [] for t in topics}
-        self.t_recv = {t: [] for t in topics}
-        for topic, cls in topics.items():
-            self.node.create_subscription(cls, topic, self._cb(topic), QOS[topic])
-        self.executor = EventsExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self._run = True
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-        time.sleep(2.0)    # be discovered before the graph streams (not part of the timing)
-
-    def _cb(self, topic):
-        def cb(msg):
-            self.t_recv[topic].append(time.time())
-            self.msgs[topic].append(msg)
-        return cb
-
-    def _spin(self):
-        while self._run and self.ctx.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self):
-        """Stop spinning and shut the context down."""
-        self._run = False
-        self.thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.ctx)
+    It returns once discovered (2 s, not part of the timing).
+    """
+    return Listener(topics, name="bench_listener", events=True)
 
 
 def _launch(env, *args):
@@ -119,7 +86,7 @@ def bench_one_pass(env, runs):
     times, exits, ok = [], [], True
     r = retries = 0
     while r < runs:
-        lis = Listener({"octave_bands": OctaveBands, "geophones/velocity": GeophoneArray,
+        lis = _listener({"octave_bands": OctaveBands, "geophones/velocity": GeophoneArray,
                         "sleeper_forces": SleeperForces})
         t_start = time.time()
         rc, out = _finish(_launch(env, "--passes", "1", "--real-time-factor", "0"), 300)
@@ -175,7 +142,7 @@ def bench_one_pass(env, runs):
 def bench_latency(env, passes):
     """Figure 2: latency of the geophone blocks at factor 1.0, 16 receivers."""
     GeophoneArray, OctaveBands, _ = _types()
-    lis = Listener({"geophones/velocity": GeophoneArray, "octave_bands": OctaveBands})
+    lis = _listener({"geophones/velocity": GeophoneArray, "octave_bands": OctaveBands})
     rc, out = _finish(_launch(env, "--params-file", "soft_passenger_16_receivers",
                               "--passes", str(passes), "--real-time-factor", "1.0"),
                       120 + 30 * passes)
@@ -204,7 +171,7 @@ def _gaps(blocks):
 def bench_soak(env, passes, rtf):
     """Figure 3: consecutive pass-bys without a lost block."""
     GeophoneArray, OctaveBands, _ = _types()
-    lis = Listener({"geophones/velocity": GeophoneArray, "octave_bands": OctaveBands})
+    lis = _listener({"geophones/velocity": GeophoneArray, "octave_bands": OctaveBands})
     t0 = time.time()
     rc, out = _finish(_launch(env, "--params-file", "soft_passenger_16_receivers",
                               "--passes", str(passes), "--real-time-factor", str(rtf)),
@@ -230,9 +197,9 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="toy sizes for CI")
     p.add_argument("--domain-id", type=int, default=None)
     p.add_argument("--soak-rtf", type=float, default=None,
-                   help="real-time factor of the soak (default 1.0, 4 with --quick, which CI runs); at 8 the "
-                        "16-receiver ground node falls behind over 100 pass-bys (59/100 "
-                        "complete, measured) and reports the loss")
+                   help="real-time factor of the soak (default 1.0, 4 with --quick, which "
+                        "CI runs); at 8 the 16-receiver ground node falls behind over 100 "
+                        "pass-bys (59/100 complete, measured) and reports the loss")
     opts = p.parse_args(argv)
     domain = opts.domain_id if opts.domain_id is not None else 150 + os.getpid() % 50
     os.environ["ROS_DOMAIN_ID"] = str(domain)

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from railvib_ros.nodes._probe import Listener
+
 pytestmark = [pytest.mark.requires_ros, pytest.mark.slow]
 
 BIN = Path(sys.executable).parent
@@ -88,58 +90,6 @@ def _no_graph_left_running():
     yield
     while Graph.started:
         Graph.started.pop().stop()
-
-
-class Listener:
-    """An rclpy node in its own context, spun in a thread, recording messages by topic."""
-
-    def __init__(self, topics, namespace=""):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from railvib_ros.nodes._ros import QOS
-        self.rclpy = rclpy
-        self.ctx = Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("test_listener", namespace=namespace or None,
-                                      context=self.ctx)
-        self.msgs = {t: [] for t in topics}
-        self.t_recv = {t: [] for t in topics}
-        for topic, cls in topics.items():
-            key = topic if topic in QOS else topic.rsplit("/", 1)[-1]
-            self.node.create_subscription(cls, topic, self._cb(topic),
-                                          QOS.get(key, QOS["counters"]))
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self._run = True
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-        time.sleep(2.0)    # let this participant be discovered before the graph streams
-
-    def _cb(self, topic):
-        def cb(msg):
-            self.msgs[topic].append(msg)
-            self.t_recv[topic].append(time.time())
-        return cb
-
-    def _spin(self):
-        while self._run and self.ctx.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def wait_for(self, predicate, timeout, what):
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < timeout:
-            if predicate():
-                return
-            time.sleep(0.05)
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-    def close(self):
-        self._run = False
-        self.thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.ctx)
 
 
 def _msg_types():
@@ -473,9 +423,8 @@ def test_sigint_stops_the_whole_graph(ros_env):
     from rosgraph_msgs.msg import Clock
     lis = Listener(_topics("geophones/velocity"))
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    lis.node.create_subscription(Clock, "/clock", lis._cb("/clock"), QoSProfile(
-        depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
-    lis.msgs["/clock"], lis.t_recv["/clock"] = [], []
+    lis.subscribe("/clock", Clock, QoSProfile(depth=100,
+                                              reliability=ReliabilityPolicy.BEST_EFFORT))
     g = Graph(ros_env, "--passes", "0", "--real-time-factor", "1",
               "--domain-id", ros_env["ROS_DOMAIN_ID"],
               "--ros-args", "-p", "stream.publish_clock:=true")
