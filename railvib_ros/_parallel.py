@@ -34,6 +34,10 @@ class Background:
 
         threading.Thread(target=target, daemon=True, name="railvib-worker").start()
 
+    def done(self):
+        """Return True once the function has returned or raised."""
+        return self._done.is_set()
+
     def result(self):
         """Return the value, or raise what the function raised."""
         # a timed wait in a loop: the main thread handles signals between the waits

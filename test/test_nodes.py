@@ -510,16 +510,24 @@ def test_bench_graph_runs_at_toy_size():
     assert mod.main(["--quick", "--domain-id", os.environ["ROS_DOMAIN_ID"]]) == 0
 
 
-def test_node_stops_cleanly_while_building_its_tables(ros_env, tmp_path):
-    """SIGINT during ground_propagation's cold start (ground table computed): clean exit."""
-    env = dict(ros_env, RAILVIB_CACHE_DIR=str(tmp_path / "cache"))   # cold: ~10 s of work
+@pytest.mark.parametrize("node, delay, finished", [
+    ("ground_propagation", 2.0, "ground model ready"),        # in the exact-distance mobilities
+    ("vehicle_track", 1.0, "waiting for ground_propagation"),  # in the model (numba compiling)
+])
+def test_node_stops_cleanly_while_building_its_tables(ros_env, tmp_path, node, delay, finished):
+    """SIGINT during a node's cold start (ground model, numba cache empty): out within 2 s.
+
+    Cold, ground_propagation computes for ~8 s and vehicle_track for ~4 s (compilation
+    included), on worker threads: a stop must not wait for them.
+    """
+    env = dict(ros_env, RAILVIB_CACHE_DIR=str(tmp_path / "cache"),
+               NUMBA_CACHE_DIR=str(tmp_path / "numba"))
     lis = Listener({})
-    proc = subprocess.Popen([_exe("ground_propagation")], env=env, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([_exe(node)], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
-        lis.wait_for(lambda: "ground_propagation" in lis.node.get_node_names(), 60.0,
-                     "the node in the graph")
-        time.sleep(0.5)
+        lis.wait_for(lambda: node in lis.node.get_node_names(), 60.0, "the node in the graph")
+        time.sleep(delay)
         assert proc.poll() is None
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
@@ -532,7 +540,7 @@ def test_node_stops_cleanly_while_building_its_tables(ros_env, tmp_path):
     assert proc.returncode == 0, out
     assert dt < 2.0, f"stopped in {dt:.2f} s"
     assert "Traceback" not in out
-    assert "ground model ready" not in out          # it was interrupted, not finished
+    assert finished not in out          # it was interrupted, not finished
 
 
 def test_receivers_given_to_the_nodes_only_are_followed_by_the_launcher(ros_env):

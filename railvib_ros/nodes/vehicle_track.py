@@ -48,7 +48,7 @@ from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
 from rclpy.duration import Duration
 from rclpy._rclpy_pybind11 import RCLError
 
-from railvib_ros import __version__, stream
+from railvib_ros import __version__, _parallel, stream
 from railvib_ros.msg import GeophoneArray, PassBy, SleeperForces
 
 _WINDOW = 64           # blocks in flight at real-time factor 0
@@ -91,6 +91,7 @@ class VehicleTrack(Node):
         watch_parameters(self, self._apply)
         self.index = 0
         self._prepared = None    # (index, seed, scenario, ForceRecord, compute time)
+        self._job = None         # the worker computing the next _prepared
         self.current = None
         self.previous_end = None
         self._t_wait_log = 0.0
@@ -126,7 +127,13 @@ class VehicleTrack(Node):
                 self._finish()
                 return None
             if self._prepared is None:
-                self._prepare(self.index)   # compute while the consumers come up
+                # computed in a worker while the consumers come up; the loop keeps spinning,
+                # so the node answers (and stops) while the model runs
+                if self._job is None:
+                    self._job = self._prepare(self.index)
+                if not self._job.done():
+                    return 0.02
+                self._prepared, self._job = self._job.result(), None
                 return 0.0
             if not self.gate.ready():
                 self._t_open = None
@@ -146,13 +153,19 @@ class VehicleTrack(Node):
         return self._stream_blocks()
 
     def _prepare(self, i):
-        """Run the vehicle/track model of pass-by ``i`` (seed = base seed + i)."""
+        """Start the vehicle/track model of pass-by ``i`` (seed = base seed + i).
+
+        Returns the worker; its result is (i, seed, scenario, ForceRecord, compute time s).
+        """
         from railvib_ros.hybrid import force_record
         seed = stream.pass_seed(self.scenario.unevenness_seed, i)
         scn = self.scenario.with_overrides({"unevenness.seed": seed})
-        t_compute = time.monotonic()
-        rec = force_record(scn, scn.stream.excitation)
-        self._prepared = (i, seed, scn, rec, time.monotonic() - t_compute)
+
+        def compute():
+            t_compute = time.monotonic()
+            rec = force_record(scn, scn.stream.excitation)
+            return i, seed, scn, rec, time.monotonic() - t_compute
+        return _parallel.Background(compute)
 
     def _start_pass(self):
         rtf = self.scenario.stream.real_time_factor
