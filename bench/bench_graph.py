@@ -17,7 +17,10 @@ Runs ``railvib_launch`` as a user would (separate processes) and listens with rc
 3. **soak**: consecutive pass-bys (100; 5 with ``--quick``) at the live real-time factor 1.0
    (``--soak-rtf``; 100 live pass-bys take ~12 min; ``--quick`` uses 4), 16 receivers:
    every velocity block of every pass-by must arrive (no sequence gap) and every result
-   must be complete.
+   must be complete;
+4. **stop**: SIGINT to ``railvib_launch`` until it has exited (children gone), live at
+   factor 1.0 and at moments of a cold start (empty ground and numba caches, so the
+   ground model and the compilation are running); target <= 2 s, status 0, no traceback.
 
 Prints the figures and PASS/MISS per target; exits 1 if a correctness check (equality or
 no loss) fails, 0 otherwise (timings depend on the machine's load).
@@ -191,6 +194,31 @@ def bench_soak(env, passes, rtf):
     return rc, wall, len(by_pass), complete_blocks, len(bands), n_complete, len(blocks), out
 
 
+def bench_stop(env, delays, live_delay):
+    """Figure 4: SIGINT to the launcher's exit, cold start at ``delays`` s and live."""
+    import tempfile
+    runs = []
+    for delay, live in [(d, False) for d in delays] + [(live_delay, True)]:
+        with tempfile.TemporaryDirectory() as tmp:
+            e = dict(env)
+            if not live:
+                e.update(RAILVIB_CACHE_DIR=os.path.join(tmp, "cache"),
+                         NUMBA_CACHE_DIR=os.path.join(tmp, "numba"))
+            proc = _launch(e, "--passes", "0" if live else "1", "--real-time-factor",
+                           "1" if live else "0")
+            time.sleep(delay)
+            t0 = time.monotonic()
+            proc.send_signal(signal.SIGINT)
+            try:
+                out, _ = proc.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                out, _ = proc.communicate()
+            runs.append((live, delay, time.monotonic() - t0, proc.returncode,
+                         "Traceback" in out))
+    return runs
+
+
 def main(argv=None):
     """Run the three measurements and print the figures."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -243,6 +271,14 @@ def main(argv=None):
     if not lost_ok:
         print(out[-3000:])
     ok &= lost_ok
+    delays = [2.0] if opts.quick else [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    print(f"4. stop: SIGINT to exit, cold start at {delays} s after launch, and live")
+    for live, delay, dt, rc, tb in bench_stop(env, delays, 8.0):
+        clean = rc == 0 and not tb
+        print(f"   {'live (factor 1.0)' if live else 'cold start'} at +{delay:g} s: stopped "
+              f"in {dt:.2f} s (target <= 2 s: {'PASS' if dt <= 2.0 else 'MISS'}), status "
+              f"{rc}{', traceback' if tb else ''} ({'PASS' if clean else 'FAIL'}: clean)")
+        ok &= clean
     print("bench_graph: " + ("all correctness checks passed" if ok else "CHECK FAILED"))
     return 0 if ok else 1
 
