@@ -226,8 +226,7 @@ def main(argv=None):
     p.add_argument("--domain-id", type=int, default=None)
     p.add_argument("--soak-rtf", type=float, default=None,
                    help="real-time factor of the soak (default 1.0, 4 with --quick, which "
-                        "CI runs); at 8 the 16-receiver ground node falls behind over 100 "
-                        "pass-bys (59/100 complete, measured) and reports the loss")
+                        "CI runs); a node that falls behind loses blocks and reports it")
     opts = p.parse_args(argv)
     domain = opts.domain_id if opts.domain_id is not None else 150 + os.getpid() % 50
     os.environ["ROS_DOMAIN_ID"] = str(domain)

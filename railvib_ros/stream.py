@@ -439,9 +439,9 @@ class SparseBlockConvolver:
             raise ValueError(f"block_length = {block_length} must be >= 1")
         self.n_taps, self.n_sleepers, self.n_receivers = h.shape
         self.n_fft = sfft.next_fast_len(self.block_length + self.n_taps - 1, real=True)
-        # (n_s, n_f, n_rec): one contiguous slab per sleeper
-        self._H = np.ascontiguousarray(
-            sfft.rfft(h, n=self.n_fft, axis=0).transpose(1, 0, 2))
+        # (n_f, n_s, n_rec): per frequency, the sleepers of a block are one contiguous
+        # (n_active, n_rec) matrix, so the sum over sleepers is one batched product
+        self._H = sfft.rfft(h, n=self.n_fft, axis=0)
         self.reset()
 
     def twin(self):
@@ -468,10 +468,11 @@ class SparseBlockConvolver:
         n_y = n_b + self.n_taps - 1
         active = np.flatnonzero(np.any(block != 0.0, axis=0))
         if active.size:
-            F = self._fft.rfft(block[:, active], n=self.n_fft, axis=0)   # (n_f, n_a)
-            V = np.zeros((F.shape[0], self.n_receivers), dtype=complex)
-            for a, s in enumerate(active):
-                V += F[:, a, None] * self._H[s]
+            # the loaded sleepers surround the train: one span, the zero columns inside it
+            # add nothing
+            lo, hi = int(active[0]), int(active[-1]) + 1
+            F = self._fft.rfft(block[:, lo:hi], n=self.n_fft, axis=0)    # (n_f, n_a)
+            V = np.matmul(F[:, None, :], self._H[:, lo:hi, :])[:, 0, :]   # (n_f, n_rec)
             y = self._fft.irfft(V, n=self.n_fft, axis=0)[:n_y]
         else:
             y = np.zeros((n_y, self.n_receivers))

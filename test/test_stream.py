@@ -212,6 +212,22 @@ def test_sparse_block_convolver_equals_offline_convolution():
         sbc.process(forces[:65])
 
 
+def test_sparse_convolver_with_scattered_loaded_sleepers():
+    """Loaded sleepers far apart (zero columns between them) still sum exactly."""
+    rng = np.random.default_rng(4)
+    n_t, n_s, n_rec, n_taps = 300, 25, 2, 80
+    forces = np.zeros((n_t, n_s))
+    forces[:, [1, 12, 23]] = rng.standard_normal((n_t, 3))
+    forces[150:, 12] = 0.0
+    h = rng.standard_normal((n_taps, n_s, n_rec))
+    # the direct sum in the time domain (independent of any FFT)
+    ref = np.array([[sum(np.convolve(forces[:, i], h[:, i, r])[:n_t] for i in range(n_s))
+                     for r in range(n_rec)]]).reshape(n_rec, n_t).T
+    sbc = stream.SparseBlockConvolver(h, block_length=50)
+    v = np.vstack([sbc.process(forces[k:k + 50]) for k in range(0, n_t, 50)])
+    np.testing.assert_allclose(v, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
 def test_pending_buffer_releases_in_order_and_expires():
     buf = stream.PendingBuffer(max_age=2.0, max_items=3)
     assert buf.add(5, "a", now=0.0) == []
