@@ -12,7 +12,15 @@ Times, in one run:
   load-point matrix per frequency, on a subset of bins (extrapolated to all bins; each
   load point carries its sleeper's effective mobility and a quarter of its force);
 
-checks that both give the same S_vv on the subset (rtol 1e-9) and prints the ratio.
+checks that both give the same S_vv on the subset (rtol 1e-9) and prints the ratio; and
+
+* ``streaming``: the block convolution the ground node runs live
+  (``stream.SparseBlockConvolver``: per block, one batched product over the loaded
+  sleepers), per block of ``stream.block_length`` samples, against
+  ``coupling.BlockConvolver`` (every sleeper, every block) timed on the same blocks; both
+  equal to ``coupling.convolve`` of the whole record (rtol 1e-9). The real-time budget of a
+  block is block_length / fs.
+
 ``--quick`` (CI): 4 receivers, 4 reference bins.
 """
 
@@ -86,7 +94,41 @@ def main(argv=None):
           f"ratio reference / (spectral + transfer) {t_ref / (t_sp + t_tr):.0f} x")
     print(f"max relative difference        {rel:.2e}   {'EQUAL' if ok_eq else 'DIFFERENT'}")
     ok_t = args.quick or t_sp <= 0.2
-    return 0 if ok_eq and ok_t else 1
+    ok_stream = _bench_streaming(chain, rec, scn.stream.block_length)
+    return 0 if ok_eq and ok_t and ok_stream else 1
+
+
+def _bench_streaming(chain, rec, block_length):
+    """Time the live block convolution per block; return True if equal to the offline one."""
+    from railvib_ros import coupling as cp
+    from railvib_ros import stream
+    h = chain.impulse_responses(rec)[0]
+    starts = range(0, rec.forces.shape[0], block_length)
+    t0 = time.perf_counter()
+    sparse = stream.SparseBlockConvolver(h, block_length)
+    t_setup = time.perf_counter() - t0
+
+    def run(conv):
+        conv.reset()
+        t0 = time.perf_counter()
+        v = np.vstack([conv.process(rec.forces[k:k + block_length]) for k in starts])
+        return v, (time.perf_counter() - t0) / len(starts)
+    dense = cp.BlockConvolver(h)
+    run(dense)                                                 # its transforms, once
+    v_d, t_d = run(dense)
+    v_s, t_s = run(sparse)
+    ref = cp.convolve(rec.forces, h)
+    scale = np.abs(ref).max()
+    rel = max(np.abs(v_s - ref).max(), np.abs(v_d - ref).max()) / scale
+    budget = block_length / rec.fs
+    print(f"streaming, {h.shape[2]} receivers, blocks of {block_length} samples "
+          f"(real-time budget {budget * 1e3:.0f} ms per block)")
+    print(f"  SparseBlockConvolver        {t_s * 1e3:8.2f} ms per block "
+          f"({budget / t_s:.0f}x real time; set-up {t_setup:.2f} s)")
+    print(f"  reference BlockConvolver    {t_d * 1e3:8.2f} ms per block; ratio {t_d / t_s:.1f} x")
+    print(f"  max relative difference to coupling.convolve {rel:.2e}   "
+          f"{'EQUAL' if rel < 1e-9 else 'DIFFERENT'}")
+    return rel < 1e-9
 
 
 if __name__ == "__main__":
