@@ -13,7 +13,19 @@ the cache unless the caller receives it.
 import itertools
 import threading
 
-__all__ = ["Background", "thread_map"]
+__all__ = ["Background", "busy", "thread_map"]
+
+_THREAD_NAME = "railvib-worker"
+
+
+def busy():
+    """Return True while a worker of this module is still running (e.g. abandoned on a stop).
+
+    A process that ends then should leave with ``os._exit`` after flushing its output:
+    the interpreter does not join daemon threads, but the C libraries' exit handlers
+    (LLVM's, for a numba compilation) would run under them.
+    """
+    return any(t.name == _THREAD_NAME and t.is_alive() for t in threading.enumerate())
 
 
 class Background:
@@ -32,7 +44,7 @@ class Background:
             finally:
                 self._done.set()
 
-        threading.Thread(target=target, daemon=True, name="railvib-worker").start()
+        threading.Thread(target=target, daemon=True, name=_THREAD_NAME).start()
 
     def done(self):
         """Return True once the function has returned or raised."""

@@ -62,3 +62,14 @@ def test_an_interrupted_caller_does_not_wait_for_the_workers():
     dt = time.monotonic() - t0
     assert r.returncode == 0, r.stderr
     assert dt < 10.0, f"the interrupted process took {dt:.1f} s"
+
+
+def test_busy_while_a_worker_runs():
+    """busy() is what a stopping node asks before it leaves without joining."""
+    job = _parallel.Background(time.sleep, 0.3)
+    assert _parallel.busy()
+    job.result()
+    t0 = time.monotonic()
+    while _parallel.busy() and time.monotonic() - t0 < 5.0:
+        time.sleep(0.01)                # the thread ends just after setting its result
+    assert not _parallel.busy()

@@ -10,6 +10,7 @@ from the one schema, :data:`railvib_ros.config.PARAMETERS`, and validated into a
 
 import array
 import json
+import os
 import signal
 import sys
 import time
@@ -37,7 +38,7 @@ except ImportError:  # pragma: no cover - older rclpy
 
 import numpy as np
 
-from railvib_ros import config, stream
+from railvib_ros import _parallel, config, stream
 from railvib_ros.stream import from_stamp, to_stamp
 
 __all__ = [
@@ -352,6 +353,12 @@ def run(node_class, args=None):
         # not kill the interpreter while it tears down
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if _parallel.busy():
+        # stopped while a worker computes (a cold start): the node is shut down; end the
+        # process now rather than run the C libraries' exit handlers under that worker
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
 
 
