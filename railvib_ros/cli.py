@@ -105,6 +105,9 @@ def main(argv=None):
     except (ConfigError, ValueError) as exc:
         print(f"railvib_predict: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("\nrailvib_predict: interrupted before any output was written", file=sys.stderr)
+        return 130      # the shell's status for SIGINT
     out = write_prediction(pred, args.out, plots=not args.no_plots)
     if out["plot_note"]:
         print(f"railvib_predict: note: {out['plot_note']}", file=sys.stderr)

@@ -200,6 +200,26 @@ def test_cli_reports_configuration_errors(tmp_path, capsys):
     assert "simulation.speed" in capsys.readouterr().err
 
 
+def test_cli_interrupted_exits_130_without_traceback_or_output(tmp_path):
+    """Ctrl-C during a cold prediction: one line, status 130, nothing half-written."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    env = dict(os.environ, RAILVIB_CACHE_DIR=str(tmp_path / "cache"))   # cold: ~6 s of work
+    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.cli", "--out",
+                             str(tmp_path / "out"), "--quiet"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not (tmp_path / "out" / "bands.csv").exists()
+
+
 def test_window_on_velocity_vs_forces_is_small_where_unevenness_dominates(chain):
     # The analyser windows the velocity record; the offline chain (like the paper) windows
     # the forces. For the total response they differ by < 0.35 dB at 0 m (measured 0.30 dB
