@@ -8,7 +8,7 @@ Usage::
 ``table4``: the 15 cases of Table 4 of Triepaischajonsak & Thompson (2015) × 4 distances
 (0, 8, 16, 32 m): level difference total − smooth (response with and without roughness)
 in the one-third octave band containing the sleeper-passing frequency speed / spacing,
-with the paper's values beside them. Cases run in parallel (ProcessPoolExecutor); the
+with the paper's values beside them. Cases run in parallel (a process pool); the
 ground tables are built (or read from the cache) first, once per ground.
 
 ``validation``: receptances against closed forms, the track checks, the contact force
@@ -17,9 +17,10 @@ coupling checks and Table 4, with PNG figures.
 """
 
 import argparse
+import multiprocessing
+import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,11 @@ def run_case(case):
             "keq": pred.keq, "ceq": pred.ceq, "seconds": time.perf_counter() - t0}
 
 
+def _ignore_sigint():
+    # Ctrl-C is the parent's to handle: it terminates the pool (no traceback per worker)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def table4(cases=CASES, workers=2, progress=None):
     """Run the cases in parallel; return (list of case results, timings dict)."""
     prog = progress or (lambda f, m: None)
@@ -111,12 +117,13 @@ def table4(cases=CASES, workers=2, progress=None):
     grounds = {}
     for c in cases:                                         # one table per ground
         grounds.setdefault(c[1] if c[1] == "stiff_passenger" else "soft", c)
-    with ProcessPoolExecutor(max_workers=workers) as ex:
-        t_tables = list(ex.map(_build_table, grounds.values()))
+    # the pool's exit terminates the workers, also when the parent is interrupted
+    with multiprocessing.Pool(int(workers), initializer=_ignore_sigint) as pool:
+        t_tables = pool.map(_build_table, list(grounds.values()))
         prog(0.1, "ground tables ready")
         t1 = time.perf_counter()
         results = []
-        for i, r in enumerate(ex.map(run_case, cases)):
+        for i, r in enumerate(pool.imap(run_case, cases)):
             results.append(r)
             prog(0.1 + 0.9 * (i + 1) / len(cases), r["label"])
     timings = {"tables": t1 - t0, "table_each": t_tables, "cases": time.perf_counter() - t1,
@@ -197,7 +204,8 @@ def table4_markdown(results, timings):
     lines += [
         "",
         f"Run time: {timings['total']:.1f} s with {timings['workers']} worker processes "
-        f"(ground tables {timings['tables']:.1f} s, 15 cases {timings['cases']:.1f} s).",
+        f"(ground tables {timings['tables']:.1f} s, {len(results)} cases "
+        f"{timings['cases']:.1f} s).",
         "",
     ]
     return "\n".join(lines)
@@ -717,6 +725,16 @@ def main(argv=None):
     va.add_argument("--quick", action="store_true")
     va.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
+    if args.workers < 1:
+        p.error(f"--workers = {args.workers} must be >= 1")
+    try:
+        return _run(args)
+    except KeyboardInterrupt:
+        print("\nrailvib_study: interrupted; nothing written", file=sys.stderr)
+        return 130      # the shell's status for SIGINT
+
+
+def _run(args):
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.command == "table4":

@@ -220,6 +220,38 @@ def test_cli_interrupted_exits_130_without_traceback_or_output(tmp_path):
     assert not (tmp_path / "out" / "bands.csv").exists()
 
 
+def test_study_table4_quick_keeps_the_papers_finding(tmp_path):
+    """railvib_study table4 --quick: both cases >= 14 dB at every distance (paper, Table 4).
+
+    The paper's values sit beside ours in the markdown; a Ctrl-C leaves no file and no
+    traceback (the pool's workers ignore SIGINT and are terminated).
+    """
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from railvib_ros import study
+    out = tmp_path / "t4.md"
+    assert study.main(["table4", "--quick", "--out", str(out), "--quiet"]) == 0
+    text = out.read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| Soft ground")]
+    assert len(rows) == 4                                    # table and per-case rows
+    cells = [float(c) for c in rows[0].strip("|").split("|")[2:]]
+    ours, paper = cells[0::2], cells[1::2]
+    assert min(ours) >= 14.0
+    np.testing.assert_allclose(paper, study.PAPER_TABLE4[0])
+    assert "2 cases" in text
+    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.study", "table4", "--out",
+                             str(tmp_path / "t4b.md"), "--quiet"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert not (tmp_path / "t4b.md").exists()
+
+
 def test_window_on_velocity_vs_forces_is_small_where_unevenness_dominates(chain):
     # The analyser windows the velocity record; the offline chain (like the paper) windows
     # the forces. For the total response they differ by < 0.35 dB at 0 m (measured 0.30 dB
