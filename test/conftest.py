@@ -8,6 +8,8 @@
 * Each test process claims its own ``ROS_DOMAIN_ID`` (a lock file per domain id, so concurrent
   pytest runs and xdist workers on one machine never share a domain) and exports it, so the
   node processes the tests spawn inherit it.  Fixtures: ``ros_domain_id``, ``ros_env``.
+* The benches (``bench/*.py``, scripts, not a package) are run at toy size by the tests so
+  they cannot rot: fixture ``bench``, ``bench(name)`` → the script loaded as a module.
 """
 
 import fcntl
@@ -115,3 +117,14 @@ def ros_env(ros_domain_id):
     env['PYTHONSAFEPATH'] = '1'
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+@pytest.fixture
+def bench():
+    """Return ``load(name)``: ``bench/<name>.py`` loaded as a module (call its ``main``)."""
+    def load(name):
+        spec = importlib.util.spec_from_file_location(name, REPO_ROOT / 'bench' / f'{name}.py')
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+    return load

@@ -273,13 +273,7 @@ def test_errors_name_the_argument():
         cp.BlockConvolver(np.zeros((4, 3, 1))).process(np.zeros((5, 2)))
 
 
-def test_bench_coupling_runs_at_toy_size():
+def test_bench_coupling_runs_at_toy_size(bench):
     # bench/ scripts nobody runs rot (style guide): run it in --quick mode; it checks the
     # rank-one S_vv against the full-matrix Yᴴ S_FF Y itself and returns 0 when equal.
-    import importlib.util
-    from pathlib import Path
-    path = Path(__file__).resolve().parents[1] / "bench" / "bench_coupling.py"
-    spec = importlib.util.spec_from_file_location("bench_coupling", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert mod.main(["--quick"]) == 0
+    assert bench("bench_coupling").main(["--quick"]) == 0

@@ -272,16 +272,10 @@ def test_window_on_velocity_vs_forces_is_small_where_unevenness_dominates(chain)
     assert np.max(np.abs(diff[bl.nominal >= 16.0])) < 0.5
 
 
-def test_bench_predict_runs_at_toy_size(chain):
+def test_bench_predict_runs_at_toy_size(chain, bench):
     # Warm prediction and the naive per-frequency reference (equality 1e-9) at toy size;
     # the cold run and Table 4 are left to the full bench (they take ~40 s).
-    import importlib.util
-    from pathlib import Path
-    path = Path(__file__).resolve().parents[1] / "bench" / "bench_predict.py"
-    spec = importlib.util.spec_from_file_location("bench_predict", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert mod.main(["--quick", "--no-cold", "--no-table4"]) == 0
+    assert bench("bench_predict").main(["--quick", "--no-cold", "--no-table4"]) == 0
 
 
 def test_quasi_static_field_off_the_track_equals_direct_ground_evaluation(chain):

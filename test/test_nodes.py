@@ -500,14 +500,9 @@ def test_launch_reports_configuration_error_and_failed_node(ros_env, tmp_path):
     assert "Traceback" not in r.stdout + r.stderr
 
 
-def test_bench_graph_runs_at_toy_size():
+def test_bench_graph_runs_at_toy_size(bench):
     """bench/bench_graph.py --quick (so the benchmark cannot rot): correctness checks pass."""
-    import importlib.util
-    path = Path(__file__).resolve().parents[1] / "bench" / "bench_graph.py"
-    spec = importlib.util.spec_from_file_location("bench_graph", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert mod.main(["--quick", "--domain-id", os.environ["ROS_DOMAIN_ID"]]) == 0
+    assert bench("bench_graph").main(["--quick", "--domain-id", os.environ["ROS_DOMAIN_ID"]]) == 0
 
 
 @pytest.mark.parametrize("node, delay, finished", [
