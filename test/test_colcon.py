@@ -129,8 +129,7 @@ def test_colcon_install_has_executables(built):
 def test_colcon_install_has_config(built):
     """share/railvib_ros/config holds the scenario files, and so does railvib_ros/scenarios."""
     expected = sorted(p.name for p in (REPO_ROOT / 'config').glob('*.yaml'))
-    if not expected:
-        pytest.skip('no scenario files in config/ yet')
+    assert 'soft_passenger.yaml' in expected     # the default scenario is part of the layout
     share = built / 'share' / 'railvib_ros' / 'config'
     assert sorted(p.name for p in share.glob('*.yaml')) == expected
     scenarios = _site_packages(built) / 'scenarios'

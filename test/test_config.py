@@ -169,7 +169,6 @@ def test_parameter_reference_document_is_current():
     import pathlib
     from railvib_ros.config import parameters_markdown
     doc = pathlib.Path(__file__).resolve().parent.parent / "docs" / "parameters.md"
-    if not doc.exists():
-        pytest.skip("docs/ not present next to the tests")
+    assert doc.exists(), "docs/parameters.md is missing"
     assert doc.read_text() == parameters_markdown(), "run: python -m railvib_ros.config " \
         "> docs/parameters.md"

@@ -77,8 +77,7 @@ def test_console_scripts_installed():
 def test_scenarios_are_package_data():
     """Every config/*.yaml is installed as railvib_ros/scenarios/*.yaml."""
     expected = sorted(p.name for p in (REPO_ROOT / 'config').glob('*.yaml'))
-    if not expected:
-        pytest.skip('no scenario files in config/ yet')
+    assert 'soft_passenger.yaml' in expected     # the default scenario is part of the layout
     scenarios = importlib.resources.files('railvib_ros') / 'scenarios'
     installed = sorted(p.name for p in scenarios.iterdir() if p.name.endswith('.yaml'))
     assert installed == expected
