@@ -48,6 +48,7 @@ from railvib_ros import instruments as ins
 
 __all__ = ["SiteChannel", "SiteRecord", "SiteBlock", "SiteStream", "site_channels",
            "site_faults", "orientation", "triaxial_frames", "run_site", "compute_train_in_worker",
+           "SiteWorld", "StationRecorder", "station_channels",
            "train_velocity", "iso_time", "main", "RAMP_SECONDS", "TrainTruth"]
 
 RAMP_SECONDS = 1.0
@@ -331,15 +332,15 @@ class SiteBlock:
     valid: np.ndarray
 
 
-class SiteStream:
-    """A continuous site computed block by block; the blocks of any cut give the same samples.
+class SiteWorld:
+    """The site's ground motion, block by block: traffic, trains' responses, site noise.
 
-    Everything that runs along the time axis keeps its state here: the trains' responses
-    (computed when the stream first reaches them, or ahead with :meth:`prefetch`), the noise
-    sources (:class:`instruments.NoiseSource`: any segment is a pure function of its seed and
-    position), the sensors' filter states, the digitiser (:class:`instruments.DigitiserStream`)
-    and the count faults (:class:`instruments.CountFaults`). :func:`run_site` is this stream
-    in one block; the live instruments node feeds it in blocks of ``stream.block_length``.
+    The world half of the installation (``ground_propagation`` runs it live): the ground
+    velocity at every channel, z up, m/s, at the model rate, before any transducer. The
+    trains' responses are computed when the stream first reaches them (or ahead:
+    :meth:`prefetch`, or :meth:`compute_train` in a worker and :meth:`store_train`); the
+    site noise of channel c is a pure function of ``[site.seed, c, 0]`` and the position, so
+    any cut into blocks gives the same samples.
 
     Parameters
     ----------
@@ -350,7 +351,7 @@ class SiteStream:
     """
 
     def __init__(self, scenario, duration, progress=None):
-        """Build the channels, the traffic, the chain and the per-channel state."""
+        """Build the channels, the traffic, the chain and the noise sources."""
         from railvib_ros import hybrid, traffic
         scn = hybrid.load(scenario)
         if not (np.isfinite(duration) and duration > 0):
@@ -358,43 +359,25 @@ class SiteStream:
         self.scenario, self.duration = scn, float(duration)
         self.progress = progress or (lambda frac, msg: None)
         self.channels = site_channels(scn)
-        self.faults = site_faults(scn)
-        for ft in self.faults:
-            if ft.kind == "spike" and not 0 < ft.amplitude <= 1:
-                raise ValueError(f"faults.amplitudes = {ft.amplitude} for a spike: must be "
-                                 "in (0, 1], a fraction of full scale")
         self.trains = traffic.trains(scn, duration)
         # z up: the hybrid model's vertical is downward positive, its x, y are REP 103
         self.signs = np.array([-1.0 if ch.component == "z" else 1.0
                                for ch in self.channels])
-        self.frames = triaxial_frames(self.channels)
         self.fs = float(scn.sample_rate)
         v = scn.values
         self.base = hybrid.Chain(scn)
         self.shared = {"ballast.equivalent_stiffness": float(self.base.keq),
                        "ballast.equivalent_damping": float(self.base.ceq)}
-        n_ch = len(self.channels)
         seed = int(v["site.seed"])
         self.site_noise = [None if v["site.noise"] == "none" else ins.NoiseSource(
             lambda f: ins.site_noise_psd(f, v["site.noise"]), self.fs, [seed, c, 0])
-            for c in range(n_ch)]
-        self.self_noise = []
-        for c, ch in enumerate(self.channels):
-            sensor = ch.sensor
-            use = v["site.self_noise"] and not isinstance(sensor, ins.Ideal)
-            self.self_noise.append(ins.NoiseSource(
-                lambda f, s=sensor: s.self_noise_psd(f) * np.abs(s.response(f)) ** 2,
-                self.fs, [seed, c, 1]) if use else None)
-        self.zi = [None] * n_ch
-        dig = self.channels[0].digitiser
-        self.dig = ins.DigitiserStream(dig, self.fs, n_ch)
-        self.count_faults = ins.CountFaults(self.faults, dig.max_count, seed, dig.sample_rate)
+            for c in range(len(self.channels))]
         self.pos = 0
-        self._parts = {}     # train index -> (i0, z-up velocity (n, n_ch), n forces)
+        self._parts = {}     # train index -> (i0, z-up velocity (n, n_ch))
         self.train_ends = {}
         self.train_events = {}   # train index -> its impacts (times from its start)
         self._train_meta = {}    # train index -> (n forces, defect labels, passage time)
-        self.timings = {"trains": 0.0, "instruments": 0.0}
+        self.timings = {"trains": 0.0}
 
     def compute_train(self, k):
         """Return train ``k``'s response and truth (for :meth:`store_train`); no state change.
@@ -438,11 +421,14 @@ class SiteStream:
             self.store_train(k, self.compute_train(k))
         return self._parts[k]
 
+    def trains_due(self, end):
+        """Return the indices of the trains that start before model sample ``end``."""
+        return {k for k, tr in enumerate(self.trains) if int(round(tr.time * self.fs)) < end}
+
     def prefetch(self, seconds):
         """Compute the responses of the trains starting within ``seconds`` of the stream."""
-        for k, tr in enumerate(self.trains):
-            if tr.time * self.fs < self.pos + seconds * self.fs:
-                self._train(k)
+        for k in self.trains_due(self.pos + seconds * self.fs):
+            self._train(k)
 
     def truth(self, start, n):
         """Return the ground truth (n, n_ch) m/s, z up, of model samples [start, start + n)."""
@@ -462,10 +448,88 @@ class SiteStream:
         return out
 
     def advance(self, n):
-        """Compute the next ``n`` model samples; return the :class:`SiteBlock`."""
+        """Return the ground truth of the next ``n`` model samples; forget passed trains."""
         start, n = self.pos, int(n)
-        truth = self.truth(start, n)
+        out = self.truth(start, n)
+        self.pos += n
+        for k, (i0, vel) in list(self._parts.items()):
+            if i0 + vel.shape[0] <= self.pos:
+                self._parts[k] = (i0, vel[:0])   # the stream has passed it
+        return out
+
+
+def station_channels(channels, station):
+    """Return the indices of ``channels`` (:class:`SiteChannel`) of station ``station``.
+
+    Raises ValueError naming the station and the site's stations when it has none.
+    """
+    idx = [c for c, ch in enumerate(channels) if ch.station == station]
+    if not idx:
+        names = sorted({ch.station for ch in channels})
+        raise ValueError(f"station = {station!r} has no receivers: must be one of "
+                         f"site.stations ({', '.join(names)})")
+    return idx
+
+
+class StationRecorder:
+    """One recorder of the site, fed the ground truth block by block (a device).
+
+    Its channels' instrument chain: misorientation (on the ground motion) → sensor +
+    self-noise (seed ``[site.seed, c, 1]``, c the site channel index) → hum, polarity →
+    digitiser (FIR, clock, ADC) → dropouts, spikes, dead, stuck. Every stage acts on each
+    channel alone (a triaxial sensor's three channels together), so the recorders of the
+    stations together give the samples of one recorder of every channel (test).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    channels : tuple of SiteChannel
+        All channels of the site (:func:`site_channels`).
+    select : sequence of int or None
+        Site channel indices of this recorder (None: all).
+    fs : float, Hz
+        Model rate of the truth it is fed.
+    """
+
+    def __init__(self, scenario, channels, select, fs):
+        """Build the per-channel state of the selected channels."""
+        v = scenario.values
+        self.index = list(range(len(channels))) if select is None else [int(c) for c in select]
+        self.channels = tuple(channels[c] for c in self.index)
+        self.fs = float(fs)
+        local = {c: j for j, c in enumerate(self.index)}
+        # the site's faults on site channels; spikes are drawn per fault of the whole list
+        every = site_faults(scenario)
+        for ft in every:
+            if ft.kind == "spike" and not 0 < ft.amplitude <= 1:
+                raise ValueError(f"faults.amplitudes = {ft.amplitude} for a spike: must be "
+                                 "in (0, 1], a fraction of full scale")
+        self.faults = tuple(ins.Fault(ft.kind, local[ft.channel], ft.start, ft.duration,
+                                      ft.amplitude, ft.frequency)
+                            for ft in every if ft.channel in local)
+        self.frames = triaxial_frames(self.channels)
+        seed = int(v["site.seed"])
+        self.self_noise = []
+        for c, ch in zip(self.index, self.channels):
+            sensor = ch.sensor
+            use = v["site.self_noise"] and not isinstance(sensor, ins.Ideal)
+            self.self_noise.append(ins.NoiseSource(
+                lambda f, s=sensor: s.self_noise_psd(f) * np.abs(s.response(f)) ** 2,
+                self.fs, [seed, c, 1]) if use else None)
+        self.zi = [None] * len(self.channels)
+        dig = channels[0].digitiser
+        self.dig = ins.DigitiserStream(dig, self.fs, len(self.channels))
+        self.count_faults = ins.CountFaults(every, dig.max_count, seed, dig.sample_rate,
+                                            channels=self.index)
+        self.timings = {"instruments": 0.0}
+
+    def record(self, start, truth):
+        """Record model samples [start, start + n) of ``truth`` (n, n_selected) m/s, z up.
+
+        Returns the :class:`SiteBlock` (its recorder samples lag by the FIR's delay).
+        """
         t1 = _time.perf_counter()
+        n = truth.shape[0]
         times = (start + np.arange(n)) / self.fs
         ground = ins.apply_ground_faults(self.faults, truth.copy(), times,
                                          triaxial=self.frames)
@@ -475,29 +539,75 @@ class SiteStream:
             if self.self_noise[c] is not None:
                 volts[:, c] += self.self_noise[c].segment(start, n)
         ins.apply_volt_faults(self.faults, volts, times)
-        block = self._record(self.dig.process(volts), start, truth)
-        self.pos += n
-        for k, (i0, vel) in list(self._parts.items()):
-            if i0 + vel.shape[0] <= self.pos:
-                self._parts[k] = (i0, vel[:0])   # the stream has passed it
+        block = self._block(self.dig.process(volts), start, truth)
         self.timings["instruments"] += _time.perf_counter() - t1
         return block
 
-    def finish(self):
+    def finish(self, start):
         """Flush the digitiser; return the last :class:`SiteBlock` (no new truth)."""
-        return self._record(self.dig.finish(), self.pos, np.zeros((0, len(self.channels))))
+        return self._block(self.dig.finish(), start, np.zeros((0, len(self.channels))))
 
-    def _record(self, d, start, truth):
+    def _block(self, d, start, truth):
         counts, valid = self.count_faults.apply(d.counts, d.true_times)
         return SiteBlock(start, truth, ins.Digitised(counts, d.clipped, d.fs, d.true_times,
                                                      d.clock_times), valid)
+
+
+class SiteStream:
+    """A continuous site computed block by block: the world and one recorder of every channel.
+
+    :class:`SiteWorld` (the ground truth) fed into a :class:`StationRecorder` of all
+    channels; the blocks of any cut give the same samples. :func:`run_site` is this
+    stream in one block; the live graph runs the same two objects in separate processes
+    (ground_propagation the world, one instruments process per station).
+
+    Parameters
+    ----------
+    scenario : Scenario, path, name, mapping or None
+    duration : float, s
+        Horizon of the traffic (trains starting before it).
+    progress : callable(fraction, message) or None
+    """
+
+    def __init__(self, scenario, duration, progress=None):
+        """Build the world and the recorder."""
+        self.world = SiteWorld(scenario, duration, progress)
+        w = self.world
+        self.scenario, self.duration, self.progress = w.scenario, w.duration, w.progress
+        self.channels, self.trains, self.fs = w.channels, w.trains, w.fs
+        self.recorder = StationRecorder(w.scenario, w.channels, None, w.fs)
+        self.faults = site_faults(w.scenario)
+
+    # the world's trains and truth
+    compute_train = property(lambda self: self.world.compute_train)
+    store_train = property(lambda self: self.world.store_train)
+    train_truth = property(lambda self: self.world.train_truth)
+    prefetch = property(lambda self: self.world.prefetch)
+    truth = property(lambda self: self.world.truth)
+    pos = property(lambda self: self.world.pos)
+    train_ends = property(lambda self: self.world.train_ends)
+    train_events = property(lambda self: self.world.train_events)
+
+    @property
+    def timings(self):
+        """Seconds spent per stage: ``trains`` (the world), ``instruments`` (the recorder)."""
+        return {**self.world.timings, **self.recorder.timings}
+
+    def advance(self, n):
+        """Compute the next ``n`` model samples; return the :class:`SiteBlock`."""
+        start = self.world.pos
+        return self.recorder.record(start, self.world.advance(n))
+
+    def finish(self):
+        """Flush the digitiser; return the last :class:`SiteBlock` (no new truth)."""
+        return self.recorder.finish(self.world.pos)
 
 
 _WORKER_STREAMS = {}
 
 
 def compute_train_in_worker(values, duration, k):
-    """:meth:`SiteStream.compute_train` of train ``k``, for a worker process.
+    """:meth:`SiteWorld.compute_train` of train ``k``, for a worker process.
 
     ``values``: the scenario's parameters (``Scenario.values``, picklable). The stream (its
     chain and impulse responses) is built once per process and scenario.
@@ -507,7 +617,7 @@ def compute_train_in_worker(values, duration, k):
     key = (scn.digest, float(duration))
     if key not in _WORKER_STREAMS:
         _WORKER_STREAMS.clear()
-        _WORKER_STREAMS[key] = SiteStream(scn, duration)
+        _WORKER_STREAMS[key] = SiteWorld(scn, duration)
     return _WORKER_STREAMS[key].compute_train(k)
 
 

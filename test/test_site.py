@@ -253,6 +253,45 @@ def test_site_stream_in_blocks_gives_the_offline_samples(rate):
     np.testing.assert_array_equal(np.concatenate([b.valid for b in blocks]), whole.valid)
 
 
+@pytest.mark.parametrize("components", [["z"], ["x", "y", "z"]])
+def test_station_recorders_together_give_the_one_recorder_samples(components):
+    """One StationRecorder per station, fed the world's truth, gives run_site's samples.
+
+    Every fault kind acts inside the window (their spikes are drawn per fault of the whole
+    list), two receivers share a station, and (triaxial) a misorientation turns a
+    receiver's horizontal pair: each recorder sees only its own channels, so the stations
+    together must equal one recorder of every channel bit for bit.
+    """
+    scn = load_scenario(CONFIG / "site_faults.yaml", {
+        "traffic.times": [3.0], "traffic.wheel_flats": [], "traffic.vehicles": ["freight"],
+        "traffic.speeds": [30.0], "receivers.components": components,
+        "site.stations": ["S00", "S01", "S01", "S03"],
+        "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0],
+        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0]})
+    whole = site.run_site(scn, 20.0)
+    world = site.SiteWorld(scn, 20.0)
+    recorders = {}
+    for sta in ("S00", "S01", "S03"):
+        idx = site.station_channels(world.channels, sta)
+        recorders[sta] = (idx, site.StationRecorder(scn, world.channels, idx, world.fs))
+    assert sorted(c for idx, _ in recorders.values() for c in idx) == \
+        list(range(len(world.channels)))
+    parts = {sta: [] for sta in recorders}
+    for n in (7000, 1, 12999):
+        start = world.pos
+        truth = world.advance(n)
+        for sta, (idx, rec) in recorders.items():
+            parts[sta].append(rec.record(start, truth[:, idx]))
+    for sta, (idx, rec) in recorders.items():
+        parts[sta].append(rec.finish(world.pos))
+        counts = np.concatenate([b.digitised.counts for b in parts[sta]])
+        valid = np.concatenate([b.valid for b in parts[sta]])
+        np.testing.assert_array_equal(counts, whole.digitised.counts[:, idx])
+        np.testing.assert_array_equal(valid, whole.valid[:, idx])
+    with pytest.raises(ValueError, match="station = 'S02' has no receivers"):
+        site.station_channels(world.channels, "S02")
+
+
 @pytest.fixture(scope="module")
 def faulty():
     """Compute the faults site in memory (the same chain as railvib_site)."""

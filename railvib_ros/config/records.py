@@ -196,6 +196,16 @@ class Scenario:
         return scenario_from_parameters(merged)
 
     @property
+    def is_site(self):
+        """True for a continuous site: traffic from a timetable or a generator (``traffic.*``).
+
+        The graph then runs as an installation (a continuous ground-velocity stream, one
+        recorder per station); otherwise it streams the paper's pass-bys.
+        """
+        v = self.values
+        return bool(v["traffic.times"]) or v["traffic.mean_headway"] > 0
+
+    @property
     def assessment(self):
         """The :class:`AssessmentSpec` of the ``assessment.*`` parameters."""
         return AssessmentSpec(**{f.name: self.values["assessment." + f.name]

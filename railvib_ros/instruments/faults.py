@@ -144,11 +144,15 @@ class CountFaults:
     seed : int
     fs : float, Hz
         Output rate (a spike lands on the sample whose interval holds its time).
+    channels : sequence of int or None
+        The channel (``Fault.channel``) of each column of the counts (None: column c is
+        channel c): a recorder of some of the channels draws the spikes of the whole list.
     """
 
-    def __init__(self, faults, max_count, seed, fs):
+    def __init__(self, faults, max_count, seed, fs, channels=None):
         """Draw the spike times and signs; no stuck value held yet."""
         self.faults = [f for f in faults if f.stage == "counts"]
+        self.columns = None if channels is None else {int(c): j for j, c in enumerate(channels)}
         self.max_count, self.fs = int(max_count), float(fs)
         self.spikes = {}
         for j, ft in enumerate(self.faults):
@@ -165,9 +169,9 @@ class CountFaults:
         valid = np.ones(counts.shape, dtype=bool)
         t = np.asarray(times)
         for j, ft in enumerate(self.faults):
-            if ft.channel >= counts.shape[1]:
+            c = ft.channel if self.columns is None else self.columns.get(ft.channel, -1)
+            if not 0 <= c < counts.shape[1]:
                 continue
-            c = ft.channel
             if ft.kind == "spike":
                 ts, sign = self.spikes[j]
                 idx = np.searchsorted(t, ts, side="right") - 1
