@@ -49,7 +49,7 @@ from railvib_ros import instruments as ins
 __all__ = ["SiteChannel", "SiteRecord", "SiteBlock", "SiteStream", "site_channels",
            "site_faults", "orientation", "triaxial_frames", "run_site", "compute_train_in_worker",
            "SiteWorld", "StationRecorder", "station_channels",
-           "train_velocity", "iso_time", "main", "RAMP_SECONDS", "TrainTruth"]
+           "train_velocity", "train_forces", "iso_time", "main", "RAMP_SECONDS", "TrainTruth"]
 
 RAMP_SECONDS = 1.0
 """cos² taper of each end of a train's force record, s (arrival and departure)."""
@@ -245,10 +245,32 @@ def triaxial_frames(channels):
             for c in d.values()}
 
 
+def train_forces(scenario, train, shared):
+    """Return ``(forces, record, train scenario)``: the sleeper forces a train puts in.
+
+    ``forces`` (n, n_s) N: the pass-by record of ``stream.excitation``
+    (:meth:`hybrid.Chain.force_record` of the scenario with the train's overrides and the
+    ``shared`` ones, the site's equivalent support), tapered in and out over
+    :data:`RAMP_SECONDS` (cos²: the train approaching and leaving; an unwindowed record
+    starts with a step of the static loads). ``record``: the :class:`hybrid.ForceRecord`.
+    """
+    from railvib_ros import hybrid
+    scn = scenario.with_overrides({**shared, **train.overrides()})
+    rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
+    n_t = rec.forces.shape[0]
+    ramp = min(int(round(RAMP_SECONDS * rec.fs)), n_t // 2)
+    w = np.ones(n_t)
+    if ramp > 0:
+        r = np.sin(0.5 * np.pi * (np.arange(ramp) + 0.5) / ramp) ** 2
+        w[:ramp], w[n_t - ramp:] = r, r[::-1]
+    return rec.forces * w[:, None], rec, scn
+
+
 def train_velocity(base, scenario, train, shared):
     """Return ``(v, n_forces, events, defects, passage_time)``: a train's response, its truth.
 
-    ``v`` (n, n_ch) m/s, the hybrid model's channels (z downward positive); ``events``
+    ``v`` (n, n_ch) m/s, the hybrid model's channels (z downward positive): the response to
+    :func:`train_forces` zero-padded by ``IMPULSE_SECONDS`` (its whole tail); ``events``
     the :class:`railvib_ros.defects.Event` of its wheel defects, times from its first
     force sample (``ForceRecord.events``); ``defects`` their labels
     (``ForceRecord.defects``); ``passage_time`` (s) the train's length over its speed.
@@ -257,17 +279,11 @@ def train_velocity(base, scenario, train, shared):
     common to all trains (the equivalent support).
     """
     from railvib_ros import coupling, hybrid
-    scn = scenario.with_overrides({**shared, **train.overrides()})
-    rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
+    tapered, rec, _ = train_forces(scenario, train, shared)
     h, _ = base.impulse_responses(rec)
     n_t = rec.forces.shape[0]
-    ramp = min(int(round(RAMP_SECONDS * rec.fs)), n_t // 2)
-    w = np.ones(n_t)
-    if ramp > 0:
-        r = np.sin(0.5 * np.pi * (np.arange(ramp) + 0.5) / ramp) ** 2
-        w[:ramp], w[n_t - ramp:] = r, r[::-1]
     pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
-    forces = np.concatenate([rec.forces * w[:, None], np.zeros((pad, rec.forces.shape[1]))])
+    forces = np.concatenate([tapered, np.zeros((pad, rec.forces.shape[1]))])
     cache = base._transfer.setdefault(("site H", id(h)), {})
     v = coupling.convolve(forces, h, lead=base.impulse_lead(rec.fs), spectra=cache)
     return v, n_t, tuple(rec.events), tuple(rec.defects), float(rec.passage_time)

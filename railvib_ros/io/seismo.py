@@ -138,53 +138,65 @@ def response_from_message(r):
     return ins.Response(tuple(stages), float(r.sensitivity_frequency)), model_rate
 
 
-def write_live(out_dir, info, raw):
+def write_live(out_dir, infos, raw):
     """Write a live recording as ``DIR/data.mseed`` and ``DIR/stations.xml``; return paths.
 
     Parameters
     ----------
-    info : railvib_ros/SensorInfo message
+    infos : railvib_ros/SensorInfo message, or a sequence of them
+        One per station (each recorder publishes its own channels); a channel described
+        twice takes its last description.
     raw : sequence of railvib_ros/SensorRaw messages
-        In any order; a trace per contiguous run of delivered samples, starting at the
-        recorder's stamp of its block plus its offset in the block.
+        Of any stations, in any order: each station's blocks (the same ``channel_ids``)
+        are placed by their ``first_sample``; a trace per contiguous run of delivered
+        samples, starting at the recorder's stamp of its block plus its offset in the block.
     """
     require_obspy()
     from obspy import Stream, Trace, UTCDateTime
+    infos = [infos] if hasattr(infos, "channels") else list(infos)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    raw = sorted(raw, key=lambda m: m.first_sample)
-    ids = list(info.channels[i].channel_id for i in range(len(info.channels)))
-    n_ch = len(ids)
-    fs = float(raw[0].sample_rate)
-    total = max(m.first_sample + m.n_samples for m in raw)
-    counts = np.zeros((total, n_ch), dtype=np.int32)
-    valid = np.zeros((total, n_ch), dtype=bool)
-    t_first = np.full(total, np.nan)
+    groups = {}
     for m in raw:
-        a, n = m.first_sample, m.n_samples
-        counts[a:a + n] = np.asarray(m.counts, dtype=np.int32).reshape(n, n_ch)
-        valid[a:a + n] = np.frombuffer(bytes(m.valid), dtype=np.uint8).reshape(
-            n, n_ch).astype(bool)
-        t_first[a:a + n] = (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-                            + np.arange(n) / fs)
+        groups.setdefault(tuple(m.channel_ids), []).append(m)
     st = Stream()
-    for c, sid in enumerate(ids):
-        net, sta, loc, cha = sid.split(".")
-        for a, b in _runs(valid[:, c]):
-            tr = Trace(np.ascontiguousarray(counts[a:b, c]))
-            tr.stats.network, tr.stats.station = net, sta
-            tr.stats.location, tr.stats.channel = loc, cha
-            tr.stats.sampling_rate = fs
-            tr.stats.starttime = UTCDateTime(float(t_first[a]))
-            st.append(tr)
+    for ids, msgs in sorted(groups.items()):
+        msgs = sorted(msgs, key=lambda m: m.first_sample)
+        n_ch = len(ids)
+        fs = float(msgs[0].sample_rate)
+        total = max(m.first_sample + m.n_samples for m in msgs)
+        counts = np.zeros((total, n_ch), dtype=np.int32)
+        valid = np.zeros((total, n_ch), dtype=bool)
+        t_first = np.full(total, np.nan)
+        for m in msgs:
+            a, n = m.first_sample, m.n_samples
+            counts[a:a + n] = np.asarray(m.counts, dtype=np.int32).reshape(n, n_ch)
+            valid[a:a + n] = np.frombuffer(bytes(m.valid), dtype=np.uint8).reshape(
+                n, n_ch).astype(bool)
+            t_first[a:a + n] = (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                                + np.arange(n) / fs)
+        for c, sid in enumerate(ids):
+            net, sta, loc, cha = sid.split(".")
+            for a, b in _runs(valid[:, c]):
+                tr = Trace(np.ascontiguousarray(counts[a:b, c]))
+                tr.stats.network, tr.stats.station = net, sta
+                tr.stats.location, tr.stats.channel = loc, cha
+                tr.stats.sampling_rate = fs
+                tr.stats.starttime = UTCDateTime(float(t_first[a]))
+                st.append(tr)
     paths = [out / "data.mseed", out / "stations.xml"]
     st.write(str(paths[0]), format="MSEED", encoding="STEIM2", reclen=4096)
+    described = {}
+    for info in infos:
+        for r in info.channels:
+            described[r.channel_id] = r
     entries = []
-    for r in info.channels:
+    for r in described.values():
         resp, model_rate = response_from_message(r)
         entries.append((r.channel_id, r.receiver_name, f"receiver {r.receiver_name}; "
                         f"sensor {r.sensor}", float(r.sample_rate), resp, model_rate,
                         float(r.azimuth), float(r.dip)))
+    info = infos[0]
     start = UTCDateTime(info.header.stamp.sec + 1e-9 * info.header.stamp.nanosec)
     _inventory(entries, str(start), f"railvib_ros live site {info.config_digest}").write(
         str(paths[1]), format="STATIONXML", validate=False)

@@ -79,6 +79,7 @@ QOS = {
     "sensors/info": _qos(1, transient_local=True),
     "sensors/pass_by": _qos(10, transient_local=True),
     "sensors/events": _qos(1000, transient_local=True),
+    "site/clock": _qos(1, transient_local=True),
 }
 
 _PTYPE = {

@@ -2,6 +2,10 @@
 
 ``ros2 run railvib_ros ground_propagation``
 
+On a continuous site (a scenario with ``traffic.*``) the node is the world's ground: a
+continuous ``geophones/velocity`` on the site clock, every train plus the site noise
+(:mod:`railvib_ros.nodes._site_world`). Otherwise, for the paper's pass-bys:
+
 Subscribes ``pass_by`` (transient local) and ``sleeper_forces``; publishes
 ``geophones/velocity`` (railvib_ros/GeophoneArray, reliable, depth 1000): per force block
 one velocity block with the same pass-by id, sequence number and stamp, the velocity at
@@ -176,6 +180,12 @@ class GroundPropagation(Node):
         """Validate the scenario, build the mobility table, then subscribe."""
         super().__init__("ground_propagation")
         self.scenario = declare_scenario(self)
+        self.site = None
+        if self.scenario.is_site:
+            # a continuous site: the world's velocity stream (nodes/_site_world.py)
+            from railvib_ros.nodes._site_world import SiteGround
+            self.site = SiteGround(self, self.scenario, stop)
+            return
         self.counters = stream.Counters(
             "blocks_in", "blocks_out", "analysis_blocks_out", "dropped_unknown_pass_by",
             "dropped_size", "dropped_nan", "dropped_length", "dropped_layout", "dropped_old",
@@ -220,6 +230,15 @@ class GroundPropagation(Node):
         self._gate = ConsumerGate(self, "geophones/velocity", "analyser",
                                   ignore=("vehicle_track",))
         self._wait_timer = self.create_timer(0.02, self._subscribe_when_consumed)
+
+    def step(self):
+        """Site mode: publish the blocks that are due (else: callbacks only)."""
+        return 0.05 if self.site is None else self.site.step()
+
+    def close(self):
+        """Site mode: stop the train worker."""
+        if self.site is not None:
+            self.site.close()
 
     def _analysis_pending(self):
         """Return True while this namespace's analyser is up but not on geophones/analysis."""

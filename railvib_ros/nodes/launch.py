@@ -53,6 +53,7 @@ _STOP_GRACE = 10.0     # s for the nodes to exit after SIGINT before SIGKILL (th
 #                        teardown watchdog, _ros.TEARDOWN_LIMIT, ends them after 5 s)
 _RESULT_WAIT = 30.0    # s after vehicle_track finished for the last results
 _RESEND = 0.5          # s between the SIGINTs of a stop
+_SITE_GRACE = 3.0      # s after the site is over for the monitor's last results
 _RESPAWN_LEASE = 30.0  # s a respawned node's predecessor may linger in the graph
 # topics of the graph with exactly one publisher
 _SINGLE_PUBLISHER = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
@@ -104,9 +105,8 @@ def parse_args(argv):
                    help="also start the Foxglove bridge railvib_foxglove on PORT "
                         "(default 8765)")
     p.add_argument("--duration", type=float, default=None,
-                   help="run a continuous site for this many seconds: also starts the "
-                        "instruments node (site.duration; the pass-by graph streams "
-                        "until it has finished)")
+                   help="a site scenario (traffic.*): stop when this many seconds of "
+                        "site time are over (site.duration)")
     opts = p.parse_args(own)
     if opts.foxglove is not None and not 0 <= opts.foxglove <= 65535:
         p.error(f"--foxglove {opts.foxglove}: must be in [0, 65535]")
@@ -389,6 +389,11 @@ def main(argv=None):
     except ConfigError as exc:
         print(f"railvib_launch: configuration error: {exc}", file=sys.stderr)
         return 2
+    if opts.duration and not scn.is_site:
+        print(f"railvib_launch: --duration {opts.duration:g}: scenario {scn.name} is not a "
+              "site (no traffic.times or traffic.mean_headway; e.g. --params-file "
+              "site_demo)", file=sys.stderr)
+        return 2
     for w in scn.warnings:
         _say(f"warning: {w}")
     if opts.domain_id is not None:
@@ -406,10 +411,19 @@ def main(argv=None):
          f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}")
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
-    names = NODES + (("instruments",) if opts.duration else ())
-    children = [_Child(name, [*_node_command(name), "--ros-args", "--params-file",
-                              str(params), *ros_args], env)
-                for name in names]
+    # a site is the installation: the world, one recorder process per station, the monitor
+    stations = site_stations(scn) if scn.is_site else ()
+    names = [(n, n, ()) for n in NODES[:2]] + \
+        [(f"instruments_{s}", "instruments", ("-p", f"station:={s}")) for s in stations] + \
+        [(n, n, ()) for n in NODES[2:]]
+    if stations:
+        _say(f"site: the world (vehicle_track, ground_propagation), {len(stations)} "
+             f"station(s) ({', '.join(stations)}), the analyser; "
+             + (f"{scn.values['site.duration']:g} s" if scn.values["site.duration"]
+                else "until stopped"))
+    children = [_Child(label, [*_node_command(name), "--ros-args", "--params-file",
+                               str(params), *ros_args, *extra], env)
+                for label, name, extra in names]
     if opts.foxglove is not None:
         bridge = [*_node_command("foxglove"), "--port", str(opts.foxglove)]
         children.append(_Child("railvib_foxglove",
@@ -421,7 +435,8 @@ def main(argv=None):
         print(f"railvib_launch: {exc}", file=sys.stderr)
         _stop_all(children)
         return 1
-    code = _supervise(children, monitor, stop, passes, opts)
+    code = _supervise(children, monitor, stop, 0 if stations else passes, opts,
+                      site=bool(stations))
     code = max(code, _stop_all(children))
     if monitor.multiple and code in (0, 3):
         _say("results incomplete: more than one publisher on "
@@ -437,9 +452,16 @@ def main(argv=None):
     return code
 
 
-def _supervise(children, monitor, stop, passes, opts):
+def site_stations(scenario):
+    """Return the station codes of a site scenario (``site.stations``), sorted, unique."""
+    from railvib_ros.site import site_channels
+    return tuple(sorted({ch.station for ch in site_channels(scenario)}))
+
+
+def _supervise(children, monitor, stop, passes, opts, site=False):
     t_start = time.monotonic()
     t_source_done = None
+    t_site_done = None
     t_graph = 0.0
     respawned = {}             # node name → monotonic time of its last respawn
     while True:
@@ -462,14 +484,16 @@ def _supervise(children, monitor, stop, passes, opts):
             rc = c.poll()
             if rc is None:
                 continue
+            if rc == 0 and site:
+                # the world ends with the site; each station after the world's last block
+                if c.name in ("vehicle_track", "ground_propagation") \
+                        or c.name.startswith("instruments_"):
+                    continue
             if rc == 0:
                 if c.name == "vehicle_track":   # streamed all its pass-bys
                     if t_source_done is None:
                         t_source_done = time.monotonic()
                     continue
-                if c.name == "instruments":     # --duration: the site is over
-                    _say(f"instruments finished the {opts.duration:g} s site: stopping")
-                    return 0
                 # a node stops cleanly only when signalled (e.g. Ctrl-C on the terminal)
                 _say(f"{c.name} stopped: stopping the graph")
                 return 0
@@ -483,6 +507,14 @@ def _supervise(children, monitor, stop, passes, opts):
                 continue
             _say(f"{c.name} {why}: stopping the graph")
             return 1
+        if site and t_site_done is None and all(
+                c.poll() == 0 for c in children
+                if c.name == "ground_propagation" or c.name.startswith("instruments_")):
+            t_site_done = time.monotonic()
+            _say("the site is over (the world and every station finished): stopping in "
+                 f"{_SITE_GRACE:g} s")
+        if t_site_done is not None and time.monotonic() - t_site_done > _SITE_GRACE:
+            return 0
         if t_source_done is not None and time.monotonic() - t_source_done > _RESULT_WAIT:
             _say(f"vehicle_track finished {_RESULT_WAIT:g} s ago but results of "
                  f"{passes - len(monitor.complete_passes())} pass-by(s) are missing")

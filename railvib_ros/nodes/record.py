@@ -86,7 +86,7 @@ def main(argv=None):
                         "killed, keeping every complete chunk")
     p.add_argument("--mseed", default=None, metavar="DIR",
                    help="also write sensors/raw as DIR/data.mseed and sensors/info as "
-                        "DIR/stations.xml (needs the [seismo] extra)")
+                        "DIR/stations.xml, every station's (needs the [seismo] extra)")
     opts = p.parse_args(own)
     if opts.recover:
         from railvib_ros.io.mcap import recover
@@ -178,7 +178,7 @@ def main(argv=None):
                   file=sys.stderr)
             return 1
         from railvib_ros.io import seismo
-        paths = seismo.write_live(opts.mseed, live["info"][-1], live["raw"])
+        paths = seismo.write_live(opts.mseed, live["info"], live["raw"])
         print(f"railvib_record: wrote {' and '.join(map(str, paths))} "
               f"({len(live['raw'])} blocks)", flush=True)
     return 0

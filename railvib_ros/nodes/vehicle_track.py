@@ -2,6 +2,10 @@
 
 ``ros2 run railvib_ros vehicle_track``
 
+On a continuous site (a scenario with ``traffic.*``) the node streams the traffic's trains
+on the site clock (:mod:`railvib_ros.nodes._site_traffic`). Otherwise, the paper's
+pass-bys:
+
 Publishes
   ``pass_by`` (railvib_ros/PassBy, reliable, transient local): one per pass-by, before its
   first block, with the configuration digest and YAML of exactly that pass-by;
@@ -85,6 +89,13 @@ class VehicleTrack(Node):
         self.pub_forces = self.create_publisher(SleeperForces, "sleeper_forces",
                                                 QOS["sleeper_forces"])
         self.pub_events = self.create_publisher(TrackEvent, "events", QOS["events"])
+        self.site = None
+        if self.scenario.is_site:
+            # a continuous site: the traffic's trains on the site clock (nodes/_site_traffic.py)
+            from railvib_ros.nodes._site_traffic import SiteTraffic
+            self.site = SiteTraffic(self, self.scenario, stop,
+                                    (self.pub_pass, self.pub_forces, self.pub_events))
+            return
         self.pub_clock = None
         if s.publish_clock:
             from rosgraph_msgs.msg import Clock
@@ -131,6 +142,8 @@ class VehicleTrack(Node):
     # ------------------------------------------------------------------ run loop
     def step(self):
         """Publish what is due; return the time the loop may wait, or None when done."""
+        if self.site is not None:
+            return self.site.step()
         now = time.time()
         self._tick_clock(now)
         if self.finished:
