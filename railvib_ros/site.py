@@ -192,7 +192,9 @@ def site_channels(scenario):
 
     Channel ``j·n_c + c`` is component ``receivers.components[c]`` of receiver j (the
     hybrid model's order); the codes share ``site.channel``'s band and instrument codes
-    (:func:`orientation` the last letter).
+    (:func:`orientation` the last letter). Receivers that share a station
+    (``site.stations``) get the location codes 00, 01, ... in their order; a station of
+    one receiver ``site.location``.
     """
     v = scenario.values
     rec = scenario.receivers
@@ -201,15 +203,19 @@ def site_channels(scenario):
     inst = list(v["receivers.instrument"]) or ["ideal"]
     inst = inst * n if len(inst) == 1 else inst
     stations = list(v["site.stations"]) or ["S%02d" % i for i in range(n)]
+    # receivers sharing a station are told apart by their location codes 00, 01, ...
+    rank = [stations[:i].count(stations[i]) for i in range(n)]
+    shared = {s for s in stations if stations.count(s) > 1}
     dig = digitiser(scenario)
     out = []
     for i in range(n):
+        loc = "%02d" % rank[i] if stations[i] in shared else v["site.location"]
         for comp in comps:
             az, dip, code = orientation(comp, v["site.track_bearing"])
             cha = v["site.channel"] if comp == "z" else v["site.channel"][:2] + code
             sensor = ins.sensor_preset(inst[i])
             out.append(SiteChannel(rec.names[i], v["site.network"], stations[i],
-                                   v["site.location"], cha, rec.x[i], rec.y[i], sensor, dig,
+                                   loc, cha, rec.x[i], rec.y[i], sensor, dig,
                                    dig.response(sensor, scenario.sample_rate), comp, az, dip))
     return tuple(out)
 

@@ -1,6 +1,7 @@
 """The instruments node: the live site streams the samples railvib_site writes.
 
-A real ``instruments`` process in this test run's ROS domain, a listening probe here; the
+The installation (railvib_launch: the world, one instruments process per station) in this
+test run's ROS domain, a listening probe here; the
 reference is :func:`railvib_ros.site.run_site` of the same scenario (the offline files).
 """
 
@@ -24,24 +25,63 @@ def _exe(name):
     return str(path) if path.exists() else shutil.which(name)
 
 
+def _launch_site(params, ros_env, timeout=300.0, extra=()):
+    """Run ``railvib_launch`` on a site parameters file at factor 0; return its output."""
+    proc = subprocess.run([_exe("railvib_launch"), "--params-file", str(params),
+                           "--real-time-factor", "0", *extra], env=ros_env,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          timeout=timeout)
+    assert proc.returncode == 0, proc.stdout
+    return proc.stdout
+
+
+def _assemble(ref, raw):
+    """Place every station's SensorRaw blocks into site-wide (counts, valid) arrays."""
+    ids = [ch.seed_id for ch in ref.channels]
+    counts = np.zeros(ref.digitised.counts.shape, dtype=np.int64)
+    valid = np.zeros(ref.valid.shape, dtype=bool)
+    by_station = {}
+    for m in raw:
+        by_station.setdefault(tuple(m.channel_ids), []).append(m)
+    for chans, msgs in by_station.items():
+        cols = [ids.index(c) for c in chans]
+        msgs.sort(key=lambda m: m.sequence)
+        # each station numbers its own blocks from 0; a block lost whole to a dropout is
+        # a skipped number, every other block follows on from the one before
+        assert len({m.sequence for m in msgs}) == len(msgs) and msgs[0].sequence == 0
+        for a, b in zip(msgs, msgs[1:]):
+            if b.sequence == a.sequence + 1:
+                assert b.first_sample == a.first_sample + a.n_samples
+        for m in msgs:
+            sl = slice(m.first_sample, m.first_sample + m.n_samples)
+            counts[sl, cols] = np.asarray(m.counts, dtype=np.int64).reshape(
+                m.n_samples, len(cols))
+            valid[sl, cols] = np.frombuffer(bytes(m.valid), dtype=np.uint8).reshape(
+                m.n_samples, len(cols)).astype(bool)
+    return counts, valid, by_station
+
+
 def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
     """30 s of site_faults (every fault, clock error) at factor 0: the counts of railvib_site.
 
-    Also: sensors/info carries each channel's response (sensitivity = the chain's); the
-    blocks are continuous (first_sample follows on) except where a dropout took a whole
-    block; the corrected velocity never NaN; the ground truth of the trains on
-    sensors/pass_by and sensors/events is events.csv's (:func:`_check_announcements`);
-    /diagnostics judges each channel as the offline record does (:func:`_check_health`:
-    a 0.6 V full scale clips the flat train at 0 m, 0.71 V peak, not the freight, 0.52 V).
+    The installation as railvib_launch starts it: the world (vehicle_track,
+    ground_propagation), one instruments process per station (two receivers share S01
+    here), the analyser. Also: each station's sensors/info carries its channels' responses
+    (sensitivity = the chain's); each station's blocks are continuous; the corrected
+    velocity never NaN; the ground truth of the trains on pass_by and events is
+    events.csv's (:func:`_check_announcements`); /diagnostics judges each channel as the
+    offline record does (:func:`_check_health`: a 0.6 V full scale clips the flat train at
+    0 m, 0.71 V peak, not the freight, 0.52 V).
     """
     from railvib_ros import site
     from railvib_ros.config import load_scenario
     from diagnostic_msgs.msg import DiagnosticArray
     from railvib_ros.msg import GeophoneArray, PassBy, SensorInfo, SensorRaw, TrackEvent
     # two trains: the first is computed before the stream starts, the second (with a
-    # 50 mm wheel flat: impacts) by the node's worker process
+    # 50 mm wheel flat: impacts) by the world's worker process
     over = {"site.duration": 30.0, "traffic.times": [5.0, 18.0],
             "traffic.wheel_flats": [0.0, 0.05], "digitiser.full_scale": 0.6,
+            "site.stations": ["S00", "S01", "S01", "S03"],
             "traffic.vehicles": ["freight", "passenger"], "traffic.speeds": [30.0, 35.0],
             "faults.starts": [4.0, 2.0, 12.0, 20.0, 0.0, 25.0, 1.0],
             "faults.durations": [0.5, 5.0, 2.0, 3.0, 30.0, 2.0, 10.0]}
@@ -49,43 +89,34 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
     params = tmp_path / "site.yaml"
     params.write_text(scn.to_yaml())
     lis = Listener({"sensors/raw": SensorRaw, "sensors/info": SensorInfo,
-                    "sensors/velocity": GeophoneArray, "sensors/pass_by": PassBy,
-                    "sensors/events": TrackEvent, "/diagnostics": DiagnosticArray})
-    proc = subprocess.Popen([_exe("instruments"), "--ros-args", "--params-file", str(params),
-                             "-p", "stream.real_time_factor:=0.0"], env=ros_env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                    "sensors/velocity": GeophoneArray, "pass_by": PassBy,
+                    "events": TrackEvent, "/diagnostics": DiagnosticArray})
     try:
-        out, _ = proc.communicate(timeout=240.0)
-        lis.wait_for(lambda: lis.msgs["sensors/info"], 10.0, "sensors/info")
+        out = _launch_site(params, ros_env)
+        lis.wait_for(lambda: len(lis.msgs["sensors/info"]) >= 3, 10.0, "sensors/info")
     finally:
-        if proc.poll() is None:
-            proc.kill()
         lis.close()
-    assert proc.returncode == 0, out
+    assert "3 station(s) (S00, S01, S03)" in out
     ref = site.run_site(scn, 30.0)
-    raw = sorted(lis.msgs["sensors/raw"], key=lambda m: m.sequence)
-    n_ch = len(ref.channels)
-    counts = np.zeros(ref.digitised.counts.shape, dtype=np.int64)
-    valid = np.zeros(ref.valid.shape, dtype=bool)
-    for m in raw:
-        c = np.asarray(m.counts, dtype=np.int64).reshape(m.n_samples, n_ch)
-        counts[m.first_sample:m.first_sample + m.n_samples] = c
-        valid[m.first_sample:m.first_sample + m.n_samples] = np.frombuffer(
-            bytes(m.valid), dtype=np.uint8).reshape(m.n_samples, n_ch).astype(bool)
+    counts, valid, by_station = _assemble(ref, lis.msgs["sensors/raw"])
+    assert len(by_station) == 3
     # every sample the recorder delivered offline arrived live, with the same count
     np.testing.assert_array_equal(valid, ref.valid)
     np.testing.assert_array_equal(counts[ref.valid], ref.digitised.counts[ref.valid])
-    # blocks follow on (the dropout 4.0-4.5 s hits one channel only: no block is missing)
-    firsts = [m.first_sample for m in raw]
-    assert firsts == list(np.cumsum([0] + [m.n_samples for m in raw[:-1]]))
-    info = lis.msgs["sensors/info"][-1]
-    assert [c.channel_id for c in info.channels] == [c.seed_id for c in ref.channels]
-    for c, ch in zip(info.channels, ref.channels):
+    infos = {m.channels[0].channel_id.split(".")[1]: m for m in lis.msgs["sensors/info"]}
+    assert sorted(infos) == ["S00", "S01", "S03"]
+    described = {c.channel_id: c for m in infos.values() for c in m.channels}
+    assert sorted(described) == sorted(c.seed_id for c in ref.channels)
+    assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in infos.values()}) == 1
+    for ch in ref.channels:
+        c = described[ch.seed_id]
         assert abs(c.sensitivity / ch.response.sensitivity - 1) < 1e-12
         assert len(c.poles_real) == len(ch.response.stages[0].poles)
     vel = lis.msgs["sensors/velocity"]
-    assert len(vel) == len(raw) and all(np.all(np.isfinite(m.velocities)) for m in vel)
-    _check_announcements(ref, info, lis.msgs["sensors/pass_by"], lis.msgs["sensors/events"])
+    assert len(vel) == len(lis.msgs["sensors/raw"])
+    assert all(np.all(np.isfinite(m.velocities)) for m in vel)
+    _check_announcements(ref, next(iter(infos.values())), lis.msgs["pass_by"],
+                         lis.msgs["events"])
     _check_health(ref, lis.msgs["/diagnostics"])
 
 
@@ -102,14 +133,19 @@ def _check_health(ref, arrays):
     t = d.true_times
     hit = d.clipped & ref.valid
     ids = [ch.seed_id for ch in ref.channels]
-    arrays = [a for a in arrays if any(s.name.startswith("instruments: ") for s in a.status)]
+    arrays = [a for a in arrays if any(s.name.startswith("instruments_") for s in a.status)]
     assert arrays
     seen_clip = set()
+    last = {}
     for a in arrays:
         by = {s.hardware_id: s for s in a.status}
-        assert "instruments" in by               # the stream's status
+        # the station's stream status, and only its own channels
+        assert any(h.startswith("instruments_") for h in by)
         for c, sid in enumerate(ids):
+            if sid not in by:
+                continue
             st = by[sid]
+            last[sid] = {v.key: v.value for v in st.values}
             kv = {v.key: v.value for v in st.values}
             i = int(np.argmin(np.abs(t - float(kv["time"]))))
             assert abs(t[i] - float(kv["time"])) < 1e-6
@@ -123,7 +159,7 @@ def _check_health(ref, arrays):
                 seen_clip.add(c)
                 assert "clipping" in st.message
     assert seen_clip == {0}                       # the flat train at 0 m only
-    last = {s.hardware_id: {v.key: v.value for v in s.values} for s in arrays[-1].status}
+    assert sorted(last) == sorted(ids)
     for c, sid in enumerate(ids):
         assert last[sid]["clipped_samples"] == str(int(hit[:, c].sum()))
         assert last[sid]["samples"] == str(int(ref.valid[:, c].sum()))
@@ -183,7 +219,7 @@ def _check_announcements(ref, info, passes, events):
 
 
 def test_launch_duration_sets_the_site():
-    """railvib_launch --duration D: site.duration = D, the pass-by graph endless."""
+    """railvib_launch --duration D: site.duration = D; refused for a scenario not a site."""
     from railvib_ros.nodes import launch
     opts, _ = launch.parse_args(["--duration", "30"])
     assert launch._overrides(opts) == {"site.duration": 30.0, "stream.passes": 0}
@@ -191,6 +227,29 @@ def test_launch_duration_sets_the_site():
     assert launch._overrides(opts)["stream.passes"] == 2
     with pytest.raises(SystemExit):
         launch.parse_args(["--duration", "-1"])
+    r = subprocess.run([_exe("railvib_launch"), "--duration", "30"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "is not a site" in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1
+
+
+def test_instruments_refuses_a_station_the_site_has_not(ros_env, tmp_path):
+    """-p station:=S09 (no receiver there), a site of several stations without -p station,
+    a scenario without traffic: one line naming the parameter and the valid values, status 2.
+    """
+    cases = [(["--params-file", str(CONFIG / "site_demo.yaml"), "-p", "station:=S09"],
+              "station = 'S09' has no receivers: must be one of site.stations "
+              "(S00, S01, S02, S03)"),
+             (["--params-file", str(CONFIG / "site_demo.yaml")],
+              "station = '': must be one of site.stations (S00, S01, S02, S03)"),
+             (["--params-file", str(CONFIG / "soft_passenger.yaml"), "-p", "station:=S00"],
+              "it is not a site")]
+    for args, text in cases:
+        r = subprocess.run([_exe("instruments"), "--ros-args", *args], env=ros_env,
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (args, r.stdout, r.stderr)
+        assert text in r.stdout + r.stderr, (args, r.stdout, r.stderr)
+        assert "Traceback" not in r.stdout + r.stderr
 
 
 def test_bench_instruments_runs(bench):
@@ -222,14 +281,10 @@ def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_p
                             str(out), "--topics", "sensors/raw", "sensors/info",
                             "--duration", "60"], env=ros_env, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
-    node = None
     try:
         assert "recording" in rec.stdout.readline()
         time.sleep(2.0)   # discovery
-        node = subprocess.run([_exe("instruments"), "--ros-args", "--params-file",
-                               str(params), "-p", "stream.real_time_factor:=0.0"],
-                              env=ros_env, capture_output=True, text=True, timeout=180)
-        assert node.returncode == 0, node.stdout + node.stderr
+        _launch_site(params, ros_env)
         # the node exits once its blocks are acknowledged by the reader; the recorder takes
         # them from its reader cache one callback at a time: give it time before stopping
         time.sleep(8.0)

@@ -10,8 +10,9 @@ does (:class:`railvib_ros.site.StationRecorder`: transducer, self-noise, digitis
 error, this station's faults): the same samples as ``railvib_site`` writes for them.
 
 Publishes
-  ``sensors/info`` (railvib_ros/SensorInfo, reliable, transient local): once, the response
-  of each of its channels (poles, zeros, gains, FIR, sensitivity, rate, orientation);
+  ``sensors/info`` (railvib_ros/SensorInfo, reliable, transient local): once the site
+  clock is known (stamp: site time 0), the response of each of its channels (poles,
+  zeros, gains, FIR, sensitivity, rate, orientation);
   ``sensors/raw`` (railvib_ros/SensorRaw, reliable, depth 1000): its digitiser counts,
   one block per world block, numbered from 0 by this station (``sequence``,
   ``first_sample``), stamped by the recorder's own clock (offset, drift, packet jitter);
@@ -117,7 +118,6 @@ class Instruments(Node):
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
                                  QOS["geophones/velocity"])
         self.create_timer(1.0, self._publish_diagnostics)
-        self._publish_info()
         self.get_logger().info(
             f"station {station} of site {scn.name} (digest {scn.digest}): "
             f"{len(self.channels)} channels ({', '.join(self.ids)}) at {fs_out:g} Hz")
@@ -126,7 +126,7 @@ class Instruments(Node):
     def _publish_info(self):
         from railvib_ros import instruments as ins
         msg = SensorInfo()
-        msg.header.stamp = stamp_from_ns(self.epoch_ns or 0)
+        msg.header.stamp = stamp_from_ns(self.epoch_ns)
         msg.header.frame_id = "track"
         msg.config_digest = self.scenario.digest
         for c in self.channels:
@@ -160,7 +160,7 @@ class Instruments(Node):
             return
         if first:
             self.epoch_ns = epoch_ns
-            self._publish_info()        # now stamped at site time 0
+            self._publish_info()        # stamped at site time 0
             held, self._held = self._held, []
             for msg in held:
                 self._on_velocity(msg)
