@@ -636,3 +636,33 @@ def test_three_component_geophones_equal_offline(ros_env, tmp_path):
             continue
         assert np.max(np.abs(lv - spec[comp][:, j])) < 0.1, (name, comp)
     assert sorted((m.receiver, m.component) for m in lis.msgs["metrics"]) == sorted(got)
+
+
+def test_no_block_arrives_before_its_last_sample_at_factor_1(ros_env):
+    """24.1: at real-time factor 1, an outside subscriber never gets a block from the future.
+
+    Every block of sleeper_forces, geophones/velocity and geophones/analysis of a whole
+    pass-by (the flushed response after the last force block and the 4 s analysis tail
+    included) arrives at or after the wall-clock time of its last sample, stamp +
+    (n_samples − 1)/sample_rate (stamps are wall-clock times at factor 1). Tolerance:
+    the receive times are taken in the listener's callback, after the arrival: none.
+    """
+    lis = Listener(_topics("sleeper_forces", "geophones/velocity", "geophones/analysis"))
+    try:
+        g = Graph(ros_env, "--passes", "1", "--real-time-factor", "1.0")
+        rc = g.wait()
+        time.sleep(0.5)
+    finally:
+        lis.close()
+    _assert_clean(g, rc)
+    for topic in ("sleeper_forces", "geophones/velocity", "geophones/analysis"):
+        msgs, t_recv = lis.msgs[topic], lis.t_recv[topic]
+        assert msgs, topic
+        assert any(m.last for m in msgs), f"{topic}: not the whole pass-by"
+        early = []
+        for m, t in zip(msgs, t_recv):
+            last = (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                    + (m.n_samples - 1) / m.sample_rate)
+            if t < last:
+                early.append((m.sequence, last - t))
+        assert not early, f"{topic}: {len(early)} of {len(msgs)} blocks early: {early[:5]}"

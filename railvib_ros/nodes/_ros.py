@@ -333,25 +333,45 @@ class ConsumerGate:
 
 
 class StampGate:
-    """Holds messages stamped in the future until the wall clock reaches their stamp.
+    """Holds blocks until the clock has reached the time of their last sample.
 
-    At real-time factor 1 simulated time is wall-clock time (the stamps are times of a
-    live installation), and a live consumer must never receive a message "from the
-    future": :meth:`publish` passes a message on at once if its stamp is due, else queues
-    it (in order, per gate) and a timer publishes it when it is. With ``enabled`` False
-    (other factors: simulated time runs apart from the wall clock) it publishes at once.
+    At real-time factor 1 a live consumer must never receive a block "from the future":
+    :meth:`publish` passes a message on at once if it is due, else queues it (in order,
+    per gate) and a timer publishes it when it is. Due is the stamp of its last sample
+    (``header.stamp`` + (``n_samples`` − 1)/``sample_rate``, for a message with those
+    fields) on the wall clock. Simulated time runs on the wall clock shifted by a constant
+    (``stream.start_time``): :meth:`observe` learns that shift from the input blocks, which
+    arrive once they are due (the smallest lag seen; the wall clock itself until then).
+    With ``enabled`` False (other factors: simulated time runs apart from the wall clock)
+    it publishes at once.
     """
 
     def __init__(self, node, enabled, period=0.01):
         """Gate the publications of ``node``."""
         self.enabled = bool(enabled)
+        self.shift_ns = None          # wall − simulated time, ns (learnt by observe)
         self._queue = []              # (due ns, publisher, message), in order
         if self.enabled:
             node.create_timer(period, self.flush)
 
+    @staticmethod
+    def last_sample_ns(msg):
+        """Return the stamp of the last sample of a block message (its stamp otherwise), ns."""
+        t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        n, fs = getattr(msg, "n_samples", 0), getattr(msg, "sample_rate", 0.0)
+        if n > 1 and fs > 0:
+            t += int(round((n - 1) * 1e9 / fs))
+        return t
+
+    def observe(self, msg):
+        """Learn the clock shift from an input block ``msg`` arriving now (due by now)."""
+        lag = time.time_ns() - self.last_sample_ns(msg)
+        if self.shift_ns is None or lag < self.shift_ns:
+            self.shift_ns = lag
+
     def publish(self, pub, msg):
-        """Publish ``msg`` on ``pub`` once the wall clock reaches ``msg.header.stamp``."""
-        due = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        """Publish ``msg`` on ``pub`` once the clock reaches its last sample."""
+        due = self.last_sample_ns(msg) + (self.shift_ns or 0)
         if not self.enabled or (not self._queue and time.time_ns() >= due):
             pub.publish(msg)
             return

@@ -44,8 +44,11 @@ The responses keep the acausal part of the hysteretic ground response, ``lead`` 
 the velocity at time t needs the forces up to t + lead. The node re-blocks its output
 (:class:`railvib_ros.stream.LeadAligner`) so that velocity block k covers exactly the
 samples of force block k, and after the last force block it flushes the remaining
-response; vehicle_track publishes the forces that much ahead of the simulated clock, so
-the geophone stream itself is live.
+response. vehicle_track publishes each force block when the clock reaches its last
+sample, so at real-time factor 1 the velocity of time t goes out once the forces up to
+t + lead are in (latency: the lead plus a block); the flushed response after the last
+force block and the analysis stream are held until the clock reaches their last samples
+(:class:`~railvib_ros.nodes._ros.StampGate`): no block is published before it happened.
 
 Input checks, each logged, counted on ``~/counters`` and dropped without stopping the node:
 blocks of an unannounced pass-by (a block that overtakes its PassBy is held for up to 10 s
@@ -210,8 +213,8 @@ class GroundPropagation(Node):
         self.pub_analysis = self.create_publisher(GeophoneArray, "geophones/analysis",
                                                   QOS["geophones/analysis"])
         self.diag = CounterPublisher(self, self.counters)
-        # the analysis stream runs on past the forces (the whole response): at factor 1
-        # its blocks are held until the wall clock reaches their stamps
+        # at factor 1 no block goes out before the time of its last sample: the flushed
+        # response after the last force block, and the analysis stream, run ahead of it
         self.gate = StampGate(self, self.scenario.stream.real_time_factor == 1.0)
         watch_parameters(self, self._apply)
         # announcements, blocks ahead of their PassBy, drops, joins mid-stream, gaps
@@ -312,6 +315,7 @@ class GroundPropagation(Node):
         if intake.duplicate(pid, seq, digest) != "new":
             return
         intake.taken(pid)
+        self.gate.observe(msg)          # the forces arrive when due: the clock's shift
         if intake.skipping == pid:
             self.counters.inc("dropped_mid_pass_by")
             return
@@ -385,7 +389,7 @@ class GroundPropagation(Node):
             header = cur["headers"].pop(k, None)
             if header is None:          # its force block was lost: nothing to publish
                 continue
-            self.pub.publish(self._geophones(header, info, k, v, cur))
+            self.gate.publish(self.pub, self._geophones(header, info, k, v, cur))
             self.counters.inc("blocks_out")
 
     def _geophones(self, header, info, k, v, cur, window="", flat_fraction=0.0):

@@ -29,10 +29,9 @@ Timing: the simulated clock starts at the wall-clock time of start-up (or at
 ``stream.start_time``, a given UTC time: e.g. just before 22:00 to cross the day/night
 roll-over) and runs at ``stream.real_time_factor`` (1.0 from the wall clock: the stamps are
 wall-clock times, as from a live installation). A block is published when the simulated
-time reaches the end of its last sample less the look-ahead
-:data:`railvib_ros.hybrid.IMPULSE_LEAD_SECONDS` (0.25 s): the ground response keeps an
-acausal part of that length, so ground_propagation needs the
-forces that much early to publish the velocity of time t at wall-clock t. Pass-bys follow
+time reaches its last sample, never before (the ground response keeps an acausal part of
+:data:`railvib_ros.hybrid.IMPULSE_LEAD_SECONDS`, 0.25 s, so ground_propagation's velocity
+of time t goes out once the forces up to t + 0.25 s are in). Pass-bys follow
 each other after ``stream.pass_interval`` s of simulated time (or later, if computing the
 next one took longer). With real-time factor 0 the stream runs as
 fast as the consumers keep up: after the ``sleeper_forces`` subscribers are matched, at most
@@ -105,8 +104,6 @@ class VehicleTrack(Node):
                                  QOS["geophones/velocity"])
         self.credits = stream.CreditWindow(_WINDOW)
         self.gate = ConsumerGate(self, "sleeper_forces", "ground_propagation")
-        from railvib_ros.hybrid import IMPULSE_LEAD_SECONDS
-        self.look_ahead = IMPULSE_LEAD_SECONDS    # s of simulated time
         # stream.start_time: the simulated clock (the stamps) from a given UTC time, else
         # from the wall clock
         self.clock = stream.SimClock(self.rtf, wall_epoch=time.time(),
@@ -309,9 +306,9 @@ class VehicleTrack(Node):
             sl = cur["slices"][k]
             t_end = info.start_time + sl.stop / info.sample_rate
             if self.rtf > 0.0:
-                # ahead of the clock by the ground model's acausal lead: the velocity at t
-                # needs the forces up to t + lead (ground_propagation)
-                delay = self.clock.wall_at(t_end - self.look_ahead) - time.time()
+                # when the clock reaches its last sample, never before (ground_propagation's
+                # velocity then lags by the acausal lead of the ground's response)
+                delay = self.clock.wall_at(t_end - 1.0 / info.sample_rate) - time.time()
                 if delay > 0.0:
                     return delay
             else:
