@@ -65,7 +65,8 @@ from railvib_ros import _parallel
 __all__ = ["WINDOWS", "window", "record_freqs", "spectrum", "one_sided_psd", "record_psd",
            "sleeper_mobility", "sleeper_mobilities", "spectral_response", "taper_weights",
            "impulse_grid", "impulse_responses", "impulse_from_mobility",
-           "direct_sleeper_mobility", "transfer_from_impulse", "convolve", "BlockConvolver",
+           "direct_sleeper_mobility", "transfer_from_impulse", "convolve", "convolve_blocks",
+           "BlockConvolver",
            "COMPONENTS"]
 
 WINDOWS = ("rectangular", "hann", "tukey")
@@ -702,6 +703,52 @@ def convolve(forces, h, lead=0, spectra=None):
     for j, H in enumerate(Hs):                             # (n_f, n_s) per receiver
         V[:, j] = np.einsum("fs,fs->f", F, H)
     return sfft.irfft(V, n=n_fft, axis=0)[lead:lead + n_t]
+
+
+def convolve_blocks(forces, h, lead=0, spectra=None, block=None):
+    """:func:`convolve` by overlap-add in blocks: memory bounded by the response's length.
+
+    The same v (to rounding) with FFTs of a fixed size N = next fast length ≥ ``block`` +
+    n_taps − 1, so the transforms of ``h`` are (n_rec, N/2 + 1, n_s) whatever the record's
+    length (:func:`convolve` transforms h to the record's length: n_f·n_s·n_rec complex
+    values, 4 GB for a 40 s record of a 1.6 km unwrapped track at four receivers), and the
+    sum over the sleepers is taken per block.
+
+    Parameters
+    ----------
+    forces, h, lead, spectra
+        As :func:`convolve` (``spectra``: the caller's cache of h's transforms, one size;
+        the block size fixes it, so records of any length share it).
+    block : int or None
+        Force samples per block (default: max(n_taps, 4096)).
+
+    Returns
+    -------
+    v : (n_t, n_rec) m/s
+    """
+    forces = np.asarray(forces, dtype=float)
+    h = _check_h(h)
+    n_t, n_s = forces.shape
+    n_taps = h.shape[0]
+    if h.shape[1] != n_s:
+        raise ValueError(f"h is for {h.shape[1]} sleepers, forces have {n_s}")
+    lead = int(lead)
+    if not 0 <= lead < n_taps:
+        raise ValueError(f"lead = {lead} must be in [0, n_taps = {n_taps})")
+    block = max(n_taps, 4096) if block is None else int(block)
+    if block < 1:
+        raise ValueError(f"block = {block} samples must be >= 1")
+    n_fft = sfft.next_fast_len(block + n_taps - 1, real=True)
+    Hs = _spectra_of(h, n_fft, spectra)
+    n_out = lead + n_t
+    out = np.zeros((n_out + n_fft, h.shape[2]))
+    V = np.empty((n_fft // 2 + 1, h.shape[2]), dtype=complex)
+    for a in range(0, min(n_t, n_out), block):
+        F = sfft.rfft(forces[a:a + block], n=n_fft, axis=0)   # (n_f, n_s)
+        for j, H in enumerate(Hs):
+            V[:, j] = np.einsum("fs,fs->f", F, H)
+        out[a:a + n_fft] += sfft.irfft(V, n=n_fft, axis=0)
+    return out[lead:lead + n_t]
 
 
 class BlockConvolver:

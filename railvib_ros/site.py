@@ -291,7 +291,9 @@ def train_velocity(base, scenario, train, shared):
     pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
     forces = np.concatenate([tapered, np.zeros((pad, rec.forces.shape[1]))])
     cache = base._transfer.setdefault(("site H", id(h)), {})
-    v = coupling.convolve(forces, h, lead=base.impulse_lead(rec.fs), spectra=cache)
+    # in blocks: the transforms of h stay one fixed size whatever the train's length (a
+    # long train's whole-record transforms would not fit in memory)
+    v = coupling.convolve_blocks(forces, h, lead=base.impulse_lead(rec.fs), spectra=cache)
     return v, n_t, tuple(rec.events), tuple(rec.defects), float(rec.passage_time)
 
 

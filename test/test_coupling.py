@@ -235,6 +235,39 @@ def test_convolve_equals_direct_time_domain_convolution():
     np.testing.assert_allclose(cp.convolve(forces, h), ref, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("block", [1, 37, 50, 299, 300, 1000, None])
+@pytest.mark.parametrize("lead", [0, 13])
+def test_convolve_blocks_equals_direct_time_domain_convolution(block, lead):
+    """Overlap-add in blocks of any size (shorter, equal or longer than h and the record)
+    gives the direct sum v[n] = Σ_i Σ_m h[m, i] F_i[n + lead − m]; double-precision FFTs
+    of these sizes agree with the direct sum to ~1e-13 of the signal (tolerance 1e-10).
+    """
+    rng = np.random.default_rng(6)
+    h = rng.normal(size=(50, 6, 2))
+    forces = rng.normal(size=(300, 6))
+    full = np.zeros((349, 2))
+    for i in range(6):
+        for j in range(2):
+            full[:, j] += np.convolve(forces[:, i], h[:, i, j])
+    ref = full[lead:lead + 300]
+    cache = {}
+    got = cp.convolve_blocks(forces, h, lead=lead, spectra=cache, block=block)
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+    # the cached transforms serve a record of another length
+    got2 = cp.convolve_blocks(forces[:120], h, lead=lead, spectra=cache, block=block)
+    np.testing.assert_allclose(got2, _direct(forces[:120], h)[lead:lead + 120],
+                               rtol=1e-10, atol=1e-10)
+
+
+def _direct(forces, h):
+    n = forces.shape[0] + h.shape[0] - 1
+    out = np.zeros((n, h.shape[2]))
+    for i in range(h.shape[1]):
+        for j in range(h.shape[2]):
+            out[:, j] += np.convolve(forces[:, i], h[:, i, j])
+    return out
+
+
 @pytest.mark.parametrize("sizes", [[100], [1, 7, 333, 2048, 5], [4096]])
 def test_block_convolver_equals_convolve(sizes):
     # Streaming must equal the offline convolution within 1e-6 relative rms (issue);
