@@ -178,6 +178,19 @@ def test_summary_names_receivers_and_flags_incomplete():
     assert s.count("INCOMPLETE") == 1
 
 
+def test_summary_gives_the_reason_of_an_incomplete_pass_by():
+    # the reason the message carries (OctaveBands.incomplete_reason), not a fixed label
+    b = [stream.BandSummary("a", np.array([10.0]), np.array([50.0]), False, 8.0, "conflict"),
+         stream.BandSummary("b", np.array([10.0]), np.array([50.0]), False, 8.0,
+                            "gap,publishers"),
+         stream.BandSummary("c", np.array([10.0]), np.array([50.0]), False, 8.0)]
+    lines = stream.summarise_pass_by(0, b).splitlines()
+    assert lines[1].endswith("INCOMPLETE (conflict)")
+    assert lines[2].endswith("INCOMPLETE (gap,publishers)")
+    assert lines[3].endswith("INCOMPLETE (reason not given)")
+    assert "blocks lost" not in "\n".join(lines)
+
+
 def test_sparse_block_convolver_equals_offline_convolution():
     # forces that move along the sleepers like a train (zero elsewhere), fed in blocks of
     # irregular size, against coupling.convolve of the whole record: only rounding differs

@@ -352,7 +352,8 @@ class _Monitor:
                         continue
                     bands.append(BandSummary(name, np.array(m.frequencies),
                                              np.array(m.levels), bool(m.complete),
-                                             abs(m.receiver_y)))
+                                             abs(m.receiver_y),
+                                             str(m.incomplete_reason)))
                 exc = next(iter(self.results[pid].values())).excitation
                 lines.append(summarise_pass_by(pid, bands, exc))
             except Exception as exc:  # noqa: BLE001 - a summary line must not end the run

@@ -59,6 +59,9 @@ class BandSummary:
     levels: np.ndarray
     complete: bool = True
     distance: float = field(default=float("nan"))
+    #: why ``complete`` is False (``OctaveBands.incomplete_reason``: gap, upstream, conflict,
+    #: publishers, stale, comma-separated); "" if not known
+    reason: str = ""
 
 
 def overall_level(levels):
@@ -81,7 +84,7 @@ def summarise_pass_by(pass_by_id, bands, excitation="total"):
         else:
             peak = "no bands"
         where = "" if math.isnan(b.distance) else f" ({b.distance:g} m)"
-        flag = "" if b.complete else "  INCOMPLETE (blocks lost)"
+        flag = "" if b.complete else f"  INCOMPLETE ({b.reason or 'reason not given'})"
         lines.append(f"  {b.receiver:>10s}{where}: overall {overall_level(lv):5.1f} dB re 1e-9"
                      f" m/s, {peak}{flag}")
     return "\n".join(lines)
