@@ -14,7 +14,19 @@ too; start it with ``setsid`` to keep it out of the terminal's reach.
 
 import signal
 
-__all__ = ["restore_sigint", "raise_would_be_lost"]
+__all__ = ["restore_sigint", "raise_would_be_lost", "ignore"]
+
+
+def ignore(signum, frame):
+    """Do nothing: a signal handler for signals that must neither stop nor be lost.
+
+    Install it instead of ``SIG_IGN`` from *inside* a signal handler: CPython runs the
+    Python handlers of pending signals in signal-number order after clearing their flags,
+    and a signal still pending whose handler was meanwhile set to ``SIG_IGN`` is reported
+    as "OSError: Signal N ignored due to race condition" (an unraisable error on stderr).
+    Outside a handler ``signal.signal`` runs the pending handlers first, so ``SIG_IGN`` is
+    safe there.
+    """
 
 
 def raise_would_be_lost(frame):

@@ -266,13 +266,19 @@ def load_spec(source):
     """
     if not isinstance(source, dict):
         import yaml
+        from railvib_ros.config import _yaml
         path = Path(source)
         try:
-            doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+            # numbers as YAML 1.2 (1.0e8 is a float), as ROS reads parameter files
+            doc = _yaml.load(path.read_text(encoding="utf-8"))
         except OSError as exc:
             raise SpecError(f"campaign spec {path}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise SpecError(f"campaign spec {path} is not UTF-8 text (a binary file?): "
+                            f"byte {exc.start}") from None
         except yaml.YAMLError as exc:
-            raise SpecError(f"campaign spec {path} is not valid YAML: {exc}") from None
+            what = " ".join(str(exc).split())
+            raise SpecError(f"campaign spec {path} is not valid YAML: {what}") from None
         source = doc
     if not isinstance(source, dict):
         raise SpecError(f"campaign spec: top level must be a mapping, got {source!r}")
@@ -662,8 +668,7 @@ def write_tables(out_dir, spec, items, failures=None):
     rows, bands, events = [], [], []
     counts = {"done": 0, "failed": 0, "missing": 0}
     for it in items:
-        row = {"index": it.index}
-        row.update({n: v for n, v in it.labels})
+        row = {n: v for n, v in it.labels}
         row["digest"] = it.digest
         res = read_item(out_dir, it.digest)
         if res is None:
@@ -688,7 +693,7 @@ def write_tables(out_dir, spec, items, failures=None):
             events.extend(res["events"])
         counts[status] += 1
         rows.append(row)
-    pd.DataFrame(rows).to_parquet(out_dir / "items.parquet", index=False)
+    _write_with_units(pd.DataFrame(rows), out_dir / "items.parquet")
     empty_b = pd.DataFrame({c: pd.Series(dtype=object if c in ("digest", "excitation",
                                                                "receiver", "window",
                                                                "component")
@@ -700,6 +705,47 @@ def write_tables(out_dir, spec, items, failures=None):
         ev[c] = ev[c].astype(_EVENT_TYPES.get(c, float))
     ev.to_parquet(out_dir / "events.parquet", index=False)
     return counts
+
+
+#: unit of each items.parquet column by its first dotted part (metrics: railvib_ros.metrics;
+#: assessment fields: :data:`ASSESSMENT_FIELDS`); parameters take the schema's unit
+_COLUMN_UNITS = {
+    "seconds": "s", "cpu_seconds": "s", "overall_db": "dB re 1e-9 m/s",
+    "peak_particle_velocity": "m/s", "rms_velocity": "m/s", "max_running_rms": "m/s",
+    "max_level": "dB re 1e-9 m/s", "vibration_dose_value": "m s^-1.75",
+}
+_ASSESSMENT_UNITS = {
+    "kb_fmax": "1", "kb_fti_max": "1", "kb_ftm": "1", "kb_ftr": "1", "ppv": "m/s",
+    "dominant_frequency": "Hz", "dominant_frequency_fft": "Hz", "din4150_3_line": "m/s",
+    "din4150_3_ok": "", "vdb": "dB re 1 uin/s", "vdv_b": "m s^-1.75", "a_w_rms": "m/s^2",
+    "fta_ok": "", "level": "",
+}
+
+
+def column_unit(name):
+    """Return the unit of an items.parquet column (``""``: none, e.g. text or a flag).
+
+    ``overall_db.<receiver>``, ``<metric>.<receiver>``, ``assessment.<field>.<receiver>``,
+    a varied parameter (its schema unit), ``seconds``; KB values are dimensionless ("1").
+    """
+    head, _, rest = name.partition(".")
+    if head == "assessment":
+        return _ASSESSMENT_UNITS.get(rest.partition(".")[0], "")
+    if head in _COLUMN_UNITS:
+        return _COLUMN_UNITS[head]
+    from railvib_ros.config import _BY_NAME
+    p = _BY_NAME.get(name)
+    return p.unit if p is not None else ""
+
+
+def _write_with_units(df, path):
+    """Write ``df`` as Parquet with each column's unit in its field metadata (``unit``)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    fields = [f.with_metadata({"unit": column_unit(f.name)}) for f in table.schema]
+    table = table.cast(pa.schema(fields, metadata=table.schema.metadata))
+    pq.write_table(table, path)
 
 
 def write_campaign_yaml(out_dir, spec, items, n_duplicates):

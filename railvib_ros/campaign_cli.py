@@ -24,7 +24,6 @@ Progress: done / failed / rate / ETA on stderr. Ctrl-C: one line, finished items
 tabled, status 130. Exit status 0 when every item is done, 1 if some failed.
 """
 
-import argparse
 import logging
 import os
 import signal
@@ -32,6 +31,8 @@ import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
+
+from railvib_ros._cli import ArgumentParser
 
 __all__ = ["main", "run_campaign", "local_cluster", "WORKER_CONFIG"]
 
@@ -188,7 +189,7 @@ def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocit
 
 
 def _parser():
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog=_PROG,
         description="Run a campaign of pass-by predictions (a grid and/or seeded random "
                     "draws of parameters) on Dask and write items/bands/events parquet "

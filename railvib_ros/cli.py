@@ -7,7 +7,8 @@ Usage::
 
 CONFIG is a ROS 2 parameters file (the same the nodes read) or a built-in scenario name;
 omitted, the built-in ``soft_passenger`` (the paper's reference case). DIR receives
-bands.csv, velocity.npz, config.yaml (with digest and version), summary.json, with the
+bands.csv, velocity.npz, events.csv (the defects' impacts; header only without defects),
+config.yaml (with digest and version), summary.json, with the
 velocity also assessment.csv and the one-page assessment.md (DIN 4150-2/-3, FTA, BS 6472-1),
 and PNG plots (if matplotlib, the ``plot`` extra, is installed; otherwise a note says so).
 
@@ -15,11 +16,10 @@ Ctrl-C (SIGINT) stops it with one line and status 130, nothing written; SIGINT i
 to that behaviour when inherited ignored (a background job, :mod:`railvib_ros._signals`).
 """
 
-import argparse
 import sys
 import time
 
-import yaml
+from railvib_ros._cli import ArgumentParser, out_dir_error
 
 __all__ = ["main", "ProgressBar", "parse_overrides"]
 
@@ -59,13 +59,21 @@ class ProgressBar:
 
 
 def parse_overrides(items):
-    """Parse ``NAME=VALUE`` strings (VALUE in YAML syntax) into a dict."""
+    """Parse ``NAME=VALUE`` strings into a dict; VALUE is YAML, numbers as YAML 1.2 (ROS).
+
+    Raises ValueError (one line) for an item that is not ``NAME=VALUE`` or whose VALUE is
+    not valid YAML.
+    """
+    from railvib_ros.config._yaml import scalar
     out = {}
     for item in items or ():
         name, sep, value = item.partition("=")
         if not sep or not name:
             raise ValueError(f"--set {item!r}: expected NAME=VALUE, e.g. simulation.speed=40.0")
-        out[name.strip()] = yaml.safe_load(value)
+        try:
+            out[name.strip()] = scalar(value)
+        except ValueError as exc:
+            raise ValueError(f"--set {item!r}: {exc}") from None
     return out
 
 
@@ -76,7 +84,7 @@ def _averaging(pred):
 
 
 def _parser():
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="railvib_predict",
         description="Predict trackside ground vibration with the hybrid model of "
                     "Triepaischajonsak & Thompson (2015) and write one-third octave band "
@@ -104,7 +112,11 @@ def main(argv=None):
     """Entry point of ``railvib_predict``; returns the process exit code."""
     from railvib_ros._signals import restore_sigint
     restore_sigint()
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    bad_out = out_dir_error("--out", args.out)
+    if bad_out:
+        parser.error(bad_out)
     try:
         # imported here (~1 s: scipy), where Ctrl-C is the one-line stop
         from railvib_ros.config import ConfigError
@@ -129,7 +141,7 @@ def main(argv=None):
     assessed = ", assessment.csv, assessment.md" if out["assessment"] else ""
     print(f"railvib_predict: {pred.scenario.name} (digest {pred.digest}, physics "
           f"{pred.scenario.physics_digest}) -> {args.out}: "
-          f"bands.csv, velocity.npz, config.yaml, summary.json{assessed}, "
+          f"bands.csv, velocity.npz, events.csv, config.yaml, summary.json{assessed}, "
           f"{len(out['plots'])} plots; "
           f"levels averaged over {_averaging(pred)}; "
           f"{pred.timings['total']:.2f} s", file=sys.stderr)

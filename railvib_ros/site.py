@@ -35,7 +35,6 @@ of channel c from ``[site.seed, c, 0]``, its self-noise ``[site.seed, c, 1]``, t
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import sys
 import time as _time
@@ -546,7 +545,8 @@ def run_site(scenario, duration, progress=None):
 
 def main(argv=None):
     """``railvib_site CONFIG --duration 600 --out DIR``: a continuous site as miniSEED."""
-    ap = argparse.ArgumentParser(
+    from railvib_ros._cli import ArgumentParser
+    ap = ArgumentParser(
         prog="railvib_site",
         description="Compute a continuous monitoring site offline (traffic, site noise, "
                     "instruments) and write DIR/data.mseed, DIR/stations.xml, "
@@ -559,17 +559,15 @@ def main(argv=None):
                     help="override a parameter (YAML value), e.g. site.noise=busy_urban")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
-    from railvib_ros.config import ConfigError, load_scenario
+    from railvib_ros.config import load_scenario
     try:
         from railvib_ros.io import seismo
         seismo.require_obspy()
-        import yaml
-        overrides = {}
-        for item in args.set:
-            if "=" not in item:
-                raise ConfigError(f"--set {item!r}: expected NAME=VALUE")
-            k, val = item.split("=", 1)
-            overrides[k.strip()] = yaml.safe_load(val)
+        from railvib_ros._cli import out_dir_error
+        from railvib_ros.cli import parse_overrides
+        overrides = parse_overrides(args.set)        # YAML 1.2 numbers; one-line errors
+        if out_dir_error("--out", args.out):
+            raise ValueError(out_dir_error("--out", args.out))
         scn = load_scenario(args.config or "site_demo", overrides or None)
         if not (np.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration = {args.duration} s must be finite and > 0")

@@ -16,7 +16,6 @@ against the coupled receptance model, ground bands at 0/8/16/32 m for both groun
 coupling checks and Table 4, with PNG figures.
 """
 
-import argparse
 import multiprocessing
 import signal
 import sys
@@ -717,9 +716,9 @@ def main(argv=None):
     """
     from railvib_ros._signals import restore_sigint
     restore_sigint()
-    p = argparse.ArgumentParser(prog="railvib_study",
-                                description="Regenerate the paper's Table 4 and the "
-                                            "validation report.")
+    from railvib_ros._cli import ArgumentParser
+    p = ArgumentParser(prog="railvib_study",
+                       description="Regenerate the paper's Table 4 and the validation report.")
     sub = p.add_subparsers(dest="command", required=True)
     t4 = sub.add_parser("table4", help="the 15 cases of Table 4 → markdown")
     t4.add_argument("--out", default="docs/table4.md")

@@ -116,12 +116,13 @@ def load_scenario(source: ScenarioSource = None, overrides: Optional[Mapping] = 
             raise ConfigError("scenario file %s does not exist (built-in scenarios: %s)"
                               % (path, ", ".join(builtin_scenarios())))
         import yaml
+        from railvib_ros.config import _yaml
         if path.is_dir():
             raise ConfigError("scenario file %s is a directory: give a ROS parameters YAML "
                               "file" % path)
         try:
             with open(path, encoding="utf-8") as f:
-                doc = yaml.safe_load(f)
+                doc = _yaml.load(f)    # numbers as YAML 1.2, as ROS reads the file
         except yaml.YAMLError as exc:
             raise ConfigError("scenario file %s is not valid YAML: %s"
                               % (path, str(exc).replace("\n", " ")))

@@ -47,6 +47,7 @@ __all__ = [
     "rclpy", "Node", "QOS", "declare_scenario", "watch_parameters", "run", "fill", "read", "stamp",
     "stamp_to_float", "stamp_from_ns", "CounterPublisher", "ConsumerGate", "pass_by_info",
     "block_intake", "stream_limits", "PublisherWatch", "StampGate", "diagnostic_status",
+    "init_or_exit", "set_domain_id", "ros_args_error", "check_ros_args",
 ]
 
 
@@ -424,10 +425,13 @@ class _StopFlag:
         if self.interrupt and _signals.raise_would_be_lost(frame):
             return          # the interrupt would be swallowed here: the next signal raises
         # the first signal is the stop; repeats (the launcher repeats SIGINT until its
-        # children are gone) are ignored by the kernel from now on, so they cannot
-        # interrupt the teardown's system calls over and over
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        # children are gone) are taken by a no-op now and ignored by the kernel from the
+        # teardown on (run's finally), so they cannot interrupt its system calls over and
+        # over. Not SIG_IGN here: inside a handler that turns a signal already pending (a
+        # SIGTERM to the process group with the launcher's SIGINT) into CPython's "OSError:
+        # Signal 15 ignored due to race condition"
+        signal.signal(signal.SIGINT, _signals.ignore)
+        signal.signal(signal.SIGTERM, _signals.ignore)
         if self.interrupt:
             self.interrupt = False
             raise KeyboardInterrupt
@@ -480,15 +484,164 @@ class _TeardownWatchdog:
         os._exit(self.code)
 
 
+def ros_args_error(exc):
+    """Return the one-line text of an error of ``rclpy.init`` about its arguments, or None.
+
+    rcl refuses unknown ROS arguments, a ``--params-file`` it cannot read or parse, and
+    malformed ``-p``/``-r`` items (``UnknownROSArgsError``, ``RCLInvalidROSArgsError``,
+    ``RCLError`` "failed to initialize rcl"); the text keeps rcl's own reason (its first
+    line, without the C source location).
+    """
+    name = type(exc).__name__
+    if name not in ("UnknownROSArgsError", "RCLInvalidROSArgsError", "RCLError"):
+        return None
+    if name == "UnknownROSArgsError":
+        import ast
+        try:
+            unknown = " ".join(ast.literal_eval(str(exc)))
+        except (ValueError, SyntaxError, TypeError):
+            unknown = str(exc)
+        return (f"unknown --ros-args argument(s): {unknown} (valid: --params-file FILE, "
+                "-p name:=value, -r from:=to, --log-level LEVEL, --enclave NAME)")
+    text = " ".join(str(exc).split())
+    # rcl appends ", at ./src/rcl/arguments.c:406" and the error state's history
+    text = text.split(", at /")[0].split(", at ./")[0]
+    return f"invalid --ros-args ({text})"
+
+
+class _Stderr:
+    """Holds what the C libraries write to file descriptor 2 during a call.
+
+    rcl logs an argument error itself, before it raises; :meth:`release` writes the held
+    text out after all (the call went well).
+    """
+
+    def __enter__(self):
+        import tempfile
+        sys.stderr.flush()
+        self._file = tempfile.TemporaryFile()
+        self._saved = os.dup(2)
+        os.dup2(self._file.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        self._file.seek(0)
+        self.text = self._file.read().decode("utf-8", "replace")
+        self._file.close()
+        return False
+
+    def release(self):
+        """Write the held output to stderr (the call went well: its warnings stay)."""
+        if self.text:
+            sys.stderr.write(self.text)
+            sys.stderr.flush()
+
+
+def _init(context_init, args, **kwargs):
+    """Call ``context_init(args=args, **kwargs)``; return the one-line argument error or None.
+
+    rcl's own log line about a bad argument is dropped (the returned line names it);
+    anything else it writes is kept.
+    """
+    with _Stderr() as held:
+        try:
+            context_init(args=args, **kwargs)
+            error = None
+        except Exception as exc:  # noqa: BLE001 - rcl's argument errors; others re-raised
+            error = exc
+    if error is None:
+        held.release()
+        return None
+    text = ros_args_error(error)
+    if text is None:
+        held.release()
+        raise error
+    return text
+
+
+def init_or_exit(prog, ros_args, **kwargs):
+    """``rclpy.init`` with ``[prog, *ros_args]``; a bad argument is one line and exit 2.
+
+    ``kwargs`` go to ``rclpy.init`` (the signal handlers are off by default).
+    """
+    kwargs.setdefault("signal_handler_options", SignalHandlerOptions.NO)
+    text = _init(rclpy.init, [prog, *ros_args], **kwargs)
+    if text is not None:
+        from railvib_ros._cli import fail
+        raise SystemExit(fail(prog, text))
+
+
+def check_ros_args(ros_args):
+    """Return the one-line error of ``--ros-args ros_args``, or None if rcl accepts them.
+
+    Parsed by rcl itself in a throwaway context (no DDS participant is created), so a
+    launcher can refuse bad arguments before it starts any node.
+    """
+    from rclpy.context import Context
+    ctx = Context()
+    text = _init(ctx.init, ["railvib", "--ros-args", *ros_args])
+    if text is None:
+        ctx.try_shutdown()
+        ctx.destroy()
+    return text
+
+
+def set_domain_id(parser, domain_id):
+    """Set ``ROS_DOMAIN_ID`` from a ``--domain-id`` option (None: keep the environment's).
+
+    A value outside [0, 232] is a parser error (one line, status 2).
+    """
+    if domain_id is None:
+        return
+    if not 0 <= domain_id <= 232:
+        parser.error(f"--domain-id {domain_id}: must be in [0, 232]")
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+
+
+def _own_options(node_class, args):
+    """Answer ``--help``/``--version`` given before ``--ros-args``; return the status or None.
+
+    A node's own command line has no options but these: the rest is ROS's (``--ros-args
+    --params-file FILE -p name:=value``). Nothing is started.
+    """
+    own = list(args[1:])
+    if "--ros-args" in own:
+        own = own[:own.index("--ros-args")]
+    prog = os.path.basename(args[0]) if args else "node"
+    if prog in ("-c", ""):
+        prog = getattr(node_class, "node_name", node_class.__name__)
+    from railvib_ros._cli import version_text
+    if "--version" in own:
+        print(version_text(prog))
+        return 0
+    if "-h" in own or "--help" in own:
+        doc = (sys.modules[node_class.__module__].__doc__ or "").strip()
+        print(f"usage: {prog} [--help] [--version] [--ros-args [--params-file FILE] "
+              "[-p name:=value ...] [-r __ns:=/NS] ...]\n")
+        if doc:
+            print(doc + "\n")
+        print("Parameters: every one of railvib_ros.config.PARAMETERS (docs/parameters.md); "
+              "a scenario file as --ros-args --params-file config/soft_passenger.yaml.")
+        return 0
+    return None
+
+
 def run(node_class, args=None):
     """Run one node in this process until SIGINT/SIGTERM or the node is done.
 
     ``node_class(stop)`` builds the node (``stop`` is the flag object); the node may define
     ``step() -> float | None``: called between executor slices, returning how long the loop
-    may wait for events (s) or None when the node has finished its work. Returns the exit
-    code: 0 on a clean stop, 2 on a configuration error, 1 on an unexpected error.
+    may wait for events (s) or None when the node has finished its work. ``--help`` and
+    ``--version`` (before ``--ros-args``) are answered without starting anything. Returns
+    the exit code: 0 on a clean stop, 2 on a configuration error or bad ROS arguments (one
+    line), 1 on an unexpected error.
     """
     args = sys.argv if args is None else args
+    answered = _own_options(node_class, args)
+    if answered is not None:
+        return answered
     stop = _StopFlag()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
@@ -496,7 +649,9 @@ def run(node_class, args=None):
     executor = None
     code = 0
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        text = _init(rclpy.init, args, signal_handler_options=SignalHandlerOptions.NO)
+        if text is not None:
+            raise config.ConfigError(text)
         node = node_class(stop)
         stop.interrupt = False
         executor = _Executor()
@@ -522,7 +677,9 @@ def run(node_class, args=None):
             code = 1
     finally:
         # a late SIGINT/SIGTERM (a launcher stopping a node that is already exiting) must
-        # not interrupt the teardown
+        # not interrupt the teardown (signal.signal first runs the handlers of signals
+        # pending: they must not raise here)
+        stop.interrupt = False
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         stop.watchdog.code = code

@@ -14,12 +14,13 @@ Each line: type, header stamp, the sizes of array fields and, for band levels, t
 by band; ``--full`` prints every field.
 """
 
-import argparse
 import importlib
 import sys
 import time
 
 import numpy as np
+
+from railvib_ros._cli import ArgumentParser
 
 _SCALAR_TYPES = (bool, int, float, str)
 
@@ -106,21 +107,24 @@ def main(argv=None):
     """Console script ``railvib_echo``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else argv
     own, ros_args = _split_ros_args(list(argv))
-    p = argparse.ArgumentParser(prog="railvib_echo",
-                                description="Print a summary of each message on a topic.")
+    p = ArgumentParser(prog="railvib_echo",
+                       description="Print a summary of each message on a topic.")
     p.add_argument("topic", help="topic name (relative names use the node namespace)")
     p.add_argument("--count", type=int, default=0, help="exit after N messages (0 = never)")
     p.add_argument("--timeout", type=float, default=0.0,
                    help="exit after S seconds of wall time (0 = never)")
     p.add_argument("--type", default=None, help="message type, e.g. railvib_ros/msg/PassBy")
     p.add_argument("--full", action="store_true", help="print every field")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID to listen on (default: the environment's), as "
+                        "railvib_launch --domain-id")
     opts = p.parse_args(own)
 
-    from railvib_ros.nodes._ros import rclpy
-    from rclpy.signals import SignalHandlerOptions
+    from railvib_ros.nodes._ros import init_or_exit, rclpy, set_domain_id
     import signal
+    set_domain_id(p, opts.domain_id)
     stop = []
-    rclpy.init(args=["railvib_echo", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit("railvib_echo", ros_args)
     signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
     node = rclpy.create_node("railvib_echo")

@@ -35,11 +35,12 @@ SDK drops the oldest queued message of a client whose buffer is full). ``railvib
 (``--host 0.0.0.0`` exposes the graph's data to the network: see docs/security.md).
 """
 
-import argparse
 import signal
 import sys
 import threading
 import time
+
+from railvib_ros._cli import ArgumentParser
 
 _DISCOVERY_PERIOD = 1.0   # s between topic discoveries (a timer)
 _SERVICE_PERIOD = 0.1     # s between applications of the clients' subscription requests
@@ -166,7 +167,7 @@ def main(argv=None):
     """Console script ``railvib_foxglove``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
     own, ros_args = _split_ros_args(argv)
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="railvib_foxglove",
         description="Serve the graph's topics to Foxglove (WebSocket, subprotocol "
                     "foxglove.websocket.v1 or foxglove.sdk.v1, ros2msg schemas, CDR messages).")
@@ -183,12 +184,10 @@ def main(argv=None):
         print(f"railvib_foxglove: foxglove-sdk is not installed ({exc}): "
               "pip install 'railvib_ros[ros]'", file=sys.stderr)
         return 1
-    from railvib_ros.nodes._ros import _Executor, rclpy
-    from rclpy.signals import SignalHandlerOptions
+    from railvib_ros.nodes._ros import _Executor, init_or_exit, rclpy
 
     stop = []
-    rclpy.init(args=["railvib_foxglove", *ros_args],
-               signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit("railvib_foxglove", ros_args)
     signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
     node = rclpy.create_node("railvib_foxglove")

@@ -37,7 +37,6 @@ start-up, before this module runs (~0.1-0.3 s, twice when the ROS wheels' bootst
 re-executes it), gets Python's default behaviour.
 """
 
-import argparse
 import ctypes
 import math
 import os
@@ -47,6 +46,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from railvib_ros._cli import ArgumentParser
 
 NODES = ("vehicle_track", "ground_propagation", "analyser")
 _STOP_GRACE = 10.0     # s for the nodes to exit after SIGINT before SIGKILL (their own
@@ -66,12 +67,8 @@ def _split_ros_args(argv):
     return argv, []
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line (``railvib_launch: error: ...``), status 2."""
-
-    def error(self, message):
-        """Print one line and exit with status 2."""
-        self.exit(2, f"{self.prog}: error: {message}\n")
+#: argument parser: errors one line (``railvib_launch: error: ...``), status 2; --version
+_Parser = ArgumentParser
 
 
 def parse_args(argv):
@@ -131,7 +128,7 @@ def ros_parameter_overrides(ros_args):
     an item that is not ``name:=value``.
     """
     import yaml
-    from railvib_ros.config import ConfigError
+    from railvib_ros.config import ConfigError, _yaml
     out = {}
     args = list(ros_args)
     for i, a in enumerate(args):
@@ -142,7 +139,7 @@ def ros_parameter_overrides(ros_args):
         if not sep or not name:
             raise ConfigError(f"--ros-args {a} {item!r}: expected name:=value")
         try:
-            out[name] = yaml.safe_load(text)
+            out[name] = _yaml.load(text)       # numbers as YAML 1.2, as rcl reads them
         except yaml.YAMLError:
             out[name] = text
     return out
@@ -179,17 +176,27 @@ def _node_command(name):
             # raised in a weakref callback of the import system the interrupt would be
             # printed and dropped (_signals.raise_would_be_lost): wait for the next one
             "stopped = []\n"
+            # repeats go to a no-op, not SIG_IGN: set inside a handler, SIG_IGN turns a
+            # signal already pending (the group's SIGTERM with our SIGINT) into "OSError:
+            # Signal 15 ignored due to race condition" (_signals.ignore)
+            "def ignore(signum, frame):\n"
+            "    pass\n"
             "def stop(signum, frame):\n"
             "    stopped.append(signum)\n"
             "    c = frame.f_code if frame is not None else None\n"
             "    if c is not None and (c.co_name == '__del__' or (c.co_name == 'cb' and\n"
             "            c.co_filename.startswith('<frozen importlib'))):\n"
             "        return\n"
-            "    signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
-            "    signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+            "    signal.signal(signal.SIGINT, ignore)\n"
+            "    signal.signal(signal.SIGTERM, ignore)\n"
             "    raise KeyboardInterrupt\n"
             "signal.signal(signal.SIGINT, stop)\n"
             "signal.signal(signal.SIGTERM, stop)\n"
+            # SIGTERM was ignored through the start-up (_child_setup), and with it the
+            # launcher's death signal: gone meanwhile, it is not waited for
+            "import os\n"
+            "if os.getppid() != int(os.environ.get('RAILVIB_LAUNCHER_PID', os.getppid())):\n"
+            "    os._exit(0)\n"
             "try:\n"
             f"    from railvib_ros.nodes.{name} import main\n"
             "    code = main()\n"
@@ -215,11 +222,16 @@ def _node_command(name):
 
 
 def _child_setup():
-    """In the child: SIGINT ignored until the node's code takes it; SIGTERM if we die.
+    """In the child: SIGINT/SIGTERM ignored until the node's code takes them; SIGTERM if we die.
 
-    PR_SET_PDEATHSIG: the child gets SIGTERM if the launcher dies, so no node is orphaned.
+    A SIGTERM to the whole process group while a child's interpreter still starts would
+    otherwise kill it (status -15, "a node failed"). PR_SET_PDEATHSIG: the child gets
+    SIGTERM if the launcher dies, so no node is orphaned (a death during the start-up,
+    while SIGTERM is ignored, is seen by the child's first statements: the launcher's pid
+    is in ``RAILVIB_LAUNCHER_PID``).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
@@ -390,6 +402,15 @@ def main(argv=None):
     except ConfigError as exc:
         print(f"railvib_launch: configuration error: {exc}", file=sys.stderr)
         return 2
+    if ros_args:
+        try:
+            from railvib_ros.nodes._ros import check_ros_args
+        except ImportError:
+            check_ros_args = None          # no rclpy: reported when the monitor starts
+        text = check_ros_args(ros_args) if check_ros_args else None
+        if text:
+            print(f"railvib_launch: error: {text}", file=sys.stderr)
+            return 2
     for w in scn.warnings:
         _say(f"warning: {w}")
     if opts.domain_id is not None:
@@ -407,6 +428,7 @@ def main(argv=None):
          f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}")
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
+    env["RAILVIB_LAUNCHER_PID"] = str(os.getpid())
     names = NODES + (("instruments",) if opts.duration else ())
     children = [_Child(name, [*_node_command(name), "--ros-args", "--params-file",
                               str(params), *ros_args], env)

@@ -26,11 +26,12 @@ the ``metadata.yaml`` (rosbag2 version 9, Jazzy) keeping every complete chunk
 (:func:`railvib_ros.io.mcap.recover`).
 """
 
-import argparse
 import signal
 import sys
 import time
 from datetime import datetime
+
+from railvib_ros._cli import ArgumentParser
 
 DEFAULT_TOPICS = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
                   "octave_bands", "metrics", "geophones/levels")
@@ -49,7 +50,11 @@ _TYPES = {
     "sensors/info": "railvib_ros/msg/SensorInfo",
     "sensors/pass_by": "railvib_ros/msg/PassBy",
     "sensors/events": "railvib_ros/msg/TrackEvent",
+    "assessment": "railvib_ros/msg/Assessment",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
+# a node's ``~/counters`` (``analyser/counters``, ``/site_a/vehicle_track/counters``)
+_COUNTERS_TYPE = "std_msgs/msg/String"
 _GRACE = 0.5   # s after the last awaited message, for the other topics' last messages
 
 
@@ -71,8 +76,8 @@ def main(argv=None):
         own, ros_args = argv[:i], argv[i:]
     else:
         own, ros_args = argv, []
-    p = argparse.ArgumentParser(prog="railvib_record",
-                                description="Record railvib topics to an MCAP bag.")
+    p = ArgumentParser(prog="railvib_record",
+                       description="Record railvib topics to an MCAP bag.")
     p.add_argument("-o", "--output", default=None,
                    help="bag directory to create (default railvib_YYYYmmdd_HHMMSS)")
     p.add_argument("--topics", nargs="+", default=list(DEFAULT_TOPICS),
@@ -87,6 +92,9 @@ def main(argv=None):
     p.add_argument("--mseed", default=None, metavar="DIR",
                    help="also write sensors/raw as DIR/data.mseed and sensors/info as "
                         "DIR/stations.xml (needs the [seismo] extra)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID to record from (default: the environment's), "
+                        "as railvib_launch --domain-id")
     opts = p.parse_args(own)
     if opts.recover:
         from railvib_ros.io.mcap import recover
@@ -98,39 +106,38 @@ def main(argv=None):
         kept = ", ".join(f"{t} {n}" for t, n in counts.items())
         print(f"railvib_record: recovered {opts.recover}/ ({kept})", flush=True)
         return 0
-    unknown = [t for t in opts.topics if t.strip("/").split("/", 1)[-1] not in _TYPES
-               and t.strip("/") not in _TYPES]
+    unknown = [t for t in opts.topics if _type_key(t) is None]
     if unknown:
-        p.error(f"unknown topic(s) {unknown}: known are {sorted(_TYPES)}")
+        p.error(f"unknown topic(s) {unknown}: known are {sorted(_TYPES)} and any "
+                "<node>/counters")
     if opts.pass_bys and "geophones/levels" not in opts.topics:
         p.error("--pass-bys needs the topic geophones/levels")
     out = opts.output or datetime.now().strftime("railvib_%Y%m%d_%H%M%S")
 
-    from railvib_ros.nodes._ros import QOS, rclpy
+    from railvib_ros.nodes._ros import QOS, init_or_exit, rclpy, set_domain_id
     from railvib_ros.nodes.echo import message_class
     from railvib_ros.io.mcap import Rosbag2McapWriter
-    from rclpy.signals import SignalHandlerOptions
 
+    set_domain_id(p, opts.domain_id)
     stop = []
-    rclpy.init(args=["railvib_record", *ros_args],
-               signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit("railvib_record", ros_args)
     signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
-    node = rclpy.create_node("railvib_record")
     try:
         writer = Rosbag2McapWriter(out)
-    except FileExistsError as exc:
-        print(f"railvib_record: {exc}", file=sys.stderr)
-        node.destroy_node()
+    except OSError as exc:      # exists, not writable, no such parent, /proc
+        print(f"railvib_record: -o {out}: cannot create the recording: "
+              f"{exc.strerror or exc}", file=sys.stderr)
         rclpy.try_shutdown()
-        return 1
+        return 2
+    node = rclpy.create_node("railvib_record")
     levels_seen = []
     t_done = [None]
     for topic in opts.topics:
         key = _type_key(topic)
-        type_name = _TYPES[key]
+        type_name = _topic_type(key)
         qos = QOS.get(key, QOS["sleeper_forces"])
-        name = node.resolve_topic_name(topic)
+        name = node.resolve_topic_name("/diagnostics" if key == "/diagnostics" else topic)
         writer.add_topic(name, type_name, _qos_yaml(qos))
 
         def on_msg(data, info, name=name, key=key):
@@ -185,8 +192,26 @@ def main(argv=None):
 
 
 def _type_key(topic):
+    """Return the key of ``topic`` in :data:`_TYPES` (or ``counters``), None if unknown.
+
+    A relative topic of the graph may be given with a namespace (``/site_a/pass_by``);
+    ``/diagnostics`` is absolute; ``<node>/counters`` is any node's counters.
+    """
+    if topic.strip() in ("/diagnostics", "diagnostics"):
+        return "/diagnostics"
     t = topic.strip("/")
-    return t if t in _TYPES else t.split("/", 1)[-1]
+    if t.endswith("counters") and (t == "counters" or t.endswith("/counters")):
+        return "counters"
+    parts = t.split("/")
+    for i in range(len(parts)):
+        key = "/".join(parts[i:])
+        if key in _TYPES and key != "/diagnostics":
+            return key
+    return None
+
+
+def _topic_type(key):
+    return _COUNTERS_TYPE if key == "counters" else _TYPES[key]
 
 
 if __name__ == "__main__":
