@@ -99,6 +99,24 @@ def _run(cmd, env):
     subprocess.run([str(c) for c in cmd], check=True, env=env, cwd=HERE)
 
 
+def _source_copy():
+    """Copy what CMakeLists.txt reads into ``STAGE/src``; return that directory.
+
+    CMake refuses an exported include directory inside the source directory, and a venv
+    created in the working tree (``.venv``) puts NumPy's include directory there; the copy
+    (~1 MB) lives beside the build tree instead.
+    """
+    src = STAGE / 'src'
+    ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '*.so')
+    for name in ('CMakeLists.txt', 'package.xml', 'pyproject.toml'):
+        src.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(HERE / name, src / name)
+    for name in ('msg', 'scripts', 'config', PACKAGE, 'test'):
+        if (HERE / name).is_dir():
+            shutil.copytree(HERE / name, src / name, ignore=ignore, dirs_exist_ok=True)
+    return src
+
+
 def build_messages():
     """Configure, build and install CMakeLists.txt into the staging prefix ``STAGE_PREFIX``."""
     prefixes = os.pathsep.join(str(p) for p in ros_prefixes())
@@ -110,7 +128,7 @@ def build_messages():
         p for p in (prefixes, os.environ.get('CMAKE_PREFIX_PATH', '')) if p)
     cmake = os.environ.get('CMAKE', 'cmake')
     jobs = str(max(1, min(os.cpu_count() or 1, 4)))
-    _run([cmake, '-S', HERE, '-B', STAGE_BUILD,
+    _run([cmake, '-S', _source_copy(), '-B', STAGE_BUILD,
           '-DCMAKE_BUILD_TYPE=Release',
           f'-DCMAKE_INSTALL_PREFIX={STAGE_PREFIX}',
           '-DBUILD_TESTING=OFF',

@@ -10,6 +10,10 @@
   node processes the tests spawn inherit it.  Fixtures: ``ros_domain_id``, ``ros_env``.
 * The benches (``bench/*.py``, scripts, not a package) are run at toy size by the tests so
   they cannot rot: fixture ``bench``, ``bench(name)`` → the script loaded as a module.
+* The on-disk cache (ground tables, supports) is a temporary directory of the test run,
+  exported as ``RAILVIB_CACHE_DIR`` (the node processes inherit it) and removed at the end:
+  the user's ``~/.cache/railvib_ros`` (or own ``RAILVIB_CACHE_DIR``) is left alone.
+  ``RAILVIB_TEST_CACHE_DIR=DIR`` keeps a test cache in DIR across runs instead (faster).
 """
 
 import fcntl
@@ -79,6 +83,28 @@ def pytest_configure(config):
             '`python -m pytest` (that puts the current directory first on sys.path); '
             'RAILVIB_TEST_SOURCE_TREE=1 allows it for a quick run of ROS-free tests')
     os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+    _use_test_cache()
+
+
+_test_cache = None  # the temporary cache directory of this run (removed at its end)
+
+
+def _use_test_cache():
+    """Point ``RAILVIB_CACHE_DIR`` at this run's cache (temporary, or RAILVIB_TEST_CACHE_DIR)."""
+    global _test_cache
+    keep = os.environ.get('RAILVIB_TEST_CACHE_DIR', '').strip()
+    if keep:
+        os.environ['RAILVIB_CACHE_DIR'] = keep
+        return
+    _test_cache = tempfile.mkdtemp(prefix='railvib_test_cache_')
+    os.environ['RAILVIB_CACHE_DIR'] = _test_cache
+
+
+def pytest_unconfigure(config):
+    """Remove this run's temporary cache."""
+    if _test_cache is not None:
+        import shutil
+        shutil.rmtree(_test_cache, ignore_errors=True)
 
 
 def pytest_report_header(config):

@@ -78,3 +78,19 @@ def test_entry_without_checksum_is_a_miss(cache_dir):
     got, hit = cache.load_or_compute(key, lambda: {"v": np.zeros(3)})
     assert not hit
     assert cache.load(key)["v"].tolist() == [0.0, 0.0, 0.0]
+
+
+def test_the_test_run_leaves_the_users_cache_alone():
+    # test/conftest.py points the cache of the whole run (and of the node processes it
+    # spawns, through the environment) at a temporary directory, never ~/.cache/railvib_ros
+    import os
+    import tempfile
+    from pathlib import Path
+    here = cache.cache_dir().resolve()
+    assert here != (Path.home() / ".cache" / "railvib_ros").resolve()
+    keep = os.environ.get("RAILVIB_TEST_CACHE_DIR", "").strip()
+    if keep:
+        assert here == Path(keep).resolve()
+    else:
+        assert Path(tempfile.gettempdir()).resolve() in here.parents
+        assert here.name.startswith("railvib_test_cache_")

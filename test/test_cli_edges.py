@@ -214,3 +214,24 @@ def test_a_node_starting_up_survives_the_groups_sigterm(env):
     p.send_signal(signal.SIGTERM)
     out, _ = p.communicate(timeout=30)
     assert p.returncode == 0 and out.strip() == "alive"
+
+
+@pytest.mark.requires_ros
+def test_record_takes_every_topic_of_the_graph(env, tmp_path):
+    # observed: "unknown topic(s) ['assessment', '/diagnostics']", though both are in the
+    # README's topic table; --domain-id as railvib_launch has it
+    from rosbags.rosbag2 import Reader
+    bag = tmp_path / "bag"
+    r = _run(["railvib_record", "-o", str(bag), "--duration", "1.5", "--domain-id",
+              env["ROS_DOMAIN_ID"], "--topics", "assessment", "/diagnostics",
+              "analyser/counters", "/site_a/pass_by"], env)
+    assert r.returncode == 0, r.stderr
+    with Reader(bag) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+    assert types == {"/assessment": "railvib_ros/msg/Assessment",
+                     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+                     "/analyser/counters": "std_msgs/msg/String",
+                     "/site_a/pass_by": "railvib_ros/msg/PassBy"}
+    bad = _run(["railvib_record", "-o", str(tmp_path / "b2"), "--topics", "no_such"], env)
+    _one_line_status_2(bad, "no_such")
+    _one_line_status_2(_run(["railvib_echo", "x", "--domain-id", "300"], env), "300")

@@ -123,3 +123,24 @@ def test_core_imports_without_ros():
     result = subprocess.run([sys.executable, '-P', '-c', code], capture_output=True,
                             text=True, cwd=REPO_ROOT)
     assert result.returncode == 0, result.stderr
+
+
+def _doc_table_names(text, header):
+    """First-column names (in backticks) of the markdown table under ``| header |``."""
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith(f'| {header} |'))
+    names = []
+    for ln in lines[start + 2:]:
+        if not ln.startswith('|'):
+            break
+        names.append(ln.split('|')[1].strip().strip('`'))
+    return names
+
+
+def test_install_doc_lists_every_console_script_and_extra():
+    """docs/install.md names each console script and each extra of pyproject.toml, once."""
+    text = (REPO_ROOT / 'docs' / 'install.md').read_text(encoding='utf-8')
+    scripts = _doc_table_names(text, 'console script')
+    extras = _doc_table_names(text, 'extra')
+    assert sorted(scripts) == sorted(PYPROJECT['project']['scripts'])
+    assert sorted(extras) == sorted(PYPROJECT['project']['optional-dependencies'])
