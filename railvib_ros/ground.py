@@ -696,7 +696,10 @@ class MobilityTable:
                 out = {"values": out["values_z"], "logmag": out["logmag_z"],
                        "phase": out["phase_z"]}
             return out
-        arrays, hit = _cache.load_or_compute(key, compute, enabled=self.cache)
+        arrays, hit = _cache.load_or_compute(
+            key, compute, enabled=self.cache,
+            what=f"computing the ground mobility table ({f.size} frequencies x "
+                 f"{d.size} distances)")
 
         def arr(name, c):
             return np.asarray(arrays[name if comps == ("z",) else f"{name}_{c}"])
@@ -920,7 +923,8 @@ def cached_equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100
         def compute():
             k, c = equivalent_support(kb, cb, ground, band, load_diameter, n_freqs, reading)
             return {"keq": np.array(k), "ceq": np.array(c)}
-        arrays, _ = _cache.load_or_compute(key, compute)
+        arrays, _ = _cache.load_or_compute(
+            key, compute, what="computing the equivalent ballast+ground support")
         got = (float(arrays["keq"]), float(arrays["ceq"]))
         while len(_SUPPORT_MEMO) >= _SUPPORT_MEMO_SIZE:
             _SUPPORT_MEMO.pop(next(iter(_SUPPORT_MEMO)))      # least recently used

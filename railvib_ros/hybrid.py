@@ -376,7 +376,9 @@ class Chain:
                   for c in comps]
             y = np.stack(ys, axis=2)                       # (n_f, n_rec, n_c, n_s)
             return {"y": y.reshape(fe.size, -1, y.shape[-1])}
-        arrays, _ = cache.load_or_compute(key, compute)
+        arrays, _ = cache.load_or_compute(
+            key, compute, what=f"computing the ground mobilities at the exact load-point "
+                               f"distances ({fe.size} frequencies)")
         y = np.asarray(arrays["y"])
         full = np.zeros((f.size,) + y.shape[1:], dtype=complex)
         full[sel] = y

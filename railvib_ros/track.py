@@ -532,6 +532,24 @@ class TrackResult:
 # Simulation
 
 
+_FIRST_CALL = []     # the first numba call of this process has been announced
+
+
+def _slow_first_call(loop):
+    """Context of a kernel call: a notice if numba's first call is slow (compiling).
+
+    One notice per process, whichever thread calls first (the smooth and rough runs of a
+    prediction start together).
+    """
+    import contextlib
+    if getattr(loop, "signatures", None) != [] or _FIRST_CALL:
+        return contextlib.nullcontext()     # the numpy twin, or compiled/announced already
+    _FIRST_CALL.append(True)
+    from railvib_ros._notice import slow_step
+    return slow_step("preparing the vehicle/track kernel (numba compiles it once per "
+                     "installation, ~15 s, and loads it from its cache afterwards)")
+
+
 def _default_dt(fs, speed, unevenness, defects=(), radius=_defects.DEFAULT_WHEEL_RADIUS):
     """Choose the internal step and the number of steps per output sample.
 
@@ -896,6 +914,10 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     vforce = np.zeros(void["gap"].size)
 
     def run(x_start, rough_part, eta_r_out, eta_i_out, f_out, r_out, gate_part, v_out):
+        with _slow_first_call(loop):
+            _loop(x_start, rough_part, eta_r_out, eta_i_out, f_out, r_out, gate_part, v_out)
+
+    def _loop(x_start, rough_part, eta_r_out, eta_i_out, f_out, r_out, gate_part, v_out):
         loop(*args, x_start, float(speed * dt), mesh.node_x, mesh.elem_len,
              float(mesh.circumference), rough_part, loads, mass, kh, ch, int(law), float(dt),
              int(n_sub), *state, eta_r_out, eta_i_out, f_out, r_out, gate_part, void["gap"],

@@ -129,8 +129,11 @@ def save(key, arrays, directory=None):
     return npzfile.save(d / f"{key}.npz", arrays, key)
 
 
-def load_or_compute(key, compute, directory=None, enabled=True):
+def load_or_compute(key, compute, directory=None, enabled=True, what=None):
     """Return the cached arrays for ``key``, computing and storing them on a miss.
+
+    A miss that takes more than 2 s says so on stderr (``what``, default "computing a
+    cache entry", :func:`railvib_ros._notice.slow_step`).
 
     Parameters
     ----------
@@ -141,6 +144,8 @@ def load_or_compute(key, compute, directory=None, enabled=True):
     directory : path-like, optional
     enabled : bool
         False bypasses the cache entirely (no read, no write).
+    what : str, optional
+        What ``compute`` computes, for the notice of a slow miss.
 
     Returns
     -------
@@ -152,7 +157,10 @@ def load_or_compute(key, compute, directory=None, enabled=True):
         got = load(key, directory)
         if got is not None:
             return got, True
-    arrays = compute()
+    from railvib_ros._notice import slow_step
+    where = f"; cached in {_resolve(directory)} afterwards" if enabled else ""
+    with slow_step(f"{what or 'computing a cache entry'}{where}"):
+        arrays = compute()
     if enabled:
         try:
             save(key, arrays, directory)
