@@ -230,7 +230,9 @@ class Chain:
         from railvib_ros.defects import VoidedSleeper
         defects = scn.defects() if loaded else ()
         extra = {"defects": defects} if defects else {}
-        if any(not isinstance(d, VoidedSleeper) for d in defects):
+        # the internal rate is the scenario's, whichever excitation: the unevenness alone
+        # drops the defects but keeps the track (its mode cut-off is set for that rate)
+        if any(not isinstance(d, VoidedSleeper) for d in scn.defects()):
             extra["contact_fs"] = scn.values["defects.contact_sample_rate"]
         t0 = _time.perf_counter()
         res = simulate(self.track, self.vehicle, speed=scn.speed, laps=self.laps,
@@ -374,7 +376,9 @@ class Chain:
                   for c in comps]
             y = np.stack(ys, axis=2)                       # (n_f, n_rec, n_c, n_s)
             return {"y": y.reshape(fe.size, -1, y.shape[-1])}
-        arrays, _ = cache.load_or_compute(key, compute)
+        arrays, _ = cache.load_or_compute(
+            key, compute, what=f"computing the ground mobilities at the exact load-point "
+                               f"distances ({fe.size} frequencies)")
         y = np.asarray(arrays["y"])
         full = np.zeros((f.size,) + y.shape[1:], dtype=complex)
         full[sel] = y
