@@ -66,3 +66,4 @@ builtin_interfaces/Time takt_start       # start of the first Takt of kb_fti (a 
 string period                    # "day" | "night": whose guide values a_u, a_o, a_r judge this pass-by
 string site_period               # "day" | "night": the period of the running values
 builtin_interfaces/Time site_period_start  # when that period began (06:00 or 22:00 local time)
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

@@ -42,3 +42,4 @@ string[] components         # [] is read as ["z"] (senders of the single-compone
 float64[] velocities       # (n_samples * n_receivers * n_components,) m/s, row-major
                            # (samples, receivers, components): channel j*n_components + c
                            # is component components[c] of receiver j
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

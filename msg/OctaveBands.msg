@@ -33,3 +33,4 @@ string component           # velocity component: "z" (vertical), "x" (along the 
 string incomplete_reason   # why complete is false, comma-separated: gap, upstream, conflict, publishers, stale ("" if complete)
 string physics_digest      # of the PassBy: what determines these levels (independent of stream.*)
 string[] warnings          # the scenario's warnings (config.Scenario.warnings), e.g. a trans-Rayleigh train; [] if none
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

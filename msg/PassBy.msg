@@ -26,3 +26,4 @@ string software_version    # railvib_ros version
 string[] defects           # labels of the defects acting in this pass-by ([] = none); the
                            # impacts are published on `events` (TrackEvent)
 string physics_digest      # digest of what determines the results (Scenario.physics_digest): all parameters but stream.*, analysis.running_interval and the names
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

@@ -7,3 +7,4 @@
 std_msgs/Header header
 string config_digest
 ChannelResponse[] channels
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

@@ -17,3 +17,4 @@ string[] receiver_names    # (n_channels,)
 int32[] counts             # (n_samples * n_channels,) row-major (samples, channels)
 uint8[] valid              # (n_samples * n_channels,) 0 = sample missing (dropout)
 uint8[] clipped            # (n_samples * n_channels,) 1 = ADC at full scale
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

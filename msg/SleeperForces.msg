@@ -17,3 +17,4 @@ float64[] load_offsets     # (n_load_points,) m, lateral offsets y of the load p
                            # sleeper; each sleeper force is split equally over them
 float64[] forces           # (n_samples * n_sleepers,) N, row-major (samples, sleepers):
                            # force of the sleeper on the ground, downward (compression) positive
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

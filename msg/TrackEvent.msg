@@ -18,3 +18,4 @@ builtin_interfaces/Time peak_time   # simulated time of peak_force
 float64 min_force            # N, smallest contact force of the impact (0: contact lost)
 float64 static_load          # N, static load of the wheelset
 bool contact_lost            # the wheel left the rail
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

@@ -19,3 +19,4 @@ string component                 # "z" (vertical), "x" (along the track) or "y" 
 string incomplete_reason         # why complete is false (as in OctaveBands; "" if complete)
 string physics_digest            # of the PassBy (independent of stream.*)
 string[] warnings          # the scenario's warnings (config.Scenario.warnings), e.g. a trans-Rayleigh train; [] if none
+string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

@@ -79,6 +79,21 @@ def pytest_configure(config):
             '`python -m pytest` (that puts the current directory first on sys.path); '
             'RAILVIB_TEST_SOURCE_TREE=1 allows it for a quick run of ROS-free tests')
     os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+    # one graph key for the session (docs/security.md): graphs started by the tests, their
+    # listeners and the recorders share it, so the tests' own publishers are insiders; a
+    # test of an outsider uses a plain rclpy node
+    from railvib_ros.stream import integrity
+    key_dir = tempfile.mkdtemp(prefix='railvib_test_key_')
+    os.environ[integrity.KEY_ENV] = str(integrity.create_key_file(key_dir))
+
+
+def pytest_unconfigure(config):
+    """Remove the session's graph key."""
+    import shutil
+    from railvib_ros.stream import integrity
+    path = os.environ.get(integrity.KEY_ENV, '')
+    if Path(path).name == 'graph.key' and Path(path).parent.name.startswith('railvib_test_key_'):
+        shutil.rmtree(Path(path).parent, ignore_errors=True)
 
 
 def pytest_report_header(config):

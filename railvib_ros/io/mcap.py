@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 __all__ = ["message_definition", "msg_search_dirs", "Rosbag2McapWriter", "recover",
-           "METADATA_VERSION"]
+           "METADATA_VERSION", "MCAP_MAGIC", "NotAnMcap"]
 
 METADATA_VERSION = 9      # rosbag2 metadata.yaml of ROS 2 Jazzy (rosbag2 0.26)
 CHUNK_SECONDS = 1.0       # s of log time per MCAP chunk at most
@@ -149,36 +149,56 @@ class Rosbag2McapWriter:
         self._search = search_dirs
         self._schemas = {}
         self._channels = {}          # topic → (channel id, type, qos yaml)
+        self._unverified = {}        # topic → channel id of its messages that did not verify
         self._counts = {}
+        self.unverified_counts = {}  # topic → messages written that did not verify
+        self.integrity = ""          # the graph key's fingerprint when checked, else ""
         self._t_first = None
         self._t_last = None
         self.closed = False
 
-    def add_topic(self, topic, type_name, offered_qos_profiles=""):
-        """Register a topic of type ``pkg/msg/Name``; return its channel id."""
+    def add_topic(self, topic, type_name, offered_qos_profiles="", integrity="unchecked"):
+        """Register a topic of type ``pkg/msg/Name``; return its channel id.
+
+        ``integrity``: what the channel's metadata ``railvib_integrity`` says of its
+        messages, ``"verified"`` (each checked with the graph's key) or ``"unchecked"``;
+        messages that did not verify go to a second channel of the topic, ``"unverified"``
+        (:meth:`write`).
+        """
         if topic in self._channels:
             return self._channels[topic][0]
+        cid = self._register(topic, type_name, offered_qos_profiles, integrity)
+        self._channels[topic] = (cid, type_name, offered_qos_profiles)
+        self._counts[topic] = 0
+        return cid
+
+    def _register(self, topic, type_name, qos, integrity):
         sid = self._schemas.get(type_name)
         if sid is None:
             text = message_definition(type_name, self._search)
             sid = self._writer.register_schema(name=type_name, encoding="ros2msg",
                                                data=text.encode())
             self._schemas[type_name] = sid
-        cid = self._writer.register_channel(topic=topic, message_encoding="cdr",
-                                            schema_id=sid,
-                                            metadata={"offered_qos_profiles":
-                                                      offered_qos_profiles})
-        self._channels[topic] = (cid, type_name, offered_qos_profiles)
-        self._counts[topic] = 0
-        return cid
+        return self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=sid,
+            metadata={"offered_qos_profiles": qos, "railvib_integrity": integrity})
 
-    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+    def write(self, topic, data, log_time_ns, publish_time_ns=None, verified=None):
         """Append one serialized (CDR) message of a registered topic.
 
+        ``verified`` False: the message did not verify with the graph's key; it goes to
+        the topic's ``railvib_integrity: unverified`` channel (made on first use), kept as
+        evidence, never beside the verified ones.
         A message more than ``chunk_seconds`` after the open chunk's first closes that
         chunk first (written and flushed).
         """
         cid = self._channels[topic][0]
+        if verified is False:
+            if topic not in self._unverified:
+                _, typ, qos = self._channels[topic]
+                self._unverified[topic] = self._register(topic, typ, qos, "unverified")
+            cid = self._unverified[topic]
+            self.unverified_counts[topic] = self.unverified_counts.get(topic, 0) + 1
         seq = self._counts[topic]
         t = int(log_time_ns)
         if self._chunk_t0 is not None and t - self._chunk_t0 >= self.chunk_ns:
@@ -203,6 +223,15 @@ class Rosbag2McapWriter:
         if self._chunk_t0 is not None and int(now_ns) - self._chunk_t0 >= self.chunk_ns:
             self.flush()
 
+    def integrity_summary(self):
+        """Return ``{"key": fingerprint or "", topic: "N verified, M unverified"}`` (text)."""
+        out = {"key": self.integrity}
+        for topic, n in self._counts.items():
+            bad = self.unverified_counts.get(topic, 0)
+            out[topic] = (f"{n - bad} verified, {bad} unverified" if self.integrity
+                          else f"{n} unchecked")
+        return out
+
     @property
     def message_counts(self):
         """Messages written per topic."""
@@ -212,13 +241,16 @@ class Rosbag2McapWriter:
         """Finish the MCAP file and write ``metadata.yaml``; return the bag directory."""
         if self.closed:
             return self.directory
+        summary = self.integrity_summary()
+        self._writer.add_metadata("railvib_integrity", summary)
         self._writer.finish()
         self._fh.close()
         self.closed = True
         _write_metadata(self.directory, self.file_name,
                         [(topic, typ, qos, self._counts[topic])
                          for topic, (_, typ, qos) in self._channels.items()],
-                        self._t_first or 0, self._t_last or 0)
+                        self._t_first or 0, self._t_last or 0,
+                        custom_data={f"railvib_integrity.{k}": v for k, v in summary.items()})
         return self.directory
 
     def __enter__(self):
@@ -251,7 +283,7 @@ def _qos_v9(text):
     return out
 
 
-def _write_metadata(directory, file_name, topics, t_first, t_last):
+def _write_metadata(directory, file_name, topics, t_first, t_last, custom_data=None):
     """Write ``metadata.yaml`` (rosbag2 version 9) for ``(topic, type, qos, count)``."""
     import yaml
     t0, dur = int(t_first), max(0, int(t_last) - int(t_first))
@@ -273,13 +305,21 @@ def _write_metadata(directory, file_name, topics, t_first, t_last):
         "relative_file_paths": [file_name],
         "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": t0},
                    "duration": {"nanoseconds": dur}, "message_count": total}],
-        "custom_data": {},
+        "custom_data": dict(custom_data or {}),
         "ros_distro": "jazzy",
     }}
     text = yaml.safe_dump(meta, sort_keys=False)
     tmp = Path(directory) / "metadata.yaml.tmp"
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(Path(directory) / "metadata.yaml")
+
+
+#: the first bytes of every MCAP file (MCAP specification, "Magic")
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class NotAnMcap(ValueError):
+    """A file given as MCAP does not begin with :data:`MCAP_MAGIC`."""
 
 
 def recover(directory):
@@ -290,7 +330,8 @@ def recover(directory):
     channels, into a new, finished MCAP (the original is kept as ``<file>.orig``) and
     writes ``metadata.yaml``. Returns ``{topic: messages kept}``.
 
-    Raises FileNotFoundError if the directory holds no ``.mcap`` file.
+    Raises FileNotFoundError if the directory holds no ``.mcap`` file, and
+    :class:`NotAnMcap` (changing nothing) if that file does not begin as an MCAP file.
     """
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
@@ -301,6 +342,12 @@ def recover(directory):
         raise FileNotFoundError(f"no .mcap file in {directory}")
     src = files[0]
     orig = src.with_name(src.name + ".orig")
+    with open(orig if orig.exists() else src, "rb") as fh:
+        head = fh.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        # nothing is renamed or written: the file is left as it is
+        raise NotAnMcap(f"{orig if orig.exists() else src} is not an MCAP file (it does not "
+                        "begin with the MCAP magic bytes): nothing recovered, nothing changed")
     if not orig.exists():
         src.replace(orig)
     schemas, channels, messages = {}, {}, []

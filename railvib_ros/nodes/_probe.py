@@ -32,9 +32,14 @@ class Listener:
         timing) instead of a SingleThreadedExecutor.
     settle : float
         Seconds to wait for discovery before returning.
+    tagged : bool
+        True: a node of the graph (:class:`railvib_ros.nodes._ros.Node`): with the key of
+        ``RAILVIB_GRAPH_KEY`` it tags what it publishes and drops what does not verify, an
+        insider. False: a plain rclpy node, an outsider (a forger without the key).
     """
 
-    def __init__(self, topics, namespace="", name="test_listener", events=False, settle=2.0):
+    def __init__(self, topics, namespace="", name="test_listener", events=False, settle=2.0,
+                 tagged=True):
         """Subscribe to ``topics``, start spinning, wait ``settle`` s."""
         import rclpy
         from rclpy.context import Context
@@ -45,7 +50,11 @@ class Listener:
         self.rclpy = rclpy
         self.ctx = Context()
         rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node(name, namespace=namespace or None, context=self.ctx)
+        if tagged:
+            from railvib_ros.nodes._ros import Node
+            self.node = Node(name, namespace=namespace or None, context=self.ctx)
+        else:
+            self.node = rclpy.create_node(name, namespace=namespace or None, context=self.ctx)
         self.msgs = {}
         self.t_recv = {}
         for topic, cls in topics.items():

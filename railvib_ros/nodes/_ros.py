@@ -20,7 +20,7 @@ import time
 try:
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.node import Node
+    from rclpy.node import Node as _RclpyNode
     from rclpy.parameter import Parameter
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                            ReliabilityPolicy)
@@ -41,12 +41,13 @@ except ImportError:  # pragma: no cover - older rclpy
 import numpy as np
 
 from railvib_ros import _parallel, _signals, config, stream
-from railvib_ros.stream import from_stamp, to_stamp
+from railvib_ros.stream import from_stamp, integrity, to_stamp
 
 __all__ = [
     "rclpy", "Node", "QOS", "declare_scenario", "watch_parameters", "run", "fill", "read", "stamp",
     "stamp_to_float", "stamp_from_ns", "CounterPublisher", "ConsumerGate", "pass_by_info",
     "block_intake", "stream_limits", "PublisherWatch", "StampGate", "diagnostic_status",
+    "GraphIntegrity",
 ]
 
 
@@ -80,6 +81,209 @@ QOS = {
     "sensors/pass_by": _qos(10, transient_local=True),
     "sensors/events": _qos(1000, transient_local=True),
 }
+
+#: the KeyValue of a /diagnostics status that carries its tag (diagnostic_msgs has no field)
+DIAGNOSTICS_MAC_KEY = "railvib_mac"
+#: names of the statuses the graph's nodes publish on /diagnostics
+GRAPH_STATUS_PREFIXES = ("analyser:", "instruments:", "vehicle_track:", "ground_propagation:")
+
+
+def _type_name(cls):
+    """``pkg/msg/Name`` of a generated message class."""
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+
+
+def _has_mac(cls):
+    return "mac" in getattr(cls, "_fields_and_field_types", ())
+
+
+def _is_diagnostics(cls):
+    return _type_name(cls) == "diagnostic_msgs/msg/DiagnosticArray"
+
+
+class GraphIntegrity:
+    """Tags and checks the graph's messages with the launch's key (docs/security.md).
+
+    The graph's own messages carry the tag in their last field, ``string mac``: the hex
+    HMAC-SHA256 (:func:`railvib_ros.stream.integrity.mac`) over the fully qualified topic,
+    the type and the canonical bytes of every other field
+    (:func:`railvib_ros.stream.integrity.canonical`; CDR would do but for its padding,
+    which the middleware leaves uninitialized). On
+    ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, no such field) each status
+    carries it as its last KeyValue, :data:`DIAGNOSTICS_MAC_KEY`, value
+    ``<fingerprint>:<hex>``, over the status without that KeyValue and the array's stamp.
+    Other types (``geophones/levels``, ``/clock``, ``~/counters``) carry none.
+
+    ``key`` None (no :data:`railvib_ros.stream.integrity.KEY_ENV`): nothing is tagged and
+    :meth:`check` returns None (unchecked).
+    """
+
+    def __init__(self, key):
+        """Use ``key`` (bytes) or none."""
+        self.key = key
+        self.fingerprint = integrity.fingerprint(key) if key else ""
+        self.rejected = {}          # topic -> messages that did not verify
+
+    @classmethod
+    def from_env(cls, environ=None):
+        """Return the integrity of the key named in the environment (IntegrityError if bad)."""
+        try:
+            return cls(integrity.key_from_env(environ))
+        except integrity.IntegrityError as exc:
+            raise config.ConfigError(str(exc)) from None
+
+    def describe(self):
+        """One line for the start-up log: on (with the key's fingerprint) or off."""
+        if self.key:
+            return (f"graph integrity on (key {self.fingerprint}): every message of the "
+                    "graph is tagged and checked, untagged or forged ones are dropped")
+        return (f"graph integrity off: no key ({integrity.KEY_ENV} unset, a node started "
+                "alone): messages are neither tagged nor checked")
+
+    @staticmethod
+    def covers(cls):
+        """Return True if messages of type ``cls`` carry a tag."""
+        return _has_mac(cls) or _is_diagnostics(cls)
+
+    def _payload(self, msg):
+        return integrity.canonical(msg)
+
+    def sign(self, msg, topic):
+        """Tag ``msg`` for the fully qualified ``topic`` (in place); return it."""
+        if not self.key:
+            return msg
+        cls = type(msg)
+        if _has_mac(cls):
+            msg.mac = integrity.mac(self.key, topic, _type_name(cls), self._payload(msg))
+        elif _is_diagnostics(cls):
+            for st in msg.status:
+                st.values = [kv for kv in st.values if kv.key != DIAGNOSTICS_MAC_KEY]
+                tag = self._status_mac(st, msg.header.stamp, topic)
+                from diagnostic_msgs.msg import KeyValue
+                st.values.append(KeyValue(key=DIAGNOSTICS_MAC_KEY,
+                                          value=f"{self.fingerprint}:{tag}"))
+        return msg
+
+    def _status_mac(self, st, stamp, topic):
+        t = f"{int(stamp.sec)}.{int(stamp.nanosec):09d}".encode()
+        return integrity.mac(self.key, topic, "diagnostic_msgs/msg/DiagnosticStatus",
+                             t + b"\x00" + self._payload(st))
+
+    def check_status(self, st, stamp, topic):
+        """Return True/False: does status ``st`` of an array stamped ``stamp`` verify.
+
+        None: it carries the tag of another key (another installation's status).
+        """
+        tags = [kv.value for kv in st.values if kv.key == DIAGNOSTICS_MAC_KEY]
+        if not tags:
+            return False
+        fp, _, tag = tags[-1].partition(":")
+        if fp != self.fingerprint:
+            return None
+        values = list(st.values)
+        st.values = [kv for kv in values if kv.key != DIAGNOSTICS_MAC_KEY]
+        try:
+            return integrity.verify(self.key, topic, "diagnostic_msgs/msg/DiagnosticStatus",
+                                    f"{int(stamp.sec)}.{int(stamp.nanosec):09d}".encode()
+                                    + b"\x00" + self._payload(st), tag)
+        finally:
+            st.values = values
+
+    def check(self, msg, topic):
+        """Return True if ``msg`` received on ``topic`` verifies, False if not, None unchecked.
+
+        None: no key, or a type without a tag. A DiagnosticArray fails when a status tagged
+        with this key does not verify, or a status named as the graph's nodes name theirs
+        (:data:`GRAPH_STATUS_PREFIXES`) has no tag; statuses of other nodes of the domain
+        (untagged, or tagged with another installation's key) do not count against it.
+        """
+        if not self.key:
+            return None
+        cls = type(msg)
+        if _has_mac(cls):
+            return integrity.verify(self.key, topic, _type_name(cls), self._payload(msg),
+                                    msg.mac)
+        if _is_diagnostics(cls):
+            for st in msg.status:
+                ok = self.check_status(st, msg.header.stamp, topic)
+                if ok is False and (st.name.startswith(GRAPH_STATUS_PREFIXES) or any(
+                        kv.key == DIAGNOSTICS_MAC_KEY for kv in st.values)):
+                    return False
+            return True
+        return None
+
+    def reject(self, topic):
+        """Count a message on ``topic`` that did not verify; return the count so far."""
+        self.rejected[topic] = self.rejected.get(topic, 0) + 1
+        return self.rejected[topic]
+
+
+class _TaggingPublisher:
+    """A publisher that tags each message before it goes out (the rest is the publisher's)."""
+
+    def __init__(self, pub, graph_integrity):
+        self._pub = pub
+        self._integrity = graph_integrity
+
+    def publish(self, msg):
+        """Tag ``msg`` and publish it."""
+        self._pub.publish(self._integrity.sign(msg, self._pub.topic_name))
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
+
+
+class Node(_RclpyNode):
+    """An rclpy node of the graph: tags what it publishes, checks what it receives.
+
+    With the launch's key (:class:`GraphIntegrity`, from the environment) every publisher
+    of a tagged type tags each message, and every subscription of one drops a message that
+    does not verify before the callback sees it: counted ``dropped_unverified`` on the
+    node's ``counters`` (if it has them) and logged (throttled). Without a key it is a
+    plain rclpy node, and says so once.
+    """
+
+    def __init__(self, *args, **kwargs):
+        """As rclpy's Node; then loads the key (ConfigError for a bad key file)."""
+        super().__init__(*args, **kwargs)
+        self.integrity = GraphIntegrity.from_env()
+        self.get_logger().info(self.integrity.describe())
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """As rclpy's; a publisher of a tagged type tags its messages when keyed."""
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        gi = getattr(self, "integrity", None)
+        if gi is not None and gi.key and GraphIntegrity.covers(msg_type):
+            return _TaggingPublisher(pub, gi)
+        return pub
+
+    def destroy_publisher(self, publisher):
+        """As rclpy's, for a tagging publisher too."""
+        return super().destroy_publisher(getattr(publisher, "_pub", publisher))
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """As rclpy's; messages of a tagged type that do not verify are dropped when keyed."""
+        gi = getattr(self, "integrity", None)
+        if gi is None or not gi.key or kwargs.get("raw") or not GraphIntegrity.covers(msg_type):
+            return super().create_subscription(msg_type, topic, callback, qos_profile,
+                                               **kwargs)
+        name = self.resolve_topic_name(topic)
+        logger = self.get_logger()
+
+        def checked(msg, *rest):
+            if gi.check(msg, name) is False:
+                n = gi.reject(name)
+                counters = getattr(self, "counters", None)
+                if counters is not None:
+                    counters.inc("dropped_unverified")
+                logger.warning(f"{name}: a message that does not verify with the graph's key "
+                               f"dropped ({n} so far): not from this graph (forged?)",
+                               throttle_duration_sec=1.0)
+                return None
+            return callback(msg, *rest)
+
+        return super().create_subscription(msg_type, topic, checked, qos_profile, **kwargs)
+
 
 _PTYPE = {
     "double": ParameterType.PARAMETER_DOUBLE,
@@ -219,12 +423,20 @@ def stream_limits(scenario, max_abs, unit):
     """Return the :class:`railvib_ros.stream.StreamLimits` of a stream of ``scenario``.
 
     The memory budget of a pass-by: 4 force records of the scenario
-    (:attr:`railvib_ros.config.Scenario.record_samples`) plus one block.
+    (:attr:`railvib_ros.config.Scenario.record_samples`) plus one block. The channels of a
+    block: the sleepers of the scenario's unwrapped track (forces, ``unit`` "N"), or its
+    receivers times components (velocities).
     """
+    if unit == "N":
+        t = scenario.track
+        n_ch = (scenario.laps + 1) * (len(t["bay_lengths"]) if t["bay_lengths"]
+                                      else t["n_bays"])
+    else:
+        n_ch = len(scenario.receivers.names) * len(scenario.receivers.components)
     return stream.StreamLimits(
         sample_rate=scenario.sample_rate,
         max_samples=4 * scenario.record_samples + scenario.stream.block_length,
-        max_abs=float(max_abs), unit=unit)
+        max_abs=float(max_abs), unit=unit, max_channels=int(n_ch))
 
 
 class PublisherWatch:
@@ -455,17 +667,26 @@ class _TeardownWatchdog:
         self._thread = None
 
     def arm(self, limit=None):
-        """Start counting (once); ``limit`` s, default :data:`TEARDOWN_LIMIT`."""
+        """Start counting (once); ``limit`` s, default :data:`TEARDOWN_LIMIT`.
+
+        A second, C-level timer (faulthandler) ends the process 1 s later if this thread
+        cannot run at all (the teardown blocked in C code holding the GIL): stacks, then
+        exit status 1.
+        """
         if self._thread is None:
+            import faulthandler
             import threading
             limit = TEARDOWN_LIMIT if limit is None else float(limit)
+            faulthandler.dump_traceback_later(limit + 1.0, exit=True)
             self._thread = threading.Thread(target=self._watch, args=(limit,), daemon=True,
                                             name="railvib-teardown-watchdog")
             self._thread.start()
 
     def disarm(self):
         """Stop counting: the teardown is complete."""
+        import faulthandler
         self._done.set()
+        faulthandler.cancel_dump_traceback_later()
 
     def _watch(self, limit):
         if self._done.wait(limit):

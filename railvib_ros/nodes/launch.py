@@ -24,10 +24,14 @@ with ``--respawn`` such a node is restarted instead, like ``launch_ros`` ``respa
 2 on a configuration error (one line), 3 if results were still missing when the stream
 ended, 4 if more than one publisher was seen on a topic of the graph that has one (another
 ``vehicle_track`` in the domain, a forger): the results are then marked incomplete
-(``publishers``) and not trusted. A pass-by counts as analysed only from well-formed
-OctaveBands (finite levels, one per band) of an announced pass-by, receiver and digest.
-``--foxglove [PORT]`` also starts ``railvib_foxglove`` (:mod:`railvib_ros.nodes.foxglove`,
-default port 8765), supervised like the nodes, to watch the graph live in Foxglove.
+(``publishers``) and not trusted; 4 too if a message that does not verify with the
+launch's key came on a topic of the graph (a forger, however short-lived; docs/security.md:
+the launcher makes the key, a file readable by the user only, and hands its path to the
+nodes in ``RAILVIB_GRAPH_KEY``, or uses the one that variable names). A pass-by counts as
+analysed only from well-formed OctaveBands (finite levels, one per band) of an announced
+pass-by, receiver and digest. ``--foxglove [PORT]`` also starts ``railvib_foxglove``
+(:mod:`railvib_ros.nodes.foxglove`, default port 8765) to watch the graph live in Foxglove:
+not a vital node, its end (killed, failed) is logged and the graph goes on.
 
 A stop (SIGINT, SIGTERM, to the launcher or to its whole process group) at any moment is
 status 0 without a traceback, also while the nodes are still importing: each node starts
@@ -54,6 +58,8 @@ _STOP_GRACE = 10.0     # s for the nodes to exit after SIGINT before SIGKILL (th
 _RESULT_WAIT = 30.0    # s after vehicle_track finished for the last results
 _RESEND = 0.5          # s between the SIGINTs of a stop
 _RESPAWN_LEASE = 30.0  # s a respawned node's predecessor may linger in the graph
+# nodes whose end does not end the graph (the Foxglove bridge is a viewer)
+_NOT_VITAL = ("railvib_foxglove",)
 # topics of the graph with exactly one publisher
 _SINGLE_PUBLISHER = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
                      "octave_bands", "metrics")
@@ -239,6 +245,7 @@ class _Child:
         self.name, self.cmd, self.env = name, cmd, env
         self.proc = None
         self.restarts = 0
+        self.gone = False          # a node that is not vital, ended: not watched any more
         self.start()
 
     def start(self):
@@ -256,10 +263,12 @@ class _Monitor:
         from railvib_ros.nodes._ros import QOS, rclpy
         from rclpy.signals import SignalHandlerOptions
         from railvib_ros.msg import OctaveBands
+        from railvib_ros.nodes._ros import Node
         self.rclpy = rclpy
         rclpy.init(args=["railvib_launch", "--ros-args", *ros_args],
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("railvib_launch")
+        # a graph node: what does not verify with the launch's key is dropped and counted
+        self.node = Node("railvib_launch")
         self.receivers = list(receivers)
         self.results = {}          # pass id → {receiver: msg}
         self.expected = {}         # pass id → receiver names announced in its PassBy
@@ -270,16 +279,33 @@ class _Monitor:
                                       QOS["octave_bands"])
         from railvib_ros.msg import PassBy
         self.node.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
+        if self.node.integrity.key:
+            self._watch_integrity()
         from rclpy.executors import SingleThreadedExecutor
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
 
+    def _watch_integrity(self):
+        """Subscribe to the graph's other results and ground truth: forged ones are counted."""
+        from diagnostic_msgs.msg import DiagnosticArray
+        from railvib_ros.msg import Assessment, PassBy, TrackEvent, VibrationMetrics
+        from railvib_ros.nodes._ros import QOS
+        for cls, topic in ((VibrationMetrics, "metrics"), (Assessment, "assessment"),
+                           (TrackEvent, "events"), (PassBy, "sensors/pass_by"),
+                           (TrackEvent, "sensors/events"), (DiagnosticArray, "/diagnostics")):
+            self.node.create_subscription(cls, topic, lambda msg: None, QOS[topic])
+
+    def unverified(self):
+        """Return ``{topic: messages}`` that did not verify with the launch's key."""
+        return dict(self.node.integrity.rejected)
+
     def _on_pass_by(self, msg):
         # the receivers of this very pass-by (a -p override may differ from the file)
-        import yaml
-        from railvib_ros.config import flatten_ros_yaml
+        from railvib_ros.config import flatten_ros_yaml, load_yaml_text
         try:
-            names = flatten_ros_yaml(yaml.safe_load(msg.config_yaml)).get("receivers.names")
+            # bounded: an alias bomb in config_yaml is refused, not expanded
+            names = flatten_ros_yaml(load_yaml_text(
+                msg.config_yaml, f"PassBy {msg.id} config_yaml")).get("receivers.names")
         except Exception:  # noqa: BLE001 - fall back to the scenario file's receivers
             names = None
         self.expected[msg.id] = list(names) if names else list(self.receivers)
@@ -397,6 +423,12 @@ def main(argv=None):
         _say(f"{signal.Signals(stop.signum).name} before any node started: stopping")
         return 0
     tmp = tempfile.TemporaryDirectory(prefix="railvib_launch_")
+    try:
+        _say(_graph_key(tmp.name))
+    except ConfigError as exc:
+        print(f"railvib_launch: configuration error: {exc}", file=sys.stderr)
+        tmp.cleanup()
+        return 2
     params = Path(tmp.name) / "params.yaml"
     params.write_text(scn.to_yaml(), encoding="utf-8")
     passes = scn.stream.passes
@@ -427,6 +459,11 @@ def main(argv=None):
         _say("results incomplete: more than one publisher on "
              + "; ".join(monitor.multiple))
         code = 4
+    forged = monitor.unverified()
+    if forged and code in (0, 3):
+        _say("results not trusted: messages that do not verify with the graph's key on "
+             + ", ".join(f"{t} ({n})" for t, n in sorted(forged.items())))
+        code = 4
     text = monitor.summary()
     if text:
         print(text, flush=True)
@@ -435,6 +472,30 @@ def main(argv=None):
     monitor.close()
     tmp.cleanup()
     return code
+
+
+def _graph_key(directory):
+    """Give the nodes the launch's key (:mod:`railvib_ros.stream.integrity`); return a line.
+
+    The key file named by ``RAILVIB_GRAPH_KEY`` if set (shared with a recorder or another
+    host; checked here), else a new random one in ``directory`` (0700, removed at the end),
+    readable by the user only. Raises ConfigError for a bad key file.
+    """
+    from railvib_ros.config import ConfigError
+    from railvib_ros.stream import integrity
+    path = os.environ.get(integrity.KEY_ENV, "")
+    try:
+        key = integrity.load_key(path) if path else None
+    except integrity.IntegrityError as exc:
+        raise ConfigError(str(exc)) from None
+    if key is None:
+        path = str(integrity.create_key_file(directory))
+        key = integrity.load_key(path)
+        os.environ[integrity.KEY_ENV] = path
+        return (f"graph key {integrity.fingerprint(key)} made for this launch ({path}, "
+                f"readable by this user only): every message is tagged and checked")
+    return (f"graph key {integrity.fingerprint(key)} from {integrity.KEY_ENV}={path}: every "
+            "message is tagged and checked")
 
 
 def _supervise(children, monitor, stop, passes, opts):
@@ -460,7 +521,12 @@ def _supervise(children, monitor, stop, passes, opts):
             return 0
         for c in children:
             rc = c.poll()
-            if rc is None:
+            if rc is None or c.gone:
+                continue
+            if c.name in _NOT_VITAL and not (opts.respawn and rc != 0):
+                # a viewer: the graph goes on without it
+                c.gone = True
+                _say(f"{c.name} exited with status {rc}: the graph goes on without it")
                 continue
             if rc == 0:
                 if c.name == "vehicle_track":   # streamed all its pass-bys

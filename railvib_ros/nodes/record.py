@@ -5,7 +5,7 @@ Usage::
     railvib_record [-o DIR] [--topics T ...] [--pass-bys N] [--duration S] [--ros-args ...]
     railvib_record --recover DIR
 
-Subscribes (serialized, nothing is deserialized) to the topics, by default the seven
+Subscribes (serialized) to the topics, by default the seven
 ``pass_by``, ``sleeper_forces``, ``geophones/velocity``, ``geophones/analysis``,
 ``octave_bands``, ``metrics`` and ``geophones/levels`` (:data:`DEFAULT_TOPICS`) in the node
 namespace, and writes them with
@@ -19,6 +19,12 @@ info), as rosbag2 writes them.
 Stops on SIGINT/SIGTERM, after ``--duration`` seconds, or with ``--pass-bys N`` once N
 pass-bys have been analysed (``geophones/levels``, the analyser's last output of a pass-by,
 received N times). Prints the message count per topic.
+
+Graph integrity: with the launch's key (``RAILVIB_GRAPH_KEY``, docs/security.md) each
+message of a tagged type is checked; each topic's channel carries the metadata
+``railvib_integrity: verified``, and messages that do not verify go to a second channel of
+the same topic marked ``unverified``; the MCAP metadata record and ``metadata.yaml``'s
+``custom_data`` give the counts. Without a key every channel is ``unchecked``.
 
 Crash-safe: the data go to disk in chunks of at most 1 s, each flushed as it closes. After
 a kill (SIGKILL, power loss) ``railvib_record --recover DIR`` rebuilds a readable MCAP and
@@ -89,10 +95,10 @@ def main(argv=None):
                         "DIR/stations.xml (needs the [seismo] extra)")
     opts = p.parse_args(own)
     if opts.recover:
-        from railvib_ros.io.mcap import recover
+        from railvib_ros.io.mcap import NotAnMcap, recover
         try:
             counts = recover(opts.recover)
-        except (FileNotFoundError, NotADirectoryError) as exc:
+        except (FileNotFoundError, NotADirectoryError, NotAnMcap) as exc:
             print(f"railvib_record: {exc}", file=sys.stderr)
             return 2
         kept = ", ".join(f"{t} {n}" for t, n in counts.items())
@@ -110,6 +116,15 @@ def main(argv=None):
     from railvib_ros.nodes.echo import message_class
     from railvib_ros.io.mcap import Rosbag2McapWriter
     from rclpy.signals import SignalHandlerOptions
+
+    from railvib_ros.config import ConfigError
+    from railvib_ros.nodes._ros import GraphIntegrity
+    try:
+        gi = GraphIntegrity.from_env()
+    except ConfigError as exc:
+        print(f"railvib_record: {exc}", file=sys.stderr)
+        return 2
+    from rclpy.serialization import deserialize_message
 
     stop = []
     rclpy.init(args=["railvib_record", *ros_args],
@@ -131,18 +146,23 @@ def main(argv=None):
         type_name = _TYPES[key]
         qos = QOS.get(key, QOS["sleeper_forces"])
         name = node.resolve_topic_name(topic)
-        writer.add_topic(name, type_name, _qos_yaml(qos))
+        cls = message_class(type_name)
+        checked = bool(gi.key) and GraphIntegrity.covers(cls)
+        writer.add_topic(name, type_name, _qos_yaml(qos),
+                         integrity="verified" if checked else "unchecked")
 
-        def on_msg(data, info, name=name, key=key):
+        def on_msg(data, info, name=name, key=key, cls=cls, checked=checked):
             now = time.time_ns()
+            verified = gi.check(deserialize_message(data, cls), name) if checked else None
             # publish time: the publisher's source timestamp (0 if the middleware gave none)
-            writer.write(name, data, now, info.get("source_timestamp") or now)
+            writer.write(name, data, now, info.get("source_timestamp") or now,
+                         verified=verified)
             if key == "geophones/levels":
                 levels_seen.append(now)
                 if opts.pass_bys and len(levels_seen) >= opts.pass_bys and t_done[0] is None:
                     t_done[0] = time.monotonic()
 
-        node.create_subscription(message_class(type_name), name, on_msg, qos, raw=True)
+        node.create_subscription(cls, name, on_msg, qos, raw=True)
     live = {"info": [], "raw": []}
     if opts.mseed:
         from railvib_ros.msg import SensorInfo, SensorRaw
@@ -150,6 +170,8 @@ def main(argv=None):
                                  QOS["sensors/info"])
         node.create_subscription(SensorRaw, "sensors/raw", live["raw"].append,
                                  QOS["sensors/raw"])
+    writer.integrity = gi.fingerprint
+    print(f"railvib_record: {gi.describe()}", flush=True)
     print(f"railvib_record: recording {len(opts.topics)} topic(s) to {out}/", flush=True)
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor()
@@ -171,6 +193,11 @@ def main(argv=None):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     counts = ", ".join(f"{t} {n}" for t, n in writer.message_counts.items())
     print(f"railvib_record: wrote {out}/ ({counts})", flush=True)
+    if writer.unverified_counts:
+        bad = ", ".join(f"{t} {n}" for t, n in writer.unverified_counts.items())
+        print(f"railvib_record: messages that do not verify with the graph's key ({bad}) "
+              "are stored apart, in channels marked railvib_integrity: unverified",
+              file=sys.stderr, flush=True)
     if opts.mseed:
         if not (live["info"] and live["raw"]):
             print(f"railvib_record: --mseed: no sensors/info or sensors/raw received "
