@@ -169,6 +169,19 @@ def _typed(p, x):
     return x
 
 
+#: the most items a campaign spec may give (grid points times random draws), and the
+#: longest axis: checked before anything is expanded (each item is a validated scenario,
+#: ~20 kB, and one pass-by of work; 10^5 of them is a week on a cluster of 100 cores)
+MAX_ITEMS = 100_000
+
+
+def _check_count(n, where):
+    if n > MAX_ITEMS:
+        raise SpecError(f"{where}: gives {n:.6g} values, more than the limit of {MAX_ITEMS} "
+                        "items of a campaign (split it into several campaigns)")
+    return n
+
+
 def _grid_axis(name, spec):
     where = f"grid.{name}"
     p = _param(name, "grid")
@@ -187,12 +200,14 @@ def _grid_axis(name, spec):
             step = args[2] if len(args) == 3 else 1
             if step == 0:
                 raise SpecError(f"{where}.range = {args!r}: step must not be 0")
-            n = max(0, math.ceil((stop - start) / step - 1e-9))
+            n = _check_count(max(0, math.ceil((stop - start) / step - 1e-9)),
+                             f"{where}.range = {args!r}")
             values = [start + i * step for i in range(n)]
         else:
             if len(args) != 3 or int(args[2]) != args[2] or args[2] < 1:
                 raise SpecError(f"{where}.linspace = {args!r}: expected [first, last, n] "
                                 "with an integer n >= 1")
+            _check_count(args[2], f"{where}.linspace = {args!r}")
             values = list(np.linspace(args[0], args[1], int(args[2])))
         values = [_typed(p, v) for v in values]
     else:
@@ -234,6 +249,7 @@ def _random_section(sec):
     n = sec.get("n")
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise SpecError(f"random.n = {n!r}: must be an integer >= 1")
+    _check_count(n, f"random.n = {n!r}")
     seed = sec.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError(f"random.seed = {seed!r}: must be an integer >= 0")
@@ -273,7 +289,11 @@ def load_spec(source):
             raise SpecError(f"campaign spec {path}: {exc.strerror}") from None
         except yaml.YAMLError as exc:
             raise SpecError(f"campaign spec {path} is not valid YAML: {exc}") from None
-        source = doc
+        from railvib_ros.config import ConfigError, check_yaml_size
+        try:
+            source = check_yaml_size(doc, f"campaign spec {path}")
+        except ConfigError as exc:
+            raise SpecError(str(exc)) from None
     if not isinstance(source, dict):
         raise SpecError(f"campaign spec: top level must be a mapping, got {source!r}")
     unknown = sorted(set(source) - {"base", "grid", "random"})
@@ -295,6 +315,9 @@ def load_spec(source):
         raise SpecError(f"parameter {dup[0]!r} is both a grid and a random axis")
     if not names:
         raise SpecError("campaign spec: neither grid nor random names a parameter to vary")
+    total = math.prod(len(v) for _, v in axes) * max(1, n)
+    _check_count(total, "campaign spec: grid points x random draws "
+                 f"({' x '.join([str(len(v)) for _, v in axes] + ([str(n)] if n else []))})")
     return CampaignSpec(base=base, grid=axes, random_n=n, random_seed=seed, random=rand)
 
 
@@ -542,6 +565,16 @@ def _write_mseed(obspy, path, velocity, fs):
                 "starttime": obspy.UTCDateTime(0)})
     with npzfile.atomic_write(path) as fh:
         st.write(fh, format="MSEED", encoding="FLOAT64")
+    return _file_sha256(path)
+
+
+def _file_sha256(path):
+    """SHA-256 hex digest of a file's bytes (read in 1 MiB pieces)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for piece in iter(lambda: fh.read(1 << 20), b""):
+            h.update(piece)
+    return h.hexdigest()
 
 
 def _read_mseed(obspy, path, excitations, n_rec):
@@ -581,8 +614,10 @@ def write_item(out_dir, item, result, records="auto"):
         raise ValueError("records = 'mseed' needs ObsPy: pip install 'railvib_ros[seismo]'")
     velocity = result["velocity"]
     as_mseed = obspy is not None and bool(velocity)
+    records_sha256 = ""
     if as_mseed:
-        _write_mseed(obspy, records_path(out_dir, item.digest), velocity, result["fs"])
+        records_sha256 = _write_mseed(obspy, records_path(out_dir, item.digest), velocity,
+                                      result["fs"])
         arrays = {}
     else:
         arrays = {f"velocity_{k}": v for k, v in velocity.items()}
@@ -592,6 +627,7 @@ def write_item(out_dir, item, result, records="auto"):
     meta = {k: result[k] for k in ("digest", "version", "seconds", "cpu_seconds",
                                    "excitation", "passage_time")}
     meta["records"] = "mseed" if as_mseed else "npz"
+    meta["records_sha256"] = records_sha256       # the miniSEED file's, checked on read
     meta["excitations"] = list(velocity)
     npzfile.save(path, dict(fs=result["fs"], receiver_names=np.array(result["receiver_names"]),
                             receiver_xy=result["receiver_xy"], overall_db=result["overall_db"],
@@ -605,7 +641,8 @@ def read_item(out_dir, digest, velocity=False):
     """Read an item's NPZ back into the :func:`run_item` form; None if absent or unverified.
 
     Unverified: unreadable, of another digest, or contents not matching their checksum
-    (:func:`railvib_ros.io.npzfile.load`): such an item is not done and is computed again.
+    (:func:`railvib_ros.io.npzfile.load`), or its miniSEED records missing or not matching
+    the SHA-256 the NPZ holds of them: such an item is not done and is computed again.
 
     With ``velocity``, the records come from the NPZ or from the item's miniSEED file
     (None if that is missing or damaged, or ObsPy is not importable to read it).
@@ -615,6 +652,13 @@ def read_item(out_dir, digest, velocity=False):
         meta = json.loads(str(z["meta"]))
     except (OSError, npzfile.Unverified, KeyError, ValueError):
         return None
+    if meta.get("records") == "mseed":
+        # done only when every file of the item verifies: the records too
+        try:
+            if _file_sha256(records_path(out_dir, digest)) != meta.get("records_sha256"):
+                return None
+        except OSError:
+            return None
     out = dict(meta)
     out["fs"] = float(z["fs"])
     out["receiver_names"] = [str(x) for x in z["receiver_names"]]

@@ -103,7 +103,8 @@ A user's own cluster (``--scheduler``) keeps its settings; set these in its Dask
 def local_cluster(n_workers):
     """Start a ``LocalCluster`` of ``n_workers`` processes of one thread; return it.
 
-    The workers get :data:`WORKER_CONFIG`, also a worker that its nanny restarts (a
+    Everything binds the loopback (scheduler, workers, dashboard on a free port of
+    127.0.0.1). The workers get :data:`WORKER_CONFIG`, also a worker that its nanny restarts (a
     deep copy of the configuration is handed to the nannies: they keep a shallow one,
     which ``dask.config.set`` would restore under them).
     """
@@ -113,9 +114,11 @@ def local_cluster(n_workers):
     from distributed import LocalCluster
     with _sigint_ignored(), dask.config.set(WORKER_CONFIG):
         config = copy.deepcopy(dask.config.config)
+        # scheduler, workers and dashboard on the loopback only (the dashboard would bind
+        # every interface with ":0"): nothing of a campaign is reachable off the machine
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                            dashboard_address=":0", silence_logs=logging.ERROR,
-                            config=config)
+                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                            silence_logs=logging.ERROR, config=config)
 
 
 def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocity=True,

@@ -573,6 +573,7 @@ def main(argv=None):
         scn = load_scenario(args.config or "site_demo", overrides or None)
         if not (np.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration = {args.duration} s must be finite and > 0")
+        seismo.check_site_memory(scn, args.duration)
 
         def progress(frac, msg):
             if not args.quiet:

@@ -434,6 +434,31 @@ def test_a_damaged_item_file_is_not_done(spec, tmp_path):
     assert campaign.read_item(tmp_path, a.digest) is None
 
 
+@pytest.mark.parametrize("damage", ["deleted", "truncated", "rewritten"])
+def test_an_item_whose_records_file_is_damaged_is_not_done(spec, tmp_path, damage):
+    """``items/<digest>.mseed`` deleted, truncated or rewritten: the item is not done.
+
+    Observed: "19 already done", exit 0, two items without records. The NPZ holds the
+    SHA-256 of the records file; the done check (read_item without velocity) compares it.
+    """
+    pytest.importorskip("obspy")
+    items, _ = campaign.expand(spec)
+    it = items[0]
+    res = campaign.run_item(it.values)
+    campaign.write_item(tmp_path, it, res, records="mseed")
+    assert campaign.read_item(tmp_path, it.digest) is not None
+    rec = campaign.records_path(tmp_path, it.digest)
+    data = rec.read_bytes()
+    if damage == "deleted":
+        rec.unlink()
+    elif damage == "truncated":
+        rec.write_bytes(data[:len(data) // 2])
+    else:
+        rec.write_bytes(data[:-1] + bytes([data[-1] ^ 1]))
+    assert campaign.read_item(tmp_path, it.digest) is None
+    assert campaign.read_item(tmp_path, it.digest, velocity=True) is None
+
+
 def test_local_workers_keep_the_allocator_and_run_no_profiler(client2):
     """The LocalCluster's workers: no Dask profiler, and glibc's heap left as it is.
 

@@ -8,6 +8,7 @@ own deserialiser delivers to a second subscriber of the same topic (no shared co
 """
 
 import json
+import os
 import socket
 import struct
 import subprocess
@@ -218,3 +219,35 @@ def test_layout_names_topics_and_fields_of_the_graph():
 def test_bench_foxglove_runs_at_toy_size(bench, ros_domain_id):
     """bench/bench_foxglove.py --quick (so the benchmark cannot rot): both runs and the client."""
     assert bench("bench_foxglove").main(["--quick", "--domain-id", str(ros_domain_id)]) == 0
+
+
+def test_killing_the_bridge_does_not_stop_the_graph(ros_env):
+    """The bridge is a viewer, not a vital node: killing it does not stop the graph.
+
+    Issue 26: killing it stopped the graph (status 1). SIGKILL to it, and the graph streams
+    its pass-by to the end, status 0.
+    """
+    import re
+    import signal
+    exe = Path(sys.executable).parent / "railvib_launch"
+    graph = subprocess.Popen([str(exe), "--passes", "1", "--real-time-factor", "0",
+                              "--foxglove", str(_free_port())], env=ros_env,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        for line in graph.stdout:
+            lines.append(line)
+            m = re.search(r"started railvib_foxglove \(pid (\d+)\)", line)
+            if m:
+                time.sleep(1.0)
+                os.kill(int(m.group(1)), signal.SIGKILL)
+                break
+        out, _ = graph.communicate(timeout=240)
+    finally:
+        if graph.poll() is None:
+            graph.kill()
+            graph.wait()
+    out = "".join(lines) + out
+    assert graph.returncode == 0, out[-3000:]
+    assert "railvib_foxglove exited with status -9: the graph goes on without it" in out
+    assert "1 pass-by(s) analysed" in out

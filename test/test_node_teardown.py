@@ -91,3 +91,23 @@ def test_an_import_a_stop_interrupts_is_a_clean_stop(ros_env, case, status):
                             timeout=600)
     assert result.returncode == status, result.stdout
     assert ("Traceback" in result.stdout) == (status != 0), result.stdout
+
+
+def test_teardown_watchdog_ends_a_process_whose_teardown_holds_the_gil():
+    """A teardown stuck in C code holding the GIL is ended too.
+
+    Issue 26: over 10 s in destroy_node, the 5 s watchdog thread could not run.
+
+    Stand-in for the stuck C call: a regular expression that backtracks for hours, inside
+    one call of the re module (which holds the GIL). The C-level timer of the watchdog
+    ends the process 1 s after the limit, with every thread's stack.
+    """
+    code = ("from railvib_ros.nodes import _ros\n"
+            "import re\n"
+            "w = _ros._TeardownWatchdog()\n"
+            "w.arm(0.5)\n"
+            "re.match(r'(a+)+$', 'a' * 64 + 'b')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode != 0
+    assert "Timeout" in r.stderr and "re.py" in r.stderr, r.stderr[-2000:]

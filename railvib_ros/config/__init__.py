@@ -47,6 +47,7 @@ from railvib_ros.config.schema import (_BY_NAME, _NOT_PHYSICS, CAR_PRESETS,  # n
 __all__ = [
     "ConfigError", "Param", "PARAMETERS", "Scenario", "load_scenario",
     "scenario_from_parameters", "builtin_scenarios", "builtin_path", "flatten_ros_yaml",
+    "load_yaml_text", "check_yaml_size",
 ]
 
 
@@ -129,10 +130,59 @@ def load_scenario(source: ScenarioSource = None, overrides: Optional[Mapping] = 
             raise ConfigError("scenario file %s is not UTF-8 text (a binary file?)" % path)
         except OSError as exc:
             raise ConfigError("scenario file %s cannot be read: %s" % (path, exc.strerror))
-        values = flatten_ros_yaml(doc or {}, origin=str(path))
+        values = flatten_ros_yaml(check_yaml_size(doc or {}, f"scenario file {path}"),
+                                  origin=str(path))
     if overrides:
         values.update(_check_override_keys(overrides))
     return scenario_from_parameters(values)
+
+
+#: the most YAML nodes a document may expand to (aliases counted at every use): a ROS
+#: parameters file of this package has ~300, a campaign spec a few hundred
+YAML_MAX_NODES = 100_000
+#: the largest YAML text read from a message (PassBy.config_yaml is ~10 kB)
+YAML_MAX_BYTES = 1 << 20
+
+
+def check_yaml_size(doc, what, max_nodes=YAML_MAX_NODES):
+    """Raise ConfigError if ``doc`` expands to more than ``max_nodes`` nodes; return it.
+
+    Counts every mapping key, value and list item, an aliased part at each of its uses, and
+    stops at the bound: an alias bomb (a few hundred bytes that expand to 10^9 nodes) is
+    refused in microseconds, before anything walks it.
+    """
+    n = 0
+    todo = [doc]
+    while todo:
+        x = todo.pop()
+        n += 1
+        if n > max_nodes:
+            raise ConfigError(f"{what}: expands to more than {max_nodes} YAML nodes (aliases "
+                              "counted at every use): refused")
+        if isinstance(x, dict):
+            todo.extend(x.keys())
+            todo.extend(x.values())
+        elif isinstance(x, (list, tuple)):
+            todo.extend(x)
+    return doc
+
+
+def load_yaml_text(text, what, max_bytes=YAML_MAX_BYTES, max_nodes=YAML_MAX_NODES):
+    """Parse YAML ``text`` (e.g. a PassBy's ``config_yaml``) within bounds; return it.
+
+    Raises ConfigError naming ``what`` if the text is longer than ``max_bytes``, is not
+    YAML, or expands to more than ``max_nodes`` nodes (:func:`check_yaml_size`).
+    """
+    import yaml
+    if len(text) > max_bytes:
+        raise ConfigError(f"{what}: {len(text)} bytes, more than {max_bytes}: refused")
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{what} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:
+        raise ConfigError(f"{what}: nested too deeply: refused") from None
+    return check_yaml_size(doc, what, max_nodes)
 
 
 def flatten_ros_yaml(doc, origin="<mapping>"):

@@ -13,6 +13,9 @@ it; this module decides whether to read or to compute and write.
   trusted.
 * Writes are atomic, so concurrent processes computing the same table never see a
   half-written file.
+* Keyed: the checksum is an HMAC-SHA256 under ``cache.key`` in the directory (random,
+  readable by this user only, :func:`mac_key`), so an entry rewritten with a consistent
+  plain checksum is a miss too. Sizes are checked before anything is inflated.
 """
 
 import hashlib
@@ -79,6 +82,30 @@ def _resolve(directory):
     return Path(directory) if directory is not None else cache_dir()
 
 
+KEY_FILE = "cache.key"
+
+
+def mac_key(directory=None):
+    """Return the key of the cache's keyed checksums, or None (plain checksums).
+
+    ``<cache dir>/cache.key``: random, readable by this user only, made on first use
+    (:func:`railvib_ros.stream.integrity.load_or_create_key`). Entries are checked and
+    written with an HMAC-SHA256 under it, so one rewritten by anyone who cannot read the
+    key is a miss, however consistent its plain checksum. None when the file can be
+    neither read nor made (a read-only cache, one shared with another user): warned
+    about once, entries then carry the plain checksum.
+    """
+    from railvib_ros.stream import integrity
+    d = _resolve(directory)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        return integrity.load_or_create_key(d / KEY_FILE)
+    except (OSError, integrity.IntegrityError) as exc:
+        warnings.warn(f"railvib_ros cache {d}: no keyed checksums ({exc}): entries are "
+                      "checked against accidents only", RuntimeWarning, stacklevel=2)
+        return None
+
+
 def load(key, directory=None):
     """Load the arrays stored under ``key``, or None if absent or unreadable.
 
@@ -95,7 +122,9 @@ def load(key, directory=None):
     """
     f = _resolve(directory) / f"{key}.npz"
     try:
-        return npzfile.load(f, key)
+        if not f.exists():
+            return None
+        return npzfile.load(f, key, mac_key=mac_key(directory))
     except FileNotFoundError:
         return None
     except npzfile.Unverified as exc:
@@ -126,7 +155,7 @@ def save(key, arrays, directory=None):
     """
     d = _resolve(directory)
     d.mkdir(parents=True, exist_ok=True)
-    return npzfile.save(d / f"{key}.npz", arrays, key)
+    return npzfile.save(d / f"{key}.npz", arrays, key, mac_key=mac_key(directory))
 
 
 def load_or_compute(key, compute, directory=None, enabled=True):

@@ -4,8 +4,10 @@ A file holds the caller's arrays plus two text fields: the key it was written un
 digest of its inputs, which names the file) and :func:`checksum` of the arrays (every
 array's name, dtype, shape and bytes). :func:`load` checks both, so a renamed, truncated or
 rewritten file (arrays scaled or reshaped with the key kept, or one written without
-checksum) raises :class:`Unverified` and is never trusted. The checksum guards against
-accidents, not against someone who rewrites it too (see docs/security.md).
+checksum) raises :class:`Unverified` and is never trusted. The plain checksum guards
+against accidents, not against someone who rewrites it too; keyed (``mac_key``, an
+HMAC-SHA256) it guards against anyone without the key (see docs/security.md). Sizes are
+checked before anything is inflated (:func:`check_sizes`).
 
 Writes are atomic (:func:`atomic_write`: a temporary file in the same directory, then
 ``os.replace``): a reader, or a concurrent writer of the same file, sees the old file or
@@ -21,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Unverified", "checksum", "atomic_write", "save", "load", "KEY_FIELD",
-           "SUM_FIELD"]
+__all__ = ["Unverified", "checksum", "atomic_write", "save", "load", "check_sizes",
+           "KEY_FIELD", "SUM_FIELD", "MAX_BYTES"]
 
 KEY_FIELD = "__digest__"
 SUM_FIELD = "__checksum__"
@@ -32,19 +34,26 @@ class Unverified(ValueError):
     """A file is unreadable, or its key or checksum does not match: the reason is the text."""
 
 
-def checksum(arrays):
+def checksum(arrays, mac_key=None):
     """SHA-256 hex digest of a file's contents: names, dtypes, shapes and bytes.
 
     Parameters
     ----------
     arrays : dict of str to numpy.ndarray
+    mac_key : bytes, optional
+        If given, the digest is an HMAC-SHA256 with this key: only who holds the key can
+        write a file that verifies.
 
     Returns
     -------
     str
         64 hex characters; any change of a value, a shape, a dtype or a name changes it.
     """
-    h = hashlib.sha256()
+    if mac_key:
+        import hmac
+        h = hmac.new(mac_key, b"railvib_ros npz\x00", hashlib.sha256)
+    else:
+        h = hashlib.sha256()
     for name in sorted(arrays):
         a = np.asarray(arrays[name])
         h.update(f"{name}\x00{a.dtype.str}\x00{a.shape}\x00".encode())
@@ -72,7 +81,49 @@ def atomic_write(path):
         raise
 
 
-def save(path, arrays, key):
+#: the most bytes a file's arrays may take once read, unless the caller says otherwise
+MAX_BYTES = 8 << 30
+
+
+def check_sizes(path, max_bytes=MAX_BYTES):
+    """Raise :class:`Unverified` unless the file's members are stored as :func:`save` stores them.
+
+    Before anything is inflated: every member uncompressed (``np.savez`` stores), its
+    ``.npy`` header's shape times item size within the member, the total within
+    ``max_bytes``. A zip bomb (8 MB deflating to 8 GiB) or a header that declares more
+    than the file holds is refused without allocating it.
+    """
+    total = 0
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                if info.compress_type != zipfile.ZIP_STORED:
+                    raise Unverified(f"member {info.filename} is compressed (this format "
+                                     "stores): not written by this package")
+                total += info.file_size
+                if total > max_bytes:
+                    raise Unverified(f"its members hold more than {max_bytes} bytes")
+                with zf.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                    else:
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+                    if dtype.hasobject:
+                        raise Unverified(f"member {info.filename} holds objects")
+                    n = dtype.itemsize
+                    for d in shape:
+                        n *= int(d)
+                    if n > info.file_size:
+                        raise Unverified(f"member {info.filename} declares {n} bytes in "
+                                         f"{info.file_size}")
+    except (FileNotFoundError, Unverified):
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise Unverified(f"unreadable ({type(exc).__name__})") from None
+
+
+def save(path, arrays, key, mac_key=None):
     """Write ``arrays`` with ``key`` and their checksum to ``path``, atomically.
 
     Parameters
@@ -82,6 +133,8 @@ def save(path, arrays, key):
     arrays : dict of str to array-like
         Names must not be :data:`KEY_FIELD` or :data:`SUM_FIELD`; no object arrays.
     key : str
+    mac_key : bytes, optional
+        Write a keyed checksum (:func:`checksum`).
 
     Returns
     -------
@@ -90,11 +143,11 @@ def save(path, arrays, key):
     arrays = {n: np.asarray(a) for n, a in arrays.items()}
     with atomic_write(path) as fh:
         np.savez(fh, **arrays, **{KEY_FIELD: np.array(key),
-                                  SUM_FIELD: np.array(checksum(arrays))})
+                                  SUM_FIELD: np.array(checksum(arrays, mac_key))})
     return Path(path)
 
 
-def load(path, key):
+def load(path, key, mac_key=None, max_bytes=MAX_BYTES):
     """Read the arrays of a file written by :func:`save` under ``key``, verified.
 
     Returns
@@ -102,14 +155,18 @@ def load(path, key):
     dict of str to numpy.ndarray
         The caller's arrays (without the key and checksum fields).
 
+    ``mac_key``: the checksum must be the keyed one (:func:`checksum`); ``max_bytes``:
+    the sizes are checked first (:func:`check_sizes`).
+
     Raises
     ------
     FileNotFoundError
         No such file.
     Unverified
-        Unreadable, written under another key, without checksum, or contents that do not
-        match their checksum.
+        Unreadable, not stored as :func:`save` stores, larger than ``max_bytes``, written
+        under another key, without checksum, or contents that do not match their checksum.
     """
+    check_sizes(path, max_bytes)
     try:
         with np.load(path, allow_pickle=False) as z:
             stored_key = str(z[KEY_FIELD]) if KEY_FIELD in z.files else None
@@ -123,6 +180,6 @@ def load(path, key):
         raise Unverified("its digest is not its name")
     if stored_sum is None:
         raise Unverified("no checksum")
-    if stored_sum != checksum(arrays):
+    if stored_sum != checksum(arrays, mac_key):
         raise Unverified("its contents do not match their checksum")
     return arrays

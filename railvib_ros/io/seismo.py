@@ -25,6 +25,7 @@ Files (:func:`write_site`):
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 
 import numpy as np
@@ -232,22 +233,69 @@ def truth_stream(record):
     return st
 
 
+SITE_FILES = ("data.mseed", "truth.mseed", "stations.xml", "events.csv")
+
+
 def write_site(record, out_dir):
-    """Write data.mseed, truth.mseed, stations.xml and events.csv; return their paths."""
+    """Write data.mseed, truth.mseed, stations.xml and events.csv; return their paths.
+
+    All four are written into a temporary directory inside ``out_dir`` first; only when
+    every one is complete are the old ones removed and the new ones renamed into place. A
+    run killed while writing leaves the old set as it was (and a hidden ``.railvib_site-*``
+    directory), never a new data.mseed beside the old truth.
+    """
+    import shutil
+    import tempfile
     require_obspy()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "data.mseed", out / "truth.mseed", out / "stations.xml",
-             out / "events.csv"]
-    data_stream(record).write(str(paths[0]), format="MSEED", encoding="STEIM2",
-                              reclen=4096)
-    truth_stream(record).write(str(paths[1]), format="MSEED", encoding="FLOAT64",
-                               reclen=4096)
-    inventory(record).write(str(paths[2]), format="STATIONXML", validate=False)
-    with open(paths[3], "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=["kind", "start", "end", "station", "vehicle",
-                                          "speed_m_s"])
-        w.writeheader()
-        for row in record.events():
-            w.writerow(row)
+    tmp = Path(tempfile.mkdtemp(prefix=".railvib_site-", dir=out))
+    try:
+        new = [tmp / name for name in SITE_FILES]
+        data_stream(record).write(str(new[0]), format="MSEED", encoding="STEIM2",
+                                  reclen=4096)
+        truth_stream(record).write(str(new[1]), format="MSEED", encoding="FLOAT64",
+                                   reclen=4096)
+        inventory(record).write(str(new[2]), format="STATIONXML", validate=False)
+        with open(new[3], "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=["kind", "start", "end", "station", "vehicle",
+                                              "speed_m_s"])
+            w.writeheader()
+            for row in record.events():
+                w.writerow(row)
+        paths = [out / name for name in SITE_FILES]
+        for p in paths:                       # the old set goes only now, all of it
+            if p.exists() or p.is_symlink():
+                p.unlink()
+        for src, dst in zip(new, paths):
+            os.replace(src, dst)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return paths
+
+
+#: the most bytes railvib_site may hold for a site: it computes the whole record in
+#: memory (model-rate truth, counts, flags and two time bases per channel, ~48 bytes per
+#: sample and channel with the intermediate arrays)
+SITE_BYTES_PER_SAMPLE = 48
+
+
+def check_site_memory(scenario, duration, limit=None):
+    """Raise ValueError (naming ``--duration``) if a site would not fit in memory.
+
+    The estimate: ``duration`` × the model rate × channels × :data:`SITE_BYTES_PER_SAMPLE`;
+    ``limit`` bytes default half the machine's physical memory.
+    """
+    if limit is None:
+        try:
+            limit = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+        except (ValueError, OSError, AttributeError):
+            limit = 4 << 30
+    n_ch = len(scenario.receivers.names) * len(scenario.receivers.components)
+    need = float(duration) * scenario.sample_rate * n_ch * SITE_BYTES_PER_SAMPLE
+    if need > limit:
+        longest = limit / (scenario.sample_rate * n_ch * SITE_BYTES_PER_SAMPLE)
+        raise ValueError(f"--duration = {duration:g} s needs about {need / 2**30:.3g} GiB "
+                         f"in memory, more than the {limit / 2**30:.3g} GiB allowed (half "
+                         f"this machine's memory): at most {longest:.0f} s with "
+                         f"{n_ch} channels at {scenario.sample_rate:g} Hz")

@@ -18,6 +18,9 @@ changes one thing, the subprotocol of the opening handshake:
 
 Everything after the handshake (the protocol's JSON and binary frames) is relayed as it is:
 the protocol is spoken by the SDK alone. The front runs an asyncio loop on one daemon thread.
+It reads the server's side of every connection at once and queues at most
+``max_client_bytes`` for a client: one that does not read is dropped, so neither the front
+nor the server holds more than that for it.
 """
 
 import asyncio
@@ -31,6 +34,8 @@ FOXGLOVE_ALIASES = {"foxglove.websocket.v1": "foxglove.sdk.v1"}
 _HEAD_LIMIT = 65536     # bytes: the longest opening handshake accepted (browsers send < 4 kB)
 _CHUNK = 65536          # bytes per read when relaying
 _HEADER = b"sec-websocket-protocol"
+#: bytes queued for one client at most: a client that does not read is dropped beyond
+MAX_CLIENT_BYTES = 8 << 20
 
 
 def _split_head(head):
@@ -110,16 +115,25 @@ async def _read_head(reader):
     return head, rest
 
 
-async def _pipe(reader, writer):
-    """Copy ``reader`` to ``writer`` until end of stream, then close ``writer``."""
+async def _pipe(reader, writer, max_buffer=None):
+    """Copy ``reader`` to ``writer`` until end of stream, then close ``writer``.
+
+    ``max_buffer`` None: wait for ``writer`` to drain (back-pressure). Else keep reading
+    and queue at most ``max_buffer`` bytes for ``writer``: when a slow reader lets more
+    pile up, return "overflow" (the caller drops that client), else None.
+    """
     try:
         while data := await reader.read(_CHUNK):
             writer.write(data)
-            await writer.drain()
+            if max_buffer is None:
+                await writer.drain()
+            elif writer.transport.get_write_buffer_size() > max_buffer:
+                return "overflow"
     except (ConnectionError, OSError):
         pass
     finally:
         writer.close()
+    return None
 
 
 class SubprotocolAlias:
@@ -143,15 +157,20 @@ class SubprotocolAlias:
         The bound port (after :meth:`start`).
     served : dict of str to int
         Connections relayed so far: ``"alias <name>"`` (renamed) or ``"direct"``.
+    dropped : int
+        Clients dropped because more than ``max_client_bytes`` (default
+        :data:`MAX_CLIENT_BYTES`) piled up unread for them.
     """
 
     def __init__(self, backend_port, host="127.0.0.1", port=0, aliases=None,
-                 backend_host="127.0.0.1"):
+                 backend_host="127.0.0.1", max_client_bytes=MAX_CLIENT_BYTES):
         """Bind nothing yet: :meth:`start` does."""
         self.backend = (backend_host, int(backend_port))
         self.host, self.port = host, int(port)
         self.aliases = dict(FOXGLOVE_ALIASES if aliases is None else aliases)
+        self.max_client_bytes = int(max_client_bytes)
         self.served = {}
+        self.dropped = 0          # clients dropped for not reading
         self._loop = self._server = None
         self._thread = None
         self._tasks = set()
@@ -224,7 +243,14 @@ class SubprotocolAlias:
             self.served[key] = self.served.get(key, 0) + 1
             c_writer.write(answer + b"\r\n\r\n" + rest)
             await c_writer.drain()
-            await asyncio.gather(_pipe(c_reader, b_writer), _pipe(b_reader, c_writer))
+            # the server's side is read at once whatever the client does, so the server
+            # queues nothing for it; a client that lets max_client_bytes pile up is dropped
+            up = asyncio.ensure_future(_pipe(c_reader, b_writer))
+            down = await _pipe(b_reader, c_writer, self.max_client_bytes)
+            if down == "overflow":
+                self.dropped += 1
+                up.cancel()
+            await asyncio.gather(up, return_exceptions=True)
         except (ConnectionError, OSError):
             pass
         finally:

@@ -26,12 +26,16 @@ class StreamLimits:
     max_abs : the largest |value| of a block that is physically possible (forces: N,
         velocities: m/s); larger finite values are refused, not turned into overflow.
     unit : of ``max_abs``, for the log.
+    max_channels : the most channels (sleepers, or receivers times components) a block
+        may have, the scenario's own; 0 = no bound. A larger layout is refused before any
+        work (a 3000-sleeper block would otherwise be a new 7 GB response table).
     """
 
     sample_rate: float
     max_samples: int
     max_abs: float
     unit: str = ""
+    max_channels: int = 0
 
     def check_announcement(self, info):
         """Raise :class:`MalformedBlock` if a :class:`PassByInfo` exceeds these limits."""
@@ -42,6 +46,12 @@ class StreamLimits:
             raise MalformedBlock("budget", f"pass-by {info.id} announces {info.n_samples} "
                                  f"samples, more than the budget of {self.max_samples} "
                                  "(4 records of the scenario)")
+
+    def check_channels(self, n_channels, what="values"):
+        """Raise :class:`MalformedBlock` ``layout`` if a block has more than ``max_channels``."""
+        if self.max_channels and n_channels > self.max_channels:
+            raise MalformedBlock("layout", f"{what} of {n_channels} channels, more than the "
+                                 f"{self.max_channels} of the scenario")
 
     def check_values(self, block, what="values"):
         """Raise :class:`MalformedBlock` ``magnitude`` if |block| exceeds ``max_abs``."""
@@ -100,43 +110,82 @@ class Counters:
         return " ".join(f"{k}={v}" for k, v in sorted(self._c.items()))
 
 
+def approx_bytes(item):
+    """Return roughly the bytes ``item`` holds: its array, bytes and string fields.
+
+    For a ROS message (slots) the sum over its fields (``array.array`` by item size,
+    strings and bytes by length, lists 8 bytes an entry, nested tuples as their parts);
+    other objects by ``sys.getsizeof``. A bound for budgets, not an exact size.
+    """
+    import array
+    import sys
+    if isinstance(item, tuple):
+        return sum(approx_bytes(x) for x in item)
+    if isinstance(item, array.array):
+        return item.itemsize * len(item)
+    if isinstance(item, (bytes, bytearray, str)):
+        return len(item)
+    slots = getattr(type(item), "__slots__", None)
+    if not slots:
+        return sys.getsizeof(item)
+    n = 64
+    for name in slots:
+        v = getattr(item, name, None)
+        if isinstance(v, array.array):
+            n += v.itemsize * len(v)
+        elif isinstance(v, (bytes, bytearray, str)):
+            n += len(v)
+        elif isinstance(v, (list, tuple)):
+            n += 8 * len(v) + sum(len(x) for x in v if isinstance(x, str))
+    return n
+
+
 class PendingBuffer:
     """Holds items that arrived before their announcement, for at most ``max_age`` s.
 
     A block can overtake the PassBy that announces it (they travel on different topics).
     Consumers park such a block here under its pass-by id; :meth:`pop` returns the parked
     items of an id in arrival order once the announcement arrives, :meth:`expire` those
-    whose announcement never came.
+    whose announcement never came. Bounded by count and by bytes (:func:`approx_bytes`):
+    the oldest go first when either is exceeded.
     """
 
-    def __init__(self, max_age=2.0, max_items=1000):
-        """Keep items up to ``max_age`` seconds, at most ``max_items`` of them."""
+    def __init__(self, max_age=2.0, max_items=1000, max_bytes=64 << 20):
+        """Keep items up to ``max_age`` s, at most ``max_items`` and ``max_bytes`` of them."""
         self.max_age = float(max_age)
         self.max_items = int(max_items)
-        self._items = []          # (time, key, item), in arrival order
+        self.max_bytes = int(max_bytes)
+        self._items = []          # (time, key, item, bytes), in arrival order
+        self.nbytes = 0
 
     def __len__(self):
         return len(self._items)
 
     def add(self, key, item, now):
-        """Park ``item`` under ``key``; return the items pushed out by the size limit."""
-        self._items.append((float(now), key, item))
-        over = len(self._items) - self.max_items
-        if over > 0:
-            out, self._items = self._items[:over], self._items[over:]
-            return [(k, it) for _, k, it in out]
-        return []
+        """Park ``item`` under ``key``; return the items pushed out by the size limits."""
+        size = approx_bytes(item)
+        self._items.append((float(now), key, item, size))
+        self.nbytes += size
+        out = []
+        while self._items and (len(self._items) > self.max_items
+                               or self.nbytes > self.max_bytes):
+            _, k, it, b = self._items.pop(0)
+            self.nbytes -= b
+            out.append((k, it))
+        return out
 
     def pop(self, key):
         """Remove and return the items parked under ``key``, in arrival order."""
-        out = [it for _, k, it in self._items if k == key]
+        out = [it for _, k, it, _ in self._items if k == key]
         self._items = [e for e in self._items if e[1] != key]
+        self.nbytes = sum(e[3] for e in self._items)
         return out
 
     def expire(self, now):
         """Remove and return ``(key, item)`` of the items older than ``max_age``."""
-        old = [(k, it) for t, k, it in self._items if now - t > self.max_age]
+        old = [(k, it) for t, k, it, _ in self._items if now - t > self.max_age]
         self._items = [e for e in self._items if now - e[0] <= self.max_age]
+        self.nbytes = sum(e[3] for e in self._items)
         return old
 
 
@@ -221,6 +270,8 @@ class BlockIntake:
         if expected_window is not None and window != expected_window:
             raise MalformedBlock("window", f"block with window {window!r}, expected "
                                  f"{expected_window!r}")
+        if self.limits is not None:
+            self.limits.check_channels(n_channels, what)
         block = check_block(values, n_samples, n_channels,
                             expected_n_samples=info.block_size(sequence), what=what)
         if layout:
