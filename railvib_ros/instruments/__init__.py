@@ -39,7 +39,8 @@ from .faults import (FAULT_KINDS, CountFaults, Fault, apply_count_faults, apply_
                      apply_volt_faults)
 from .health import CLIP_HOLD, ChannelHealth, ChannelStatus
 from .noise import NOISE_FRAME, SITE_NOISE, NoiseSource, noise_from_psd, site_noise_psd
-from .response import FIRStage, GainStage, PolesZerosStage, Response
+from .response import (FIRStage, GainStage, PolesZerosStage, Response, cosine_taper,
+                       frequency_taper, remove_response)
 from .transducers import (BOLTZMANN, G_N, ROOM_TEMPERATURE, SENSOR_PRESETS, Accelerometer,
                           Geophone, Ideal, correction_sos, sensor_preset)
 
@@ -50,5 +51,6 @@ __all__ = [
     "BOLTZMANN", "ROOM_TEMPERATURE", "Channel", "decimation_fir", "apply_ground_faults",
     "apply_volt_faults", "apply_count_faults", "DigitiserStream", "NoiseSource",
     "CountFaults", "correction_sos", "G_N", "NOISE_FRAME", "FIR_PASS", "FIR_STOP",
-    "FIR_ATTENUATION", "ChannelHealth", "ChannelStatus", "CLIP_HOLD",
+    "FIR_ATTENUATION", "ChannelHealth", "ChannelStatus", "CLIP_HOLD", "remove_response",
+    "cosine_taper", "frequency_taper",
 ]
