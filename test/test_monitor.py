@@ -294,3 +294,38 @@ def test_site_every_train_at_every_station_and_bands_of_the_truth(small_site):
                                              window="rectangular").levels[:, 0]
             worst = max(worst, float(np.max(np.abs(got - want))))
     assert worst < 0.5
+
+
+# ------------------------------------------------------------------ configuration
+@pytest.mark.parametrize("over, line", [
+    ({"analyser.trigger.sta": 10.0},
+     "analyser.trigger.sta = 10.0 s: must be < analyser.trigger.lta = 10.0 s"),
+    ({"analyser.trigger.lta": 0.2},
+     "analyser.trigger.sta = 0.5 s: must be < analyser.trigger.lta = 0.2 s"),
+    ({"analyser.trigger.off": 4.0},
+     "analyser.trigger.off = 4.0: must be < analyser.trigger.on = 4.0"),
+    ({"analyser.trigger.max_length": 5.0},
+     "analyser.trigger.max_length = 5.0 s: must be > analyser.trigger.pre + post = 5.0 s"),
+    ({"analyser.trigger.on": 1.0}, "analyser.trigger.on = 1.0: must be in (1, 1000]"),
+    ({"analyser.input": "camera"},
+     "analyser.input = 'camera': must be one of 'auto', 'ideal', 'sensors'"),
+])
+def test_trigger_parameters_rejected_with_one_line(over, line):
+    """sta >= lta, off >= on, a record shorter than pre + post: the parameter, value, range."""
+    from railvib_ros.config import ConfigError, load_scenario
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(CONFIG / "site_demo.yaml", over)
+    assert str(exc.value) == line
+
+
+def test_analyser_input_auto_is_sensors_for_a_site():
+    """auto: sensors with a timetable or a generator, ideal for the paper's pass-bys."""
+    from railvib_ros.config import load_scenario
+    assert load_scenario(CONFIG / "site_demo.yaml").analyser_input == "sensors"
+    assert load_scenario("soft_passenger").analyser_input == "ideal"
+    assert load_scenario("soft_passenger", {"traffic.mean_headway": 60.0}
+                         ).analyser_input == "sensors"
+    assert load_scenario(CONFIG / "site_demo.yaml", {"analyser.input": "ideal"}
+                         ).analyser_input == "ideal"
+    spec = mon.TriggerSpec.from_values(load_scenario("soft_passenger").values)
+    assert spec == mon.TriggerSpec()          # the schema's defaults are the module's

@@ -144,6 +144,7 @@ def _cross_check(v):
                v["assessment.kb_range"], f_upper))
     _check_defects(v)
     _cross_check_site(v)
+    _cross_check_trigger(v)
 
 
 _DEFECT_ARRAYS = {
@@ -235,6 +236,21 @@ def _vehicle_of(v):
                          wheelset_mass=v["vehicle.wheelset_mass"],
                          contact_stiffness=v["vehicle.contact_stiffness"],
                          contact=v["vehicle.contact"], length=v["vehicle.length"])
+
+
+def _cross_check_trigger(v):
+    """Check the analyser's trigger: sta < lta, off < on, max_length > pre + post."""
+    t = {k: v["analyser.trigger." + k] for k in ("sta", "lta", "on", "off", "pre", "post",
+                                                 "max_length")}
+    if t["sta"] >= t["lta"]:
+        raise ConfigError("analyser.trigger.sta = %r s: must be < analyser.trigger.lta = %r s"
+                          % (t["sta"], t["lta"]))
+    if t["off"] >= t["on"]:
+        raise ConfigError("analyser.trigger.off = %r: must be < analyser.trigger.on = %r"
+                          % (t["off"], t["on"]))
+    if t["max_length"] <= t["pre"] + t["post"]:
+        raise ConfigError("analyser.trigger.max_length = %r s: must be > analyser.trigger.pre"
+                          " + post = %r s" % (t["max_length"], t["pre"] + t["post"]))
 
 
 def _cross_check_site(v):

@@ -196,6 +196,20 @@ class Scenario:
         return scenario_from_parameters(merged)
 
     @property
+    def analyser_input(self):
+        """Return "ideal" or "sensors": ``analyser.input``, ``auto`` resolved.
+
+        ``auto`` is ``sensors`` for a site scenario (a ``traffic.*`` timetable or generator:
+        its trains come from the site's recorders), ``ideal`` otherwise.
+        """
+        mode = self.values.get("analyser.input", "auto")
+        if mode != "auto":
+            return mode
+        v = self.values
+        site = bool(v.get("traffic.times")) or v.get("traffic.mean_headway", 0.0) > 0
+        return "sensors" if site else "ideal"
+
+    @property
     def assessment(self):
         """The :class:`AssessmentSpec` of the ``assessment.*`` parameters."""
         return AssessmentSpec(**{f.name: self.values["assessment." + f.name]

@@ -127,6 +127,7 @@ def _p(name, type_, default, unit, description, check=None, valid="", read_only=
 INSTRUMENT_PRESETS = ("ideal", "geophone_4.5hz", "geophone_10hz", "accelerometer_mems")
 DIGITISER_RATES = (250.0, 500.0, 1000.0, 2000.0)
 VEHICLE_PRESETS = ("passenger", "freight")
+ANALYSER_INPUTS = ("auto", "ideal", "sensors")
 FAULT_KINDS = ("dropout", "spike", "dead", "stuck", "hum", "polarity", "misorientation")
 
 
@@ -316,6 +317,34 @@ PARAMETERS: Tuple[Param, ...] = (
     _p("analysis.running_interval", "double", 0.0, "s",
        "interval of running (interim) band levels in the analyser; 0 = off",
        _nonneg, ">= 0", False),
+    # --- the analyser's input (issue 19): the ideal ground velocity or the sensors' data
+    _p("analyser.input", "string", "auto", "",
+       "what the analyser assesses: ideal (geophones/velocity of the pass-bys), sensors "
+       "(every station's sensors/raw, instrument-corrected, events found by the trigger) "
+       "or auto (sensors for a site scenario: traffic.* timetable or generator)",
+       _one_of(ANALYSER_INPUTS), " | ".join(ANALYSER_INPUTS)),
+    _p("analyser.trigger.sta", "double", 0.5, "s",
+       "sensors input: short-term average window of the classic STA/LTA trigger",
+       _in_range(0.001, 100.0), "[0.001, 100], < lta"),
+    _p("analyser.trigger.lta", "double", 10.0, "s",
+       "sensors input: long-term average window of the trigger", _in_range(0.002, 3600.0),
+       "[0.002, 3600], > sta"),
+    _p("analyser.trigger.on", "double", 4.0, "",
+       "sensors input: STA/LTA ratio above which an event starts",
+       _in_range(1.0, 1000.0, lo_open=True),
+       "(1, 1000], > off"),
+    _p("analyser.trigger.off", "double", 1.5, "",
+       "sensors input: STA/LTA ratio at or below which the event ends",
+       _in_range(0.0, 1000.0), "[0, 1000], < on"),
+    _p("analyser.trigger.pre", "double", 2.0, "s",
+       "sensors input: record kept before the trigger's onset", _in_range(0.0, 600.0),
+       "[0, 600]"),
+    _p("analyser.trigger.post", "double", 3.0, "s",
+       "sensors input: record kept after the trigger's end", _in_range(0.0, 600.0),
+       "[0, 600]"),
+    _p("analyser.trigger.max_length", "double", 120.0, "s",
+       "sensors input: longest event record (a longer one is cut)",
+       _in_range(1.0, 3600.0), "[1, 3600], > pre + post"),
     # --- streaming (nodes)
     _p("stream.excitation", "string", "total", "", "excitation streamed by vehicle_track",
        _one_of(EXCITATIONS), "smooth | unevenness | total"),

@@ -101,7 +101,8 @@ class StationEvent:
     of the station's stream (sample 0 at site time 0), ``start_ns``/``end_ns`` the site
     clock (integer ns); ``velocity`` (n, n_ch) m/s of the station's channels (the order of
     ``channels``); ``missing`` samples of the record that were not delivered; ``cut``:
-    the record reached ``max_length``.
+    the record reached ``max_length``; ``on``/``off`` the trigger's first and last
+    sample (of the first and last trigger merged into it), stream samples.
     """
 
     station: str
@@ -116,6 +117,8 @@ class StationEvent:
     missing: int
     n_triggers: int
     cut: bool
+    on: int = -1
+    off: int = -1
 
     @property
     def complete(self):
@@ -272,7 +275,7 @@ class StationMonitor:
         self.n_events += 1
         return StationEvent(self.station, number, a, b, self.site_ns(a), self.site_ns(b),
                             self.fs, vel[i:j], self.channels, missing, ev.n_triggers,
-                            ev.cut)
+                            ev.cut, self.origin + ev.on, self.origin + ev.off)
 
     def site_ns(self, sample):
         """Return the site clock (integer ns) of the station's sample index ``sample``."""
@@ -286,10 +289,13 @@ def overlapping(start_ns, end_ns, truths):
 
 @dataclass(frozen=True)
 class EventResults:
-    """The analyser's results of an event: ``levels`` (n_b, n_ch) dB (-999 no energy),
-    ``bands``, ``metrics`` (:func:`railvib_ros.metrics.vibration_metrics` of the n_ch),
-    per receiver ``evaluations`` (:func:`railvib_ros.assessment.evaluate_components`, in
-    ``receivers`` order) and the record's ``takt_numbers`` on the site clock.
+    """The analyser's results of an event.
+
+    ``levels`` (n_b, n_ch) dB (-999 no energy), ``bands``, ``averaging_time`` (s, the
+    record's length), ``metrics`` (:func:`railvib_ros.metrics.vibration_metrics` of the
+    n_ch), ``evaluation`` (:func:`railvib_ros.assessment.evaluate_components` of the
+    ``receivers``, components ``components``) and the record's ``takt_numbers`` on the
+    site clock.
     """
 
     levels: np.ndarray
@@ -342,4 +348,3 @@ def channels_from_info(channel_responses, receiver_components):
         out.setdefault(station_of(cid), []).append(
             StationChannel(cid, receiver, receiver_components[k], resp))
     return out
-

@@ -199,7 +199,7 @@ class EventSegmenter:
         return out + self._close(self.pos)
 
     def _trigger_done(self, on, off):
-        """A trigger [on, off] ended: merge it into the pending event or open one."""
+        """Merge the trigger [on, off] that ended into the pending event, or open one."""
         out = []
         p = self.pending
         start = max(0, on - self.pre)
