@@ -66,3 +66,9 @@ builtin_interfaces/Time takt_start       # start of the first Takt of kb_fti (a 
 string period                    # "day" | "night": whose guide values a_u, a_o, a_r judge this pass-by
 string site_period               # "day" | "night": the period of the running values
 builtin_interfaces/Time site_period_start  # when that period began (06:00 or 22:00 local time)
+# analyser.input sensors (an event the analyser detected in the sensors' data; pass_by_id
+# is then the station's event number, 0, 1, ...): empty/zero for the ideal input
+string station                       # SEED station code of the recorder the event is from
+builtin_interfaces/Time event_start  # site clock: the event record's first sample
+builtin_interfaces/Time event_end    # site clock: after the record's last sample
+uint32[] truth_pass_by_ids           # reporting only: ground-truth trains (pass_by ids) the record overlaps

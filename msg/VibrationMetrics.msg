@@ -19,3 +19,9 @@ string component                 # "z" (vertical), "x" (along the track) or "y" 
 string incomplete_reason         # why complete is false (as in OctaveBands; "" if complete)
 string physics_digest            # of the PassBy (independent of stream.*)
 string[] warnings          # the scenario's warnings (config.Scenario.warnings), e.g. a trans-Rayleigh train; [] if none
+# analyser.input sensors (an event the analyser detected in the sensors' data; pass_by_id
+# is then the station's event number, 0, 1, ...): empty/zero for the ideal input
+string station                       # SEED station code of the recorder the event is from
+builtin_interfaces/Time event_start  # site clock: the event record's first sample
+builtin_interfaces/Time event_end    # site clock: after the record's last sample
+uint32[] truth_pass_by_ids           # reporting only: ground-truth trains (pass_by ids) the record overlaps

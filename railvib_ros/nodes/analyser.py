@@ -48,6 +48,12 @@ pass-by arrived on a stream not yet finished, or no block came for ``_STALE`` s)
   fields x, y, z (m) and level (float32, dB re 1e-9 m/s: the energy sum of the bands of
   the vertical component of the sensor stream's record, windowed by the pass-by's window).
 
+With ``analyser.input`` = ``sensors`` (``auto``, the default, chooses it for a site
+scenario: a ``traffic.*`` timetable or generator) the analyser reads the site's recorders
+instead: every station's ``sensors/raw`` and ``sensors/info``, instrument-corrected, the
+events found by its own trigger (``analyser.trigger.*``), results per event
+(:mod:`railvib_ros.nodes._sensors`). Everything below is the ``ideal`` input.
+
 The scenario's warnings (:attr:`railvib_ros.config.Scenario.warnings`: a train faster
 than the ground's Rayleigh wave speed) ride on every OctaveBands, VibrationMetrics and
 Assessment (``warnings``), as in railvib_predict's summary.json.
@@ -88,6 +94,12 @@ class Analyser(Node):
         super().__init__("analyser")
         self.scenario = declare_scenario(self)
         self._warnings = tuple(self.scenario.warnings)     # e.g. a trans-Rayleigh train
+        self.sensors = None
+        if self.scenario.analyser_input == "sensors":
+            # the monitor of the site's recorders (issue 19): its own module
+            from railvib_ros.nodes._sensors import SensorsInput
+            self.sensors = SensorsInput(self)
+            return
         # imported here (~0.8 s: scipy.signal), where a stop signal is a clean stop
         from railvib_ros import hybrid
         self._hybrid = hybrid
@@ -575,6 +587,9 @@ class Analyser(Node):
     def close(self):
         """Let the last results reach their subscribers (<= 0.75 s), log the counters."""
         from rclpy.duration import Duration
+        if getattr(self, "sensors", None) is not None:
+            self.sensors.close()
+            return
         self.gate.drain(1.0)                 # stopping: results held for < 0.2 s go out
         self.diag.update(force=True)
         # (/diagnostics is republished every second: no need to wait for it)
