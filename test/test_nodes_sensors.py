@@ -197,3 +197,112 @@ def test_analyser_rejects_a_bad_trigger_before_any_work(ros_env, tmp_path, overr
     err = [ln for ln in (r.stdout + r.stderr).splitlines() if "configuration error" in ln]
     assert len(err) == 1 and line in err[0]
     assert "Traceback" not in r.stdout + r.stderr
+
+
+def _info(station, epoch_ns, response, fs):
+    """Return the SensorInfo of a one-channel station RV.<station>..HHZ."""
+    from railvib_ros.msg import ChannelResponse, SensorInfo
+    from railvib_ros.nodes._ros import fill, stamp_from_ns
+    pz, gain = response.stages
+    r = ChannelResponse()
+    r.channel_id, r.receiver_name, r.sensor = f"RV.{station}..HHZ", "geophone_00m", "test"
+    r.poles_real, r.poles_imag = fill([p.real for p in pz.poles]), fill([p.imag for p in
+                                                                        pz.poles])
+    r.zeros_real, r.zeros_imag = fill([z.real for z in pz.zeros]), fill([z.imag for z in
+                                                                        pz.zeros])
+    r.normalization_factor = float(pz.normalization_factor)
+    r.normalization_frequency = float(pz.normalization_frequency)
+    r.sensor_gain, r.digitiser_gain = float(pz.stage_gain), float(gain.stage_gain)
+    r.decimation_factor, r.sample_rate = 1, fs
+    r.sensitivity = response.sensitivity
+    r.sensitivity_frequency = response.sensitivity_frequency
+    m = SensorInfo()
+    m.header.stamp = stamp_from_ns(epoch_ns)
+    m.channels = [r]
+    return m
+
+
+def _raw(station, seq, first, counts):
+    import array
+    from railvib_ros.msg import SensorRaw
+    m = SensorRaw()
+    m.sequence, m.first_sample, m.sample_rate, m.n_samples = seq, first, 1000.0, counts.size
+    m.channel_ids, m.receiver_names = [f"RV.{station}..HHZ"], ["geophone_00m"]
+    m.counts = array.array("i", counts.astype(np.int32).tobytes())
+    m.valid = array.array("B", bytes([1]) * counts.size)
+    m.clipped = array.array("B", bytes(counts.size))
+    return m
+
+
+def test_stations_numbered_apart_a_gap_and_a_malformed_block(ros_env, tmp_path):
+    """Two recorders, each its own SensorInfo and sequence from 0 (as issue 19's stations).
+
+    30 s of counts (noise, a burst at 15-17 s) from S00 and S01; S00 loses block 160 (in
+    the burst): its event is complete = false ("gap"), the gap logged and counted; S01's
+    is complete. A block of S01 with too few counts is dropped and counted, and the node
+    goes on. Site clock: the event starts at epoch + its first sample (1 ms each).
+    """
+    import json
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import String
+    from railvib_ros import instruments as ins
+    from railvib_ros.config import load_scenario
+    from railvib_ros.msg import OctaveBands, SensorInfo, SensorRaw
+    from railvib_ros.nodes._ros import QOS
+    params = tmp_path / "site.yaml"
+    params.write_text(load_scenario(CONFIG / "site_demo.yaml").to_yaml())
+    lis = Listener({"octave_bands": OctaveBands, "/diagnostics": DiagnosticArray,
+                    "/analyser/counters": String})
+    # one writer per recorder, as the stations' processes (depth 1 each: transient local)
+    pub_info = [lis.node.create_publisher(SensorInfo, "sensors/info", QOS["sensors/info"])
+                for _ in range(2)]
+    pub_raw = lis.node.create_publisher(SensorRaw, "sensors/raw", QOS["sensors/raw"])
+    ana = _start("analyser", params, ros_env)
+    pz = ins.sensor_preset("geophone_4.5hz").poles_zeros()
+    resp = ins.Response((pz, ins.GainStage(4.0e5)), pz.normalization_frequency)
+    epoch = 1_767_225_600 * 10 ** 9                 # 2026-01-01T00:00:00Z
+    rng = np.random.default_rng(3)
+    x = rng.normal(0, 50, (30000, 2))
+    x[15000:17000] *= 40
+    x = np.rint(x)
+    try:
+        _wait_line(ana, "waiting for sensors/info", 60.0)
+        time.sleep(2.0)                              # discovery of the probe's publishers
+        pub_info[0].publish(_info("S00", epoch, resp, 1000.0))
+        pub_info[1].publish(_info("S01", epoch, resp, 1000.0))
+        time.sleep(1.0)
+        for k in range(300):
+            for s, st in enumerate(("S00", "S01")):
+                if st == "S00" and k == 160:
+                    continue                             # not delivered
+                pub_raw.publish(_raw(st, k, 100 * k, x[100 * k:100 * k + 100, s]))
+                if st == "S01" and k == 50:              # a malformed extra block
+                    bad = _raw(st, 51, 5100, x[:100, s])
+                    bad.n_samples = 101
+                    pub_raw.publish(bad)
+            if k % 20 == 19:
+                time.sleep(0.05)
+        t_end = time.monotonic() + 60.0
+        while len(lis.msgs["octave_bands"]) < 2 and time.monotonic() < t_end:
+            time.sleep(0.1)
+        time.sleep(1.5)
+    finally:
+        out = _stop(ana)
+        lis.close()
+    assert len(lis.msgs["octave_bands"]) >= 2, out
+    assert ana.returncode == 0, out
+    assert "Traceback" not in out
+    by = {m.station: m for m in lis.msgs["octave_bands"]}
+    assert sorted(by) == ["S00", "S01"] and len(lis.msgs["octave_bands"]) == 2
+    assert not by["S00"].complete and by["S00"].incomplete_reason == "gap"
+    assert by["S01"].complete and by["S01"].incomplete_reason == ""
+    for m in by.values():
+        a = m.event_start.sec * 10 ** 9 + m.event_start.nanosec - epoch
+        b = m.event_end.sec * 10 ** 9 + m.event_end.nanosec - epoch
+        assert a % 10 ** 6 == 0 and b % 10 ** 6 == 0          # on the 1 ms sample grid
+        assert 12.5e9 < a < 15.0e9 and 17.0e9 < b < 25.0e9     # the burst, pre, post
+        assert list(m.truth_pass_by_ids) == []                 # no ground truth here
+    assert "station S00: 1 block(s), 100 sample(s) lost before block 161" in out
+    c = json.loads(lis.msgs["/analyser/counters"][-1].data)
+    assert (c["dropped_malformed"], c["gaps"], c["blocks_lost"], c["events"],
+            c["events_incomplete"]) == (1, 1, 1, 2, 1)

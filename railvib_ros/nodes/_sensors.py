@@ -1,7 +1,8 @@
 """The analyser's ``analyser.input: sensors`` mode: the monitor of the site's recorders.
 
 Subscribes every station's ``sensors/info`` (railvib_ros/SensorInfo, transient local: one
-per station) and ``sensors/raw`` (railvib_ros/SensorRaw: the station's counts, sequence and
+per station writer; this reader's history is :data:`_INFO_DEPTH` deep, not 1, so that it
+keeps every station's) and ``sensors/raw`` (railvib_ros/SensorRaw: the station's counts, sequence and
 first sample numbered by the station from 0; a message may hold several stations'
 channels, each taken by its own station), and :data:`TRUTH_TOPIC` (PassBy, the ground
 truth, for reporting only: which trains an event's record overlaps). Per station
@@ -33,12 +34,14 @@ import numpy as np
 from railvib_ros import octave, stream
 from railvib_ros.msg import (Assessment, OctaveBands, PassBy, SensorInfo, SensorRaw,
                              VibrationMetrics)
-from railvib_ros.nodes._ros import QOS, CounterPublisher, diagnostic_status, fill, stamp_from_ns
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, _qos, diagnostic_status, fill,
+                                    stamp_from_ns)
 from railvib_ros.stream import monitor
 
 TRUTH_TOPIC = "sensors/pass_by"
 """The ground-truth trains (PassBy; reporting only). Issue 19 moves them to ``pass_by``."""
 STALE_STATION = 2.0    # s of wall time without a block: the station is WARN
+_INFO_DEPTH = 256      # the reader's history of sensors/info: one sample per station writer
 _LOG_EVERY = 5.0       # s between repeated warnings of one kind
 
 
@@ -81,8 +84,11 @@ class SensorsInput:
         self.statuses = {}       # receiver → its DiagnosticStatus
         self.truths = {}         # ground-truth train id → (start_ns, end_ns)
         self._logged = {}
+        # each station's writer keeps its one SensorInfo (depth 1, transient local), but a
+        # reader of depth 1 keeps only the last of all writers' samples until its callback
+        # runs: a late joiner would learn one station. The reader's history holds many.
         node.create_subscription(SensorInfo, "sensors/info", self._on_info,
-                                 QOS["sensors/info"])
+                                 _qos(_INFO_DEPTH, transient_local=True))
         node.create_subscription(SensorRaw, "sensors/raw", self._on_raw, QOS["sensors/raw"])
         node.create_subscription(PassBy, TRUTH_TOPIC, self._on_truth, QOS["pass_by"])
         node.create_timer(1.0, self.publish_diagnostics)
