@@ -2,9 +2,9 @@
 
 Subscribes every station's ``sensors/info`` (railvib_ros/SensorInfo, transient local: one
 per station writer; this reader's history is :data:`_INFO_DEPTH` deep, not 1, so that it
-keeps every station's) and ``sensors/raw`` (railvib_ros/SensorRaw: the station's counts, sequence and
-first sample numbered by the station from 0; a message may hold several stations'
-channels, each taken by its own station), and :data:`TRUTH_TOPIC` (PassBy, the ground
+keeps every station's) and ``sensors/raw`` (railvib_ros/SensorRaw: the station's counts,
+sequence and first sample numbered by the station from 0; a message may hold several
+stations' channels, each taken by its own station), and :data:`TRUTH_TOPIC` (PassBy, the ground
 truth, for reporting only: which trains an event's record overlaps). Per station
 (:class:`railvib_ros.stream.monitor.StationMonitor`): gaps (a skipped sequence or sample:
 logged, counted, the samples kept missing), the classic STA/LTA trigger on its vertical
