@@ -206,6 +206,18 @@ class Scenario:
         return bool(v["traffic.times"]) or v["traffic.mean_headway"] > 0
 
     @property
+    def analyser_input(self):
+        """Return "ideal" or "sensors": ``analyser.input``, ``auto`` resolved.
+
+        ``auto`` is ``sensors`` for a site scenario (a ``traffic.*`` timetable or generator:
+        its trains come from the site's recorders), ``ideal`` otherwise.
+        """
+        mode = self.values.get("analyser.input", "auto")
+        if mode != "auto":
+            return mode
+        return "sensors" if self.is_site else "ideal"
+
+    @property
     def assessment(self):
         """The :class:`AssessmentSpec` of the ``assessment.*`` parameters."""
         return AssessmentSpec(**{f.name: self.values["assessment." + f.name]
