@@ -3,7 +3,7 @@
 # the quiet rural background noise, and the timetable of config/site_demo.yaml: six trains
 # in ten minutes (the passenger and freight presets, a locomotive, a coach, a freight wagon;
 # 20-35 m/s; a 50 mm wheel flat on the leading wheelset of the third: its impacts are
-# events.csv's impact rows and the instruments node's sensors/events). This file: the same
+# events.csv's impact rows and the world's events). This file: the same
 # site with every fault kind of railvib_ros.instruments scheduled (faults.*) and a recorder
 # clock error, so a monitoring system is tested on a defect seen through faulty channels.
 # Everything not listed takes the schema default (config/soft_passenger.yaml).

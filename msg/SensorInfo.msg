@@ -3,7 +3,7 @@
 # channels[c] is channel c of SensorRaw.counts (the same order as its channel_ids:
 # receiver j, component k at j * n_components + k); orientation as SEED/StationXML.
 # header.stamp: site time 0 (the sensors/raw stamps add the recorder's clock error;
-# sensors/pass_by and sensors/events are stamped on this clock without it).
+# the world's pass_by and events are stamped on this clock without it).
 std_msgs/Header header
 string config_digest
 ChannelResponse[] channels

@@ -231,14 +231,23 @@ def digitiser(scenario):
 def site_faults(scenario):
     """Return the scheduled :class:`instruments.Fault` list of a scenario (``faults.*``).
 
-    A fault of a receiver acts on each of its channels (:func:`site_channels` order).
+    A fault of a receiver acts on each of its channels (:func:`site_channels` order); a fault
+    naming a station (``site.stations``, not a receiver name) on every channel of each of
+    its receivers, e.g. a recorder's dropout.
     """
     v = scenario.values
     names = list(scenario.receivers.names)
     n_c = len(tuple(getattr(scenario.receivers, "components", ("z",))))
-    return tuple(ins.Fault(k, names.index(r) * n_c + c, s, d, a) for k, r, s, d, a in zip(
+    stations = list(v["site.stations"]) or ["S%02d" % i for i in range(len(names))]
+
+    def receivers(target):
+        if target in names:
+            return [names.index(target)]
+        return [j for j, s in enumerate(stations) if s == target]
+
+    return tuple(ins.Fault(k, j * n_c + c, s, d, a) for k, r, s, d, a in zip(
         v["faults.kinds"], v["faults.receivers"], v["faults.starts"], v["faults.durations"],
-        v["faults.amplitudes"]) for c in range(n_c))
+        v["faults.amplitudes"]) for j in receivers(r) for c in range(n_c))
 
 
 def triaxial_frames(channels):

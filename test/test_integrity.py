@@ -252,8 +252,8 @@ def test_forged_ground_truth_and_assessment_are_flagged_and_stored_apart(ros_env
                                                                          tmp_path):
     """Row 2: forged ground truth and a forged Assessment, from a short-lived outsider.
 
-    TrackEvents on events and sensors/events, a sensors/pass_by and an Assessment (ERROR
-    turned into OK, complete).
+    A TrackEvent on events, a PassBy on pass_by (a genuine one's copy with another id) and
+    an Assessment (ERROR turned into OK, complete).
 
     Observed before: all stored in the MCAP as truth, the Assessment not flagged, the
     launcher exiting 0. Now: the recorder stores them only in the topics' channels marked
@@ -263,7 +263,7 @@ def test_forged_ground_truth_and_assessment_are_flagged_and_stored_apart(ros_env
     from rclpy.serialization import deserialize_message
     from railvib_ros.msg import Assessment, PassBy, TrackEvent
     bag = tmp_path / "bag"
-    topics = ["pass_by", "events", "sensors/pass_by", "sensors/events", "assessment"]
+    topics = ["pass_by", "events", "assessment"]
     rec = subprocess.Popen([T._exe("railvib_record"), "-o", str(bag), "--topics", *topics],
                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True)
@@ -273,14 +273,15 @@ def test_forged_ground_truth_and_assessment_are_flagged_and_stored_apart(ros_env
         assert "recording" in rec.stdout.readline()
         g = T.Graph(ros_env, "--passes", "1", "--real-time-factor", "0")
         lis.wait_for(lambda: lis.msgs["pass_by"], T.LAUNCH_TIMEOUT, "pass-by 0")
-        f, pub = _forger(T, {"events": TrackEvent, "sensors/events": TrackEvent,
-                             "sensors/pass_by": PassBy, "assessment": Assessment})
+        f, pub = _forger(T, {"events": TrackEvent, "pass_by": PassBy,
+                             "assessment": Assessment})
         lis.wait_for(lambda: all(p.get_subscription_count() >= 2 for p in pub.values()),
                      30.0, "matching with the launcher and the recorder")
         ev = TrackEvent(pass_by_id=0, kind="wheel_flat", peak_force=9e5)
         pub["events"].publish(ev)
-        pub["sensors/events"].publish(ev)
-        pub["sensors/pass_by"].publish(copy.deepcopy(lis.msgs["pass_by"][0]))
+        forged = copy.deepcopy(lis.msgs["pass_by"][0])
+        forged.id = 7                   # its tag is the genuine one's: it no longer verifies
+        pub["pass_by"].publish(forged)
         pub["assessment"].publish(Assessment(pass_by_id=0, receiver="geophone_00m",
                                              level=0, complete=True))
         time.sleep(0.3)
@@ -295,13 +296,14 @@ def test_forged_ground_truth_and_assessment_are_flagged_and_stored_apart(ros_env
     assert rc == 4, out[-5000:]
     line = [ln for ln in out.splitlines() if "do not verify" in ln]
     assert line and line[0].endswith(
-        "on /assessment (1), /events (1), /sensors/events (1), /sensors/pass_by (1)"), line
+        "on /assessment (1), /events (1), /pass_by (1)"), line
     ch = _channels(bag / "bag_0.mcap")
-    for topic in ("/events", "/sensors/events", "/sensors/pass_by", "/assessment"):
+    for topic in ("/events", "/pass_by", "/assessment"):
         assert len(ch.get((topic, "unverified"), [])) == 1, (topic, sorted(ch))
+    for topic in ("/events", "/assessment"):
         assert not ch.get((topic, "verified"))
+    assert deserialize_message(ch[("/pass_by", "unverified")][0], PassBy).id == 7
     # the genuine ones: verified, and they are what the graph published
     genuine = ch[("/pass_by", "verified")]
     assert [deserialize_message(d, PassBy).id for d in genuine] == [0]
-    assert not ch.get(("/pass_by", "unverified"))
     assert "unverified" in rec_out

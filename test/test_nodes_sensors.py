@@ -68,6 +68,9 @@ def _health(arrays):
 def test_analyser_finds_every_train_at_every_station(ros_env, tmp_path):
     """site_demo, two trains, factor 0: each train once at each of the 4 stations.
 
+    The world (vehicle_track, ground_propagation) and the four stations' instruments run as
+    their own processes, as railvib_launch starts them; the analyser reads sensors/raw only.
+
     No false event; the bands 8-100 Hz of each event within 0.5 dB of the ground truth's
     over the event's samples (site time 0 = the SensorInfo stamp); the Assessment and the metrics
     per receiver, complete, with the running values of the station; a station that stops
@@ -85,16 +88,21 @@ def test_analyser_finds_every_train_at_every_station(ros_env, tmp_path):
                     "metrics": VibrationMetrics, "/diagnostics": DiagnosticArray,
                     "sensors/info": SensorInfo})
     ana = _start("analyser", params, ros_env)
-    out_ins = ""
     try:
         _wait_line(ana, "waiting for sensors/info", 60.0)
-        ins = _start("instruments", params, ros_env, "-p", "stream.real_time_factor:=0.0")
+        # the rest of the installation, node by node: the world and one recorder per station
+        fast = ("-p", "stream.real_time_factor:=0.0")
+        procs = [_start(n, params, ros_env, *fast)
+                 for n in ("vehicle_track", "ground_propagation")]
+        procs += [_start("instruments", params, ros_env, *fast, "-p", f"station:={st}")
+                  for st in ("S00", "S01", "S02", "S03")]
         try:
-            out_ins, _ = ins.communicate(timeout=400.0)
+            outs = [p.communicate(timeout=400.0)[0] for p in procs]
         finally:
-            if ins.poll() is None:
-                ins.kill()
-        assert ins.returncode == 0, out_ins
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+        assert [p.returncode for p in procs] == [0] * 6, "\n".join(outs)[-5000:]
         # 8 events x 1 receiver; then a stale station is WARN after 2 s without a block
         lis.wait_for(lambda: len(lis.msgs["assessment"]) >= 8, 60.0, "8 assessments")
         time.sleep(3.5)

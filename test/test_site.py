@@ -412,11 +412,32 @@ def test_bench_site_runs(bench):
     ({"faults.kinds": ["gremlin"], "faults.receivers": ["geophone_00m"],
       "faults.starts": [0.0], "faults.durations": [1.0], "faults.amplitudes": [0.0]},
      r"faults\.kinds\[0\] = 'gremlin': must be one of"),
+    ({"faults.kinds": ["dead"], "faults.receivers": ["S09"],
+      "faults.starts": [0.0], "faults.durations": [1.0], "faults.amplitudes": [0.0]},
+     r"faults\.receivers\[0\] = 'S09': must be one of receivers\.names \(geophone_00m, "
+     r".*\) or a station of site\.stations \(S00, S01, S02, S03\)"),
+    ({"site.stations": ["S00", "S01"]}, r"site\.stations has 2 values: must be \[\], one "
+                                        r"per receiver \(4, receivers\.names\)"),
 ])
 def test_bad_site_parameters_are_refused_before_any_work(override, match):
     """Each names the parameter, its value and the valid range (the config loader)."""
     with pytest.raises(ConfigError, match=match):
         load_scenario(CONFIG / "site_demo.yaml", override)
+
+
+def test_a_fault_naming_a_station_acts_on_every_channel_of_its_receivers():
+    """faults.receivers = a station: the faults of each of its receivers named one by one."""
+    fault = {"faults.kinds": ["dropout"], "faults.starts": [5.0], "faults.durations": [2.0],
+             "faults.amplitudes": [0.0]}
+    shared = {"site.stations": ["S00", "S01", "S01", "S02"],
+              "receivers.components": ["x", "y", "z"]}
+    by_station = site.site_faults(load_scenario(
+        CONFIG / "site_demo.yaml", {**shared, **fault, "faults.receivers": ["S01"]}))
+    one_by_one = site.site_faults(load_scenario(CONFIG / "site_demo.yaml", {
+        **shared, **{k: v * 2 for k, v in fault.items()},
+        "faults.receivers": ["geophone_08m", "geophone_16m"]}))
+    assert by_station == one_by_one
+    assert sorted(f.channel for f in by_station) == [3, 4, 5, 6, 7, 8]   # receivers 1, 2 x 3
 
 
 def test_overlapping_timetable_is_refused():

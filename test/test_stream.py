@@ -464,3 +464,27 @@ def test_analysis_stream_stamps_are_integer_nanoseconds_on_the_sample_grid():
     # without start_ns the float start time is rounded once, to the nanosecond
     assert stream.PassByInfo(id=1, n_samples=10, block_length=5, sample_rate=1000.0,
                              start_time=12.5).start_ns == 12_500_000_000
+
+
+def test_site_summary_says_which_train_each_event_is_and_which_were_missed():
+    """Hand-made events: a train found at both stations, one missed at S01, a false event."""
+    from railvib_ros.stream import SiteEvent, summarise_site
+    z = ("geophone_00m", "z")
+    events = [SiteEvent("S00", 0, 10.0, 20.0, (0,), {z: [60.0, 60.0]}),
+              SiteEvent("S01", 0, 10.5, 20.5, (0,), {("geophone_08m", "z"): [50.0]}),
+              SiteEvent("S00", 1, 40.0, 50.0, (1,), {z: [70.0]}, False, "gap"),
+              SiteEvent("S01", 1, 70.0, 71.0, (), {("geophone_08m", "z"): [40.0]})]
+    trains = {0: ("passenger", 30.0, 12.0, 18.0), 1: ("freight", 22.0, 41.0, 49.0)}
+    lines = summarise_site(events, trains).splitlines()
+    assert lines[0] == ("site: 2 train(s) in the ground truth, 4 event(s) detected at "
+                        "2 station(s)")
+    # energy sum of two 60 dB bands: 60 + 10 lg 2
+    assert lines[1] == ("  S00 event 0: 10.00-20.00 s, train 0; loudest geophone_00m z "
+                        f"{60 + 10 * math.log10(2):5.1f} dB re 1e-9 m/s")
+    assert lines[2].endswith("train 1; loudest geophone_00m z  70.0 dB re 1e-9 m/s"
+                             "  INCOMPLETE (gap)")
+    assert lines[4].startswith("  S01 event 1: 70.00-71.00 s, NO TRAIN;")
+    assert lines[5] == "  train 0 (passenger, 30 m/s, 12.00-18.00 s): found at S00, S01"
+    assert lines[6] == ("  train 1 (freight, 22 m/s, 41.00-49.00 s): found at S00; "
+                        "missed at S01")
+    assert lines[7] == "  1 event(s) overlapping no train: S01 event 1"

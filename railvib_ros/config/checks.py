@@ -305,7 +305,9 @@ def _cross_check_site(v):
         if len(v[key]) != n:
             raise ConfigError("%s has %d values: must have one per faults.kinds (%d)"
                               % (key, len(v[key]), n))
+    stations = list(v["site.stations"]) or ["S%02d" % i for i in range(len(names))]
     for i, r in enumerate(v["faults.receivers"]):
-        if r not in names:
-            raise ConfigError("faults.receivers[%d] = %r: must be one of receivers.names (%s)"
-                              % (i, r, ", ".join(names)))
+        if r not in names and r not in stations:
+            raise ConfigError("faults.receivers[%d] = %r: must be one of receivers.names (%s) "
+                              "or a station of site.stations (%s)"
+                              % (i, r, ", ".join(names), ", ".join(sorted(set(stations)))))

@@ -118,6 +118,13 @@ def _ros_name(v):
     return None if ok else "must be a ROS name token ([A-Za-z_][A-Za-z0-9_]*)"
 
 
+def _fault_target(v):
+    # a receiver name (a ROS name token) or a station code (SEED, 1-5 of A-Z 0-9)
+    if _ros_name(v) is None or _seed_code(5)(v) is None:
+        return None
+    return "must be a receiver name ([A-Za-z_][A-Za-z0-9_]*) or a station code (1-5 of A-Z, 0-9)"
+
+
 def _p(name, type_, default, unit, description, check=None, valid="", read_only=True):
     return Param(name, type_, default, unit, description, check, valid, read_only)
 
@@ -524,8 +531,9 @@ PARAMETERS: Tuple[Param, ...] = (
        _in_range(0, 2 ** 31 - 1), "[0, 2^31-1]"),
     _p("faults.kinds", "string[]", [], "", "fault kind of each scheduled fault",
        _one_of(FAULT_KINDS), " | ".join(FAULT_KINDS)),
-    _p("faults.receivers", "string[]", [], "", "receiver (receivers.names) of each fault",
-       _ros_name, "a receiver name"),
+    _p("faults.receivers", "string[]", [], "",
+       "what each fault acts on: a receiver (receivers.names) or a station (site.stations: "
+       "every channel of its receivers)", _fault_target, "a receiver name or a station code"),
     _p("faults.starts", "double[]", [], "s", "site time each fault starts", _nonneg, ">= 0"),
     _p("faults.durations", "double[]", [], "s", "duration of each fault",
        _positive, "> 0"),

@@ -38,8 +38,8 @@ from railvib_ros.nodes._ros import (QOS, CounterPublisher, _qos, diagnostic_stat
                                     stamp_from_ns)
 from railvib_ros.stream import monitor
 
-TRUTH_TOPIC = "sensors/pass_by"
-"""The ground-truth trains (PassBy; reporting only). Issue 19 moves them to ``pass_by``."""
+TRUTH_TOPIC = "pass_by"
+"""The ground-truth trains (PassBy, from the world; reporting only)."""
 STALE_STATION = 2.0    # s of wall time without a block: the station is WARN
 _INFO_DEPTH = 256      # the reader's history of sensors/info: one sample per station writer
 _LOG_EVERY = 5.0       # s between repeated warnings of one kind

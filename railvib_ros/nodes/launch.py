@@ -287,10 +287,17 @@ class _Monitor:
         self.digests = {}          # pass id → config digest announced in its PassBy
         self.n_ignored = 0         # OctaveBands not counted (unannounced, malformed)
         self.multiple = []         # texts: topics seen with more than one publisher
+        # a site: the analyser's events (OctaveBands with a station), the trains, site time 0
+        self.site_bands = {}       # (station, event) → {(receiver, component): msg}
+        self.trains = {}           # train id → (vehicle, speed, start ns, end ns)
+        self.site_t0 = None        # ns of site time 0 (site/clock)
         self.node.create_subscription(OctaveBands, "octave_bands", self._on_bands,
                                       QOS["octave_bands"])
         from railvib_ros.msg import PassBy
+        from sensor_msgs.msg import TimeReference
         self.node.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
+        self.node.create_subscription(TimeReference, "site/clock", self._on_site_clock,
+                                      QOS["site/clock"])
         if self.node.integrity.key:
             self._watch_integrity()
         from rclpy.executors import SingleThreadedExecutor
@@ -300,11 +307,11 @@ class _Monitor:
     def _watch_integrity(self):
         """Subscribe to the graph's other results and ground truth: forged ones are counted."""
         from diagnostic_msgs.msg import DiagnosticArray
-        from railvib_ros.msg import Assessment, PassBy, TrackEvent, VibrationMetrics
+        from railvib_ros.msg import Assessment, TrackEvent, VibrationMetrics
         from railvib_ros.nodes._ros import QOS
+        # pass_by: its own subscription (_on_pass_by) is checked alike
         for cls, topic in ((VibrationMetrics, "metrics"), (Assessment, "assessment"),
-                           (TrackEvent, "events"), (PassBy, "sensors/pass_by"),
-                           (TrackEvent, "sensors/events"), (DiagnosticArray, "/diagnostics")):
+                           (TrackEvent, "events"), (DiagnosticArray, "/diagnostics")):
             self.node.create_subscription(cls, topic, lambda msg: None, QOS[topic])
 
     def unverified(self):
@@ -322,11 +329,22 @@ class _Monitor:
             names = None
         self.expected[msg.id] = list(names) if names else list(self.receivers)
         self.digests[msg.id] = msg.config_digest
+        self.trains[msg.id] = (msg.vehicle, msg.speed, _ns(msg.start_time), _ns(msg.end_time))
+
+    def _on_site_clock(self, msg):
+        self.site_t0 = _ns(msg.header.stamp)
 
     def _on_bands(self, msg):
         """Keep a pass-by result only if well-formed, of an announced pass-by."""
         import math
         if msg.running:
+            return
+        if msg.station:             # an event the analyser found in a station's data
+            if list(msg.levels) and all(math.isfinite(x) for x in msg.levels):
+                self.site_bands.setdefault((msg.station, msg.pass_by_id), {})[
+                    (msg.receiver, msg.component)] = msg
+            else:
+                self.n_ignored += 1
             return
         names = self.expected.get(msg.pass_by_id)
         levels, freqs = list(msg.levels), list(msg.frequencies)
@@ -376,10 +394,33 @@ class _Monitor:
     def spin(self, timeout):
         self.executor.spin_once(timeout_sec=timeout)
 
+    def site_events(self):
+        """Return the site's detected events as :class:`railvib_ros.stream.SiteEvent` s."""
+        from railvib_ros.stream import SiteEvent
+        t0 = self.site_t0 or 0
+        out = []
+        for (station, event), by_channel in sorted(self.site_bands.items()):
+            m = next(iter(by_channel.values()))
+            out.append(SiteEvent(
+                station, int(event), (_ns(m.event_start) - t0) / 1e9,
+                (_ns(m.event_end) - t0) / 1e9, tuple(int(k) for k in m.truth_pass_by_ids),
+                {k: list(v.levels) for k, v in by_channel.items()},
+                all(v.complete for v in by_channel.values()),
+                ",".join(sorted({v.incomplete_reason for v in by_channel.values()} - {""}))))
+        return out
+
     def summary(self):
-        """Return the human summary of the pass-bys analysed; never raises."""
-        from railvib_ros.stream import BandSummary, summarise_pass_by
+        """Return the human summary of the pass-bys (or the site's events); never raises."""
+        from railvib_ros.stream import BandSummary, summarise_pass_by, summarise_site
         import numpy as np
+        if self.site_bands or self.site_t0 is not None:
+            try:
+                t0 = self.site_t0 or 0
+                return summarise_site(self.site_events(), {
+                    k: (v, s, (a - t0) / 1e9, (b - t0) / 1e9)
+                    for k, (v, s, a, b) in self.trains.items()})
+            except Exception as exc:  # noqa: BLE001 - a summary line must not end the run
+                return f"site: no summary ({exc!r})"
         lines = []
         for pid in sorted(self.results):
             try:
@@ -505,11 +546,18 @@ def main(argv=None):
     text = monitor.summary()
     if text:
         print(text, flush=True)
-    n_done = len(monitor.complete_passes())
-    _say(f"{n_done} pass-by(s) analysed; exit status {code}")
+    if stations:
+        _say(f"{len(monitor.site_events())} event(s) analysed; exit status {code}")
+    else:
+        _say(f"{len(monitor.complete_passes())} pass-by(s) analysed; exit status {code}")
     monitor.close()
     tmp.cleanup()
     return code
+
+
+def _ns(t):
+    """Integer ns of a builtin_interfaces/Time."""
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
 
 
 def site_stations(scenario):

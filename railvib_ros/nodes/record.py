@@ -54,8 +54,6 @@ _TYPES = {
     "sensors/raw": "railvib_ros/msg/SensorRaw",
     "sensors/velocity": "railvib_ros/msg/GeophoneArray",
     "sensors/info": "railvib_ros/msg/SensorInfo",
-    "sensors/pass_by": "railvib_ros/msg/PassBy",
-    "sensors/events": "railvib_ros/msg/TrackEvent",
     "assessment": "railvib_ros/msg/Assessment",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }

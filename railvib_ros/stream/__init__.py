@@ -33,7 +33,8 @@ from railvib_ros.stream.blocks import (
 from railvib_ros.stream.clock import CreditWindow, SimClock, from_stamp, to_stamp
 from railvib_ros.stream.convolution import LeadAligner, SparseBlockConvolver
 from railvib_ros.stream.analysis import (
-    BandSummary, BlockWindow, analysis_info, overall_level, summarise_pass_by)
+    BandSummary, BlockWindow, SiteEvent, analysis_info, overall_level, summarise_pass_by,
+    summarise_site)
 from railvib_ros.stream.intake import (
     BlockIntake, Counters, PendingBuffer, StreamLimits, payload_digest)
 
@@ -42,5 +43,6 @@ __all__ = [
     "CreditWindow", "LeadAligner", "MalformedBlock", "PassByInfo", "PendingBuffer",
     "SeqStatus", "SequenceTracker", "SimClock", "SparseBlockConvolver", "analysis_info",
     "block_size", "block_slices", "check_block", "from_stamp", "n_blocks", "overall_level",
-    "pass_seed", "summarise_pass_by", "to_stamp", "StreamLimits", "payload_digest",
+    "pass_seed", "SiteEvent", "summarise_pass_by", "summarise_site", "to_stamp",
+    "StreamLimits", "payload_digest",
 ]

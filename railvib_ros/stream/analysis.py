@@ -88,3 +88,57 @@ def summarise_pass_by(pass_by_id, bands, excitation="total"):
         lines.append(f"  {b.receiver:>10s}{where}: overall {overall_level(lv):5.1f} dB re 1e-9"
                      f" m/s, {peak}{flag}")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class SiteEvent:
+    """One event a monitor detected at a station (for :func:`summarise_site`).
+
+    ``start``/``end`` in s of site time; ``levels`` one OctaveBands' levels per
+    ``(receiver, component)``, dB re 1e-9 m/s; ``truth`` the ground-truth train ids it
+    overlaps.
+    """
+
+    station: str
+    event: int
+    start: float
+    end: float
+    truth: tuple
+    levels: dict
+    complete: bool = True
+    reason: str = ""
+
+
+def summarise_site(events, trains):
+    """Short human summary of a monitored site: each event, then each train found or missed.
+
+    ``events``: :class:`SiteEvent` s; ``trains``: ground-truth train id → ``(vehicle,
+    speed m/s, start s, end s)``. A train is found at a station when one of the station's
+    events overlaps it; an event overlapping no train is a false event.
+    """
+    lines = []
+    stations = sorted({e.station for e in events})
+    lines.append(f"site: {len(trains)} train(s) in the ground truth, {len(events)} event(s) "
+                 f"detected at {len(stations)} station(s)")
+    for e in sorted(events, key=lambda e: (e.station, e.start)):
+        if e.levels:
+            (rec, comp), lv = max(e.levels.items(), key=lambda kv: overall_level(kv[1]))
+            loudest = f"loudest {rec} {comp} {overall_level(lv):5.1f} dB re 1e-9 m/s"
+        else:
+            loudest = "no bands"
+        truth = ("train " + ", ".join(str(t) for t in e.truth)) if e.truth else "NO TRAIN"
+        flag = "" if e.complete else f"  INCOMPLETE ({e.reason or 'reason not given'})"
+        lines.append(f"  {e.station} event {e.event}: {e.start:.2f}-{e.end:.2f} s, {truth}; "
+                     f"{loudest}{flag}")
+    for tid in sorted(trains):
+        vehicle, speed, t0, t1 = trains[tid]
+        at = sorted({e.station for e in events if tid in e.truth})
+        missed = [s for s in stations if s not in at]
+        found = f"found at {', '.join(at)}" if at else "NOT FOUND"
+        lines.append(f"  train {tid} ({vehicle}, {speed:g} m/s, {t0:.2f}-{t1:.2f} s): {found}"
+                     + (f"; missed at {', '.join(missed)}" if at and missed else ""))
+    false = [e for e in events if not e.truth]
+    if false:
+        lines.append(f"  {len(false)} event(s) overlapping no train: "
+                     + ", ".join(f"{e.station} event {e.event}" for e in false))
+    return "\n".join(lines)
