@@ -38,6 +38,26 @@ def demo(tmp_path_factory):
     return out
 
 
+def test_the_scorer_finds_the_baseline_trigger_perfect_on_the_demo_site(demo, tmp_path):
+    """railvib_score --baseline: every train at every station, no false event, no miss.
+
+    What test_classic_sta_lta_finds_every_train_and_nothing_between checks by hand with the
+    same trigger; here through the scorer's matching, counted from events.csv.
+    """
+    from railvib_ros import score
+    out = tmp_path / "score"
+    assert score.main([str(demo), "--baseline", "--out", str(out)]) == 0
+    rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
+    trains = {(r["station"], r["start"]) for r in csv.DictReader(open(demo / "events.csv"))
+              if r["kind"] == "train"}
+    assert len(trains) == 6 * 4
+    r = rows["train"]
+    assert (int(r["n_truth"]), int(r["tp"]), int(r["fp"]), int(r["fn"])) == (24, 24, 0, 0)
+    # the trigger fires within 2 s before a train's first force sample (test above) or after
+    assert -2.0 <= float(r["onset_median_s"]) and float(r["onset_p95_s"]) < 10.0
+    assert (out / "baseline_detections.csv").is_file()
+
+
 def _bands_db(x, fs, centres):
     """Band mean squares (dB) by Welch: an estimator sharing no code with railvib_ros."""
     f, p = signal.welch(x, fs=fs, nperseg=8192)

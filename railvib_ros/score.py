@@ -1,0 +1,461 @@
+"""Score a monitoring system's detections against a site's ground truth (``railvib_score``).
+
+Truth: a ``railvib_site`` output directory, its ``events.csv`` rows (``kind, start, end,
+station``, ISO 8601 UTC; :mod:`railvib_ros.io.seismo`) and the site's extent (the first and
+last sample of ``truth.mseed``). Detections: a CSV with the columns ``kind, station, start,
+end`` and optionally ``value`` (ISO 8601 times, UTC; a time without an offset is read as
+UTC), one row per detection.
+
+Matching (:func:`match`): per kind and station, one to one, among the pairs whose intervals
+overlap once the truth's is widened by the kind's tolerance on each side (``tolerances``, s;
+:data:`TOLERANCES`); of those, the assignment of least total onset error
+(``scipy.optimize.linear_sum_assignment``). A matched pair is a true positive, a detection
+left over a false positive, a truth left over a miss. Onset error = detection start − truth
+start (s); value error = detection value − truth value where both have one.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["TOLERANCES", "DEFAULT_TOLERANCE", "Label", "KindScore", "ScoreError",
+           "read_truth", "read_detections", "match", "score", "write_report",
+           "baseline_trains", "write_detections", "main"]
+
+#: s each side of a truth interval within which a detection may still overlap it
+TOLERANCES = {"train": 2.0, "impact": 0.05, "clipped": 0.1}
+#: tolerance of a kind not in :data:`TOLERANCES`, s
+DEFAULT_TOLERANCE = 1.0
+#: columns a detections CSV must have, and the optional one
+COLUMNS = ("kind", "station", "start", "end")
+VALUE = "value"
+
+
+class ScoreError(ValueError):
+    """A truth directory or a detections file that cannot be scored (one line)."""
+
+
+@dataclass(frozen=True)
+class Label:
+    """One fact of the truth or one detection: ``kind`` at ``station`` from ``start`` to ``end``.
+
+    Times in s since the POSIX epoch (UTC); ``value`` NaN when there is none.
+    """
+
+    kind: str
+    station: str
+    start: float
+    end: float
+    value: float = math.nan
+
+
+@dataclass(frozen=True)
+class KindScore:
+    """The score of one kind: counts, precision, recall, F1 and the errors of the matches.
+
+    ``precision`` is NaN with no detection, ``recall`` NaN with no truth, ``f1`` NaN when
+    either is; onset and value errors in s and in the value's unit: median of the signed
+    error and 95th percentile of its magnitude (NaN without a match or a value).
+    """
+
+    kind: str
+    n_truth: int
+    n_detected: int
+    tp: int
+    fp: int
+    fn: int
+    precision: float
+    recall: float
+    f1: float
+    onset_median: float
+    onset_p95: float
+    value_median: float
+    value_p95: float
+
+
+def _time(text):
+    """Return s since the epoch of an ISO 8601 time (UTC if it has no offset), or None."""
+    try:
+        t = _dt.datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
+    except (ValueError, AttributeError):
+        return None
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=_dt.timezone.utc)
+    return t.timestamp()
+
+
+def _iso(seconds):
+    return _dt.datetime.fromtimestamp(seconds, _dt.timezone.utc).strftime(
+        "%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def read_truth(truth_dir):
+    """Return ``(labels, (t_first, t_last))`` of a railvib_site output directory.
+
+    The labels are the distinct rows of ``events.csv`` (a row per channel collapses to one
+    per station); the extent is that of ``truth.mseed`` (ObsPy, ``seismo`` extra).
+    """
+    d = Path(truth_dir)
+    events, truth = d / "events.csv", d / "truth.mseed"
+    for p in (events, truth):
+        if not p.is_file():
+            raise ScoreError(f"{d}: no {p.name} (not a railvib_site output directory?)")
+    labels = []
+    with open(events, newline="", encoding="utf-8") as f:
+        for n, row in enumerate(csv.DictReader(f), start=2):
+            a, b = _time(row.get("start", "")), _time(row.get("end", ""))
+            if a is None or b is None:
+                raise ScoreError(f"{events}: row {n}: start/end not ISO 8601 times")
+            value = row.get(VALUE) or ""
+            labels.append(Label(row["kind"], row["station"], a, b,
+                                float(value) if value else math.nan))
+    labels = sorted(set(labels), key=lambda x: (x.kind, x.station, x.start, x.end))
+    from railvib_ros.io.seismo import require_obspy
+    obspy = require_obspy()
+    st = obspy.read(str(truth), headonly=True)
+    if not len(st):
+        raise ScoreError(f"{truth}: no traces")
+    extent = (min(tr.stats.starttime.timestamp for tr in st),
+              max(tr.stats.endtime.timestamp for tr in st))
+    return labels, extent
+
+
+def read_detections(path, kinds, extent, tolerances=None):
+    """Return the :class:`Label` s of a detections CSV; ScoreError naming row and column.
+
+    ``kinds``: the kinds that may be scored; ``extent``: the site's first and last time (s);
+    a detection must lie within it, widened by its kind's tolerance.
+    """
+    tol = {**TOLERANCES, **(tolerances or {})}
+    p = Path(path)
+    try:
+        f = open(p, newline="", encoding="utf-8")
+    except OSError as exc:
+        raise ScoreError(f"{p}: {exc.strerror}") from None
+    out = []
+    with f:
+        try:
+            reader = csv.DictReader(f)
+            header = reader.fieldnames or []
+            missing = [c for c in COLUMNS if c not in header]
+            if missing:
+                raise ScoreError(f"{p}: column {missing[0]!r} missing (the header is "
+                                 f"{','.join(header) or 'empty'}; needs "
+                                 f"{','.join(COLUMNS)}[,{VALUE}])")
+            for n, row in enumerate(reader, start=2):
+                out.append(_detection(p, n, row, kinds, extent, tol))
+        except UnicodeDecodeError as exc:
+            raise ScoreError(f"{p} is not UTF-8 text (byte {exc.start})") from None
+        except csv.Error as exc:
+            raise ScoreError(f"{p}: not a CSV file ({exc})") from None
+    return out
+
+
+def _detection(p, n, row, kinds, extent, tol):
+    def bad(column, why):
+        return ScoreError(f"{p}: row {n}, column {column}: {why}")
+    kind = (row.get("kind") or "").strip()
+    if kind not in kinds:
+        raise bad("kind", f"{kind!r}: must be one of {', '.join(sorted(kinds))}")
+    station = (row.get("station") or "").strip()
+    if not station:
+        raise bad("station", "empty: must be a station code")
+    t = {}
+    for c in ("start", "end"):
+        t[c] = _time(row.get(c) or "")
+        if t[c] is None:
+            raise bad(c, f"{row.get(c)!r}: not an ISO 8601 time "
+                         "(e.g. 2026-01-01T00:00:12.5Z)")
+    if t["end"] < t["start"]:
+        raise bad("end", f"{row['end']}: before start {row['start']}")
+    slack = tol.get(kind, DEFAULT_TOLERANCE)
+    lo, hi = extent[0] - slack, extent[1] + slack
+    for c in ("start", "end"):
+        if not lo <= t[c] <= hi:
+            raise bad(c, f"{row[c]}: outside the site ({_iso(extent[0])} to "
+                         f"{_iso(extent[1])}, ± {slack:g} s)")
+    value = math.nan
+    text = (row.get(VALUE) or "").strip()
+    if text:
+        try:
+            value = float(text)
+        except ValueError:
+            raise bad(VALUE, f"{text!r}: not a number") from None
+        if not math.isfinite(value):
+            raise bad(VALUE, f"{text!r}: must be finite")
+    return Label(kind, station, t["start"], t["end"], value)
+
+
+def match(truth, detections, tolerances=None):
+    """Return ``{kind: (pairs, false, missed)}``: matched (truth, detection) pairs, the rest.
+
+    One to one per kind and station, see the module's description.
+    """
+    from scipy.optimize import linear_sum_assignment
+    tol = {**TOLERANCES, **(tolerances or {})}
+    kinds = sorted({x.kind for x in truth} | {x.kind for x in detections})
+    out = {}
+    for kind in kinds:
+        pairs, false, missed = [], [], []
+        stations = sorted({x.station for x in truth + detections if x.kind == kind})
+        for st in stations:
+            T = [x for x in truth if x.kind == kind and x.station == st]
+            D = [x for x in detections if x.kind == kind and x.station == st]
+            w = tol.get(kind, DEFAULT_TOLERANCE)
+            if T and D:
+                ts = np.array([[x.start, x.end] for x in T])
+                ds = np.array([[x.start, x.end] for x in D])
+                ok = ((ds[None, :, 0] <= ts[:, None, 1] + w)
+                      & (ds[None, :, 1] >= ts[:, None, 0] - w))
+                err = np.abs(ds[None, :, 0] - ts[:, None, 0])
+                big = 1.0 + 2.0 * float(err.max()) * max(len(T), len(D))
+                rows, cols = linear_sum_assignment(np.where(ok, err, big))
+                used = [(i, j) for i, j in zip(rows, cols) if ok[i, j]]
+            else:
+                used = []
+            pairs += [(T[i], D[j]) for i, j in used]
+            ti, dj = {i for i, _ in used}, {j for _, j in used}
+            missed += [x for i, x in enumerate(T) if i not in ti]
+            false += [x for j, x in enumerate(D) if j not in dj]
+        out[kind] = (pairs, false, missed)
+    return out
+
+
+def _ratio(a, b):
+    return a / b if b else math.nan
+
+
+def score(truth, detections, tolerances=None):
+    """Return a :class:`KindScore` per kind of the truth or the detections, sorted by kind."""
+    out = []
+    for kind, (pairs, false, missed) in match(truth, detections, tolerances).items():
+        tp, fp, fn = len(pairs), len(false), len(missed)
+        p, r = _ratio(tp, tp + fp), _ratio(tp, tp + fn)
+        if math.isnan(p) or math.isnan(r):
+            f1 = math.nan
+        else:
+            f1 = 2 * p * r / (p + r) if p + r > 0 else 0.0
+        onset = np.array([d.start - t.start for t, d in pairs])
+        val = np.array([d.value - t.value for t, d in pairs
+                        if math.isfinite(d.value) and math.isfinite(t.value)])
+
+        def stats(e):
+            if not e.size:
+                return math.nan, math.nan
+            return float(np.median(e)), float(np.percentile(np.abs(e), 95))
+        out.append(KindScore(kind, tp + fn, tp + fp, tp, fp, fn, p, r, f1, *stats(onset),
+                             *stats(val)))
+    return out
+
+
+_FIELDS = ("kind", "n_truth", "n_detected", "tp", "fp", "fn", "precision", "recall", "f1",
+           "onset_median", "onset_p95", "value_median", "value_p95")
+_HEAD = ("kind", "truth", "detected", "TP", "FP", "missed", "precision", "recall", "F1",
+         "onset median (s)", "onset p95 |err| (s)", "value median", "value p95 |err|")
+
+
+def _fmt(x):
+    if isinstance(x, float):
+        return "n/a" if math.isnan(x) else f"{x:.4g}"
+    return str(x)
+
+
+def markdown(scores):
+    """Return the scores as a Markdown table."""
+    lines = ["| " + " | ".join(_HEAD) + " |", "|" + "---|" * len(_HEAD)]
+    for s in scores:
+        lines.append("| " + " | ".join(_fmt(getattr(s, f)) for f in _FIELDS) + " |")
+    return "\n".join(lines)
+
+
+def write_report(out_dir, scores, matches, extent=None):
+    """Write ``score.csv``, ``score.md``, ``matches.csv`` and ``timeline.png``; return paths.
+
+    ``timeline.png`` (a row per station, the truth above the detections, colour by kind)
+    needs matplotlib (the ``plot`` extra); without it the other three are written.
+    Units: the CSV columns ``onset_*`` are s (``*_s`` in the names), values in the
+    detections' unit.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "score.csv", out / "score.md", out / "matches.csv"]
+    with open(paths[0], "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow([c + ("_s" if c.startswith("onset") else "") for c in _FIELDS])
+        for s in scores:
+            w.writerow([getattr(s, c) for c in _FIELDS])
+    paths[1].write_text(markdown(scores) + "\n", encoding="utf-8")
+    with open(paths[2], "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["kind", "station", "status", "truth_start", "truth_end",
+                    "detection_start", "detection_end", "onset_error_s"])
+        for kind, (pairs, false, missed) in matches.items():
+            for t, d in pairs:
+                w.writerow([kind, t.station, "TP", _iso(t.start), _iso(t.end), _iso(d.start),
+                            _iso(d.end), f"{d.start - t.start:.6f}"])
+            for d in false:
+                w.writerow([kind, d.station, "FP", "", "", _iso(d.start), _iso(d.end), ""])
+            for t in missed:
+                w.writerow([kind, t.station, "missed", _iso(t.start), _iso(t.end), "", "",
+                            ""])
+    try:
+        paths.append(_timeline(out / "timeline.png", matches, extent))
+    except ImportError:
+        pass
+    return paths
+
+
+def _timeline(path, matches, extent):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = {}
+    for kind, (pairs, false, missed) in matches.items():
+        for t, d in pairs:
+            rows.setdefault(t.station, []).append((kind, t, "truth"))
+            rows.setdefault(d.station, []).append((kind, d, "found"))
+        for t in missed:
+            rows.setdefault(t.station, []).append((kind, t, "missed"))
+        for d in false:
+            rows.setdefault(d.station, []).append((kind, d, "false"))
+    stations = sorted(rows)
+    t0 = extent[0] if extent else min(x.start for r in rows.values() for _, x, _ in r)
+    kinds = sorted(matches)
+    colour = {k: plt.get_cmap("tab10")(i % 10) for i, k in enumerate(kinds)}
+    fig, ax = plt.subplots(figsize=(12, 1.0 + 0.8 * max(len(stations), 1)))
+    for i, st in enumerate(stations):
+        for kind, x, what in rows[st]:
+            y = i + (0.2 if what in ("truth", "missed") else -0.2)
+            style = {"missed": dict(alpha=0.35, hatch="//"), "false": dict(alpha=0.35,
+                                                                           hatch="xx")}
+            ax.broken_barh([(x.start - t0, max(x.end - x.start, 0.05))], (y - 0.15, 0.3),
+                           color=colour[kind], **style.get(what, {}))
+    ax.set_yticks(range(len(stations)), stations)
+    ax.set_xlabel("site time (s); per station: truth above, detections below; "
+                  "hatched: missed (//), false (xx)")
+    for k in kinds:
+        ax.plot([], [], color=colour[k], lw=6, label=k)
+    ax.legend(loc="upper right", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def baseline_trains(truth_dir, sta=1.0, lta=20.0, on=4.0, off=1.5, band=(5.0, 100.0)):
+    """Return train detections of a classic STA/LTA on each station's data (ObsPy).
+
+    The baseline a monitor has to beat: each vertical channel of ``data.mseed`` (``??Z``,
+    else every channel) corrected with ``stations.xml`` (``remove_response`` to velocity),
+    band-passed to ``band`` Hz (the geophone's flat range), ObsPy's ``classic_sta_lta``
+    (``sta``, ``lta`` s) and ``trigger_onset`` (``on``, ``off``); the triggers of a station's
+    channels that overlap are one ``train`` detection.
+    """
+    from railvib_ros.io.seismo import require_obspy
+    obspy = require_obspy()
+    from obspy.signal.trigger import classic_sta_lta, trigger_onset
+    d = Path(truth_dir)
+    st = obspy.read(str(d / "data.mseed"))
+    inv = obspy.read_inventory(str(d / "stations.xml"))
+    out = []
+    for station in sorted({tr.stats.station for tr in st}):
+        sel = st.select(station=station, channel="??Z") or st.select(station=station)
+        sel = sel.copy().merge(fill_value=0)
+        sel.remove_response(inventory=inv, output="VEL", water_level=None,
+                            pre_filt=(0.4 * band[0], 0.8 * band[0], 3.0 * band[1],
+                                      4.0 * band[1]))
+        sel.filter("bandpass", freqmin=band[0], freqmax=band[1], corners=4)
+        spans = []
+        for tr in sel:
+            fs, t0 = tr.stats.sampling_rate, tr.stats.starttime.timestamp
+            cft = classic_sta_lta(tr.data, int(sta * fs), int(lta * fs))
+            spans += [(t0 + a / fs, t0 + b / fs) for a, b in trigger_onset(cft, on, off)]
+        merged = []
+        for a, b in sorted(spans):
+            if merged and a <= merged[-1][1]:
+                merged[-1][1] = max(merged[-1][1], b)
+            else:
+                merged.append([a, b])
+        out += [Label("train", station, a, b) for a, b in merged]
+    return out
+
+
+def write_detections(path, labels):
+    """Write detections (or labels) as a detections CSV (``kind,station,start,end,value``)."""
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow([*COLUMNS, VALUE])
+        for x in labels:
+            w.writerow([x.kind, x.station, _iso(x.start), _iso(x.end),
+                        "" if math.isnan(x.value) else repr(x.value)])
+    return Path(path)
+
+
+def _tolerance(text):
+    kind, sep, value = text.partition("=")
+    try:
+        s = float(value)
+    except ValueError:
+        s = math.nan
+    if not sep or not kind or not math.isfinite(s) or s < 0:
+        raise ValueError(f"--tolerance {text!r}: must be KIND=SECONDS, SECONDS >= 0 "
+                         "(e.g. train=2.0)")
+    return kind, s
+
+
+def main(argv=None):
+    """``railvib_score TRUTH_DIR [DETECTIONS.csv] [--baseline] [--out DIR]``."""
+    import sys
+    from railvib_ros._cli import ArgumentParser, fail, out_dir_error
+    from railvib_ros.config import FAULT_KINDS
+    prog = "railvib_score"
+    p = ArgumentParser(prog=prog, description=(
+        "Score a monitor's detections (CSV: kind,station,start,end[,value], ISO 8601 UTC) "
+        "against a railvib_site output directory's ground truth: per kind true positives, "
+        "false positives, misses, precision, recall, F1, onset and value errors."))
+    p.add_argument("truth_dir", help="a railvib_site --out directory (events.csv, truth.mseed)")
+    p.add_argument("detections", nargs="?", help="the monitor's detections CSV")
+    p.add_argument("--baseline", action="store_true",
+                   help="score the built-in baseline instead (a classic STA/LTA train "
+                        "trigger on the corrected data.mseed: baseline_trains); its "
+                        "detections go to --out DIR/baseline_detections.csv")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="write score.csv, score.md, matches.csv and timeline.png there")
+    p.add_argument("--tolerance", action="append", default=[], metavar="KIND=SECONDS",
+                   help="s each side of a truth interval a detection may be off "
+                        f"(defaults: {', '.join(f'{k}={v:g}' for k, v in TOLERANCES.items())},"
+                        f" other kinds {DEFAULT_TOLERANCE:g})")
+    opts = p.parse_args(argv)
+    if (opts.detections is None) == (not opts.baseline):
+        return fail(prog, "give a DETECTIONS.csv or --baseline (one of them)")
+    try:
+        tol = dict(_tolerance(t) for t in opts.tolerance)
+    except ValueError as exc:
+        return fail(prog, exc)
+    if opts.out and out_dir_error("--out", opts.out):
+        return fail(prog, out_dir_error("--out", opts.out))
+    try:
+        truth, extent = read_truth(opts.truth_dir)
+        kinds = set(TOLERANCES) | set(FAULT_KINDS) | {x.kind for x in truth}
+        if opts.baseline:
+            dets = baseline_trains(opts.truth_dir)
+            truth = [x for x in truth if x.kind == "train"]
+        else:
+            dets = read_detections(opts.detections, kinds, extent, tol)
+    except (ScoreError, ImportError) as exc:
+        return fail(prog, exc)
+    scores = score(truth, dets, tol)
+    print(markdown(scores), flush=True)
+    if opts.out:
+        if opts.baseline:
+            Path(opts.out).mkdir(parents=True, exist_ok=True)
+            write_detections(Path(opts.out) / "baseline_detections.csv", dets)
+        paths = write_report(opts.out, scores, match(truth, dets, tol), extent)
+        print(f"{prog}: wrote {', '.join(str(x) for x in paths)}", file=sys.stderr)
+    return 0
