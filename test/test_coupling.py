@@ -238,9 +238,11 @@ def test_convolve_equals_direct_time_domain_convolution():
 @pytest.mark.parametrize("block", [1, 37, 50, 299, 300, 1000, None])
 @pytest.mark.parametrize("lead", [0, 13])
 def test_convolve_blocks_equals_direct_time_domain_convolution(block, lead):
-    """Overlap-add in blocks of any size (shorter, equal or longer than h and the record)
-    gives the direct sum v[n] = Σ_i Σ_m h[m, i] F_i[n + lead − m]; double-precision FFTs
-    of these sizes agree with the direct sum to ~1e-13 of the signal (tolerance 1e-10).
+    """Overlap-add in blocks of any size gives the direct time-domain sum.
+
+    Blocks shorter, equal or longer than h and the record; the direct sum
+    v[n] = Σ_i Σ_m h[m, i] F_i[n + lead − m]. Double-precision FFTs of these sizes agree
+    with it to ~1e-13 of the signal (tolerance 1e-10).
     """
     rng = np.random.default_rng(6)
     h = rng.normal(size=(50, 6, 2))

@@ -98,7 +98,9 @@ def test_table_is_read_back_from_the_cache(cache_dir):
     t2 = MobilityTable(SOFT, f, distances=d)
     assert not t1.from_cache and t2.from_cache
     np.testing.assert_array_equal(t1.values, t2.values)
-    assert sorted(p.name for p in cache_dir.iterdir()) == [f"{t1.key}.npz"]
+    # one entry (beside it the cache's checksum key, cache.key)
+    assert sorted(p.name for p in cache_dir.iterdir() if p.name != "cache.key") == [
+        f"{t1.key}.npz"]
 
 
 def test_cache_key_changes_with_every_input(cache_dir):

@@ -234,8 +234,10 @@ def test_launch_duration_sets_the_site():
 
 
 def test_instruments_refuses_a_station_the_site_has_not(ros_env, tmp_path):
-    """-p station:=S09 (no receiver there), a site of several stations without -p station,
-    a scenario without traffic: one line naming the parameter and the valid values, status 2.
+    """A station the site has not: one line naming the parameter and its values, status 2.
+
+    -p station:=S09 (no receiver there), a site of several stations without -p station, a
+    scenario without traffic.
     """
     cases = [(["--params-file", str(CONFIG / "site_demo.yaml"), "-p", "station:=S09"],
               "station = 'S09' has no receivers: must be one of site.stations "
@@ -282,7 +284,8 @@ def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_p
                             "--duration", "60"], env=ros_env, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
     try:
-        assert "recording" in rec.stdout.readline()
+        first = [rec.stdout.readline() for _ in range(2)]      # integrity, then recording
+        assert "graph integrity on" in first[0] and "recording" in first[1], first
         time.sleep(2.0)   # discovery
         _launch_site(params, ros_env)
         # the node exits once its blocks are acknowledged by the reader; the recorder takes

@@ -31,7 +31,7 @@ def _bursts(seed=1, n=30000):
 
 # ------------------------------------------------------------------ STA/LTA, onsets
 def test_classic_sta_lta_by_hand():
-    """a = 1 1 1 1 2 2 0 0, nsta 2, nlta 4: the window means of the squares, by hand."""
+    """By hand: a = 1 1 1 1 2 2 0 0, nsta 2, nlta 4, the window means of the squares."""
     a = [1, 1, 1, 1, 2, 2, 0, 0]
     # i = 3: (1+1)/2 / (4/4); i = 4: (1+4)/2 / (7/4); i = 5: 4 / (10/4); i = 6: 2 / (9/4);
     # i = 7: 0 / (8/4); the first nlta - 1 = 3 samples are 0
@@ -49,7 +49,7 @@ def test_trigger_onset_by_hand():
 
 
 def test_sta_lta_and_onsets_equal_obspy():
-    """ObsPy's classic_sta_lta (C and Python) and trigger_onset, with and without max_len."""
+    """Equal to ObsPy's classic_sta_lta (C and Python) and trigger_onset, max_len or not."""
     pytest.importorskip("obspy")
     from obspy.signal.trigger import classic_sta_lta, classic_sta_lta_py, trigger_onset
     x = _bursts()
@@ -121,7 +121,7 @@ def test_segmenter_merges_overlapping_records_up_to_the_maximum_length():
     ((10, 100, 3.0, 1.0, 5, 5, 10), "max_length = 10: must be >= 0 and max_length >"),
 ])
 def test_segmenter_rejects_bad_arguments(args, match):
-    """sta >= lta, off >= on, a record too short for pre + post: one error naming them."""
+    """Bad sta >= lta, off >= on, a record too short for pre + post: one error naming them."""
     with pytest.raises(ValueError, match=match):
         trg.EventSegmenter(*args)
 
@@ -311,7 +311,7 @@ def test_site_every_train_at_every_station_and_bands_of_the_truth(small_site):
      "analyser.input = 'camera': must be one of 'auto', 'ideal', 'sensors'"),
 ])
 def test_trigger_parameters_rejected_with_one_line(over, line):
-    """sta >= lta, off >= on, a record shorter than pre + post: the parameter, value, range."""
+    """Bad sta >= lta, off >= on, a record shorter than pre + post: parameter, value, range."""
     from railvib_ros.config import ConfigError, load_scenario
     with pytest.raises(ConfigError) as exc:
         load_scenario(CONFIG / "site_demo.yaml", over)

@@ -110,4 +110,5 @@ def test_teardown_watchdog_ends_a_process_whose_teardown_holds_the_gil():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode != 0
-    assert "Timeout" in r.stderr and "re.py" in r.stderr, r.stderr[-2000:]
+    # the stuck frame: re.match (re.py before Python 3.11, re/__init__.py since)
+    assert "Timeout" in r.stderr and " in match" in r.stderr, r.stderr[-2000:]

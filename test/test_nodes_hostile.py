@@ -254,7 +254,8 @@ def test_forged_blocks_and_announcements_are_dropped_or_mark_results_incomplete(
                 pb.config_yaml).physics_digest
     physics = load_scenario(None).physics_digest
     assert passes[0].physics_digest == physics
-    assert f"physics {physics})" in out.splitlines()[0]
+    start = [ln for ln in out.splitlines() if "scenario" in ln and "physics " in ln]
+    assert start and f"physics {physics})" in start[0], out[:2000]
 
 
 def test_second_vehicle_track_in_the_domain_is_detected(ros_env):

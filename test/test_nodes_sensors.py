@@ -195,7 +195,7 @@ def test_analyser_without_stations_says_what_it_waits_for(ros_env, tmp_path):
     ("analyser.input:=camera", "analyser.input = 'camera': must be one of 'auto', 'ideal',"),
 ])
 def test_analyser_rejects_a_bad_trigger_before_any_work(ros_env, tmp_path, override, line):
-    """sta >= lta, off >= on, an unknown input: one line naming it, status 2."""
+    """A trigger with sta >= lta or off >= on, an unknown input: one line naming it, status 2."""
     params = tmp_path / "site.yaml"
     from railvib_ros.config import load_scenario
     params.write_text(load_scenario(CONFIG / "site_demo.yaml").to_yaml())

@@ -92,6 +92,7 @@ def track_event_messages(truth, epoch_ns):
     """Return the TrackEvent messages of a train's impacts (time order), site clock."""
     import math
     from railvib_ros.msg import TrackEvent
+
     def ns(t):
         return epoch_ns + int(round(t * 1e9))
     out = []

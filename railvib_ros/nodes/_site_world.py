@@ -29,7 +29,6 @@ time 0 (block k starts at model sample k·block_length), ``window`` "", ``comple
 
 import time
 
-import numpy as np
 from rclpy.duration import Duration
 
 from railvib_ros import stream

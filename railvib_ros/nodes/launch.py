@@ -271,7 +271,7 @@ class _Child:
 class _Monitor:
     """Collects the pass-by band levels published by the analyser."""
 
-    def __init__(self, ros_args, receivers):
+    def __init__(self, ros_args, receivers, nodes=()):
         from railvib_ros.nodes._ros import QOS, rclpy
         from rclpy.signals import SignalHandlerOptions
         from railvib_ros.msg import OctaveBands
@@ -298,14 +298,25 @@ class _Monitor:
         self.node.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         self.node.create_subscription(TimeReference, "site/clock", self._on_site_clock,
                                       QOS["site/clock"])
+        self.dropped = {}          # node → its dropped_unverified (its ~/counters)
         if self.node.integrity.key:
-            self._watch_integrity()
+            self._watch_integrity(nodes)
         from rclpy.executors import SingleThreadedExecutor
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
 
-    def _watch_integrity(self):
-        """Subscribe to the graph's other results and ground truth: forged ones are counted."""
+    def _watch_integrity(self, nodes):
+        """Subscribe to the graph's other results and ground truth: forged ones are counted.
+
+        And to each node's ``~/counters``: a forged message that reached a node but not
+        this one (a short-lived writer takes unacknowledged samples with it) still counts.
+        """
+        from std_msgs.msg import String
+        from railvib_ros.nodes._ros import QOS
+        for name in nodes:
+            self.node.create_subscription(
+                String, f"{name}/counters", lambda msg, name=name: self._on_counters(name, msg),
+                QOS["counters"])
         from diagnostic_msgs.msg import DiagnosticArray
         from railvib_ros.msg import Assessment, TrackEvent, VibrationMetrics
         from railvib_ros.nodes._ros import QOS
@@ -313,6 +324,15 @@ class _Monitor:
         for cls, topic in ((VibrationMetrics, "metrics"), (Assessment, "assessment"),
                            (TrackEvent, "events"), (DiagnosticArray, "/diagnostics")):
             self.node.create_subscription(cls, topic, lambda msg: None, QOS[topic])
+
+    def _on_counters(self, name, msg):
+        import json
+        try:
+            n = int(json.loads(msg.data).get("dropped_unverified", 0))
+        except (ValueError, TypeError, AttributeError):
+            return
+        if n > 0:
+            self.dropped[name] = max(n, self.dropped.get(name, 0))
 
     def unverified(self):
         """Return ``{topic: messages}`` that did not verify with the launch's key."""
@@ -329,7 +349,11 @@ class _Monitor:
             names = None
         self.expected[msg.id] = list(names) if names else list(self.receivers)
         self.digests[msg.id] = msg.config_digest
-        self.trains[msg.id] = (msg.vehicle, msg.speed, _ns(msg.start_time), _ns(msg.end_time))
+        try:
+            self.trains[msg.id] = (str(msg.vehicle), float(msg.speed), _ns(msg.start_time),
+                                   _ns(msg.end_time))
+        except (AttributeError, TypeError, ValueError):
+            pass                # the summary names it without its consist
 
     def _on_site_clock(self, msg):
         self.site_t0 = _ns(msg.header.stamp)
@@ -526,7 +550,8 @@ def main(argv=None):
                                bridge + (["--ros-args", *ros_args] if ros_args else []), env))
     # the monitor joins after the nodes are on their way (octave_bands is transient local)
     try:
-        monitor = _Monitor(ros_args, scn.receivers.names)
+        monitor = _Monitor(ros_args, scn.receivers.names,
+                           [label for label, _, _ in names])
     except ImportError as exc:
         print(f"railvib_launch: {exc}", file=sys.stderr)
         _stop_all(children)
@@ -534,14 +559,19 @@ def main(argv=None):
     code = _supervise(children, monitor, stop, 0 if stations else passes, opts,
                       site=bool(stations))
     code = max(code, _stop_all(children))
-    if monitor.multiple and code in (0, 3):
+    # each reason is said, whichever came first
+    if monitor.multiple and code in (0, 3, 4):
         _say("results incomplete: more than one publisher on "
              + "; ".join(monitor.multiple))
         code = 4
-    forged = monitor.unverified()
-    if forged and code in (0, 3):
-        _say("results not trusted: messages that do not verify with the graph's key on "
-             + ", ".join(f"{t} ({n})" for t, n in sorted(forged.items())))
+    forged, dropped = monitor.unverified(), dict(monitor.dropped)
+    if (forged or dropped) and code in (0, 3, 4):
+        _say("results not trusted: messages that do not verify with the graph's key"
+             + (" on " + ", ".join(f"{t} ({n})" for t, n in sorted(forged.items()))
+                if forged else "")
+             + ("; dropped by the nodes: " + ", ".join(f"{k} {n}" for k, n in
+                                                       sorted(dropped.items()))
+                if dropped else ""))
         code = 4
     text = monitor.summary()
     if text:
@@ -676,6 +706,8 @@ def _stop_all(children):
             time.sleep(0.01)
     code = 0
     for c in children:
+        if c.gone:                      # a viewer that ended on its own: reported then
+            continue
         try:
             rc = c.proc.wait(max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
