@@ -40,9 +40,12 @@
       speeds: [25.0, 20.0, 35.0, 22.0, 30.0, 28.0]                       # m/s
       wheel_flats: [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]   # m: a 50 mm flat on the 35 m/s train
     faults:                            # one of each kind (railvib_ros.instruments.FAULT_KINDS)
-      kinds: [dropout, spike, dead, stuck, hum, polarity, misorientation]
+      kinds: [dropout, spike, dead, stuck, hum, polarity, misorientation, clock_jump,
+              gain_drift]
       receivers: [geophone_00m, geophone_08m, geophone_16m, geophone_32m, geophone_08m,
-                  geophone_32m, geophone_16m]
-      starts: [60.0, 125.0, 300.0, 400.0, 0.0, 500.0, 200.0]            # s
-      durations: [2.5, 30.0, 60.0, 45.0, 600.0, 100.0, 100.0]           # s
-      amplitudes: [0.0, 0.2, 0.0, 0.0, 0.002, 0.0, 30.0]   # spike: of full scale; hum: V; tilt: deg
+                  geophone_32m, geophone_16m, geophone_08m, geophone_00m]
+      starts: [60.0, 125.0, 300.0, 400.0, 0.0, 500.0, 200.0, 300.0, 100.0]         # s
+      durations: [2.5, 30.0, 60.0, 45.0, 600.0, 100.0, 100.0, 60.0, 500.0]         # s
+      # spike: of full scale; hum: V; tilt: deg; clock_jump: s (S01's clock 0.25 s ahead
+      # over the freight at 310 s); gain_drift: relative (S00's sensitivity -30 % at 600 s)
+      amplitudes: [0.0, 0.2, 0.0, 0.0, 0.002, 0.0, 30.0, 0.25, -0.3]

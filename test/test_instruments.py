@@ -249,15 +249,90 @@ def test_count_faults():
     assert valid[:, 0].all() and not valid[m, 1].any() and valid[~m, 1].all()
     np.testing.assert_array_equal(out, c)
     c, out, valid, m = _counts_stage("dead")
-    assert (out[m, 1] == 0).all() and (out[~m, 1] == c[~m, 1]).all() and valid.all()
+    assert (out[~m, 1] == c[~m, 1]).all() and valid.all()
+    assert np.abs(out[m, 1]).max() <= 8          # the recorder's noise, ~1.9 counts rms
     c, out, valid, m = _counts_stage("stuck")
-    assert (out[m, 1] == c[np.flatnonzero(m)[0], 1]).all() and (out[~m] == c[~m]).all()
+    # the last count delivered before the window, held: c at t = 0.999 s
+    assert (out[m, 1] == c[np.flatnonzero(m)[0] - 1, 1]).all() and (out[~m] == c[~m]).all()
     c, out, valid, m = _counts_stage("spike", amplitude=0.5)
     diff = out[:, 1].astype(np.int64) - c[:, 1]
     hits = np.flatnonzero(diff)
     assert hits.size >= 1 and m[hits].all()
     assert set(np.abs(diff[hits]).tolist()) == {round(0.5 * (2 ** 23 - 1))}
     np.testing.assert_array_equal(out[:, 0], c[:, 0])
+
+
+def test_stuck_holds_the_last_good_count_before_the_window_in_any_blocks():
+    """A stuck ADC repeats the count it delivered last before freezing, not 0 or a later one.
+
+    The window starts exactly at a block's first sample (the value is in the block before)
+    and the counts are a ramp, so the held count says which sample it was: 1249 for a
+    window from 1.25 s at 1 kHz, whatever the blocks.
+    """
+    ft = [ins.Fault("stuck", 0, 1.25, 1.0)]
+    t = np.arange(5000) / 1000.0
+    counts = (np.arange(5000)[:, None] + 7).astype(np.int32)
+    for cut in (1250, 1251, 700, 1):
+        cf = ins.CountFaults(ft, 2 ** 23 - 1, 0, 1000.0)
+        parts = [cf.apply(counts[a:a + cut], t[a:a + cut])[0] for a in range(0, 5000, cut)]
+        out = np.concatenate(parts)[:, 0]
+        m = (t >= 1.25) & (t < 2.25)
+        assert (out[m] == 1249 + 7).all() and (out[~m] == counts[~m, 0]).all()
+    # a record that starts inside the window: nothing before it, its first count is held
+    cf = ins.CountFaults([ins.Fault("stuck", 0, 0.0, 1.0)], 2 ** 23 - 1, 0, 1000.0)
+    out = cf.apply(counts, t)[0][:, 0]
+    assert (out[:1000] == 7).all()
+
+
+@pytest.mark.parametrize("bits", [24, 16])
+def test_dead_channel_is_the_recorders_own_white_noise(bits):
+    """dead: zero-mean white Gaussian counts of rms 2^(bits-1)/(√2·10^(130/20)), seeded.
+
+    24 bits: 1.876 counts rms; 16 bits: 0.0073 counts, i.e. exact zeros (the ADC's noise
+    is below its step). Lag-one autocorrelation 0 (white) within 4/√n; rms within 2 %;
+    the same counts in any blocks and from the same seed, others from another seed.
+    """
+    max_count = 2 ** (bits - 1) - 1
+    want = 2 ** (bits - 1) / (math.sqrt(2) * 10 ** 6.5)
+    assert ins.adc_noise_counts(max_count) == pytest.approx(want, rel=1e-12)
+    n = 60000
+    t = np.arange(n) / 1000.0
+    counts = np.full((n, 1), 12345, dtype=np.int32)
+    ft = [ins.Fault("dead", 0, 0.0, 100.0)]
+    out = ins.CountFaults(ft, max_count, 3, 1000.0).apply(counts, t)[0][:, 0].astype(float)
+    if bits == 16:
+        assert (out == 0).all()
+        return
+    assert abs(out.mean()) < 4 * want / math.sqrt(n)
+    # rounding a Gaussian of σ to integers adds 1/12 count² of variance
+    assert abs(out.std() / math.sqrt(want ** 2 + 1 / 12) - 1) < 0.02
+    r1 = np.corrcoef(out[:-1], out[1:])[0, 1]
+    assert abs(r1) < 4 / math.sqrt(n)
+    cf = ins.CountFaults(ft, max_count, 3, 1000.0)
+    parts = [cf.apply(counts[a:a + 997], t[a:a + 997])[0] for a in range(0, n, 997)]
+    np.testing.assert_array_equal(np.concatenate(parts)[:, 0], out)
+    other = ins.CountFaults(ft, max_count, 4, 1000.0).apply(counts, t)[0][:, 0]
+    assert (other != out).mean() > 0.5
+
+
+def test_gain_drift_and_clock_jump_closed_forms():
+    """gain_drift: volts × (1 + a (t − t0)/T) in [t0, t0 + T); clock_jump: stamps + a there."""
+    t = np.arange(4000) / 1000.0
+    out = ins.apply_volt_faults([ins.Fault("gain_drift", 1, 1.0, 2.0, amplitude=-0.3)],
+                                np.full((4000, 2), 2.0), t)
+    m = (t >= 1.0) & (t < 3.0)
+    np.testing.assert_allclose(out[m, 1], 2.0 * (1 - 0.3 * (t[m] - 1.0) / 2.0), rtol=1e-14)
+    assert (out[~m, 1] == 2.0).all() and (out[:, 0] == 2.0).all()
+    assert out[np.flatnonzero(m)[-1], 1] == pytest.approx(2.0 * (1 - 0.3 * 1999 / 2000))
+    jumps = [ins.Fault("clock_jump", 0, 1.0, 0.5, amplitude=0.25),
+             ins.Fault("clock_jump", 1, 2.0, 0.5, amplitude=-1.0)]
+    steps = ins.clock_steps(jumps, t, 0)
+    m = (t >= 1.0) & (t < 1.5)
+    assert (steps[m] == 0.25).all() and (steps[~m] == 0).all()
+    assert ins.Fault("clock_jump", 0, 1.0, 0.5, amplitude=0.25).unit == "s"
+    assert ins.Fault("gain_drift", 0, 1.0, 0.5, amplitude=0.25).unit == "relative"
+    with pytest.raises(ValueError, match=r"gain_drift amplitude = -1.0 \(relative\)"):
+        ins.Fault("gain_drift", 0, 0.0, 1.0, amplitude=-1.0)
 
 
 def test_volt_and_ground_faults():
@@ -346,14 +421,14 @@ def test_noise_source_band_levels_match_the_table():
 def test_spikes_do_not_depend_on_the_blocks():
     """Count faults applied to a record cut into blocks = applied to the whole record."""
     faults = [ins.Fault("spike", 0, 0.5, 3.0, amplitude=0.3),
-              ins.Fault("stuck", 1, 1.25, 1.0)]
+              ins.Fault("stuck", 1, 1.25, 1.0), ins.Fault("dead", 0, 3.5, 1.0)]
     t = np.arange(5000) / 1000.0
     counts = np.tile(np.arange(5000)[:, None], (1, 2)).astype(np.int32)
     whole = ins.CountFaults(faults, 2 ** 23 - 1, 9, 1000.0).apply(counts, t)
     cf = ins.CountFaults(faults, 2 ** 23 - 1, 9, 1000.0)
     parts = [cf.apply(counts[a:a + 700], t[a:a + 700]) for a in range(0, 5000, 700)]
     np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), whole[0])
-    assert (np.concatenate([p[0] for p in parts])[1250:2250, 1] == 1250).all()
+    assert (np.concatenate([p[0] for p in parts])[1250:2250, 1] == 1249).all()
 
 
 @pytest.mark.parametrize("name", ["geophone_4.5hz", "geophone_10hz", "ideal"])

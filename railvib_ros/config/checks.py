@@ -311,3 +311,13 @@ def _cross_check_site(v):
             raise ConfigError("faults.receivers[%d] = %r: must be one of receivers.names (%s) "
                               "or a station of site.stations (%s)"
                               % (i, r, ", ".join(names), ", ".join(sorted(set(stations)))))
+    # amplitudes whose range the kind fixes (the other kinds' are checked where used)
+    bounds = {"gain_drift": (-1.0, 1.0e3, "a relative sensitivity change, > -1 (the gain "
+                             "stays positive)"),
+              "clock_jump": (-1.0e6, 1.0e6, "s, |step| <= 1e6")}
+    for i, (k, a) in enumerate(zip(v["faults.kinds"], v["faults.amplitudes"])):
+        if k in bounds:
+            lo, hi, what = bounds[k]
+            if not (lo < a <= hi if k == "gain_drift" else lo <= a <= hi):
+                raise ConfigError("faults.amplitudes[%d] = %r for a %s: must be %s"
+                                  % (i, a, k, what))

@@ -135,7 +135,8 @@ INSTRUMENT_PRESETS = ("ideal", "geophone_4.5hz", "geophone_10hz", "accelerometer
 DIGITISER_RATES = (250.0, 500.0, 1000.0, 2000.0)
 VEHICLE_PRESETS = ("passenger", "freight")
 ANALYSER_INPUTS = ("auto", "ideal", "sensors")
-FAULT_KINDS = ("dropout", "spike", "dead", "stuck", "hum", "polarity", "misorientation")
+FAULT_KINDS = ("dropout", "spike", "dead", "stuck", "hum", "polarity", "misorientation",
+               "clock_jump", "gain_drift")
 
 
 def _iso_utc(v):
@@ -538,7 +539,9 @@ PARAMETERS: Tuple[Param, ...] = (
     _p("faults.durations", "double[]", [], "s", "duration of each fault",
        _positive, "> 0"),
     _p("faults.amplitudes", "double[]", [], "",
-       "spike: fraction of full scale; hum: V; misorientation: degrees; others: unused",
+       "spike: fraction of full scale; hum: V; misorientation: degrees; clock_jump: s (the "
+       "step of the recorder's clock); gain_drift: relative sensitivity change at the "
+       "window's end; others: unused",
        _finite, "finite"),
 )
 

@@ -35,8 +35,9 @@ from ``railvib_ros.instruments``.
 
 from .digitiser import (FIR_ATTENUATION, FIR_PASS, FIR_STOP, SUPPORTED_RATES, Channel,
                         Digitised, Digitiser, DigitiserStream, decimation_fir)
-from .faults import (FAULT_KINDS, CountFaults, Fault, apply_count_faults, apply_ground_faults,
-                     apply_volt_faults)
+from .faults import (ADC_DYNAMIC_RANGE, FAULT_KINDS, FAULT_UNITS, CountFaults, Fault,
+                     adc_noise_counts, apply_count_faults, apply_ground_faults,
+                     apply_volt_faults, clock_steps)
 from .health import CLIP_HOLD, ChannelHealth, ChannelStatus
 from .noise import NOISE_FRAME, SITE_NOISE, NoiseSource, noise_from_psd, site_noise_psd
 from .response import (FIRStage, GainStage, PolesZerosStage, Response, cosine_taper,
@@ -52,5 +53,6 @@ __all__ = [
     "apply_volt_faults", "apply_count_faults", "DigitiserStream", "NoiseSource",
     "CountFaults", "correction_sos", "G_N", "NOISE_FRAME", "FIR_PASS", "FIR_STOP",
     "FIR_ATTENUATION", "ChannelHealth", "ChannelStatus", "CLIP_HOLD", "remove_response",
-    "cosine_taper", "frequency_taper",
+    "cosine_taper", "frequency_taper", "ADC_DYNAMIC_RANGE", "FAULT_UNITS", "adc_noise_counts",
+    "clock_steps",
 ]
