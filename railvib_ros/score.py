@@ -115,6 +115,7 @@ def read_truth(truth_dir):
             value = row.get(VALUE) or ""
             labels.append(Label(row["kind"], row["station"], a, b,
                                 float(value) if value else math.nan))
+    labels += _exceedance_labels(d / "truth.csv")
     labels = sorted(set(labels), key=lambda x: (x.kind, x.station, x.start, x.end))
     from railvib_ros.io.seismo import require_obspy
     obspy = require_obspy()
@@ -124,6 +125,34 @@ def read_truth(truth_dir):
     extent = (min(tr.stats.starttime.timestamp for tr in st),
               max(tr.stats.endtime.timestamp for tr in st))
     return labels, extent
+
+
+#: truth.csv's columns read as facts of a kind with a value (:mod:`railvib_ros.exceedance`)
+ASSESSED = {"kb_fmax": "kb_fmax", "ppv": "ppv_m_s", "vdb": "vdb"}
+
+
+def _exceedance_labels(path):
+    """The facts of ``truth.csv`` (absent: none): per train and receiver ``kb_fmax``, ``ppv``
+    (m/s) and ``vdb`` with their values, and ``exceedance`` (value: the alarm level, 1 WARN,
+    2 ERROR) where the level reached is WARN or above."""
+    if not path.is_file():
+        return []
+    out = []
+    with open(path, newline="", encoding="utf-8") as f:
+        for n, row in enumerate(csv.DictReader(f), start=2):
+            a, b = _time(row.get("start", "")), _time(row.get("end", ""))
+            try:
+                level = int(row["level"])
+                vals = {k: float(row[c]) for k, c in ASSESSED.items()}
+            except (KeyError, TypeError, ValueError):
+                raise ScoreError(f"{path}: row {n}: level, kb_fmax, ppv_m_s and vdb must be "
+                                 "numbers") from None
+            if a is None or b is None:
+                raise ScoreError(f"{path}: row {n}: start/end not ISO 8601 times")
+            out += [Label(k, row["station"], a, b, v) for k, v in vals.items()]
+            if level >= 1:
+                out.append(Label("exceedance", row["station"], a, b, float(level)))
+    return out
 
 
 def read_detections(path, kinds, extent, tolerances=None):
@@ -442,7 +471,8 @@ def main(argv=None):
         return fail(prog, out_dir_error("--out", opts.out))
     try:
         truth, extent = read_truth(opts.truth_dir)
-        kinds = set(TOLERANCES) | set(FAULT_KINDS) | {x.kind for x in truth}
+        kinds = (set(TOLERANCES) | set(FAULT_KINDS) | set(ASSESSED) | {"exceedance"}
+                 | {x.kind for x in truth})
         if opts.baseline:
             dets = baseline_trains(opts.truth_dir)
             truth = [x for x in truth if x.kind == "train"]

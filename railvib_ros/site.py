@@ -127,39 +127,71 @@ class SiteRecord:
     train_events: tuple = ()
 
     def events(self):
-        """Yield event rows: ``kind, start, end, station, vehicle, speed_m_s`` (ISO UTC).
+        """Yield event rows (:data:`railvib_ros.io.seismo.EVENT_COLUMNS`, times ISO UTC).
 
-        One ``train`` row per train and station, from its first to its last force sample
-        (the train on the modelled track). One ``impact`` row per impact of a train's wheel
-        defects and station (:attr:`train_events`): ``start`` when the defect's centre is
-        at the contact (``Event.time``), ``end`` at the peak contact force (``peak_time``,
-        ``start`` if unknown), both shifted by the train's start. Train and impact rows are
-        in site time (the time base of ``truth.mseed``, and of ``data.mseed`` for a
-        recorder without clock error). ``clipped`` rows: runs of samples at the ADC's full
-        scale (recorder time, the miniSEED time base of ``data.mseed``).
+        ``kind, start, end, station, vehicle, speed_m_s, channel, amplitude, unit, detail``,
+        one row per channel (``channel`` its SEED id). One ``train`` row per train, from its
+        first to its last force sample (the train on the modelled track). One ``impact``
+        row per impact of a train's wheel defects (:attr:`train_events`): ``start`` when the
+        defect's centre is at the contact (``Event.time``), ``end`` at the peak contact
+        force (``peak_time``, ``start`` if unknown), both shifted by the train's start.
+        Train and impact rows are in site time (the time base of ``truth.mseed``, and of
+        ``data.mseed`` for a recorder without clock error). ``clipped`` rows: runs of
+        samples at the ADC's full scale (recorder time, the miniSEED time base of
+        ``data.mseed``). A row per injected fault (:attr:`faults`, kind
+        :data:`instruments.FAULT_KINDS`), its window in site time, ``amplitude`` in
+        ``unit`` (:attr:`instruments.Fault.unit`; empty for the kinds without) and a
+        ``detail``: hum's frequency, the count a stuck channel holds, a dead channel's
+        noise rms.
         """
+        blank = {"vehicle": "", "speed_m_s": "", "amplitude": "", "unit": "", "detail": ""}
         evs = self.train_events or ((),) * len(self.trains)
         for tr, end, impacts in zip(self.trains, self.train_ends, evs):
             for ch in self.channels:
-                yield {"kind": "train", "start": iso_time(self.start_time, tr.time),
+                yield {**blank, "kind": "train", "start": iso_time(self.start_time, tr.time),
                        "end": iso_time(self.start_time, end), "station": ch.station,
-                       "vehicle": tr.vehicle, "speed_m_s": "%.3f" % tr.speed}
+                       "vehicle": tr.vehicle, "speed_m_s": "%.3f" % tr.speed,
+                       "channel": ch.seed_id}
             for ev in impacts:
                 stop = ev.peak_time if np.isfinite(ev.peak_time) else ev.time
                 for ch in self.channels:
-                    yield {"kind": "impact", "start": iso_time(self.start_time,
-                                                               tr.time + ev.time),
+                    yield {**blank, "kind": "impact",
+                           "start": iso_time(self.start_time, tr.time + ev.time),
                            "end": iso_time(self.start_time, tr.time + max(stop, ev.time)),
                            "station": ch.station, "vehicle": tr.vehicle,
-                           "speed_m_s": "%.3f" % tr.speed}
+                           "speed_m_s": "%.3f" % tr.speed, "channel": ch.seed_id}
         d = self.digitised
         for c, ch in enumerate(self.channels):
+            stamps = d.clock_times + ins.clock_steps(self.faults, d.true_times, c)
             m = np.concatenate([[False], d.clipped[:, c], [False]]).astype(np.int8)
             edges = np.diff(m)
             for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
-                yield {"kind": "clipped", "start": iso_time(self.start_time, d.clock_times[a]),
-                       "end": iso_time(self.start_time, d.clock_times[b - 1]),
-                       "station": ch.station, "vehicle": "", "speed_m_s": ""}
+                yield {**blank, "kind": "clipped",
+                       "start": iso_time(self.start_time, stamps[a]),
+                       "end": iso_time(self.start_time, stamps[b - 1]),
+                       "station": ch.station, "channel": ch.seed_id}
+        for ft in self.faults:
+            yield self._fault_row(ft)
+
+    def _fault_row(self, ft):
+        """The events.csv row of one injected fault (see :meth:`events`)."""
+        ch = self.channels[ft.channel]
+        detail = ""
+        if ft.kind == "hum":
+            detail = f"frequency {ft.frequency:g} Hz"
+        elif ft.kind == "dead":
+            rms = ins.adc_noise_counts(ch.digitiser.max_count)
+            detail = f"the recorder's own noise: white, {rms:.3g} counts rms"
+        elif ft.kind == "stuck":
+            d = self.digitised
+            idx = np.flatnonzero(ft.mask(d.true_times))
+            if idx.size:
+                detail = f"holds {int(d.counts[idx[0], ft.channel])} counts"
+        return {"kind": ft.kind, "start": iso_time(self.start_time, ft.start),
+                "end": iso_time(self.start_time, ft.start + ft.duration),
+                "station": ch.station, "vehicle": "", "speed_m_s": "",
+                "channel": ch.seed_id, "amplitude": "%.9g" % ft.amplitude if ft.unit else "",
+                "unit": ft.unit, "detail": detail}
 
 
 def iso_time(start, seconds):
@@ -233,21 +265,24 @@ def site_faults(scenario):
 
     A fault of a receiver acts on each of its channels (:func:`site_channels` order); a fault
     naming a station (``site.stations``, not a receiver name) on every channel of each of
-    its receivers, e.g. a recorder's dropout.
+    its receivers, e.g. a recorder's dropout. A ``clock_jump`` acts on the recorder's one
+    clock: on every channel of the station of the receiver it names.
     """
     v = scenario.values
     names = list(scenario.receivers.names)
     n_c = len(tuple(getattr(scenario.receivers, "components", ("z",))))
     stations = list(v["site.stations"]) or ["S%02d" % i for i in range(len(names))]
 
-    def receivers(target):
+    def receivers(kind, target):
         if target in names:
-            return [names.index(target)]
+            if kind != "clock_jump":
+                return [names.index(target)]
+            target = stations[names.index(target)]
         return [j for j, s in enumerate(stations) if s == target]
 
     return tuple(ins.Fault(k, j * n_c + c, s, d, a) for k, r, s, d, a in zip(
         v["faults.kinds"], v["faults.receivers"], v["faults.starts"], v["faults.durations"],
-        v["faults.amplitudes"]) for j in receivers(r) for c in range(n_c))
+        v["faults.amplitudes"]) for j in receivers(k, r) for c in range(n_c))
 
 
 def triaxial_frames(channels):

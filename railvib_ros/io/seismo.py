@@ -19,7 +19,35 @@ Files (:func:`write_site`):
   (degrees clockwise from north) and dip (degrees down from the horizontal, SEED: −90 =
   vertical up, the Z channel; 0 = horizontal) and the full response; the three channels of
   a triaxial sensor in one station;
-* ``events.csv``: ``kind,start,end,station,vehicle,speed_m_s`` (ISO 8601 UTC).
+* ``truth.csv``: per train and receiver the standards' assessment of the ground truth
+  (:mod:`railvib_ros.exceedance`: KB_Fmax, PPV and its frequency, VdB, the alarm level);
+* ``events.csv``: the ground truth, a row per fact and channel, columns
+  :data:`EVENT_COLUMNS` (the first six as before: old readers keep working):
+
+  ``kind``
+      ``train``, ``impact``, ``clipped`` or a fault kind
+      (:data:`railvib_ros.instruments.FAULT_KINDS`: ``dropout``, ``spike``, ``dead``,
+      ``stuck``, ``hum``, ``polarity``, ``misorientation``, ``clock_jump``, ``gain_drift``);
+  ``start``, ``end``
+      ISO 8601 UTC, µs; site (true) time, except ``clipped`` rows: the recorder's stamps;
+  ``station``
+      station code; ``vehicle``, ``speed_m_s``: the train's (train and impact rows);
+  ``channel``
+      SEED id ``NET.STA.LOC.CHA`` of the channel the row is about;
+  ``amplitude``, ``unit``
+      a fault's amplitude and its unit (``fraction of full scale`` spike, ``V`` hum,
+      ``deg`` misorientation, ``s`` clock_jump, ``relative`` gain_drift); empty otherwise;
+  ``detail``
+      free text: hum's frequency, the count a stuck channel holds, a dead one's noise.
+
+miniSEED quality flags of ``data.mseed`` (what the recorder knows; fixed header, per
+record, :func:`data_flags` per trace, read back by ``obspy.io.mseed.util.get_flags``): *amplifier
+saturation* and *digitizer clipping* on the records holding a clipped sample; *missing/padded
+data present* on the records either side of a dropout; *clock locked* on every record but
+those while a clock fault (``clock_jump``) acts; blockette 1001's *timing quality* per trace
+(:func:`timing_quality`: 100 while locked). A constant clock offset or drift
+(``digitiser.clock_offset``, ``drift_ppm``) is an error the recorder does not know of: it
+leaves the flags alone (a monitor has to find it).
 """
 
 from __future__ import annotations
@@ -31,7 +59,12 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["require_obspy", "inventory", "data_stream", "truth_stream", "write_site",
-           "response_from_message", "write_live"]
+           "response_from_message", "write_live", "EVENT_COLUMNS", "data_flags",
+           "timing_quality"]
+
+#: the columns of events.csv, in order (the module's description)
+EVENT_COLUMNS = ("kind", "start", "end", "station", "vehicle", "speed_m_s", "channel",
+                 "amplitude", "unit", "detail")
 
 
 def require_obspy():
@@ -211,22 +244,117 @@ def _runs(mask):
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
+def timing_quality(error):
+    """Return blockette 1001's timing quality (0 ... 100 %) of a clock ``error`` s off.
+
+    SEED leaves the scale to the vendor; here 100 − 20·lg(|error|/1 µs), within [0, 100]:
+    100 within a µs (a locked GPS clock), 40 at 1 ms, 0 from 0.1 s.
+    """
+    e = max(abs(float(error)), 1e-6)
+    return int(round(min(100.0, max(0.0, 100.0 - 20.0 * np.log10(e / 1e-6)))))
+
+
+def _stamps(record, c):
+    """The recorder's stamps of channel ``c``: its clock plus the clock jumps acting."""
+    from railvib_ros import instruments as ins
+    d = record.digitised
+    return d.clock_times + ins.clock_steps(record.faults, d.true_times, c)
+
+
+def _clock_faults(record, c):
+    """(n,) bool: a clock fault acts on channel ``c``'s recorder at each sample."""
+    d = record.digitised
+    m = np.zeros(d.true_times.shape, dtype=bool)
+    for ft in record.faults:
+        if ft.stage == "clock" and ft.channel == c:
+            m |= ft.mask(d.true_times)
+    return m
+
+
 def data_stream(record):
-    """Return the ObsPy ``Stream`` of counts: one trace per contiguous run of samples."""
+    """Return the ObsPy ``Stream`` of counts: one trace per contiguous run of samples.
+
+    A run ends at a dropout and where a clock fault starts or ends (the stamps step);
+    each trace's ``stats.mseed.blkt1001.timing_quality`` is :func:`timing_quality` of the
+    clock jump acting on it (100 without).
+    """
     require_obspy()
     from obspy import Stream, Trace, UTCDateTime
+    from obspy.core import AttribDict
     start = UTCDateTime(record.start_time)
     d = record.digitised
     st = Stream()
     for c, ch in enumerate(record.channels):
-        for a, b in _runs(record.valid[:, c]):
-            tr = Trace(np.ascontiguousarray(d.counts[a:b, c], dtype=np.int32))
-            tr.stats.network, tr.stats.station = ch.network, ch.station
-            tr.stats.location, tr.stats.channel = ch.location, ch.channel
-            tr.stats.sampling_rate = d.fs
-            tr.stats.starttime = start + float(d.clock_times[a])
-            st.append(tr)
+        from railvib_ros import instruments as ins
+        step = ins.clock_steps(record.faults, d.true_times, c)   # exact: no round-off
+        stamps, unlocked = d.clock_times + step, _clock_faults(record, c)
+        for a0, b0 in _runs(record.valid[:, c]):
+            cut = np.flatnonzero((np.diff(step[a0:b0]) != 0)
+                                 | (np.diff(unlocked[a0:b0]) != 0)) + 1 + a0
+            for a, b in zip([a0, *cut], [*cut, b0]):
+                tr = Trace(np.ascontiguousarray(d.counts[a:b, c], dtype=np.int32))
+                tr.stats.network, tr.stats.station = ch.network, ch.station
+                tr.stats.location, tr.stats.channel = ch.location, ch.channel
+                tr.stats.sampling_rate = d.fs
+                tr.stats.starttime = start + float(stamps[a])
+                tq = timing_quality(step[a]) if unlocked[a] else 100
+                tr.stats.mseed = AttribDict(blkt1001=AttribDict(timing_quality=tq))
+                tr.stats.railvib_samples = (c, int(a), int(b))    # for _write_data
+                st.append(tr)
     return st
+
+
+def data_flags(record, c, a, b):
+    """Return the fixed-header flags of samples [a, b) of channel ``c`` (one trace).
+
+    In ``obspy.io.mseed.util.set_flags_in_fixed_headers``' form, windows in the
+    recorder's stamps (UTCDateTime); a record overlapping a window gets the flag:
+    ``data_qual_flags`` ``amplifier_sat_detected`` and ``digitizer_clipping_detected`` over
+    the runs of clipped samples (runs within 1 s joined), ``missing_padded_data_present`` on
+    the last sample before and the first after a dropout; ``io_clock_flags``
+    ``clock_locked`` unless a clock fault acts (a trace never straddles one's edge).
+    """
+    from obspy import UTCDateTime
+    t0 = UTCDateTime(record.start_time)
+    d = record.digitised
+    stamps = _stamps(record, c)
+
+    def at(i):
+        return t0 + float(stamps[i])
+    clip = []
+    for i, j in _runs(d.clipped[a:b, c]):
+        if clip and stamps[a + i] - float(clip[-1][1] - t0) <= 1.0:
+            clip[-1][1] = at(a + j - 1)
+        else:
+            clip.append([at(a + i), at(a + j - 1)])
+    clip = [tuple(x) for x in clip]
+    valid = record.valid[:, c]
+    padded = [(at(i), at(i)) for i in (a, b - 1)
+              if (i == a and a > 0 and not valid[a - 1])
+              or (i == b - 1 and b < valid.size and not valid[b])]
+    qual = {}
+    if clip:
+        qual = {"amplifier_sat_detected": {"DURATION": clip},
+                "digitizer_clipping_detected": {"DURATION": clip}}
+    if padded:
+        qual["missing_padded_data_present"] = {"DURATION": padded}
+    flags = {"io_clock_flags": {"clock_locked": not bool(_clock_faults(record, c)[a])}}
+    if qual:
+        flags["data_qual_flags"] = qual
+    return flags
+
+
+def _write_data(record, path, tmp):
+    """Write data.mseed (Steim-2, 4096-byte records) with each trace's quality flags."""
+    from obspy.io.mseed.util import set_flags_in_fixed_headers
+    part = Path(tmp) / "trace.mseed"
+    with open(path, "wb") as out:
+        for tr in data_stream(record):
+            c, a, b = tr.stats.pop("railvib_samples")
+            tr.write(str(part), format="MSEED", encoding="STEIM2", reclen=4096)
+            set_flags_in_fixed_headers(str(part), {"...": data_flags(record, c, a, b)})
+            out.write(part.read_bytes())
+    part.unlink()
 
 
 def truth_stream(record):
@@ -245,13 +373,13 @@ def truth_stream(record):
     return st
 
 
-SITE_FILES = ("data.mseed", "truth.mseed", "stations.xml", "events.csv")
+SITE_FILES = ("data.mseed", "truth.mseed", "stations.xml", "events.csv", "truth.csv")
 
 
 def write_site(record, out_dir):
-    """Write data.mseed, truth.mseed, stations.xml and events.csv; return their paths.
+    """Write data.mseed, truth.mseed, stations.xml, events.csv, truth.csv; return their paths.
 
-    All four are written into a temporary directory inside ``out_dir`` first; only when
+    All five are written into a temporary directory inside ``out_dir`` first; only when
     every one is complete are the old ones removed and the new ones renamed into place. A
     run killed while writing leaves the old set as it was (and a hidden ``.railvib_site-*``
     directory), never a new data.mseed beside the old truth.
@@ -264,16 +392,20 @@ def write_site(record, out_dir):
     tmp = Path(tempfile.mkdtemp(prefix=".railvib_site-", dir=out))
     try:
         new = [tmp / name for name in SITE_FILES]
-        data_stream(record).write(str(new[0]), format="MSEED", encoding="STEIM2",
-                                  reclen=4096)
+        _write_data(record, new[0], tmp)
         truth_stream(record).write(str(new[1]), format="MSEED", encoding="FLOAT64",
                                    reclen=4096)
         inventory(record).write(str(new[2]), format="STATIONXML", validate=False)
         with open(new[3], "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=["kind", "start", "end", "station", "vehicle",
-                                              "speed_m_s"])
+            w = csv.DictWriter(f, fieldnames=list(EVENT_COLUMNS))
             w.writeheader()
             for row in record.events():
+                w.writerow(row)
+        from railvib_ros.exceedance import TRUTH_COLUMNS, train_assessments
+        with open(new[4], "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=list(TRUTH_COLUMNS))
+            w.writeheader()
+            for row in train_assessments(record):
                 w.writerow(row)
         paths = [out / name for name in SITE_FILES]
         for p in paths:                       # the old set goes only now, all of it
