@@ -132,9 +132,12 @@ ASSESSED = {"kb_fmax": "kb_fmax", "ppv": "ppv_m_s", "vdb": "vdb"}
 
 
 def _exceedance_labels(path):
-    """The facts of ``truth.csv`` (absent: none): per train and receiver ``kb_fmax``, ``ppv``
-    (m/s) and ``vdb`` with their values, and ``exceedance`` (value: the alarm level, 1 WARN,
-    2 ERROR) where the level reached is WARN or above."""
+    """Return the facts of ``truth.csv`` (none if absent).
+
+    Per train and receiver ``kb_fmax``, ``ppv`` (m/s) and ``vdb`` with their values, and
+    ``exceedance`` (value: the alarm level, 1 WARN, 2 ERROR) where the level reached is WARN
+    or above.
+    """
     if not path.is_file():
         return []
     out = []

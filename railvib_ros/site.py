@@ -174,7 +174,7 @@ class SiteRecord:
             yield self._fault_row(ft)
 
     def _fault_row(self, ft):
-        """The events.csv row of one injected fault (see :meth:`events`)."""
+        """Return the events.csv row of one injected fault (see :meth:`events`)."""
         ch = self.channels[ft.channel]
         detail = ""
         if ft.kind == "hum":

@@ -5,6 +5,7 @@ test run's ROS domain, a listening probe here; the
 reference is :func:`railvib_ros.site.run_site` of the same scenario (the offline files).
 """
 
+import datetime
 import shutil
 import subprocess
 import sys
@@ -76,7 +77,8 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
     from railvib_ros import site
     from railvib_ros.config import load_scenario
     from diagnostic_msgs.msg import DiagnosticArray
-    from railvib_ros.msg import GeophoneArray, PassBy, SensorInfo, SensorRaw, TrackEvent
+    from railvib_ros.msg import (GeophoneArray, PassBy, SensorFaults, SensorInfo, SensorRaw,
+                                 TrackEvent)
     # two trains: the first is computed before the stream starts, the second (with a
     # 50 mm wheel flat: impacts) by the world's worker process
     over = {"site.duration": 30.0, "traffic.times": [5.0, 18.0],
@@ -90,10 +92,12 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
     params.write_text(scn.to_yaml())
     lis = Listener({"sensors/raw": SensorRaw, "sensors/info": SensorInfo,
                     "sensors/velocity": GeophoneArray, "pass_by": PassBy,
-                    "events": TrackEvent, "/diagnostics": DiagnosticArray})
+                    "events": TrackEvent, "/diagnostics": DiagnosticArray,
+                    "sensors/faults": SensorFaults})
     try:
         out = _launch_site(params, ros_env)
         lis.wait_for(lambda: len(lis.msgs["sensors/info"]) >= 3, 10.0, "sensors/info")
+        lis.wait_for(lambda: len(lis.msgs["sensors/faults"]) >= 3, 10.0, "sensors/faults")
     finally:
         lis.close()
     assert "3 station(s) (S00, S01, S03)" in out
@@ -118,6 +122,41 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
     _check_announcements(ref, next(iter(infos.values())), lis.msgs["pass_by"],
                          lis.msgs["events"])
     _check_health(ref, lis.msgs["/diagnostics"])
+    _check_faults(ref, next(iter(infos.values())), lis.msgs["sensors/faults"])
+
+
+def _check_faults(ref, info, msgs):
+    """Each station's sensors/faults carries events.csv's fault rows of its channels.
+
+    Against the rows railvib_site writes (``SiteRecord.events``, ISO text to the µs): kind,
+    SEED id, start and end (site time 0 = the sensors/info stamp), amplitude and unit.
+    """
+    from railvib_ros.instruments import FAULT_KINDS
+    t0 = info.header.stamp.sec + 1e-9 * info.header.stamp.nanosec
+
+    def iso(t):
+        return datetime.datetime.fromtimestamp(t, datetime.timezone.utc).strftime(
+            "%Y-%m-%dT%H:%M:%S.%fZ")
+    rows = sorted((r["kind"], r["channel"], r["start"], r["end"], r["amplitude"], r["unit"])
+                  for r in ref.events() if r["kind"] in FAULT_KINDS)
+    got = []
+    by_station = {m.station: m for m in msgs}
+    assert sorted(by_station) == ["S00", "S01", "S03"]
+    for sta, m in by_station.items():
+        for f in m.faults:
+            assert f.channel_id.split(".")[1] == sta
+            a = f.start.sec + 1e-9 * f.start.nanosec - t0
+            b = f.end.sec + 1e-9 * f.end.nanosec - t0
+            got.append((f.kind, f.channel_id, iso(round(ref_epoch(ref) + a, 6)),
+                        iso(round(ref_epoch(ref) + b, 6)),
+                        "%.9g" % f.amplitude if f.unit else "", f.unit))
+    assert sorted(got) == rows and len(rows) >= len(FAULT_KINDS)
+
+
+def ref_epoch(ref):
+    """Site time 0 of the offline record, s since the epoch."""
+    return datetime.datetime.fromisoformat(ref.start_time[:-1]).replace(
+        tzinfo=datetime.timezone.utc).timestamp()
 
 
 def _check_health(ref, arrays):

@@ -245,7 +245,7 @@ class CountFaults:
         self._frame = (None, None)
 
     def _noise(self, j, n):
-        """The dead-channel noise of fault ``j`` at absolute output indices ``n``, counts."""
+        """Return the dead-channel noise of fault ``j`` at output indices ``n``, counts."""
         out = np.empty(n.size)
         frames = n // _DEAD_FRAME
         for fr in np.unique(frames):

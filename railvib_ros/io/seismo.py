@@ -255,14 +255,14 @@ def timing_quality(error):
 
 
 def _stamps(record, c):
-    """The recorder's stamps of channel ``c``: its clock plus the clock jumps acting."""
+    """Return the recorder's stamps of channel ``c``: its clock plus the clock jumps acting."""
     from railvib_ros import instruments as ins
     d = record.digitised
     return d.clock_times + ins.clock_steps(record.faults, d.true_times, c)
 
 
 def _clock_faults(record, c):
-    """(n,) bool: a clock fault acts on channel ``c``'s recorder at each sample."""
+    """Return (n,) bool: whether a clock fault acts on channel ``c``'s recorder."""
     d = record.digitised
     m = np.zeros(d.true_times.shape, dtype=bool)
     for ft in record.faults:

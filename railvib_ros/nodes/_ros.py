@@ -79,6 +79,7 @@ QOS = {
     "sensors/velocity": _qos(1000),
     # one writer per station: a reader of depth 1 would keep only the latest station's
     "sensors/info": _qos(100, transient_local=True),
+    "sensors/faults": _qos(100, transient_local=True),
     "site/clock": _qos(1, transient_local=True),
 }
 

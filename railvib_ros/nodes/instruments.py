@@ -13,9 +13,14 @@ Publishes
   ``sensors/info`` (railvib_ros/SensorInfo, reliable, transient local): once the site
   clock is known (stamp: site time 0), the response of each of its channels (poles,
   zeros, gains, FIR, sensitivity, rate, orientation);
+  ``sensors/faults`` (railvib_ros/SensorFaults, reliable, transient local): once, with
+  ``sensors/info``, the faults injected into its channels (kind, SEED id, window in site
+  time, amplitude and unit, hum's frequency): events.csv's fault rows, the truth a
+  sensor-health monitor is scored against;
   ``sensors/raw`` (railvib_ros/SensorRaw, reliable, depth 1000): its digitiser counts,
   one block per world block, numbered from 0 by this station (``sequence``,
-  ``first_sample``), stamped by the recorder's own clock (offset, drift, packet jitter);
+  ``first_sample``), stamped by the recorder's own clock (offset, drift, packet jitter, a
+  clock jump acting at the block's first sample);
   published as soon as the world's block is in (it is not early: the world publishes at
   the time of its last sample, and the FIR delays the recorder's samples);
   ``sensors/velocity`` (railvib_ros/GeophoneArray, window "instrument-corrected"): the
@@ -38,7 +43,8 @@ import numpy as np
 from rclpy.duration import Duration
 
 from railvib_ros import config, stream
-from railvib_ros.msg import ChannelResponse, GeophoneArray, SensorInfo, SensorRaw
+from railvib_ros.msg import (ChannelResponse, GeophoneArray, InstrumentFault, SensorFaults,
+                             SensorInfo, SensorRaw)
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario,
                                     diagnostic_status, fill, read, run, stamp_from_ns)
 from railvib_ros.nodes._site_world import wait_for_site_clock
@@ -85,6 +91,8 @@ class Instruments(Node):
             "blocks_in", "blocks_published", "blocks_missing", "world_gaps",
             "samples_lost", "dropped_malformed", "dropped_old")
         self.pub_info = self.create_publisher(SensorInfo, "sensors/info", QOS["sensors/info"])
+        self.pub_faults = self.create_publisher(SensorFaults, "sensors/faults",
+                                                QOS["sensors/faults"])
         self.pub_raw = self.create_publisher(SensorRaw, "sensors/raw", QOS["sensors/raw"])
         self.pub_vel = self.create_publisher(GeophoneArray, "sensors/velocity",
                                              QOS["sensors/velocity"])
@@ -150,6 +158,24 @@ class Instruments(Node):
             r.azimuth, r.dip = float(c.azimuth), float(c.dip)   # SEED: from north, down
             msg.channels.append(r)
         self.pub_info.publish(msg)
+        self._publish_faults()
+
+    def _publish_faults(self):
+        """sensors/faults: the faults of this station's channels (stamp: site time 0)."""
+        msg = SensorFaults()
+        msg.header.stamp = stamp_from_ns(self.epoch_ns)
+        msg.header.frame_id = "track"
+        msg.station, msg.config_digest = self.station, self.scenario.digest
+        for ft in self.recorder.faults:     # channel: this recorder's column
+            f = InstrumentFault()
+            f.kind, f.channel_id = ft.kind, self.ids[ft.channel]
+            f.start = stamp_from_ns(self.epoch_ns + int(round(ft.start * 1e9)))
+            f.end = stamp_from_ns(self.epoch_ns + int(round((ft.start + ft.duration) * 1e9)))
+            f.amplitude = float(ft.amplitude) if ft.unit else 0.0
+            f.unit = ft.unit
+            f.frequency = float(ft.frequency) if ft.kind == "hum" else 0.0
+            msg.faults.append(f)
+        self.pub_faults.publish(msg)
 
     # ------------------------------------------------------------------ intake
     def _on_clock(self, epoch_ns, wall_epoch_ns):
@@ -233,6 +259,7 @@ class Instruments(Node):
     def _send(self, blk, lost):
         """Publish a recorded block (samples from a lost world block: missing)."""
         from scipy import signal
+        from railvib_ros import instruments as ins
         d = blk.digitised
         n = d.counts.shape[0]
         if n == 0:
@@ -252,6 +279,8 @@ class Instruments(Node):
             self.counters.inc("blocks_missing")      # a sequence gap: nothing delivered
             return
         t_stamp = self.channels[0].digitiser.packet_stamps(d.clock_times, n, self.rng)[0]
+        # the recorder's one clock: a clock jump acting at the block's first sample
+        t_stamp += float(ins.clock_steps(self.recorder.faults, d.true_times[:1], 0)[0])
         msg = SensorRaw()
         msg.header.stamp = stamp_from_ns(self.epoch_ns + int(round(t_stamp * 1e9)))
         msg.header.frame_id = "track"

@@ -54,6 +54,7 @@ _TYPES = {
     "sensors/raw": "railvib_ros/msg/SensorRaw",
     "sensors/velocity": "railvib_ros/msg/GeophoneArray",
     "sensors/info": "railvib_ros/msg/SensorInfo",
+    "sensors/faults": "railvib_ros/msg/SensorFaults",
     "assessment": "railvib_ros/msg/Assessment",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
