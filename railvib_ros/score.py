@@ -26,10 +26,12 @@ import numpy as np
 
 __all__ = ["TOLERANCES", "DEFAULT_TOLERANCE", "Label", "KindScore", "ScoreError",
            "read_truth", "read_detections", "match", "score", "write_report",
-           "baseline_trains", "write_detections", "main"]
+           "baseline_trains", "baseline_wheel_flats", "baseline_health", "baseline",
+           "BASELINE_KINDS", "write_detections", "main"]
 
 #: s each side of a truth interval within which a detection may still overlap it
-TOLERANCES = {"train": 2.0, "impact": 0.05, "clipped": 0.1}
+TOLERANCES = {"train": 2.0, "impact": 0.05, "clipped": 0.1, "spike": 0.01, "stuck": 0.1,
+              "dead": 10.0, "hum": 10.0, "polarity": 2.0}
 #: tolerance of a kind not in :data:`TOLERANCES`, s
 DEFAULT_TOLERANCE = 1.0
 #: columns a detections CSV must have, and the optional one
@@ -418,6 +420,242 @@ def baseline_trains(truth_dir, sta=1.0, lta=20.0, on=4.0, off=1.5, band=(5.0, 10
     return out
 
 
+def _channels(truth_dir):
+    """Return ``{station: [(seed id, counts trace, …)]}`` of data.mseed, vertical first."""
+    from railvib_ros.io.seismo import require_obspy
+    obspy = require_obspy()
+    st = obspy.read(str(Path(truth_dir) / "data.mseed"))
+    out = {}
+    for tr in st:
+        out.setdefault(tr.stats.station, []).append(tr)
+    return out
+
+
+def _merge(times, gap, station, kind, pad=0.0):
+    """Return one Label per cluster of ``times`` (s) closer than ``gap`` s."""
+    out = []
+    for t in sorted(times):
+        if out and t - out[-1][1] <= gap:
+            out[-1][1] = t
+        else:
+            out.append([t, t])
+    return [Label(kind, station, a - pad, b + pad) for a, b in out]
+
+
+def _spans(mask, t, dt):
+    """Return (start, end) s of the True runs of ``mask`` over window starts ``t``."""
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    return [(t[a], t[b - 1] + dt) for a, b in zip(np.flatnonzero(d == 1),
+                                                 np.flatnonzero(d == -1))]
+
+
+#: channel-health baseline settings (see :func:`baseline_health`)
+FLAT_SECONDS = 0.5
+SPIKE_FACTOR = 50.0
+HUM_DB = 20.0
+HEALTH_WINDOW = 10.0
+
+
+def baseline_health(truth_dir, flat_seconds=FLAT_SECONDS, spike_factor=SPIKE_FACTOR,
+                    hum_db=HUM_DB, window=HEALTH_WINDOW, spike_floor=1.0e4):
+    """Return channel-health detections on data.mseed: flat line, spikes, 50 Hz hum, polarity.
+
+    The checks a network operator runs on each channel's counts (the baseline of the
+    sensor-health kinds):
+
+    * flat line: a run of ≥ ``flat_seconds`` s of one count (``stuck``), or ``window``-s
+      windows whose spectrum is white, the 5-50 Hz band no stronger per Hz than 150-400 Hz
+      (``dead``: a sensor's output is coloured by the site and its response, the recorder's
+      own noise is not; the first window of a run is dropped with a trace's start);
+    * spikes: samples off the median of their 5-sample neighbourhood by more than
+      ``spike_factor`` times the median of that residual over 0.2 s and 10 times their
+      neighbours' residual (a single sample, not a train's peak), and by more than
+      ``spike_floor`` counts (0.1 % of a 24-bit full scale) (``spike``); spikes
+      within ``window`` s are one detection (and left out of the spectra below);
+    * hum: the 50 Hz bin of a ``window``-s Welch spectrum ``hum_db`` dB above the median of
+      the bins 2-10 Hz either side (``hum``; windows within 3 ``window`` one detection);
+    * polarity against a neighbour: in each train the station's trigger finds
+      (:func:`baseline_trains`), the 2-10 Hz counts of each station's vertical channel
+      correlated with every other station's at the lag (±0.2 s) of largest |ρ|; a station
+      whose correlation-weighted sign is negative against the others is reversed
+      (``polarity``; needs three stations or more).
+    """
+    from scipy import signal
+    out = []
+    by_station = _channels(truth_dir)
+    for station, traces in sorted(by_station.items()):
+        for tr in traces:
+            fs, t0 = tr.stats.sampling_rate, tr.stats.starttime.timestamp
+            x = tr.data.astype(float)
+            n = x.size
+            # flat line: runs of one count
+            same = np.concatenate([[False], np.diff(x) == 0])
+            for a, b in _spans_idx(same):
+                if (b - a + 1) / fs >= flat_seconds:
+                    out.append(Label("stuck", station, t0 + (a - 1) / fs, t0 + (b - 1) / fs))
+            w = int(window * fs)
+            if n < w:
+                continue
+            # spikes: a sample off the 5-point median of its neighbourhood by more than
+            # spike_factor times the local (0.2 s) median of that residual
+            smooth = signal.medfilt(x, 5)
+            r = np.abs(x - smooth)
+            scale = _block_median(r, int(0.2 * fs))
+            # ... and a single sample: its neighbours on the median (a train's peak is not)
+            nb = np.maximum(np.concatenate([[0.0], r[:-1]]), np.concatenate([r[1:], [0.0]]))
+            spikes = np.flatnonzero((r > spike_factor * np.maximum(scale, 1.0))
+                                    & (r > 10.0 * np.maximum(nb, 1.0)) & (r > spike_floor))
+            x = x.copy()
+            x[spikes] = smooth[spikes]            # the spectra below without them
+            starts = np.arange(0, n - w + 1, w)
+            white, hum = [], []
+            for a in starts:
+                f, p = signal.welch(x[a:a + w], fs=fs, nperseg=min(w, int(4 * fs)))
+                lo = p[(f >= 5) & (f < 50)].mean()
+                hi = p[(f >= 150) & (f < min(400, 0.45 * fs))].mean()
+                white.append(np.ptp(x[a:a + w]) > 0 and lo < 3.0 * hi)
+                f, p = signal.welch(x[a:a + w], fs=fs, nperseg=w)
+                k = int(np.argmin(np.abs(f - 50.0)))
+                side = p[(np.abs(f - 50.0) >= 2) & (np.abs(f - 50.0) <= 10)]
+                hum.append(p[k] > 10 ** (hum_db / 10) * np.median(side))
+            ts = t0 + starts / fs
+            out += [Label("dead", station, a, b)
+                    for a, b in _spans(np.array(white), ts, window)]
+            # a train's own lines may hide the hum for a window or two: one hum
+            merged = []
+            for a, b in _spans(np.array(hum), ts, window):
+                if merged and a - merged[-1][1] <= 3 * window:
+                    merged[-1][1] = b
+                else:
+                    merged.append([a, b])
+            out += [Label("hum", station, a, b) for a, b in merged]
+            out += _merge([t0 + i / fs for i in spikes], window, station, "spike")
+    out += _polarity(truth_dir, by_station)
+    return out
+
+
+def _block_median(x, k):
+    """Return the median of ``x`` over blocks of ``k`` samples, per sample (piecewise)."""
+    k = max(1, int(k))
+    n = x.size
+    m = np.array([np.median(x[a:a + k]) for a in range(0, n, k)])
+    return np.repeat(m, k)[:n]
+
+
+def _spans_idx(mask):
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
+
+
+def _polarity(truth_dir, by_station, lag=0.2, band=(2.0, 10.0)):
+    """Polarity against the neighbours in each detected train (:func:`baseline_health`)."""
+    from scipy import signal
+    if len(by_station) < 3:
+        return []
+    trains = baseline_trains(truth_dir)
+    vert = {}
+    for sta, trs in by_station.items():
+        z = [t for t in trs if t.stats.channel.endswith("Z")] or trs
+        vert[sta] = z
+    out = []
+    for tr_label in trains:
+        a, b = tr_label.start, tr_label.end
+        seg = {}
+        for sta, trs in vert.items():
+            for t in trs:
+                fs, t0 = t.stats.sampling_rate, t.stats.starttime.timestamp
+                i, j = int((a - t0) * fs), int((b - t0) * fs)
+                if i >= 0 and j <= t.data.size and j - i > 4 * fs:
+                    sos = signal.butter(4, band, "bandpass", fs=fs, output="sos")
+                    seg[sta] = (signal.sosfiltfilt(sos, t.data[i:j].astype(float)), fs)
+                    break
+        sta = tr_label.station
+        if sta not in seg or len(seg) < 3:
+            continue
+        x, fs = seg[sta]
+        vote = 0.0
+        for other, (y, _) in seg.items():
+            if other == sta:
+                continue
+            m = min(x.size, y.size)
+            c = signal.correlate(x[:m], y[:m], mode="full")
+            mid = m - 1
+            k = int(lag * fs)
+            c = c[mid - k:mid + k + 1] / (np.linalg.norm(x[:m]) * np.linalg.norm(y[:m]) + 1e-30)
+            vote += c[int(np.argmax(np.abs(c)))]
+        if vote < 0:
+            out.append(Label("polarity", sta, a, b))
+    return out
+
+
+#: wheel radius the wheel-flat baseline assumes, m, and the speeds it searches, m/s
+WHEEL_RADIUS = 0.46
+FLAT_SPEEDS = (10.0, 60.0)
+
+
+def baseline_wheel_flats(truth_dir, radius=WHEEL_RADIUS, speeds=FLAT_SPEEDS, band=100.0,
+                         factor=4.0, tolerance=0.05, min_impacts=6):
+    """Return ``impact`` detections: impulses that repeat at a wheel's revolution period.
+
+    Per station, the vertical channel's counts high-passed at ``band`` Hz (the impacts'
+    broadband content above the axle passing), their envelope (|Hilbert|); peaks above
+    ``factor`` × the envelope's median over their second, 20 ms apart at least; a sequence of at least
+    ``min_impacts`` peaks whose spacings agree within ``tolerance`` (relative) and lie
+    within the revolution periods 2πR/v of ``speeds`` (R = ``radius``) is a wheel flat,
+    each of its peaks an impact.
+    """
+    from scipy import signal
+    t_lo, t_hi = 2 * math.pi * radius / speeds[1], 2 * math.pi * radius / speeds[0]
+    out = []
+    for station, traces in sorted(_channels(truth_dir).items()):
+        z = [t for t in traces if t.stats.channel.endswith("Z")] or traces
+        for tr in z:
+            fs, t0 = tr.stats.sampling_rate, tr.stats.starttime.timestamp
+            x = tr.data.astype(float)
+            if x.size < int(fs) or band >= 0.45 * fs:
+                continue
+            sos = signal.butter(4, band, "highpass", fs=fs, output="sos")
+            env = np.abs(signal.hilbert(signal.sosfilt(sos, x)))
+            # against the local (1 s) level: the train's own rumble is not an impact
+            local = _block_median(env, int(fs))
+            peaks, _ = signal.find_peaks(env / np.maximum(local, 1e-12), height=factor,
+                                         distance=int(0.02 * fs))
+            tp = peaks / fs
+            used = set()
+            for i in range(tp.size):
+                # the longest chain from peak i at a period T = t_j - t_i within the range
+                for j in range(i + 1, tp.size):
+                    period = tp[j] - tp[i]
+                    if period > t_hi:
+                        break
+                    if period < t_lo:
+                        continue
+                    chain = [i, j]
+                    while True:
+                        nxt = tp[chain[-1]] + period
+                        k = int(np.argmin(np.abs(tp - nxt)))
+                        if abs(tp[k] - nxt) > tolerance * period or k in chain:
+                            break
+                        chain.append(k)
+                    if len(chain) >= min_impacts:
+                        used.update(chain)
+                        break
+            out += [Label("impact", station, t0 + tp[k], t0 + tp[k]) for k in sorted(used)]
+    return out
+
+
+def baseline(truth_dir):
+    """Return every baseline's detections: trains, wheel-flat impacts, channel health."""
+    return baseline_trains(truth_dir) + baseline_wheel_flats(truth_dir) + \
+        baseline_health(truth_dir)
+
+
+#: the kinds the baselines detect (a truth of another kind is not scored with --baseline)
+BASELINE_KINDS = ("train", "impact", "stuck", "dead", "spike", "hum", "polarity")
+
+
 def write_detections(path, labels):
     """Write detections (or labels) as a detections CSV (``kind,station,start,end,value``)."""
     with open(path, "w", newline="", encoding="utf-8") as f:
@@ -454,9 +692,10 @@ def main(argv=None):
     p.add_argument("truth_dir", help="a railvib_site --out directory (events.csv, truth.mseed)")
     p.add_argument("detections", nargs="?", help="the monitor's detections CSV")
     p.add_argument("--baseline", action="store_true",
-                   help="score the built-in baseline instead (a classic STA/LTA train "
-                        "trigger on the corrected data.mseed: baseline_trains); its "
-                        "detections go to --out DIR/baseline_detections.csv")
+                   help="score the built-in baselines instead (a classic STA/LTA train "
+                        "trigger, a wheel-flat detector, channel-health checks: flat line, "
+                        "spikes, 50 Hz hum, polarity; on data.mseed); their detections go "
+                        "to --out DIR/baseline_detections.csv")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="write score.csv, score.md, matches.csv and timeline.png there")
     p.add_argument("--tolerance", action="append", default=[], metavar="KIND=SECONDS",
@@ -477,8 +716,8 @@ def main(argv=None):
         kinds = (set(TOLERANCES) | set(FAULT_KINDS) | set(ASSESSED) | {"exceedance"}
                  | {x.kind for x in truth})
         if opts.baseline:
-            dets = baseline_trains(opts.truth_dir)
-            truth = [x for x in truth if x.kind == "train"]
+            dets = baseline(opts.truth_dir)
+            truth = [x for x in truth if x.kind in BASELINE_KINDS]
         else:
             dets = read_detections(opts.detections, kinds, extent, tol)
     except (ScoreError, ImportError) as exc:

@@ -249,8 +249,8 @@ def test_site_stream_in_blocks_gives_the_offline_samples(rate):
         "traffic.times": [3.0],
         "traffic.wheel_flats": [], "traffic.vehicles": ["freight"], "traffic.speeds": [30.0],
         "digitiser.sample_rate": rate, "analysis.band_max": 160.0,
-        "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0],
-        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0]})
+        "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0, 3.0, 2.0],
+        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0, 4.0, 10.0]})
     whole = site.run_site(scn, 20.0)
     st = site.SiteStream(scn, 20.0)
     rng = np.random.default_rng(4)
@@ -286,8 +286,8 @@ def test_station_recorders_together_give_the_one_recorder_samples(components):
         "traffic.times": [3.0], "traffic.wheel_flats": [], "traffic.vehicles": ["freight"],
         "traffic.speeds": [30.0], "receivers.components": components,
         "site.stations": ["S00", "S01", "S01", "S03"],
-        "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0],
-        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0]})
+        "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0, 3.0, 2.0],
+        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0, 4.0, 10.0]})
     whole = site.run_site(scn, 20.0)
     world = site.SiteWorld(scn, 20.0)
     recorders = {}
@@ -358,10 +358,16 @@ def test_faults_as_recorded(faulty, tmp_path):
     t = d.true_times
     counts = d.counts.astype(float)
     # dead S02 in [300, 360): zeros;  stuck S03 in [400, 445): one value
+    # dead S02 in [300, 360): the recorder's own white noise, 2^23/(√2·10^6.5) counts rms
+    # (plus 1/12 count² of rounding), not the sensor's;  stuck S03 in [400, 445): the count
+    # delivered last before the window, held
     m = (t >= 300) & (t < 360)
-    assert (counts[m, 2] == 0).all() and np.std(counts[~m, 2]) > 0
+    rms = 2 ** 23 / (math.sqrt(2) * 10 ** 6.5)
+    assert abs(np.std(counts[m, 2]) / math.sqrt(rms ** 2 + 1 / 12) - 1) < 0.03
+    assert abs(np.mean(counts[m, 2])) < 0.1
     m = (t >= 400) & (t < 445)
-    assert np.ptp(counts[m, 3]) == 0
+    first = np.flatnonzero(m)[0]
+    assert (counts[m, 3] == counts[first - 1, 3]).all()
     # spikes on S01 in [125, 155): single samples 0.2 full scale off their neighbours
     m = (t >= 125) & (t < 155)
     big = np.abs(np.diff(counts[:, 1])) > 0.1 * ins.Digitiser().max_count
@@ -390,6 +396,184 @@ def test_faults_as_recorded(faulty, tmp_path):
     m = (t >= 214) & (t < 222)
     slope = np.dot(counts[m, 2], e2[m]) / np.dot(e2[m], e2[m])
     assert abs(slope / math.cos(math.radians(30.0)) - 1) < 0.01
+    # gain drift S00 in [100, 600), -30 % at its end: the train at 420 s is recorded x
+    # (1 - 0.3 (t - 100)/500), fitted as gain · expected with the gain's closed form. The
+    # expected counts by a cubic spline at the drifting sample times (linear interpolation
+    # attenuates the 0 m record's high frequencies by ~3 %; the spline by < 0.5 %)
+    from scipy.interpolate import CubicSpline
+    ch0 = faulty.channels[0]
+    volts = ch0.sensor.apply(faulty.truth[:, 0], fs)[0]
+    i0, i1 = 419000, 431000
+    m = (t >= 420) & (t < 430) & faulty.valid[:, 0]
+    e0 = CubicSpline(np.arange(i0, i1) / fs, volts[i0:i1])(t[m])
+    e0 *= ch0.digitiser.counts_per_volt
+    g = 1 - 0.3 * (t[m] - 100.0) / 500.0
+    slope = np.dot(counts[m, 0], g * e0) / np.dot(g * e0, g * e0)
+    assert abs(slope - 1) < 0.01
+    # clock jump S01 in [300, 360), +0.25 s: the trace of those samples starts 0.25 s after
+    # the recorder's stamp of the sample at 300 s (4 ms + 20 ppm)
+    trs = [tr for tr in st.select(station="S01")
+           if abs(tr.stats.starttime - obspy.UTCDateTime("2026-01-01T00:05:00Z")) < 1.0]
+    assert len(trs) == 1
+    want = 300.0 * (1 + 20e-6) + 0.004 + 0.25
+    assert abs((trs[0].stats.starttime - obspy.UTCDateTime("2026-01-01T00:00:00Z")) - want) \
+        < 1.5 / fs
+    assert abs(trs[0].stats.npts - 60000 * (1 + 20e-6)) <= 1   # the clock runs 20 ppm fast
+
+
+def _fault_rows_by_hand():
+    """(kind, station, start s, end s, amplitude) per fault of site_faults.yaml, by reading it.
+
+    Receivers geophone_00m ... geophone_32m are stations S00 ... S03 (one each).
+    """
+    import yaml
+    f = yaml.safe_load(open(CONFIG / "site_faults.yaml"))["/**"]["ros__parameters"]["faults"]
+    sta = {"geophone_00m": "S00", "geophone_08m": "S01", "geophone_16m": "S02",
+           "geophone_32m": "S03"}
+    return sorted((k, sta[r], s, s + d, a) for k, r, s, d, a in zip(
+        f["kinds"], f["receivers"], f["starts"], f["durations"], f["amplitudes"]))
+
+
+@pytest.fixture(scope="module")
+def faulty_dir(faulty, tmp_path_factory):
+    """The faults site written as railvib_site writes it."""
+    from railvib_ros.io import seismo
+    out = tmp_path_factory.mktemp("site_faults")
+    seismo.write_site(faulty, out)
+    return out
+
+
+def test_fault_rows_in_events_csv_by_pandas(faulty_dir):
+    """Every injected fault is a row of events.csv, read by pandas (an outside reader).
+
+    The first six columns are the old ones (old readers work); each fault's kind, station,
+    channel, window and amplitude are those of site_faults.yaml read by hand.
+    """
+    pd = pytest.importorskip("pandas")
+    ev = pd.read_csv(faulty_dir / "events.csv", keep_default_na=False)
+    assert list(ev.columns[:6]) == ["kind", "start", "end", "station", "vehicle", "speed_m_s"]
+    assert {"channel", "amplitude", "unit", "detail"} <= set(ev.columns)
+    faults = ev[ev["kind"].isin(FAULT_KINDS)]
+    t0 = pd.Timestamp("2026-01-01T00:00:00Z")
+    got = sorted((r.kind, r.station, (pd.Timestamp(r.start) - t0).total_seconds(),
+                  (pd.Timestamp(r.end) - t0).total_seconds(),
+                  float(r.amplitude) if r.amplitude != "" else 0.0)
+                 for r in faults.itertuples())
+    assert got == _fault_rows_by_hand()
+    assert set(faults["kind"]) == set(FAULT_KINDS)
+    assert all(faults["channel"] == "RV." + faults["station"] + "..HHZ")
+    units = dict(zip(faults["kind"], faults["unit"]))
+    assert units["clock_jump"] == "s" and units["gain_drift"] == "relative"
+    assert units["hum"] == "V" and units["dead"] == ""
+
+
+def _flags_per_channel(path, tmp_path):
+    """get_flags of each channel's records of a miniSEED file (split by the fixed header)."""
+    from obspy.io.mseed.util import get_flags
+    data = Path(path).read_bytes()
+    parts = {}
+    for off in range(0, len(data), 4096):
+        rec = data[off:off + 4096]
+        parts.setdefault(rec[8:13].decode().strip(), []).append(rec)
+    out = {}
+    for sta, recs in parts.items():
+        p = tmp_path / f"{sta}.mseed"
+        p.write_bytes(b"".join(recs))
+        out[sta] = get_flags(str(p))
+    return out
+
+
+def test_quality_flags_read_back_by_obspy(faulty_dir, tmp_path):
+    """The recorder's flags in data.mseed, read by obspy.io.mseed.util.get_flags.
+
+    S00's dropout: missing/padded data on the records either side of it (two); S01's clock
+    jump (0.25 s): "clock locked" cleared on its records, the others locked, and the timing
+    quality 100 − 20·lg(0.25 s/1 µs) → 0 there, 100 elsewhere; no clipping on this site.
+    """
+    flags = _flags_per_channel(faulty_dir / "data.mseed", tmp_path)
+    assert sorted(flags) == ["S00", "S01", "S02", "S03"]
+    for sta, f in flags.items():
+        q, io = f["data_quality_flags_counts"], f["io_and_clock_flags_counts"]
+        n = f["record_count"]
+        assert q["amplifier_saturation"] == q["digitizer_clipping"] == 0
+        assert q["missing_padded_data"] == (2 if sta == "S00" else 0)
+        tq = f["timing_quality"]
+        if sta == "S01":
+            assert 0 < io["clock_locked"] < n and tq["min"] == 0 and tq["max"] == 100
+        else:
+            assert io["clock_locked"] == n and tq["min"] == 100
+
+
+def test_clipping_sets_the_saturation_flags(tmp_path):
+    """A 1 mV full scale clips the pass-by at 0 m: its records carry the saturation flags."""
+    from railvib_ros.io import seismo
+    scn = load_scenario(CONFIG / "site_demo.yaml", {
+        "traffic.times": [2.0],
+        "traffic.wheel_flats": [], "traffic.vehicles": ["passenger"], "traffic.speeds": [25.0],
+        "digitiser.full_scale": 0.001})
+    rec = site.run_site(scn, 15.0)
+    seismo.write_site(rec, tmp_path / "site")
+    flags = _flags_per_channel(tmp_path / "site" / "data.mseed", tmp_path)
+    q = flags["S00"]["data_quality_flags_counts"]
+    assert q["amplifier_saturation"] == q["digitizer_clipping"] > 0
+    assert flags["S00"]["io_and_clock_flags_counts"]["clock_locked"] == \
+        flags["S00"]["record_count"]
+
+
+def test_truth_csv_is_the_assessment_of_truth_mseed(faulty_dir):
+    """truth.csv: per train and receiver; its PPV is max |v| of truth.mseed in its window.
+
+    Read back with ObsPy (an outside reader of the ground truth) and pandas; the levels are
+    the analyser's (0 OK, 1 WARN, 2 ERROR) with their names; a train whose KB_Fmax is above
+    A_o (3, residential by day) is an ERROR.
+    """
+    pd = pytest.importorskip("pandas")
+    tc = pd.read_csv(faulty_dir / "truth.csv", keep_default_na=False)
+    assert len(tc) == 6 * 4
+    st = obspy.read(str(faulty_dir / "truth.mseed"))
+    for r in tc.itertuples():
+        tr = st.select(station=r.station)[0]
+        seg = tr.slice(obspy.UTCDateTime(r.start), obspy.UTCDateTime(r.end))
+        assert abs(np.abs(seg.data).max() / r.ppv_m_s - 1) < 1e-5
+        assert r.level_name == ("OK", "WARN", "ERROR")[r.level]
+        if r.kb_fmax > 3.0:
+            assert r.level == 2
+    assert (tc.groupby("train")["ppv_m_s"].idxmax().map(tc["station"]) == "S00").all()
+
+
+def test_the_truth_itself_scores_one_on_the_faults_site(faulty_dir, tmp_path):
+    """events.csv and truth.csv rows written back as detections: F1 = 1 on every kind."""
+    from railvib_ros import score
+    truth, _ = score.read_truth(faulty_dir)
+    kinds = {x.kind for x in truth}
+    assert set(FAULT_KINDS) | {"train", "impact", "kb_fmax", "ppv", "vdb"} <= kinds
+    dets = score.write_detections(tmp_path / "d.csv", truth)
+    out = tmp_path / "score"
+    assert score.main([str(faulty_dir), str(dets), "--out", str(out)]) == 0
+    rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
+    assert set(rows) == kinds
+    for r in rows.values():
+        assert float(r["f1"]) == 1.0 and int(r["fp"]) == int(r["fn"]) == 0
+        if r["kind"] in ("kb_fmax", "ppv", "vdb", "exceedance"):
+            assert float(r["value_p95"]) == 0.0
+
+
+def test_baselines_find_each_fault_they_are_built_for(faulty_dir, tmp_path):
+    """railvib_score --baseline on site_faults: each fault a health check targets is found.
+
+    Flat line (stuck, dead), spikes, 50 Hz hum and polarity: recall 1 (the one injected
+    fault of the kind is matched); the train trigger finds at least 5 of 6 trains at every
+    station. Precision is what it is (reported, not asserted: the baseline to beat).
+    """
+    from railvib_ros import score
+    out = tmp_path / "score"
+    assert score.main([str(faulty_dir), "--baseline", "--out", str(out)]) == 0
+    rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
+    for kind in ("stuck", "dead", "spike", "hum", "polarity"):
+        assert int(rows[kind]["n_truth"]) == 1 and int(rows[kind]["tp"]) == 1, kind
+    assert int(rows["train"]["n_truth"]) == 24 and int(rows["train"]["tp"]) >= 20
+    dets = list(csv.DictReader(open(out / "baseline_detections.csv")))
+    assert {d["kind"] for d in dets} >= {"train", "stuck", "dead", "spike", "hum", "polarity"}
 
 
 def test_clipping_is_reported_in_events(tmp_path):
