@@ -446,8 +446,8 @@ def _spans(mask, t, dt):
     """Return (start, end) s of the True runs of ``mask`` over window starts ``t``."""
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
     d = np.diff(m)
-    return [(t[a], t[b - 1] + dt) for a, b in zip(np.flatnonzero(d == 1),
-                                                 np.flatnonzero(d == -1))]
+    return [(t[a], t[b - 1] + dt)
+            for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
 
 
 #: channel-health baseline settings (see :func:`baseline_health`)
@@ -601,8 +601,8 @@ def baseline_wheel_flats(truth_dir, radius=WHEEL_RADIUS, speeds=FLAT_SPEEDS, ban
 
     Per station, the vertical channel's counts high-passed at ``band`` Hz (the impacts'
     broadband content above the axle passing), their envelope (|Hilbert|); peaks above
-    ``factor`` × the envelope's median over their second, 20 ms apart at least; a sequence of at least
-    ``min_impacts`` peaks whose spacings agree within ``tolerance`` (relative) and lie
+    ``factor`` × the envelope's median over their second, 20 ms apart at least; a sequence
+    of at least ``min_impacts`` peaks whose spacings agree within ``tolerance`` (relative) and lie
     within the revolution periods 2πR/v of ``speeds`` (R = ``radius``) is a wheel flat,
     each of its peaks an impact.
     """

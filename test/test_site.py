@@ -622,6 +622,13 @@ def test_bench_site_runs(bench):
      r".*\) or a station of site\.stations \(S00, S01, S02, S03\)"),
     ({"site.stations": ["S00", "S01"]}, r"site\.stations has 2 values: must be \[\], one "
                                         r"per receiver \(4, receivers\.names\)"),
+    ({"faults.kinds": ["gain_drift"], "faults.receivers": ["geophone_00m"],
+      "faults.starts": [0.0], "faults.durations": [1.0], "faults.amplitudes": [-1.0]},
+     r"faults\.amplitudes\[0\] = -1\.0 for a gain_drift: must be a relative sensitivity "
+     r"change, > -1"),
+    ({"faults.kinds": ["clock_jump"], "faults.receivers": ["S01"],
+      "faults.starts": [0.0], "faults.durations": [1.0], "faults.amplitudes": [2e6]},
+     r"faults\.amplitudes\[0\] = 2000000\.0 for a clock_jump: must be s, \|step\| <= 1e6"),
 ])
 def test_bad_site_parameters_are_refused_before_any_work(override, match):
     """Each names the parameter, its value and the valid range (the config loader)."""
