@@ -485,6 +485,7 @@ def baseline_health(truth_dir, flat_seconds=FLAT_SECONDS, spike_factor=SPIKE_FAC
     out = []
     by_station = _channels(truth_dir)
     for station, traces in sorted(by_station.items()):
+        hums = []
         for tr in traces:
             fs, t0 = tr.stats.sampling_rate, tr.stats.starttime.timestamp
             x = tr.data.astype(float)
@@ -522,15 +523,17 @@ def baseline_health(truth_dir, flat_seconds=FLAT_SECONDS, spike_factor=SPIKE_FAC
             ts = t0 + starts / fs
             out += [Label("dead", station, a, b)
                     for a, b in _spans(np.array(white), ts, window)]
-            # a train's own lines may hide the hum for a window or two: one hum
-            merged = []
-            for a, b in _spans(np.array(hum), ts, window):
-                if merged and a - merged[-1][1] <= 3 * window:
-                    merged[-1][1] = b
-                else:
-                    merged.append([a, b])
-            out += [Label("hum", station, a, b) for a, b in merged]
+            hums += _spans(np.array(hum), ts, window)
             out += _merge([t0 + i / fs for i in spikes], window, station, "spike")
+        # a train's own lines may hide the hum for a window or two, and a trace ends at a
+        # dropout or a clock jump: one hum
+        merged = []
+        for a, b in sorted(hums):
+            if merged and a - merged[-1][1] <= 3 * window:
+                merged[-1][1] = max(merged[-1][1], b)
+            else:
+                merged.append([a, b])
+        out += [Label("hum", station, a, b) for a, b in merged]
     out += _polarity(truth_dir, by_station)
     return out
 
