@@ -504,6 +504,66 @@ def test_quality_flags_read_back_by_obspy(faulty_dir, tmp_path):
             assert io["clock_locked"] == n and tq["min"] == 100
 
 
+def test_live_recording_flags_clipping_and_dropouts(tmp_path):
+    """write_live (railvib_record --mseed): the flags SensorRaw tells, read by get_flags.
+
+    Three blocks of 5000 samples of two channels; channel HHZ delivers nothing in the second
+    (a dropout), channel HHN clips in the third: HHZ's records either side of its gap carry
+    missing/padded data, HHN's last records saturation; no clock flag (SensorRaw has none).
+    """
+    pytest.importorskip("rclpy")
+    from obspy.io.mseed.util import get_flags
+    from railvib_ros.io import seismo
+    from railvib_ros.msg import ChannelResponse, SensorInfo, SensorRaw
+    ids = ["RV.S00..HHZ", "RV.S00..HHN"]
+    rng = np.random.default_rng(1)
+    raw = []
+    for k in range(3):
+        m = SensorRaw()
+        m.header.stamp.sec, m.header.stamp.nanosec = 1767225600 + 5 * k, 0
+        m.sequence, m.first_sample, m.n_samples, m.sample_rate = k, 5000 * k, 5000, 1000.0
+        m.channel_ids = ids
+        m.receiver_names = ["a", "b"]
+        counts = rng.integers(-1000, 1000, size=(5000, 2)).astype(np.int32)
+        valid = np.ones((5000, 2), dtype=np.uint8)
+        clipped = np.zeros((5000, 2), dtype=np.uint8)
+        if k == 1:
+            valid[:, 0] = 0
+        if k == 2:
+            clipped[2000:2100, 1] = 1
+            counts[2000:2100, 1] = 2 ** 23 - 1
+        m.counts = counts.ravel().tolist()
+        m.valid = valid.ravel().tobytes()
+        m.clipped = clipped.ravel().tobytes()
+        raw.append(m)
+    info = SensorInfo()
+    info.header.stamp.sec = 1767225600
+    for sid in ids:
+        r = ChannelResponse()
+        r.channel_id, r.receiver_name, r.sensor = sid, "a", "ideal"
+        r.normalization_factor, r.normalization_frequency = 1.0, 1.0
+        r.sensor_gain, r.digitiser_gain, r.decimation_factor = 1.0, 1.0, 1
+        r.sample_rate, r.sensitivity, r.sensitivity_frequency = 1000.0, 1.0, 1.0
+        info.channels.append(r)
+    seismo.write_live(tmp_path / "live", info, raw)
+    data = (tmp_path / "live" / "data.mseed").read_bytes()
+    parts = {}
+    for off in range(0, len(data), 4096):
+        rec = data[off:off + 4096]
+        parts.setdefault(rec[15:18].decode(), []).append(rec)
+    flags = {}
+    for cha, recs in parts.items():
+        p = tmp_path / f"{cha}.mseed"
+        p.write_bytes(b"".join(recs))
+        flags[cha] = get_flags(str(p))
+    z, n = flags["HHZ"], flags["HHN"]
+    assert z["data_quality_flags_counts"]["missing_padded_data"] == 2
+    assert z["data_quality_flags_counts"]["amplifier_saturation"] == 0
+    assert n["data_quality_flags_counts"]["missing_padded_data"] == 0
+    assert 0 < n["data_quality_flags_counts"]["amplifier_saturation"] < n["record_count"]
+    assert z["io_and_clock_flags_counts"]["clock_locked"] == 0
+
+
 def test_clipping_sets_the_saturation_flags(tmp_path):
     """A 1 mV full scale clips the pass-by at 0 m: its records carry the saturation flags."""
     from railvib_ros.io import seismo

@@ -184,6 +184,9 @@ def write_live(out_dir, infos, raw):
         Of any stations, in any order: each station's blocks (the same ``channel_ids``)
         are placed by their ``first_sample``; a trace per contiguous run of delivered
         samples, starting at the recorder's stamp of its block plus its offset in the block.
+        The quality flags the blocks tell (:func:`data_flags`): saturation where
+        ``clipped``, missing/padded data either side of a run; the clock's state is not
+        in SensorRaw, so no "clock locked" flag.
     """
     require_obspy()
     from obspy import Stream, Trace, UTCDateTime
@@ -201,12 +204,16 @@ def write_live(out_dir, infos, raw):
         total = max(m.first_sample + m.n_samples for m in msgs)
         counts = np.zeros((total, n_ch), dtype=np.int32)
         valid = np.zeros((total, n_ch), dtype=bool)
+        clipped = np.zeros((total, n_ch), dtype=bool)
         t_first = np.full(total, np.nan)
         for m in msgs:
             a, n = m.first_sample, m.n_samples
             counts[a:a + n] = np.asarray(m.counts, dtype=np.int32).reshape(n, n_ch)
             valid[a:a + n] = np.frombuffer(bytes(m.valid), dtype=np.uint8).reshape(
                 n, n_ch).astype(bool)
+            if len(m.clipped) == n * n_ch:
+                clipped[a:a + n] = np.frombuffer(bytes(m.clipped), dtype=np.uint8).reshape(
+                    n, n_ch).astype(bool)
             t_first[a:a + n] = (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
                                 + np.arange(n) / fs)
         for c, sid in enumerate(ids):
@@ -217,9 +224,15 @@ def write_live(out_dir, infos, raw):
                 tr.stats.location, tr.stats.channel = loc, cha
                 tr.stats.sampling_rate = fs
                 tr.stats.starttime = UTCDateTime(float(t_first[a]))
+                stamps = UTCDateTime(float(t_first[a])).timestamp + (np.arange(a, b) - a) / fs
+                tr.stats.railvib_flags = _quality(stamps, clipped[a:b, c],
+                                                  a > 0 and not valid[a - 1, c],
+                                                  b < total and not valid[b, c], None)
                 st.append(tr)
     paths = [out / "data.mseed", out / "stations.xml"]
-    st.write(str(paths[0]), format="MSEED", encoding="STEIM2", reclen=4096)
+    import tempfile
+    with tempfile.TemporaryDirectory(dir=out, prefix=".railvib_record-") as tmp:
+        _write_flagged(st, paths[0], tmp)
     described = {}
     for info in infos:
         for r in info.channels:
@@ -304,6 +317,35 @@ def data_stream(record):
     return st
 
 
+def _quality(stamps, clipped, gap_before, gap_after, locked):
+    """Return the fixed-header flags of one trace (``set_flags_in_fixed_headers``' form).
+
+    ``stamps`` (n,) s since the epoch, ``clipped`` (n,) bool; ``gap_before``/``gap_after``:
+    samples are missing just before / after it; ``locked``: the clock's state (None:
+    unknown, no flag written). See :func:`data_flags`.
+    """
+    from obspy import UTCDateTime
+    clip = []
+    for i, j in _runs(clipped):
+        if clip and stamps[i] - clip[-1][1] <= 1.0:       # within a record: one window
+            clip[-1][1] = stamps[j - 1]
+        else:
+            clip.append([stamps[i], stamps[j - 1]])
+    clip = [(UTCDateTime(float(x)), UTCDateTime(float(y))) for x, y in clip]
+    padded = [(UTCDateTime(float(stamps[i])),) * 2
+              for i, on in ((0, gap_before), (len(stamps) - 1, gap_after)) if on]
+    qual = {}
+    if clip:
+        qual = {"amplifier_sat_detected": {"DURATION": clip},
+                "digitizer_clipping_detected": {"DURATION": clip}}
+    if padded:
+        qual["missing_padded_data_present"] = {"DURATION": padded}
+    flags = {} if locked is None else {"io_clock_flags": {"clock_locked": bool(locked)}}
+    if qual:
+        flags["data_qual_flags"] = qual
+    return flags
+
+
 def data_flags(record, c, a, b):
     """Return the fixed-header flags of samples [a, b) of channel ``c`` (one trace).
 
@@ -311,50 +353,44 @@ def data_flags(record, c, a, b):
     recorder's stamps (UTCDateTime); a record overlapping a window gets the flag:
     ``data_qual_flags`` ``amplifier_sat_detected`` and ``digitizer_clipping_detected`` over
     the runs of clipped samples (runs within 1 s joined), ``missing_padded_data_present`` on
-    the last sample before and the first after a dropout; ``io_clock_flags``
+    the first sample after and the last before a dropout; ``io_clock_flags``
     ``clock_locked`` unless a clock fault acts (a trace never straddles one's edge).
     """
     from obspy import UTCDateTime
-    t0 = UTCDateTime(record.start_time)
-    d = record.digitised
-    stamps = _stamps(record, c)
-
-    def at(i):
-        return t0 + float(stamps[i])
-    clip = []
-    for i, j in _runs(d.clipped[a:b, c]):
-        if clip and stamps[a + i] - float(clip[-1][1] - t0) <= 1.0:
-            clip[-1][1] = at(a + j - 1)
-        else:
-            clip.append([at(a + i), at(a + j - 1)])
-    clip = [tuple(x) for x in clip]
+    t0 = UTCDateTime(record.start_time).timestamp
     valid = record.valid[:, c]
-    padded = [(at(i), at(i)) for i in (a, b - 1)
-              if (i == a and a > 0 and not valid[a - 1])
-              or (i == b - 1 and b < valid.size and not valid[b])]
-    qual = {}
-    if clip:
-        qual = {"amplifier_sat_detected": {"DURATION": clip},
-                "digitizer_clipping_detected": {"DURATION": clip}}
-    if padded:
-        qual["missing_padded_data_present"] = {"DURATION": padded}
-    flags = {"io_clock_flags": {"clock_locked": not bool(_clock_faults(record, c)[a])}}
-    if qual:
-        flags["data_qual_flags"] = qual
-    return flags
+    return _quality(t0 + _stamps(record, c)[a:b], record.digitised.clipped[a:b, c],
+                    a > 0 and not valid[a - 1], b < valid.size and not valid[b],
+                    not _clock_faults(record, c)[a])
 
 
-def _write_data(record, path, tmp):
-    """Write data.mseed (Steim-2, 4096-byte records) with each trace's quality flags."""
+def _write_flagged(stream, path, tmp):
+    """Write ``stream`` (Steim-2, 4096-byte records), each trace with its quality flags.
+
+    A trace's ``stats.railvib_flags`` (:func:`_quality`) set in its records by
+    ``set_flags_in_fixed_headers``, trace by trace (two traces of a channel may overlap in
+    time, after a clock jump: a time window alone could not tell their records apart).
+    """
     from obspy.io.mseed.util import set_flags_in_fixed_headers
     part = Path(tmp) / "trace.mseed"
     with open(path, "wb") as out:
-        for tr in data_stream(record):
-            c, a, b = tr.stats.pop("railvib_samples")
+        for tr in stream:
+            flags = tr.stats.pop("railvib_flags", {})
             tr.write(str(part), format="MSEED", encoding="STEIM2", reclen=4096)
-            set_flags_in_fixed_headers(str(part), {"...": data_flags(record, c, a, b)})
+            if flags:
+                set_flags_in_fixed_headers(str(part), {"...": flags})
             out.write(part.read_bytes())
-    part.unlink()
+    if part.exists():
+        part.unlink()
+
+
+def _write_data(record, path, tmp):
+    """Write data.mseed with each trace's quality flags (:func:`data_flags`)."""
+    st = data_stream(record)
+    for tr in st:
+        c, a, b = tr.stats.pop("railvib_samples")
+        tr.stats.railvib_flags = data_flags(record, c, a, b)
+    _write_flagged(st, path, tmp)
 
 
 def truth_stream(record):
