@@ -85,8 +85,10 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
             "traffic.wheel_flats": [0.0, 0.05], "digitiser.full_scale": 0.6,
             "site.stations": ["S00", "S01", "S01", "S03"],
             "traffic.vehicles": ["freight", "passenger"], "traffic.speeds": [30.0, 35.0],
-            "faults.starts": [4.0, 2.0, 12.0, 20.0, 0.0, 25.0, 1.0, 8.0, 3.0],
-            "faults.durations": [0.5, 5.0, 2.0, 3.0, 30.0, 2.0, 10.0, 6.0, 20.0]}
+            # the gain drift (S00, -30 % at its end) over before the trains: the flat train
+            # must clip at 0 m (see _check_health)
+            "faults.starts": [4.0, 2.0, 12.0, 20.0, 0.0, 25.0, 1.0, 8.0, 1.0],
+            "faults.durations": [0.5, 5.0, 2.0, 3.0, 30.0, 2.0, 10.0, 6.0, 3.0]}
     scn = load_scenario(CONFIG / "site_faults.yaml", over)
     params = tmp_path / "site.yaml"
     params.write_text(scn.to_yaml())
