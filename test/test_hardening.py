@@ -307,7 +307,7 @@ def test_cache_entry_rewritten_with_a_consistent_plain_checksum_is_a_miss(tmp_pa
 # --------------------------------------------------------------------------- 3: site files
 
 def test_site_output_killed_while_rewriting_keeps_the_old_set(tmp_path, monkeypatch):
-    """Killed after the new data.mseed, before stations.xml: the old four files are intact.
+    """Killed after the new data.mseed, before stations.xml: the old files are all intact.
 
     Observed: a new partial data.mseed beside the old truth.mseed, stations.xml, events.csv.
     """
@@ -330,7 +330,10 @@ def test_site_output_killed_while_rewriting_keeps_the_old_set(tmp_path, monkeypa
     for name in seismo.SITE_FILES:
         (out / name).write_text(f"old {name}")
     record = type("R", (), {"events": lambda self: []})()
-    monkeypatch.setattr(seismo, "data_stream", lambda rec: _Writes("new data"))
+    monkeypatch.setattr(seismo, "_write_data",
+                        lambda rec, path, tmp: _Writes("new data").write(path))
+    from railvib_ros import exceedance
+    monkeypatch.setattr(exceedance, "train_assessments", lambda rec: [])
     monkeypatch.setattr(seismo, "truth_stream", lambda rec: _Writes("new truth"))
     monkeypatch.setattr(seismo, "inventory", lambda rec: _Killed())
     with pytest.raises(KeyboardInterrupt):
