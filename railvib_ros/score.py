@@ -1,10 +1,12 @@
 """Score a monitoring system's detections against a site's ground truth (``railvib_score``).
 
 Truth: a ``railvib_site`` output directory, its ``events.csv`` rows (``kind, start, end,
-station``, ISO 8601 UTC; :mod:`railvib_ros.io.seismo`) and the site's extent (the first and
-last sample of ``truth.mseed``). Detections: a CSV with the columns ``kind, station, start,
-end`` and optionally ``value`` (ISO 8601 times, UTC; a time without an offset is read as
-UTC), one row per detection.
+station``, ISO 8601 UTC; :mod:`railvib_ros.io.seismo`: trains, impacts, clipping, injected
+faults), its ``truth.csv`` rows (:mod:`railvib_ros.exceedance`: the facts ``kb_fmax``,
+``ppv``, ``vdb`` with values, ``exceedance`` where an alarm level is reached) and the site's
+extent (the first and last sample of ``truth.mseed``). Detections: a CSV with the columns
+``kind, station, start, end`` and optionally ``value`` (ISO 8601 times, UTC; a time without
+an offset is read as UTC), one row per detection.
 
 Matching (:func:`match`): per kind and station, one to one, among the pairs whose intervals
 overlap once the truth's is widened by the kind's tolerance on each side (``tolerances``, s;
@@ -12,6 +14,10 @@ overlap once the truth's is widened by the kind's tolerance on each side (``tole
 (``scipy.optimize.linear_sum_assignment``). A matched pair is a true positive, a detection
 left over a false positive, a truth left over a miss. Onset error = detection start − truth
 start (s); value error = detection value − truth value where both have one.
+
+Baselines, something to beat (``--baseline``): :func:`baseline_trains` (STA/LTA),
+:func:`baseline_wheel_flats` (impulses at a wheel's revolution period) and
+:func:`baseline_health` (flat line, spikes, 50 Hz hum, polarity against the neighbours).
 """
 
 from __future__ import annotations
