@@ -252,11 +252,15 @@ def test_instruments_refuses_a_station_the_site_has_not(ros_env, tmp_path):
         assert "Traceback" not in r.stdout + r.stderr
 
 
-def test_bench_instruments_runs(bench):
-    """bench/bench_instruments.py at toy size (4 receivers, 20 s live; must not rot)."""
+def test_bench_installation_runs(bench):
+    """bench/bench_installation.py at toy size (site_demo, 1 train, 30 s live; must not rot).
+
+    Its checks: every sample of every station delivered, equal to railvib_site offline;
+    the live analyser finds the train at every station, bands within 0.5 dB of the truth.
+    """
     import os
-    assert bench("bench_instruments").main(["--quick", "--domain-id",
-                                            os.environ["ROS_DOMAIN_ID"]]) == 0
+    assert bench("bench_installation").main(["--quick", "--domain-id",
+                                             os.environ["ROS_DOMAIN_ID"]]) == 0
 
 
 def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_path):
