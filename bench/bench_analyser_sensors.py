@@ -11,7 +11,10 @@ reports:
   no train) — the truth only labels the events;
 * the band error: max |L_corrected − L_truth| over the one-third octave bands 8-100 Hz of
   every event (the corrected record and the truth over the same samples, rectangular,
-  averaging time = the record): target ≤ 0.5 dB;
+  averaging time = the record), against the raw truth (GT) and against the truth limited
+  to the correction's pass band (:func:`truth_in_passband`: the geophone does not record
+  the motion below 0.5 Hz, which leaks into a quiet train's 8 Hz band through the
+  rectangular window): target ≤ 0.5 dB against the latter;
 * the cost: the monitor's CPU time per second of site (one station), and the same work
   done by ObsPy (``classic_sta_lta``, ``trigger_onset``, ``Trace.remove_response`` on
   the same records, as the reference; their events and corrected records must be equal to
@@ -48,6 +51,38 @@ def _monitor(rec, c, spec, block):
         evs += m.add(k, a, d.counts[a:a + block, c:c + 1], rec.valid[a:a + block, c:c + 1])[1]
     evs += m.finish()
     return evs, time.process_time() - t
+
+
+class _Unity:
+    """A response of 1 at every frequency (the deconvolution's other steps alone)."""
+
+    @staticmethod
+    def response(f):
+        return np.ones(np.shape(f), dtype=complex)
+
+
+def truth_in_passband(truth, fs, start, end):
+    """Return the ground truth of samples [start, end) limited to the correction's pass band.
+
+    The truth ``truth`` (n,) m/s through the steps of the instrument correction but the
+    division by the response (:func:`railvib_ros.instruments.response.remove_response`
+    with a response of 1: the same PAD s on each side, demean, taper, pre-filter
+    0.25-0.5 Hz / 0.4-0.45 fs, cut). The geophone does not record the motion below
+    0.5 Hz, and in a rectangular window the truth's (a few µm/s) leaks into the 8 Hz band
+    of a quiet train (+1.8 dB at 8 m, site_demo's last train; with a Hann window the raw
+    and limited truth have the same 8 Hz level).
+    """
+    from railvib_ros.instruments.response import remove_response
+    from railvib_ros.stream import monitor as mon
+    pad = int(round(mon.PAD * fs))
+    a, b = max(0, start - pad), min(truth.shape[0], end + pad)
+    return remove_response(truth[a:b], fs, _Unity(), pre_filt=mon.pre_filter(fs),
+                           water_level=None)[start - a:end - a]
+
+
+def _levels(v, fs, bands, t_rec):
+    from railvib_ros import octave
+    return octave.record_band_levels(v, fs, bands, t_rec, window="rectangular").levels[:, 0]
 
 
 def _obspy_reference(rec, c, spec, events):
@@ -102,11 +137,16 @@ def main(argv=None):
     t = time.perf_counter()
     rec = site.run_site(scn, duration)
     t_site = time.perf_counter() - t
+    if rec.digitised.fs != rec.fs:
+        # the events index the recorder's samples, the truth the model's
+        print(f"digitiser.sample_rate = {rec.digitised.fs:g} Hz: must equal the model rate "
+              f"{rec.fs:g} Hz for this comparison (no decimation stage)", file=sys.stderr)
+        return 2
     bands = octave.third_octave_bands(8.0, 100.0)
     truths = {k: (int(round(tr.time * 1e9)), int(round(end * 1e9)))
               for k, (tr, end) in enumerate(zip(rec.trains, rec.train_ends))}
     ok = True
-    worst, cost, ref_cost, ref_diff = 0.0, 0.0, 0.0, 0.0
+    worst, worst_raw, cost, ref_cost, ref_diff = 0.0, 0.0, 0.0, 0.0, 0.0
     try:
         import obspy  # noqa: F401
         have_obspy = True
@@ -119,18 +159,24 @@ def main(argv=None):
         want = [[k] for k in range(len(rec.trains))]
         good = found == want
         ok &= good
-        errs = []
+        raw, lim = [], []
         for e in evs:
             t_rec = (e.end - e.start) / rec.fs
-            lv = octave.record_band_levels(e.velocity[:, 0], rec.fs, bands, t_rec,
-                                           window="rectangular").levels[:, 0]
-            lt = octave.record_band_levels(rec.truth[e.start:e.end, c], rec.fs, bands, t_rec,
-                                           window="rectangular").levels[:, 0]
-            errs.append(float(np.max(np.abs(lv - lt))))
-        worst = max([worst] + errs)
+            lv = _levels(e.velocity[:, 0], rec.fs, bands, t_rec)
+            raw.append(lv - _levels(rec.truth[e.start:e.end, c], rec.fs, bands, t_rec))
+            lim.append(lv - _levels(truth_in_passband(rec.truth[:, c], rec.fs, e.start,
+                                                      e.end), rec.fs, bands, t_rec))
         print(f"{ch.station}: {len(evs)} events, trains {found} "
-              f"({'every train once, no false event' if good else 'MISSED/FALSE'}); "
-              f"band error 8-100 Hz max {max(errs, default=0):.3f} dB")
+              f"({'every train once, no false event' if good else 'MISSED/FALSE'})")
+        for name, errs in (("GT", raw), ("GT in the pass band", lim)):
+            e_all = np.abs(np.array(errs)).reshape(-1, len(bands.nominal))
+            if e_all.size:
+                k = np.unravel_index(int(np.argmax(e_all)), e_all.shape)
+                print(f"  band error 8-100 Hz vs {name}: max {e_all.max():.3f} dB (event "
+                      f"{k[0]}, {bands.nominal[k[1]]:g} Hz), mean {e_all.mean():.3f} dB, "
+                      f"{int(np.sum(e_all > 0.5))} of {e_all.size} event bands > 0.5 dB")
+        worst_raw = max([worst_raw] + [float(np.max(np.abs(x))) for x in raw])
+        worst = max([worst] + [float(np.max(np.abs(x))) for x in lim])
         if have_obspy:
             d, rc = _obspy_reference(rec, c, spec, evs)
             ref_diff, ref_cost = max(ref_diff, d), ref_cost + rc
@@ -139,7 +185,8 @@ def main(argv=None):
     print(f"site_demo {duration:g} s, {len(rec.trains)} trains, {n} stations (run_site "
           f"{t_site:.1f} s); load {load0:.2f} -> {os.getloadavg()[0]:.2f} (1-min average, "
           f"{os.cpu_count()} cores)")
-    print(f"band error max {worst:.3f} dB (target <= 0.5): {'ok' if worst <= 0.5 else 'FAILED'}")
+    print(f"band error max vs GT {worst_raw:.3f} dB; vs GT in the correction's pass band "
+          f"{worst:.3f} dB (target <= 0.5): {'ok' if worst <= 0.5 else 'FAILED'}")
     print(f"monitor CPU {cost / n / duration * 1e3:.3f} ms per s of site per station "
           f"({duration * n / max(cost, 1e-9):.0f}x real time per station)")
     if have_obspy:

@@ -25,7 +25,10 @@ rclpy node of the graph in this process, with the launch's key) and reports:
   the trains of the offline truth (every train once, no false event) and its
   instrument-corrected band levels against those of the ground truth (``run_site``'s
   ``truth``, the same record samples, rectangular) over the one-third octave bands
-  8-100 Hz; target ≤ 0.5 dB.
+  8-100 Hz, raw (GT) and limited to the correction's pass band (as in
+  ``bench_analyser_sensors.py``: the geophone does not record the motion below 0.5 Hz,
+  which leaks into a quiet train's 8 Hz band through the rectangular window); target
+  ≤ 0.5 dB against the latter.
 
 Reference, timed in the same run just before: a bare rclpy publisher process sending
 SensorRaw blocks of one station's size at the block period (published when their last
@@ -249,11 +252,26 @@ def _latency(msgs, t_recv, epoch_ns, wall_epoch_ns, rtf):
     return out
 
 
+def _sibling(name):
+    """Return ``bench/<name>.py`` loaded as a module."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _analyser(bands_msgs, rec, epoch_ns):
-    """Check the live analyser's events and bands; return (ok, worst dB, lines)."""
+    """Check the live analyser's events and bands; return (ok, worst dB, lines).
+
+    The band error against the ground truth (GT) and against the truth limited to the
+    correction's pass band (bench_analyser_sensors.truth_in_passband: the target).
+    """
     from railvib_ros import octave
     from railvib_ros.stream import monitor as mon
+    passband = _sibling("bench_analyser_sensors").truth_in_passband
     fs = rec.fs
+    bands = octave.third_octave_bands(8.0, 100.0)
     truths = {k: (epoch_ns + int(round(tr.time * 1e9)), epoch_ns + int(round(end * 1e9)))
               for k, (tr, end) in enumerate(zip(rec.trains, rec.train_ends))}
     events = {}
@@ -261,11 +279,10 @@ def _analyser(bands_msgs, rec, epoch_ns):
         if m.running or not m.station:
             continue
         events.setdefault(m.station, {})[int(m.pass_by_id)] = m
-    ok, worst, lines = True, 0.0, []
+    ok, worst, worst_raw, lines = True, 0.0, 0.0, []
     for st in sorted({ch.station for ch in rec.channels}):
         evs = [events.get(st, {})[k] for k in sorted(events.get(st, {}))]
-        found = []
-        errs = []
+        found, raw, lim = [], [], []
         for m in evs:
             a_ns = m.event_start.sec * 10 ** 9 + m.event_start.nanosec
             b_ns = m.event_end.sec * 10 ** 9 + m.event_end.nanosec
@@ -276,18 +293,22 @@ def _analyser(bands_msgs, rec, epoch_ns):
                      if ch.station == st and ch.receiver == m.receiver
                      and ch.component == (m.component or "z"))
             f = np.array(m.frequencies)
-            sel = (f >= 8.0 / 2 ** (1 / 6)) & (f <= 100.0 * 2 ** (1 / 6))
-            bands = octave.third_octave_bands(8.0, 100.0)
-            gt = octave.record_band_levels(rec.truth[a:b, c], fs, bands, (b - a) / fs,
-                                           window="rectangular").levels[:, 0]
-            errs.append(float(np.max(np.abs(np.array(m.levels)[sel] - gt))))
+            lv = np.array(m.levels)[(f >= 8.0 / 2 ** (1 / 6)) & (f <= 100.0 * 2 ** (1 / 6))]
+
+            def level(x):
+                return octave.record_band_levels(x, fs, bands, (b - a) / fs,
+                                                 window="rectangular").levels[:, 0]
+            raw.append(float(np.max(np.abs(lv - level(rec.truth[a:b, c])))))
+            lim.append(float(np.max(np.abs(lv - level(passband(rec.truth[:, c], fs, a, b))))))
         good = found == [[k] for k in range(len(rec.trains))]
         ok &= good
-        worst = max([worst] + errs)
+        worst, worst_raw = max([worst] + lim), max([worst_raw] + raw)
         lines.append(f"  {st}: {len(evs)} events, trains {found} "
                      f"({'every train once, no false event' if good else 'MISSED/FALSE'}); "
-                     f"band error 8-100 Hz vs GT max {max(errs, default=float('nan')):.3f} "
-                     "dB")
+                     f"band error 8-100 Hz max {max(raw, default=float('nan')):.3f} dB vs "
+                     f"GT, {max(lim, default=float('nan')):.3f} dB vs GT in the pass band")
+    lines.append(f"  band error max {worst_raw:.3f} dB vs GT; {worst:.3f} dB vs GT in the "
+                 "correction's pass band (target <= 0.5)")
     return ok, worst, lines
 
 
@@ -413,7 +434,6 @@ def main(argv=None):
     print(f"live analyser (octave_bands, sensors input) against the offline truth "
           f"(run_site {t_site:.1f} s):")
     print("\n".join(lines_analyser))
-    print(f"  band error max {worst:.3f} dB (target <= 0.5)")
     ok = ok_delivery and ok_analyser and worst <= 0.5
     if not args.quick:
         ok &= bool(np.percentile(lat, 95) <= 0.2) and total <= 1.5

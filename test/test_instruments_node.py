@@ -256,7 +256,8 @@ def test_bench_installation_runs(bench):
     """bench/bench_installation.py at toy size (site_demo, 1 train, 30 s live; must not rot).
 
     Its checks: every sample of every station delivered, equal to railvib_site offline;
-    the live analyser finds the train at every station, bands within 0.5 dB of the truth.
+    the live analyser finds the train at every station, bands within 0.5 dB of the truth
+    (in the correction's pass band).
     """
     import os
     assert bench("bench_installation").main(["--quick", "--domain-id",

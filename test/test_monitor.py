@@ -296,6 +296,12 @@ def test_site_every_train_at_every_station_and_bands_of_the_truth(small_site):
     assert worst < 0.5
 
 
+@pytest.mark.slow
+def test_bench_analyser_sensors_runs(bench):
+    """bench/bench_analyser_sensors.py --quick (80 s, 2 trains; must not rot): targets met."""
+    assert bench("bench_analyser_sensors").main(["--quick"]) == 0
+
+
 # ------------------------------------------------------------------ configuration
 @pytest.mark.parametrize("over, line", [
     ({"analyser.trigger.sta": 10.0},
