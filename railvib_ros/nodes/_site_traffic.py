@@ -80,7 +80,12 @@ class SiteTraffic:
         return truth, forces, fill(rec.sleeper_x), fill(rec.load_offsets)
 
     def _prefetch(self, now_site):
-        for k in range(self.k, len(self.trains)):
+        """Start the trains due within LOOKAHEAD s of ``now_site``, two jobs at most.
+
+        From the train after the one being streamed: its job is consumed, and counting
+        it again would compute it twice and hold a slot of the two for ever.
+        """
+        for k in range(self.k + (self.current is not None), len(self.trains)):
             if self.trains[k].time > now_site + LOOKAHEAD:
                 break
             if k not in self._jobs and len(self._jobs) < 2:
@@ -108,9 +113,8 @@ class SiteTraffic:
                 if self.k >= len(self.trains):
                     return self._finish()
                 job = self._jobs.get(self.k)
-                if job is None:
-                    self._prefetch(self.trains[self.k].time)
-                    job = self._jobs[self.k]
+                if job is None:        # due before the lookahead reached it: start it now
+                    job = self._jobs[self.k] = _parallel.Background(self._compute, self.k)
                 wait = self._due(self.trains[self.k].time)
                 if wait > 0:
                     return min(wait, 0.05)
