@@ -313,6 +313,32 @@ def _analyser(bands_msgs, rec, epoch_ns):
 
 
 # ---------------------------------------------------------------------- main
+_DOMAIN_LOCK = []
+
+
+def _claim_domain_id():
+    """Claim a ROS domain id 1-100 that no test run or bench holds; return it.
+
+    The lock files of test/conftest.py (one per id, held while the process lives): a
+    test run choosing its domain then never shares this bench's, which runs for minutes.
+    """
+    import fcntl
+    lock_dir = Path(tempfile.gettempdir()) / "railvib_ros_domain_ids"
+    lock_dir.mkdir(exist_ok=True)
+    for domain_id in range(100, 0, -1):
+        handle = open(lock_dir / f"{domain_id}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        handle.write(f"{os.getpid()}\n")
+        handle.flush()
+        _DOMAIN_LOCK.append(handle)
+        return domain_id
+    raise RuntimeError("every ROS domain id 1-100 is held: pass --domain-id")
+
+
 def _pct(x):
     return (f"p50 {1e3 * np.median(x):6.1f} ms  p95 {1e3 * np.percentile(x, 95):6.1f} ms  "
             f"max {1e3 * x.max():6.1f} ms")
@@ -330,7 +356,8 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=600.0, help="site duration, s")
     ap.add_argument("--reference-seconds", type=float, default=30.0,
                     help="s of the reference publisher (5 with --quick)")
-    ap.add_argument("--domain-id", default=os.environ.get("ROS_DOMAIN_ID", "77"))
+    ap.add_argument("--domain-id", default=None,
+                    help="ROS_DOMAIN_ID (default: one no test run or bench holds, claimed)")
     ap.add_argument("--reference-publisher", nargs=4, metavar=("N_CH", "BLOCK", "FS", "S"),
                     help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -339,6 +366,7 @@ def main(argv=None):
         _reference_publisher(int(n_ch), int(block), float(fs), float(sec))
         return 0
     duration = 30.0 if args.quick else args.duration
+    domain_id = args.domain_id if args.domain_id is not None else _claim_domain_id()
     ref_seconds = 5.0 if args.quick else args.reference_seconds
     from railvib_ros.config import load_scenario
     from railvib_ros.msg import OctaveBands, SensorRaw
@@ -356,7 +384,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory(prefix="bench_installation_") as d:
         if not os.environ.get(integrity.KEY_ENV):
             os.environ[integrity.KEY_ENV] = str(integrity.create_key_file(d))
-        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
         env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONSAFEPATH="1")
         env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
         params = Path(d) / "site.yaml"
@@ -411,7 +439,7 @@ def main(argv=None):
           "cores, shared)")
     print(f"site_demo {duration:g} s at factor {rtf:g}, {len(stations)} stations, "
           f"{len(rec.trains)} trains: launch to exit {wall:.0f} s wall (site clock started "
-          f"{t_clock - t0:.1f} s after the launch)")
+          f"{t_clock - t0:.1f} s after the launch; ROS_DOMAIN_ID {domain_id})")
     print("delivery (sensors/raw, received here):")
     print("\n".join(lines_delivery))
     print(f"latency, last sample to receipt beside the analyser ({lat.size} blocks): "
