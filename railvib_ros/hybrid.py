@@ -230,9 +230,9 @@ class Chain:
         from railvib_ros.defects import VoidedSleeper
         defects = scn.defects() if loaded else ()
         extra = {"defects": defects} if defects else {}
-        # the internal rate is the scenario's, whichever excitation: the unevenness alone
-        # drops the defects but keeps the track (its mode cut-off is set for that rate)
-        if any(not isinstance(d, VoidedSleeper) for d in scn.defects()):
+        # the unevenness alone drops the defects and so the impact rate; its step still
+        # honours the track's mode cut-off (simulate's default step)
+        if any(not isinstance(d, VoidedSleeper) for d in defects):
             extra["contact_fs"] = scn.values["defects.contact_sample_rate"]
         t0 = _time.perf_counter()
         res = simulate(self.track, self.vehicle, speed=scn.speed, laps=self.laps,

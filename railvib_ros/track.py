@@ -39,16 +39,16 @@ Time integration
 ----------------
 Trapezoidal rule (= Newmark average acceleration) applied to the whole coupled system (track
 modes and wheelsets), with the contact forces at the end of each step solved implicitly: an
-``n_wheels`` x ``n_wheels`` linear system, or Newton iterations for Hertz. For the linear system
-the rule is A-stable, so the step is set by accuracy, not by the 3 kHz modes. Default step:
-the largest integer fraction of the output interval <= 0.25 ms (``_DT_MAX``). Measured
-(tests and bench): halving it changes the sleeper forces by 0.11 % rms and the contact-force
-one-third octave bands 2.5-250 Hz by < 0.4 dB; modes to 3 kHz against all 540 modes change the
-sleeper forces by 0.11 % rms. A step coarser than ``1 / mode_cutoff`` is refused: the
-trapezoidal rule maps a mode of frequency f to ``atan(pi f dt) / (pi dt)``, and beyond
-``f dt = 1`` the kept high modes are pulled down into the band where the wheel/rail contact
-dynamics live (measured at dt = 1 ms, f dt = 3: 2.3 % rms on the sleeper forces, 3 dB on the
-contact-force bands).
+``n_wheels`` x ``n_wheels`` linear system, or Newton iterations for Hertz. For the linear
+system the rule is A-stable, so the step is set by accuracy, not by the 3 kHz modes. Default
+step: the largest integer fraction of the output interval <= 0.25 ms (``_DT_MAX``) and <= ``1 /
+mode_cutoff`` (whatever excites the track). Measured (tests and bench): halving it changes the
+sleeper forces by 0.11 % rms and the contact-force one-third octave bands 2.5-250 Hz by < 0.4
+dB; modes to 3 kHz against all 540 modes change the sleeper forces by 0.11 % rms. A step
+coarser than ``1 / mode_cutoff`` is refused: the trapezoidal rule maps a mode of frequency f to
+``atan(pi f dt) / (pi dt)``, and beyond ``f dt = 1`` the kept high modes are pulled down into
+the band where the wheel/rail contact dynamics live (measured at dt = 1 ms, f dt = 3: 2.3 % rms
+on the sleeper forces, 3 dB on the contact-force bands).
 
 Signs and frames
 ----------------
@@ -550,16 +550,22 @@ def _slow_first_call(loop):
                      "installation, ~15 s, and loads it from its cache afterwards)")
 
 
-def _default_dt(fs, speed, unevenness, defects=(), radius=_defects.DEFAULT_WHEEL_RADIUS):
+def _default_dt(fs, speed, unevenness, defects=(), radius=_defects.DEFAULT_WHEEL_RADIUS,
+                mode_cutoff=math.inf):
     """Choose the internal step and the number of steps per output sample.
 
-    At most ``_DT_MAX`` (converged, see the tests), 1/8 of the time the shortest roughness
-    wavelength takes to pass and 1/40 of the time the shortest defect takes to pass under a
-    wheel (a rounded flat is one raised-cosine period: 40 steps resolve it, the impact
-    after it is set by the contact resonance and the output rate); an integer fraction of
-    the output interval.
+    At most ``_DT_MAX`` (converged, see the tests), ``_MAX_STEP_CUTOFF / mode_cutoff`` (the
+    finest step :func:`simulate` accepts for the modes kept), 1/8 of the time the shortest
+    roughness wavelength takes to pass and 1/40 of the time the shortest defect takes to
+    pass under a wheel (a rounded flat is one raised-cosine period: 40 steps resolve it, the
+    impact after it is set by the contact resonance and the output rate); an integer
+    fraction of the output interval.
     """
     dt_max = _DT_MAX
+    if not math.isinf(mode_cutoff):
+        # the modes kept set a step of their own, whatever excites the track: a run without
+        # the defects (the unevenness alone) must not fall back to a step too coarse for them
+        dt_max = min(dt_max, _MAX_STEP_CUTOFF / mode_cutoff)
     if unevenness is not None:
         lam_min = min(unevenness.wavelengths_m) / 10.0 ** (1.0 / 20.0)
         dt_max = min(dt_max, lam_min / speed / 8.0)
@@ -811,7 +817,8 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
             f"deflection needs >= {need:.3g} m to decay to {_DECAY_TOL:g} of its peak; "
             f"n_bays must be >= {track.sized_for(vehicle)} (TrackParams.sized_for)")
     if dt is None:
-        dt, n_sub = _default_dt(fs_c, speed, unevenness, defects, radius)
+        dt, n_sub = _default_dt(fs_c, speed, unevenness, defects, radius,
+                                track.mode_cutoff)
     else:
         dt = check_range("dt", dt, 0.0, 1.0 / fs_c, "s")
         n_sub = int(round(1.0 / (fs_c * dt)))

@@ -187,6 +187,21 @@ def test_unwrap_generalises_to_other_lap_counts():
     assert res.passage_time == pytest.approx(23.0 / 30.0)
 
 
+def test_default_step_follows_the_mode_cutoff_without_defects():
+    # The wheel-flat scenario keeps modes to 6 kHz for its impacts; its unevenness-only run
+    # has no defect (so no impact rate): the default step must still resolve those modes
+    # (issue 24 item 2: it fell back to 0.25 ms and simulate refused its own choice).
+    # Converged: halving the chosen step moves the sleeper forces by < 1 % rms.
+    track = TrackParams(ballast_stiffness=7.88e7, ballast_damping=1.16e5, mode_cutoff=6000.0)
+    rough = Unevenness.default()
+    run = dict(speed=25.0, laps=1, unevenness=rough, static_loads=False)
+    res = simulate(track, VehicleParams.passenger(), **run)
+    assert res.dt * track.mode_cutoff <= 1.0
+    half = simulate(track, VehicleParams.passenger(), dt=res.dt / 2, **run)
+    diff = half.sleeper_forces - res.sleeper_forces
+    assert np.sqrt(np.mean(diff ** 2)) < 0.01 * np.sqrt(np.mean(half.sleeper_forces ** 2))
+
+
 # ---- 8. bad input
 
 
