@@ -109,6 +109,38 @@ def _assessment_columns_equal(row, ev, names):
         assert row[f"assessment.level.{name}"] == ("OK", "WARN", "ERROR")[ev.level[j]]
 
 
+def test_items_parquet_has_no_index_column_and_says_each_unit(done2):
+    """An outside reader (pyarrow, no pandas metadata) sees no stray index and every unit.
+
+    The units are those documented for the metrics and ASSESSMENT_FIELDS (SI; KB values
+    dimensionless "1"); text and flag columns carry an empty unit.
+    """
+    import pyarrow.parquet as pq
+    out, items, _ = done2
+    schema = pq.read_schema(out / "items.parquet")
+    names = schema.names
+    assert not [n for n in names if n == "index" or n.startswith("__index_level")], names
+    assert pq.read_table(out / "items.parquet").num_rows == len(items)
+    want = {"overall_db": "dB re 1e-9 m/s", "peak_particle_velocity": "m/s",
+            "rms_velocity": "m/s", "max_running_rms": "m/s", "max_level": "dB re 1e-9 m/s",
+            "vibration_dose_value": "m s^-1.75", "seconds": "s", "cpu_seconds": "s",
+            "assessment.kb_fmax": "1", "assessment.ppv": "m/s",
+            "assessment.dominant_frequency": "Hz", "assessment.din4150_3_line": "m/s",
+            "assessment.vdv_b": "m s^-1.75", "assessment.a_w_rms": "m/s^2",
+            "assessment.vdb": "dB re 1 uin/s", "assessment.level": "",
+            "assessment.fta_ok": "", "status": "", "digest": "",
+            "simulation.speed": "m/s", "track.pad_stiffness": "N/m"}
+    seen = set()
+    for name in names:
+        meta = schema.field(name).metadata or {}
+        assert b"unit" in meta, name
+        for key, unit in want.items():
+            if name == key or name.startswith(key + "."):
+                assert meta[b"unit"].decode() == unit, name
+                seen.add(key)
+    assert seen == set(want), set(want) - seen
+
+
 def test_twelve_items_on_two_workers_equal_predict(done2, spec):
     """12 rows, labels, unique digests; two items drawn at random equal railvib_predict."""
     out, items, stats = done2

@@ -50,6 +50,11 @@ def test_railvib_predict_runs_every_shipped_config(name, tmp_path, capsys):
     assert cli.main(argv) == 0, capsys.readouterr().err
     err = capsys.readouterr().err
     assert "error" not in err.lower(), err
+    # the summary line names every file it wrote, and only those (issue 24 item 9)
+    summary = [ln for ln in err.splitlines() if ln.startswith("railvib_predict: ")][-1]
+    named = summary.split(f"-> {out}: ", 1)[1].split(";")[0].split(", ")
+    assert named[-1] == "0 plots", summary
+    assert sorted(named[:-1]) == sorted(p.name for p in out.iterdir()), summary
     with open(out / "bands.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     # the file's bands, IEC 61260-1 nominal centres from analysis.band_min to band_max
