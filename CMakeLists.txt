@@ -57,6 +57,26 @@ endforeach()
 file(GLOB _railvib_msgs RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" CONFIGURE_DEPENDS
   "${CMAKE_CURRENT_SOURCE_DIR}/msg/*.msg")
 list(SORT _railvib_msgs)
+# The pip wheel (setup.py) is used from Python only: rclpy and the Fast DDS RMW read the C
+# typesupports (rosidl_generator_c, typesupport_c, fastrtps_c, introspection_c) and the Python
+# extension modules; the C++ generator and its three typesupports would be half of the
+# compilation (docs/install.md, "Build time").  A colcon workspace keeps all of them (OFF).
+option(RAILVIB_ROS_PYTHON_ONLY "generate only what Python messages need (no C++ typesupports)"
+  OFF)
+if(RAILVIB_ROS_PYTHON_ONLY)
+  set(_railvib_cpp_generators rosidl_generator_cpp rosidl_typesupport_cpp
+    rosidl_typesupport_fastrtps_cpp rosidl_typesupport_introspection_cpp)
+  set(_railvib_kept "")
+  foreach(_extension IN LISTS AMENT_EXTENSIONS_rosidl_generate_idl_interfaces)
+    string(REPLACE ":" ";" _parts "${_extension}")
+    list(GET _parts 0 _generator)
+    if(NOT _generator IN_LIST _railvib_cpp_generators)
+      list(APPEND _railvib_kept "${_extension}")
+    endif()
+  endforeach()
+  set(AMENT_EXTENSIONS_rosidl_generate_idl_interfaces ${_railvib_kept})
+  message(STATUS "railvib_ros: Python-only messages, generators: ${_railvib_kept}")
+endif()
 rosidl_generate_interfaces(${PROJECT_NAME}
   ${_railvib_msgs}
   DEPENDENCIES builtin_interfaces std_msgs

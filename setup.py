@@ -127,11 +127,15 @@ def build_messages():
     env['CMAKE_PREFIX_PATH'] = os.pathsep.join(
         p for p in (prefixes, os.environ.get('CMAKE_PREFIX_PATH', '')) if p)
     cmake = os.environ.get('CMAKE', 'cmake')
-    jobs = str(max(1, min(os.cpu_count() or 1, 4)))
+    # One job per core (the generated sources are ~70 independent compilations);
+    # CMAKE_BUILD_PARALLEL_LEVEL, CMake's own variable, overrides it.
+    jobs = os.environ.get('CMAKE_BUILD_PARALLEL_LEVEL') or str(max(1, os.cpu_count() or 1))
     _run([cmake, '-S', _source_copy(), '-B', STAGE_BUILD,
           '-DCMAKE_BUILD_TYPE=Release',
           f'-DCMAKE_INSTALL_PREFIX={STAGE_PREFIX}',
           '-DBUILD_TESTING=OFF',
+          # the wheel serves Python only: the C typesupports, no C++ ones (CMakeLists.txt)
+          '-DRAILVIB_ROS_PYTHON_ONLY=ON',
           f'-DPython3_EXECUTABLE={sys.executable}',
           # Let the generated libraries and extension modules find each other and the ROS
           # libraries of the environment even without the bootstrapper's LD_LIBRARY_PATH:

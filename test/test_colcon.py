@@ -8,6 +8,7 @@ workspace.
 """
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -106,6 +107,10 @@ def test_colcon_install_has_generated_messages(built):
     for kind in ('c', 'fastrtps_c', 'introspection_c'):
         assert list(package.glob(f'railvib_ros_s__rosidl_typesupport_{kind}*.so')), kind
         assert (built / 'lib' / f'librailvib_ros__rosidl_typesupport_{kind}.so').is_file()
+    # a ROS workspace keeps the C++ typesupports (only the pip wheel drops them: setup.py
+    # sets RAILVIB_ROS_PYTHON_ONLY), for C++ nodes of the workspace
+    for kind in ('cpp', 'fastrtps_cpp', 'introspection_cpp'):
+        assert (built / 'lib' / f'librailvib_ros__rosidl_typesupport_{kind}.so').is_file()
     for name in MESSAGES:
         assert (built / 'share' / 'railvib_ros' / 'msg' / f'{name}.msg').is_file()
     source = REPO_ROOT / 'railvib_ros'
@@ -163,3 +168,11 @@ def test_colcon_test_runs_message_tests(built, workspace, ros_domain_id):
                    '--verbose'], env, workspace, timeout=60)
     assert '0 errors, 0 failures' in result.stdout, result.stdout
     assert ' 0 tests' not in result.stdout, result.stdout
+
+
+def test_bench_build_runs_at_toy_size(bench, capsys):
+    """bench/bench_build.py --quick: one message, both variants; the wheel's builds less."""
+    assert bench('bench_build').main(['--quick', '--jobs', '2']) == 0
+    out = capsys.readouterr().out
+    libs = [int(n) for n in re.findall(r'(\d+) libraries', out)]
+    assert len(libs) == 2 and libs[1] < libs[0], out

@@ -144,3 +144,20 @@ def test_install_doc_lists_every_console_script_and_extra():
     extras = _doc_table_names(text, 'extra')
     assert sorted(scripts) == sorted(PYPROJECT['project']['scripts'])
     assert sorted(extras) == sorted(PYPROJECT['project']['optional-dependencies'])
+
+
+def test_wheel_carries_only_the_c_typesupports():
+    """The pip build generates what Python messages use: no C++ generator or typesupport.
+
+    rclpy and the Fast DDS RMW read the C typesupports; the C++ ones were half of the
+    message build (issue 24 item 6; bench/bench_build.py). colcon keeps them
+    (test_colcon builds with RAILVIB_ROS_PYTHON_ONLY off).
+    """
+    files = importlib.metadata.files('railvib_ros') or []
+    libs = sorted(Path(str(f)).name for f in files
+                  if re.fullmatch(r'librailvib_ros__.*\.so', Path(str(f)).name))
+    if not libs and not os.environ.get('CI'):
+        pytest.skip('installed without the ROS messages (RAILVIB_ROS_MSGS=0 or no generators)')
+    assert libs == [f'librailvib_ros__{t}.so' for t in (
+        'rosidl_generator_c', 'rosidl_generator_py', 'rosidl_typesupport_c',
+        'rosidl_typesupport_fastrtps_c', 'rosidl_typesupport_introspection_c')]
