@@ -39,8 +39,13 @@ def demo(tmp_path_factory):
 
 
 def _bands_db(x, fs, centres):
-    """Band mean squares (dB) by Welch: an estimator sharing no code with railvib_ros."""
-    f, p = signal.welch(x, fs=fs, nperseg=8192)
+    """Band mean squares (dB) by Welch: an estimator sharing no code with railvib_ros.
+
+    Hann window (SciPy's default, named), 8192-sample segments: a rectangular window leaks
+    what the corrected record lacks below the pre-filter's corner into the 8-16 Hz bands
+    (up to 1.2 dB; README).
+    """
+    f, p = signal.welch(x, fs=fs, window="hann", nperseg=8192)
     out = []
     for fc in centres:
         exact = 1000.0 * 10 ** (round(10 * math.log10(fc / 1000.0)) / 10.0)
@@ -111,10 +116,12 @@ def test_impact_rows_are_the_flat_trains_predicted_events_shifted(demo):
 
 
 def test_remove_response_recovers_truth_in_flat_band(demo):
-    """ObsPy-corrected velocity = ground truth within 0.5 dB, bands 8 … 100 Hz, each channel.
+    """ObsPy-corrected velocity = ground truth within 0.01 dB, bands 8 … 100 Hz, each channel.
 
-    Differences come from the geophone's self-noise and the quantisation (both ≥ 18 dB below
-    the quiet-rural background in these bands) and the bilinear realisation (< 0.01 dB).
+    Hann-windowed Welch bands (:func:`_bands_db`). Differences come from the geophone's
+    self-noise and the quantisation (both ≥ 18 dB below the quiet-rural background in these
+    bands) and the bilinear realisation; measured 0.0023 dB at most (8 Hz), ≤ 0.001 dB from
+    10 Hz up (README).
     """
     st = obspy.read(str(demo / "data.mseed"))
     inv = obspy.read_inventory(str(demo / "stations.xml"))
@@ -128,7 +135,7 @@ def test_remove_response_recovers_truth_in_flat_band(demo):
         cut = slice(20000, 580000)  # away from the deconvolution's wrap-around at the ends
         diff = (_bands_db(tr.data[cut], 1000.0, centres)
                 - _bands_db(g.data[cut], 1000.0, centres))
-        assert np.max(np.abs(diff)) < 0.5, (tr.id, diff)
+        assert np.max(np.abs(diff)) < 0.01, (tr.id, diff)
 
 
 def test_classic_sta_lta_finds_every_train_and_nothing_between(demo):
