@@ -230,9 +230,13 @@ class Chain:
         from railvib_ros.defects import VoidedSleeper
         defects = scn.defects() if loaded else ()
         extra = {"defects": defects} if defects else {}
-        # the unevenness alone drops the defects and so the impact rate; its step still
-        # honours the track's mode cut-off (simulate's default step)
-        if any(not isinstance(d, VoidedSleeper) for d in defects):
+        # the internal rate is the scenario's, whichever excitation: the unevenness alone
+        # drops the defects, but its Hertz contact still opens and closes (without the axle
+        # loads the wheels are off the rail 99.9 % of the time in soft_passenger_wheel_flat)
+        # and those short contacts want the impact rate and its anti-alias decimation too
+        # (sleeper forces at 1/6000 s point-sampled: 1.1 % rms from half that step; at
+        # 20 kHz decimated: 0.15 %). simulate's own default step honours the mode cut-off.
+        if any(not isinstance(d, VoidedSleeper) for d in scn.defects()):
             extra["contact_fs"] = scn.values["defects.contact_sample_rate"]
         t0 = _time.perf_counter()
         res = simulate(self.track, self.vehicle, speed=scn.speed, laps=self.laps,

@@ -459,3 +459,24 @@ def test_impulse_responses_are_transformed_once_per_geometry(chain, monkeypatch)
     other = Chain(load(None, {"receivers.y": [0.0, 8.0, 16.0, 24.0]}))
     key = fresh._grid_key(rec.fs, rec.sleeper_x, rec.load_offsets)[0]
     assert other._grid_key(rec.fs, rec.sleeper_x, rec.load_offsets)[0] != key
+
+
+def test_a_high_mode_cutoff_without_defects_predicts():
+    """Modes to 6 kHz without any defect (no impact rate): every excitation runs.
+
+    Issue 24 item 2: the track's default step ignored the cut-off (0.25 ms) and the chain
+    stopped with "dt = 0.00025 s is too coarse for mode_cutoff = 6000.0 Hz". The levels
+    must agree with the 3 kHz default to the convergence the track docs give for the cut-off
+    (0.11 % rms in the forces: well inside 0.5 dB), in every band of the unevenness and total
+    responses and up to 100 Hz for the smooth one (above, the smooth-track levels are the
+    element-passing artefact, 50 dB below the total: README, Limitations).
+    """
+    few = {"receivers.names": ["g08"], "receivers.x": [0.0], "receivers.y": [8.0],
+           "receivers.z": [0.0], "simulation.laps": 2}
+    hi = predict(None, dict(few, **{"track.mode_cutoff": 6000.0}), velocity=False)
+    lo = predict(None, few, velocity=False)
+    for exc in ("smooth", "unevenness", "total"):
+        a, b = hi.bands[exc].levels, lo.bands[exc].levels
+        assert np.all(np.isfinite(a)) and a.shape == b.shape
+        keep = np.asarray(hi.bands[exc].bands.nominal) <= (100.0 if exc == "smooth" else 1e9)
+        np.testing.assert_allclose(a[keep], b[keep], atol=0.5, err_msg=exc)
