@@ -231,7 +231,11 @@ class Chain:
         defects = scn.defects() if loaded else ()
         extra = {"defects": defects} if defects else {}
         # the internal rate is the scenario's, whichever excitation: the unevenness alone
-        # drops the defects but keeps the track (its mode cut-off is set for that rate)
+        # drops the defects, but its Hertz contact still opens and closes (without the axle
+        # loads the wheels are off the rail 99.9 % of the time in soft_passenger_wheel_flat)
+        # and those short contacts want the impact rate and its anti-alias decimation too
+        # (sleeper forces at 1/6000 s point-sampled: 1.1 % rms from half that step; at
+        # 20 kHz decimated: 0.15 %). simulate's own default step honours the mode cut-off.
         if any(not isinstance(d, VoidedSleeper) for d in scn.defects()):
             extra["contact_fs"] = scn.values["defects.contact_sample_rate"]
         t0 = _time.perf_counter()
