@@ -471,10 +471,10 @@ class LayeredGround:
                           * np.ones(r.size))
                 statics.append(np.full(r.size, 8.0 / (3.0 * np.pi ** 2 * a)))
             elif c == "z":
-                Qs.append(P @ _k.hankel_matrix(kf, w, r, a))
+                Qs.append(_coarse_hankel(P, kf, w, r, a, 0))
                 statics.append(_k.static_disc_displacement(r, a))
             else:
-                Qs.append(P @ _k.hankel_matrix(kf, w, r, a, order=1))
+                Qs.append(_coarse_hankel(P, kf, w, r, a, 1))
                 statics.append(_k.static_disc_radial(r, a))
         omega = 2.0 * np.pi * f
         n_k = np.minimum(np.searchsorted(k, kmax) + 2, k.size)
@@ -506,6 +506,32 @@ class LayeredGround:
         for c, out, static in zip(components, outs, statics):
             out += lim[c] * static[None, :]
         return tuple(outs)
+
+
+HANKEL_BLOCK_VALUES = 1 << 23
+"""Values of the fine-grid Bessel matrix built at once (64 MB in float64).
+
+The fine (Bessel) grid has n_kf ≈ 115 · max_radius nodes (14 359 for 125 m, 66 320 for the
+617.5 m a 494 m reach needs), so the whole (n_kf, n_r) matrix and its temporaries for the
+~6 600 distinct load-point distances of an unwrapped 1.6 km track are ~10 GB per call; the
+coarse product P @ Q is (n_k, n_r) with n_k ≈ 4 000 whatever the reach.
+"""
+
+
+def _coarse_hankel(P, kf, w, r, a, order):
+    """Return P @ hankel_matrix(kf, w, r, a, order), (n_k, n_r), built in blocks of radii.
+
+    Each column depends on its radius alone (the Bessel values elementwise, the sparse
+    product row by row), so the blocks give the same bits as one product
+    (test_ground_radial), with at most :data:`HANKEL_BLOCK_VALUES` fine-grid values held.
+    """
+    step = max(1, HANKEL_BLOCK_VALUES // max(1, kf.size))
+    if r.size <= step:
+        return P @ _k.hankel_matrix(kf, w, r, a, order=order)
+    out = np.empty((P.shape[0], r.size))
+    for i in range(0, r.size, step):
+        out[:, i:i + step] = P @ _k.hankel_matrix(kf, w, r[i:i + step], a, order=order)
+    return out
 
 
 def _unwrap_along(y, x, axis, live_floor=1e-4):

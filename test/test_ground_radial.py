@@ -268,6 +268,22 @@ def test_vertical_component_unchanged_by_joint_solve():
     np.testing.assert_array_equal(rr, g._receptances(f, r, 0.3, ("r",))[0])
 
 
+def test_radii_in_blocks_give_the_same_bits(monkeypatch):
+    """The Bessel matrix built a few radii at a time: identical to one whole product.
+
+    (Memory of a long unwrapped track: thousands of distances on a long-reach grid.)
+    """
+    from railvib_ros import ground
+    g = _production(SOFT)
+    f = np.array([2.0, 30.0, 120.0])
+    r = np.array([0.0, 0.6, 10.0, 35.5, 80.0, 124.0, 3.3])
+    whole = g._receptances(f, r, 0.3, ("z", "r"))
+    monkeypatch.setattr(ground, "HANKEL_BLOCK_VALUES", 1)      # one radius per block
+    blocks = g._receptances(f, r, 0.3, ("z", "r"))
+    for a, b in zip(whole, blocks):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_table_caches_both_components(tmp_path, monkeypatch):
     """Both components in one table; the cache key depends on the component set."""
     from railvib_ros.io import cache
