@@ -1,15 +1,16 @@
 # A continuous monitoring site (railvib_site, issue 10): the paper's soft ground and track,
 # four receivers at 0, 8, 16 and 32 m with 4.5 Hz geophones on 24-bit digitisers at 1000 Hz,
-# the quiet rural background noise, and a timetable of six trains in ten minutes (the
-# passenger and freight presets, a locomotive, a coach, a freight wagon; 20-35 m/s; a 50 mm wheel
-# flat on the leading wheelset of the third: its impacts are events.csv's impact rows,
-# Hertzian contact). No injected faults (config/site_faults.yaml has them).
+# the quiet rural background noise, and a timetable of eight trains in ten minutes (the
+# passenger and freight presets, a locomotive, a coach, a freight wagon, the 8-car multiple
+# unit emu8 and a locomotive with 10 freight wagons; 20-40 m/s; a 50 mm wheel flat on the
+# leading wheelset of the fourth: its impacts are events.csv's impact rows, Hertzian
+# contact). No injected faults (config/site_faults.yaml has them).
 # Everything not listed takes the schema default (config/soft_passenger.yaml).
 /**:
   ros__parameters:
     scenario:
       name: site_demo
-      description: "Continuous site: 4 geophones, quiet rural noise, 6 trains in 10 min"
+      description: "Continuous site: 4 geophones, quiet rural noise, 8 trains in 10 min"
     receivers:
       names: [geophone_00m, geophone_08m, geophone_16m, geophone_32m]
       x: [0.0, 0.0, 0.0, 0.0]
@@ -29,11 +30,20 @@
       stations: [S00, S01, S02, S03]
       location: ""
       channel: HHZ
+    ground:
+      table_max_distance: 390.0        # m: the far end of the freight train's straight track
     traffic:                           # timetable: start of each pass-by record
-      times: [40.0, 130.0, 215.0, 310.0, 420.0, 520.0]                    # s
-      # presets and one-car consists (vehicle.consist): a multi-car train such as
-      # locomotive+freight_wagon needs a longer track circle (83 bays), i.e. another ground
-      # geometry and a larger ground.table_max_distance: too costly for the tests' demo
-      vehicles: [passenger, locomotive, passenger, freight, coach, freight_wagon]
-      speeds: [25.0, 20.0, 35.0, 22.0, 30.0, 28.0]                       # m/s
-      wheel_flats: [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]   # m: a 50 mm flat on the 35 m/s train
+      times: [40.0, 130.0, 175.0, 215.0, 310.0, 360.0, 420.0, 520.0]      # s
+      # presets, one-car consists (vehicle.consist) and two whole trains: the 8-car
+      # multiple unit (emu8, 190 m) and a locomotive with 10 freight wagons (249 m). A
+      # whole train runs on a circle sized for it (329 and 428 bays) for 2 laps
+      # (traffic.site_laps), so its straight track reaches 385 m from the receivers:
+      # ground.table_max_distance 390 m. Cost (docs/performance.md, bench/bench_site.py,
+      # 2-core machine, load ~5): first run (cold cache) ~2.5 min per whole train for
+      # its exact-distance ground mobilities, then ~4 s of track model + convolution per
+      # whole train; peak memory ~2 GB (was OOM at 22 GB before the radii were blocked).
+      vehicles: [passenger, locomotive, emu8, passenger, freight,
+                 locomotive+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon,
+                 coach, freight_wagon]
+      speeds: [25.0, 20.0, 40.0, 35.0, 22.0, 20.0, 30.0, 28.0]           # m/s
+      wheel_flats: [0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0]  # m: a 50 mm flat, 35 m/s train

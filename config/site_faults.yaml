@@ -1,9 +1,10 @@
 # A continuous monitoring site (railvib_site, issue 10): the paper's soft ground and track,
 # four receivers at 0, 8, 16 and 32 m with 4.5 Hz geophones on 24-bit digitisers at 1000 Hz,
-# the quiet rural background noise, and the timetable of config/site_demo.yaml: six trains
-# in ten minutes (the passenger and freight presets, a locomotive, a coach, a freight wagon;
-# 20-35 m/s; a 50 mm wheel flat on the leading wheelset of the third: its impacts are
-# events.csv's impact rows and the world's events). This file: the same
+# the quiet rural background noise, and the timetable of config/site_demo.yaml: eight trains
+# in ten minutes (the passenger and freight presets, a locomotive, a coach, a freight wagon,
+# the emu8 and a locomotive with 10 freight wagons; 20-40 m/s; a 50 mm wheel flat on the
+# leading wheelset of the fourth: its impacts are events.csv's impact rows and the world's
+# events). This file: the same
 # site with every fault kind of railvib_ros.instruments scheduled (faults.*) and a recorder
 # clock error, so a monitoring system is tested on a defect seen through faulty channels.
 # Everything not listed takes the schema default (config/soft_passenger.yaml).
@@ -34,11 +35,16 @@
       stations: [S00, S01, S02, S03]
       location: ""
       channel: HHZ
+    ground:
+      table_max_distance: 390.0        # m: the far end of the freight train's straight track
     traffic:                           # timetable: start of each pass-by record
-      times: [40.0, 130.0, 215.0, 310.0, 420.0, 520.0]                    # s
-      vehicles: [passenger, locomotive, passenger, freight, coach, freight_wagon]
-      speeds: [25.0, 20.0, 35.0, 22.0, 30.0, 28.0]                       # m/s
-      wheel_flats: [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]   # m: a 50 mm flat on the 35 m/s train
+      times: [40.0, 130.0, 175.0, 215.0, 310.0, 360.0, 420.0, 520.0]      # s
+      # the whole trains' cost and reach: config/site_demo.yaml
+      vehicles: [passenger, locomotive, emu8, passenger, freight,
+                 locomotive+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon,
+                 coach, freight_wagon]
+      speeds: [25.0, 20.0, 40.0, 35.0, 22.0, 20.0, 30.0, 28.0]           # m/s
+      wheel_flats: [0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0]  # m: a 50 mm flat, 35 m/s train
     faults:                            # one of each kind (railvib_ros.instruments.FAULT_KINDS)
       kinds: [dropout, spike, dead, stuck, hum, polarity, misorientation]
       receivers: [geophone_00m, geophone_08m, geophone_16m, geophone_32m, geophone_08m,

@@ -263,13 +263,14 @@ def train_forces(scenario, train, shared):
     """Return ``(forces, record, train scenario)``: the sleeper forces a train puts in.
 
     ``forces`` (n, n_s) N: the pass-by record of ``stream.excitation``
-    (:meth:`hybrid.Chain.force_record` of the scenario with the train's overrides and the
-    ``shared`` ones, the site's equivalent support), tapered in and out over
+    (:meth:`hybrid.Chain.force_record` of :func:`traffic.train_scenario`: the scenario with
+    the train's overrides, its laps and the ``shared`` ones, the site's equivalent
+    support), tapered in and out over
     :data:`RAMP_SECONDS` (cos²: the train approaching and leaving; an unwindowed record
     starts with a step of the static loads). ``record``: the :class:`hybrid.ForceRecord`.
     """
-    from railvib_ros import hybrid
-    scn = scenario.with_overrides({**shared, **train.overrides()})
+    from railvib_ros import hybrid, traffic
+    scn = traffic.train_scenario(scenario, train, shared)
     rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
     n_t = rec.forces.shape[0]
     ramp = min(int(round(RAMP_SECONDS * rec.fs)), n_t // 2)
@@ -400,6 +401,16 @@ class SiteWorld:
         self.base = hybrid.Chain(scn)
         self.shared = {"ballast.equivalent_stiffness": float(self.base.keq),
                        "ballast.equivalent_damping": float(self.base.ceq)}
+        # every train's straight track within the ground's reach (ConfigError naming
+        # ground.table_max_distance), before any train is computed: the circle and laps of
+        # a long train are only known here
+        from railvib_ros.track import straight_sleeper_x
+        self._geometries = {}   # straight sleeper positions (bytes) -> array
+        for veh in sorted({tr.vehicle for tr in self.trains}):
+            first = next(tr for tr in self.trains if tr.vehicle == veh)
+            chain = hybrid.Chain(traffic.train_scenario(scn, first, self.shared))
+            xs = straight_sleeper_x(chain.track, chain.laps)
+            self._geometries.setdefault(xs.tobytes(), xs)
         seed = int(v["site.seed"])
         self.site_noise = [None if v["site.noise"] == "none" else ins.NoiseSource(
             lambda f: ins.site_noise_psd(f, v["site.noise"]), self.fs, [seed, c, 0])
@@ -410,6 +421,21 @@ class SiteWorld:
         self.train_events = {}   # train index -> its impacts (times from its start)
         self._train_meta = {}    # train index -> (n forces, defect labels, passage time)
         self.timings = {"trains": 0.0}
+
+    def prepare(self):
+        """Fill the disk cache of the ground responses of every train geometry; return s.
+
+        One geometry per straight track (the single cars on the configured circle share
+        one; each whole train has its own): its exact-distance mobilities, minutes on a
+        cold cache (a whole train: 1-2 min), read in about a second once cached. The live
+        world calls this before its clock starts, so that its worker, computing each
+        train ``LOOKAHEAD`` s ahead, only reads them.
+        """
+        t0 = _time.perf_counter()
+        offsets = np.asarray(self.scenario.ballast.load_offsets, dtype=float)
+        for xs in self._geometries.values():
+            self.base._grid_mobility(self.fs, xs, offsets)
+        return _time.perf_counter() - t0
 
     def compute_train(self, k):
         """Return train ``k``'s response and truth (for :meth:`store_train`); no state change.
@@ -441,10 +467,10 @@ class SiteWorld:
     def train_truth(self, k):
         """Return the :class:`TrainTruth` of train ``k`` (computing the train if need be)."""
         self._train(k)
+        from railvib_ros import traffic
         tr = self.trains[k]
         n_t, labels, passage = self._train_meta[k]
-        return TrainTruth(k, tr, self.scenario.with_overrides({**self.shared,
-                                                               **tr.overrides()}),
+        return TrainTruth(k, tr, traffic.train_scenario(self.scenario, tr, self.shared),
                           tr.time, self.train_ends[k], n_t, self.fs, passage, labels,
                           self.train_events[k])
 

@@ -119,7 +119,7 @@ from .unevenness import Unevenness
 from .vehicle import VehicleParams
 
 __all__ = ["TrackParams", "VehicleParams", "TrackResult", "simulate", "excitation_arguments",
-           "boef_deflection", "track_modes", "laps_for"]
+           "boef_deflection", "track_modes", "laps_for", "straight_sleeper_x"]
 
 # Pad rotational stiffness: not given in the paper. A uniform elastic pad of vertical stiffness
 # kp spread over a length a along the rail has rotational stiffness kp a^2 / 12 about its centre
@@ -317,6 +317,18 @@ def laps_for(vehicle, track):
     return int(math.ceil(1.0 + vehicle.span / track.circumference - 1e-12))
 
 
+def straight_sleeper_x(track, laps):
+    """((laps + 1) n_bays,) sleeper positions of the unwrapped straight track, m, centred on 0.
+
+    Those of :meth:`TrackResult.unwrap` for ``laps`` laps round ``track``, known before
+    the track model runs (the ground responses of a geometry depend on them alone).
+    """
+    n_copies = int(round(laps)) + 1
+    raw = (np.arange(n_copies)[:, None] * track.circumference
+           + track.sleeper_positions[None, :]).ravel()
+    return raw - 0.5 * (raw[0] + raw[-1])
+
+
 def excitation_arguments(excitation, seed=1):
     """Map a run name of §6 to ``simulate`` keyword arguments.
 
@@ -475,10 +487,7 @@ class TrackResult:
 
     def straight_sleeper_x(self):
         """((laps_int + 1) n_bays,) straight-track sleeper positions, m, centred on 0."""
-        n_copies = int(round(self.laps)) + 1
-        raw = (np.arange(n_copies)[:, None] * self.track.circumference
-               + self.track.sleeper_positions[None, :]).ravel()
-        return raw - 0.5 * (raw[0] + raw[-1])
+        return straight_sleeper_x(self.track, self.laps)
 
     def fully_passed(self):
         """Half-length of the straight section passed by every axle, m: ``(laps C - span)/2``.

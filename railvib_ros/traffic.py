@@ -24,12 +24,13 @@ drawn), so two trains of one kind do not repeat the same roughness excitation.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
 
-__all__ = ["Train", "trains", "record_seconds"]
+__all__ = ["Train", "trains", "record_seconds", "train_scenario", "site_laps"]
 
 VEHICLE_PRESETS = ("passenger", "freight")
 """Single-vehicle presets of :meth:`railvib_ros.vehicle.VehicleParams.from_name`."""
@@ -87,20 +88,63 @@ class Train:
         }
 
 
+def site_laps(scenario, track):
+    """Laps a train of the site runs on its circle ``track`` (``scenario``: the train's).
+
+    On the configured circle (``track.n_bays``, the train fits) ``simulation.laps``, as
+    :meth:`Scenario.simulation_laps`. On a circle enlarged for a long train
+    (:meth:`TrackParams.sized_for`) the laps are counted in distance: the fewest that run
+    at least ``simulation.laps`` configured circumferences, and at least
+    :func:`railvib_ros.track.laps_for` (one circumference of straight track passed by
+    every axle). So the nearest axle starts (and the last one ends) at least as far from
+    the middle of the straight track as on the configured circle, and farther for a long
+    train: (laps C - span) / 2 = 105 m for ``emu8`` (2 laps of 197 m), against 67 m for a
+    passenger car (4 laps of 36 m); the 4 laps of the configured count would put the far
+    end of an ``emu8``'s straight track 494 m away instead of 296 m (docs/performance.md).
+    """
+    from railvib_ros.track import laps_for
+    v = scenario.values
+    bays = v["track.bay_lengths"]
+    if bays or track.n_bays <= v["track.n_bays"]:
+        return scenario.simulation_laps(track)
+    run = v["simulation.laps"] * v["track.n_bays"] * v["track.sleeper_spacing"]
+    return max(laps_for(scenario.vehicle_params(), track),
+               int(math.ceil(run / track.circumference - 1e-9)))
+
+
+def train_scenario(scenario, train, support=None):
+    """Return the site's ``scenario`` with ``train``'s overrides and its laps (:func:`site_laps`).
+
+    ``support``: overrides common to every train (the site's equivalent support,
+    ``ballast.equivalent_*``), which also size the circle (else the scenario's support).
+    """
+    support = dict(support or {})
+    scn = scenario.with_overrides({**support, **train.overrides()})
+    keq = support.get("ballast.equivalent_stiffness")
+    ceq = support.get("ballast.equivalent_damping")
+    track = scn.track_params(keq, ceq)
+    laps = site_laps(scn, track)
+    return scn if laps == scn.simulation_laps(track) else scn.with_overrides(
+        {"simulation.laps": laps})
+
+
 def record_seconds(scenario, speed, train=None, support=None):
     """Length of one pass-by record at ``speed`` (m/s) plus the response tail, s.
 
     The track model runs ``simulation.laps`` laps of the circular track; the response
     outlasts the forces by :data:`railvib_ros.hybrid.IMPULSE_SECONDS`. With ``train``
     (a :class:`Train`), the circle and the laps are those its vehicle needs (a long
-    consist enlarges both: :meth:`railvib_ros.config.Scenario.track_params`, whose circle
-    depends on the support: ``support`` = (keq, ceq), default the scenario's).
+    consist enlarges the circle: :meth:`railvib_ros.config.Scenario.track_params`, whose
+    circle depends on the support: ``support`` = (keq, ceq), default the scenario's; the
+    laps: :func:`site_laps`).
     """
     from railvib_ros.hybrid import IMPULSE_SECONDS
     v = scenario.values
     if train is not None:
-        scn = scenario.with_overrides(train.overrides())
-        track = scn.track_params(*(support or scenario.equivalent_support()))
+        keq, ceq = support or scenario.equivalent_support()
+        scn = train_scenario(scenario, train, {"ballast.equivalent_stiffness": float(keq),
+                                               "ballast.equivalent_damping": float(ceq)})
+        track = scn.track_params()
         return scn.simulation_laps(track) * track.circumference / speed + IMPULSE_SECONDS
     bays = v["track.bay_lengths"]
     circumference = sum(bays) if bays else v["track.n_bays"] * v["track.sleeper_spacing"]

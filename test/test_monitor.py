@@ -258,7 +258,8 @@ def small_site():
     from railvib_ros.config import load_scenario
     scn = load_scenario(CONFIG / "site_demo.yaml", {
         "traffic.times": [15.0, 50.0], "traffic.vehicles": ["passenger", "freight"],
-        "traffic.speeds": [30.0, 22.0], "traffic.wheel_flats": [0.0, 0.0]})
+        "traffic.speeds": [30.0, 22.0], "traffic.wheel_flats": [0.0, 0.0],
+        "ground.table_max_distance": 100.0})     # single cars: the default reach
     return site.run_site(scn, 80.0)
 
 

@@ -20,10 +20,11 @@ from railvib_ros.nodes._probe import Listener
 pytestmark = [pytest.mark.requires_ros, pytest.mark.slow]
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
-# two trains of site_demo in 80 s (as test_monitor's offline site)
+# two trains of site_demo in 80 s (as test_monitor's offline site); two single cars need
+# only the default reach of the ground (site_demo's 390 m is for its whole trains)
 TWO_TRAINS = {"traffic.times": [15.0, 50.0], "traffic.vehicles": ["passenger", "freight"],
               "traffic.speeds": [30.0, 22.0], "traffic.wheel_flats": [0.0, 0.0],
-              "site.duration": 80.0}
+              "site.duration": 80.0, "ground.table_max_distance": 100.0}
 
 
 def _exe(name):

@@ -422,12 +422,12 @@ def test_bench_site_runs(bench):
     ({"receivers.instrument": ["geophone_2hz"]}, r"receivers\.instrument\[0\] = "
                                                  r"'geophone_2hz': must be one of"),
     ({"traffic.speeds": [25.0]}, r"traffic\.speeds has 1 values: must have one per "
-                                 r"traffic\.times \(6\)"),
+                                 r"traffic\.times \(8\)"),
     ({"site.track_bearing": 360.0}, r"site\.track_bearing = 360\.0 deg: must be in \[0, 360\)"),
     ({"traffic.wheel_flats": [0.05]}, r"traffic\.wheel_flats has 1 values: must be \[\] or "
-                                      r"one per traffic\.times \(6\)"),
-    ({"traffic.wheel_flats": [2.0] * 6}, r"traffic\.wheel_flats\[0\] = 2\.0 m: must be"),
-    ({"traffic.vehicles": ["tram"] * 6}, r"traffic\.vehicles\[0\] = 'tram': must be "
+                                      r"one per traffic\.times \(8\)"),
+    ({"traffic.wheel_flats": [2.0] * 8}, r"traffic\.wheel_flats\[0\] = 2\.0 m: must be"),
+    ({"traffic.vehicles": ["tram"] * 8}, r"traffic\.vehicles\[0\] = 'tram': must be "
                                          r"passenger \| freight, emu8 or car presets"),
     ({"faults.kinds": ["gremlin"], "faults.receivers": ["geophone_00m"],
       "faults.starts": [0.0], "faults.durations": [1.0], "faults.amplitudes": [0.0]},
@@ -476,8 +476,9 @@ def test_a_consist_train_is_the_cars_coupled_and_sizes_its_record():
     """A train ``a+b`` is ``vehicle.consist: [a, b]``, and its record is sized for it.
 
     Its axles are the cars' (VehicleParams.consist, a second route), Hertzian contact with a
-    flat, and its record is longer than the configured circle's (the circle holds the
-    36.9 m train: laps·C/v grows with C).
+    flat, and its record is sized for it: the circle holding the 36.9 m axle span (83 bays
+    of 0.6 m: span + 2 × 6.2 m decay length) for the laps that run at least the configured
+    4 × 36 m (3 laps of 49.8 m; laps_for: 2), so laps·C/v = 7.47 s, not 7.2 s.
     """
     from railvib_ros import traffic
     from railvib_ros.vehicle import VehicleParams
@@ -491,10 +492,71 @@ def test_a_consist_train_is_the_cars_coupled_and_sizes_its_record():
     np.testing.assert_array_equal(got.axle_positions, want.axle_positions)
     np.testing.assert_array_equal(got.axle_loads, want.axle_loads)
     short = traffic.record_seconds(scn, 20.0)
-    assert traffic.record_seconds(scn, 20.0, tr) > short + 1.0
+    assert short == pytest.approx(4 * 60 * 0.6 / 20.0 + 4.0, rel=1e-12)
+    assert traffic.record_seconds(scn, 20.0, tr) == pytest.approx(3 * 83 * 0.6 / 20.0 + 4.0,
+                                                                  rel=1e-12)
     # a preset in the configured circle: the same record either way
     same = traffic.Train(0.0, "passenger", 20.0, 1)
     assert traffic.record_seconds(scn, 20.0, same) == pytest.approx(short, rel=1e-12)
+
+
+def test_whole_trains_run_the_laps_of_the_configured_distance():
+    """A train on an enlarged circle runs the fewest laps covering 4 configured laps.
+
+    By hand, from the circles (TrackParams.sized_for) and the spans: ``emu8`` (184.85 m
+    span, 329 bays = 197.4 m) and a locomotive with 10 freight wagons (243.9 m, 428 bays
+    = 256.8 m) need 2 laps (laps_for; 4 × 36 m < one circle), so their nearest axle starts
+    (laps C − span) / 2 = 105.0 m and 134.9 m from the middle of the straight track,
+    farther than a passenger car's 67.2 m (4 laps of 36 m, unchanged); the farthest
+    sleeper is (laps + 1) C / 2 away: 296.1 m and 385.2 m (4 laps would give 493.5 m).
+    """
+    from railvib_ros import traffic
+    scn = load_scenario(CONFIG / "site_demo.yaml")
+    keq, ceq = scn.equivalent_support()
+    shared = {"ballast.equivalent_stiffness": keq, "ballast.equivalent_damping": ceq}
+    cases = [("passenger", 60, 4, 67.2, 90.0), ("emu8", 329, 2, 105.0, 296.1),
+             ("locomotive" + "+freight_wagon" * 10, 428, 2, 134.9, 385.2)]
+    for veh, bays, laps, approach, far in cases:
+        tscn = traffic.train_scenario(scn, traffic.Train(0.0, veh, 30.0, 1), shared)
+        track = tscn.track_params()
+        span = tscn.vehicle_params().span
+        assert (track.n_bays, tscn.simulation_laps(track)) == (bays, laps), veh
+        c = bays * 0.6
+        assert (laps * c - span) / 2 == pytest.approx(approach, abs=0.05), veh
+        assert (laps + 1) * c / 2 == pytest.approx(far, abs=0.05), veh
+    # the configured scenario itself (predict's) keeps the configured laps
+    emu = scn.with_overrides(traffic.Train(0.0, "emu8", 30.0, 1).overrides())
+    assert emu.simulation_laps(emu.track_params(keq, ceq)) == 4
+
+
+def test_a_train_beyond_the_grounds_reach_is_refused_before_any_train():
+    """site_demo with the default 100 m reach: the whole trains' tracks do not fit."""
+    scn = load_scenario(CONFIG / "site_demo.yaml", {"ground.table_max_distance": 100.0})
+    with pytest.raises(ConfigError, match=r"ground\.table_max_distance = 100\.0 m: .*"
+                                          r"raise it to >= 297 m"):
+        site.SiteWorld(scn, 600.0)
+
+
+def test_prepare_caches_the_geometries_the_trains_use():
+    """SiteWorld.prepare asks for the mobilities of exactly the trains' straight tracks.
+
+    (So the live world's worker finds them cached.) One geometry per distinct straight
+    track: two single cars share the configured circle's, a consist has its own; each is
+    bit for bit the ``sleeper_x`` of that train's force record (the track model's).
+    """
+    scn = load_scenario(CONFIG / "site_demo.yaml", {
+        "traffic.times": [2.0, 20.0, 40.0], "traffic.wheel_flats": [],
+        "traffic.vehicles": ["passenger", "freight", "locomotive+freight_wagon"],
+        "traffic.speeds": [25.0, 30.0, 20.0]})
+    world = site.SiteWorld(scn, 60.0)
+    asked = []
+    world.base._grid_mobility = lambda fs, xs, offsets: asked.append((fs, xs, offsets))
+    world.prepare()
+    assert len(asked) == 2
+    for tr in world.trains:
+        _, rec, _ = site.train_forces(scn, tr, world.shared)
+        assert sum(fs == rec.fs and np.array_equal(xs, rec.sleeper_x)
+                   and np.array_equal(o, rec.load_offsets) for fs, xs, o in asked) == 1
 
 
 def test_generated_traffic_is_seeded_and_does_not_overlap():

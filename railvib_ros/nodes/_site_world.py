@@ -15,9 +15,11 @@ Both world nodes take the trains from the same ``traffic.*`` (deterministic: see
 train); ground_propagation checks every ``pass_by`` vehicle_track announces against its
 own train of that id and counts a mismatch (``announcements_mismatched``, logged).
 
-Timing: once the first train's response is ready (its ground responses: minutes on a cold
-cache) and the devices listen (every station's ``instruments_<STATION>`` subscribed to
-``geophones/velocity``, or ``START_SETTLE`` s after a first subscriber), the node starts
+Timing: once the ground responses of every train geometry are cached
+(:meth:`railvib_ros.site.SiteWorld.prepare`: minutes each on a cold cache; a whole train
+has its own), the first train's response is ready and the devices listen (every
+station's ``instruments_<STATION>`` subscribed to ``geophones/velocity``, or
+``START_SETTLE`` s after a first subscriber), the node starts
 the site clock and publishes it on ``site/clock`` (:mod:`railvib_ros.nodes._site`). At real-time
 factor F > 0 a block is published when the clock reaches the time of its last sample
 (never earlier); at 0 as fast as the subscribers acknowledge. With ``site.duration`` > 0
@@ -76,8 +78,13 @@ class SiteGround:
         self._job = None
         self._executor = None
         if self.world.trains:
-            # the first train builds the ground responses of this geometry (minutes on a
-            # cold cache): before the clock starts, so that the stream never stalls on it
+            # the ground responses of every train geometry (minutes each on a cold cache;
+            # a whole train has its own) and the first train: before the clock starts, so
+            # that the stream never stalls on them (the worker then only reads the cache)
+            t_prep = self.world.prepare()
+            if t_prep > 2.0:
+                node.get_logger().info(f"ground responses of the trains' geometries ready "
+                                       f"in {t_prep:.1f} s")
             self.world.store_train(0, self.world.compute_train(0))
             self.counters.inc("trains")
         if len(self.world.trains) > 1:
