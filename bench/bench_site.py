@@ -1,17 +1,23 @@
 """Benchmark of the offline continuous site (``railvib_site``): real-time factor.
 
 Times, in one run (ground cache warm: a first, untimed site of one train fills it and
-compiles the track kernel):
+compiles the track kernel; then each whole train's first computation, which builds its
+geometry's exact-distance ground mobilities on a cold cache, is timed and reported apart):
 
 * ``site``: :func:`railvib_ros.site.run_site` of ``config/site_demo.yaml`` (4 channels,
-  6 trains, quiet rural noise, 4.5 Hz geophones, 24 bit at 1 kHz) for ``--duration`` s,
-  then :func:`railvib_ros.io.seismo.write_site` (miniSEED, StationXML, events);
-  target ≥ 20× real time;
+  8 trains of which two whole trains, ``emu8`` and a locomotive with 10 freight wagons;
+  quiet rural noise, 4.5 Hz geophones, 24 bit at 1 kHz) for ``--duration`` s, then
+  :func:`railvib_ros.io.seismo.write_site` (miniSEED, StationXML, events); target ≥ 20×
+  real time;
 * ``reference``: ``predict()`` of the same scenario, total excitation with velocity (one
   pass-by by the chain every train goes through), so the per-train cost is printed as a
-  ratio to it and timings on a loaded machine still compare.
+  ratio to it and timings on a loaded machine still compare;
+* per train (a fresh world, warm cache): its compute time (track model + convolution,
+  what the live world's worker does ``LOOKAHEAD`` = 60 s ahead) against its pass-by
+  record's duration; and the peak resident memory of the process.
 
-``--quick`` (CI): 60 s of site (one train), no target.
+``--cold``: a fresh temporary cache directory (first-run cost of every geometry).
+``--quick`` (CI): 60 s of site (one single car, the default 100 m reach), no target.
 """
 
 import argparse
@@ -28,15 +34,34 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="toy size for CI")
     ap.add_argument("--duration", type=float, default=600.0, help="site duration, s")
+    ap.add_argument("--cold", action="store_true", help="fresh temporary ground cache")
     args = ap.parse_args(argv)
+    if args.cold:
+        import os
+        os.environ["RAILVIB_CACHE_DIR"] = tempfile.mkdtemp(prefix="railvib_bench_site_")
+    import resource
+
     from railvib_ros.config import load_scenario
     from railvib_ros.hybrid import predict
-    from railvib_ros.site import run_site
+    from railvib_ros.site import SiteWorld, run_site
     duration = 60.0 if args.quick else args.duration
-    scn = load_scenario(CONFIG)
+    # --quick: one single car, which needs only the default reach of the ground
+    scn = load_scenario(CONFIG, {"ground.table_max_distance": 100.0} if args.quick else None)
+    t0 = time.perf_counter()
     run_site(scn.with_overrides({"traffic.times": [1.0], "traffic.vehicles": ["passenger"],
                                  "traffic.speeds": [25.0], "traffic.wheel_flats": []}),
              15.0)  # warm caches, JIT
+    print(f"warm-up (one single car, its geometry's ground cache, numba) "
+          f"{time.perf_counter() - t0:6.1f} s")
+    world = SiteWorld(scn, duration)
+    whole = [k for k, tr in enumerate(world.trains) if "+" in tr.vehicle
+             or tr.vehicle == "emu8"]
+    for k in whole:   # first computation of each whole train: its geometry's ground cache
+        t0 = time.perf_counter()
+        world.compute_train(k)
+        print(f"first run of {world.trains[k].vehicle[:40]}: "
+              f"{time.perf_counter() - t0:6.1f} s (ground mobilities if not cached, "
+              f"impulse responses, track model, convolution)")
     t0 = time.perf_counter()
     predict(scn, excitations=["total"])
     ref = time.perf_counter() - t0
@@ -60,6 +85,16 @@ def main(argv=None):
           f" x reference per train), instruments + noise {rec.timings['instruments']:5.2f} s")
     factor = duration / total
     print(f"real-time factor {factor:6.1f} x   target 20 x")
+    fresh = SiteWorld(scn, duration)
+    for k, tr in enumerate(fresh.trains):
+        t0 = time.perf_counter()
+        part = fresh.compute_train(k)
+        dt = time.perf_counter() - t0
+        print(f"  train {k} {tr.vehicle[:32]:32s} {tr.speed:4.0f} m/s: {dt:5.2f} s compute "
+              f"for a {part[2] / fresh.fs:5.1f} s record ({part[5]:5.2f} s passage; "
+              f"{part[2] / fresh.fs / dt:5.1f} x real time)")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 10
+    print(f"peak resident memory of the process {rss:6.0f} MB")
     ok = args.quick or factor >= 20.0
     return 0 if ok else 1
 

@@ -43,7 +43,7 @@
       vehicles: [passenger, locomotive, emu8, passenger, freight,
                  locomotive+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon,
                  coach, freight_wagon]
-      speeds: [25.0, 20.0, 40.0, 35.0, 22.0, 20.0, 30.0, 28.0]           # m/s
+      speeds: [25.0, 20.0, 40.0, 35.0, 22.0, 25.0, 30.0, 28.0]           # m/s
       wheel_flats: [0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0]  # m: a 50 mm flat, 35 m/s train
     faults:                            # one of each kind (railvib_ros.instruments.FAULT_KINDS)
       kinds: [dropout, spike, dead, stuck, hum, polarity, misorientation]

@@ -712,7 +712,8 @@ def convolve_blocks(forces, h, lead=0, spectra=None, block=None):
     n_taps − 1, so the transforms of ``h`` are (n_rec, N/2 + 1, n_s) whatever the record's
     length (:func:`convolve` transforms h to the record's length: n_f·n_s·n_rec complex
     values, 4 GB for a 40 s record of a 1.6 km unwrapped track at four receivers), and the
-    sum over the sleepers is taken per block.
+    sum over the sleepers is taken per block, over the span of sleepers with a nonzero
+    force in that block (a block without any adds nothing).
 
     Parameters
     ----------
@@ -744,9 +745,16 @@ def convolve_blocks(forces, h, lead=0, spectra=None, block=None):
     out = np.zeros((n_out + n_fft, h.shape[2]))
     V = np.empty((n_fft // 2 + 1, h.shape[2]), dtype=complex)
     for a in range(0, min(n_t, n_out), block):
-        F = sfft.rfft(forces[a:a + block], n=n_fft, axis=0)   # (n_f, n_s)
+        # only the sleepers loaded in this block: an unwrapped train loads a window of the
+        # straight track that moves along it (a long train's: under half of it per block)
+        fb = forces[a:a + block]
+        live = np.flatnonzero(np.any(fb != 0.0, axis=0))
+        if live.size == 0:
+            continue
+        lo, hi = int(live[0]), int(live[-1]) + 1
+        F = sfft.rfft(fb[:, lo:hi], n=n_fft, axis=0)          # (n_f, hi - lo)
         for j, H in enumerate(Hs):
-            V[:, j] = np.einsum("fs,fs->f", F, H)
+            V[:, j] = np.einsum("fs,fs->f", F, H[:, lo:hi])
         out[a:a + n_fft] += sfft.irfft(V, n=n_fft, axis=0)
     return out[lead:lead + n_t]
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import sys
+import threading
 import time as _time
 from dataclasses import dataclass
 from typing import Mapping, Tuple
@@ -421,6 +422,7 @@ class SiteWorld:
         self.train_events = {}   # train index -> its impacts (times from its start)
         self._train_meta = {}    # train index -> (n forces, defect labels, passage time)
         self.timings = {"trains": 0.0}
+        self._lock = threading.Lock()     # timings, from the threads of compute_trains
 
     def prepare(self):
         """Fill the disk cache of the ground responses of every train geometry; return s.
@@ -452,8 +454,27 @@ class SiteWorld:
                       f"{tr.speed:g} m/s, t = {tr.time:g} s")
         vel, n_t, events, labels, passage = train_velocity(self.base, self.scenario, tr,
                                                            self.shared)
-        self.timings["trains"] += _time.perf_counter() - t0
+        with self._lock:
+            self.timings["trains"] += _time.perf_counter() - t0
         return int(round(tr.time * self.fs)), vel * self.signs, n_t, events, labels, passage
+
+    def compute_trains(self, ks=None, workers=2):
+        """Compute and store the trains ``ks`` (default: all) on up to ``workers`` threads.
+
+        The longest records first (a whole train's track model is most of the site's
+        work; it releases the interpreter, as the FFTs do). Each train is a pure function
+        of the scenario, so the samples are those computed in line (test). Memory: the
+        working set of two trains at once (a whole train's: up to ~1.5 GB).
+        """
+        from railvib_ros import _parallel, traffic
+        ks = [k for k in (range(len(self.trains)) if ks is None else ks)
+              if k not in self.train_ends]
+        support = (self.base.keq, self.base.ceq)
+        length = {k: traffic.record_seconds(self.scenario, self.trains[k].speed,
+                                            self.trains[k], support) for k in ks}
+        order = sorted(ks, key=lambda k: -length[k])
+        for k, part in zip(order, _parallel.thread_map(self.compute_train, order, workers)):
+            self.store_train(k, part)
 
     def store_train(self, k, part):
         """Make a :meth:`compute_train` result known to the stream (first one wins)."""
@@ -692,11 +713,12 @@ def run_site(scenario, duration, progress=None):
 
     Notes
     -----
-    :class:`SiteStream` in one block (then flushed): a stream fed in blocks gives the
-    same samples.
+    :class:`SiteStream` in one block (then flushed), its trains computed two at a time
+    (:meth:`SiteWorld.compute_trains`): a stream fed in blocks gives the same samples.
     """
     t0 = _time.perf_counter()
     st = SiteStream(scenario, duration, progress)
+    st.world.compute_trains()          # two at a time (two cores)
     blocks = [st.advance(int(round(duration * st.fs))), st.finish()]
     d = ins.Digitised(*(np.concatenate([getattr(b.digitised, k) for b in blocks])
                         for k in ("counts", "clipped")), st.channels[0].digitiser.sample_rate,

@@ -261,6 +261,23 @@ def test_convolve_blocks_equals_direct_time_domain_convolution(block, lead):
                                rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("block", [1, 37, 64, None])
+def test_convolve_blocks_of_a_moving_load_window(block):
+    """Forces on a window of sleepers moving along the track (zero elsewhere, and a silent
+    stretch): the blocks sum over the loaded sleepers only, and still give the direct sum.
+    """
+    rng = np.random.default_rng(7)
+    n_t, n_s = 400, 40
+    h = rng.normal(size=(50, n_s, 3))
+    forces = np.zeros((n_t, n_s))
+    for t in range(n_t):
+        if not 150 <= t < 230:                      # nothing on the track for 80 samples
+            lo = t * (n_s - 8) // n_t
+            forces[t, lo:lo + 8] = rng.normal(size=8)
+    got = cp.convolve_blocks(forces, h, lead=5, block=block)
+    np.testing.assert_allclose(got, _direct(forces, h)[5:5 + n_t], rtol=1e-10, atol=1e-10)
+
+
 def _direct(forces, h):
     n = forces.shape[0] + h.shape[0] - 1
     out = np.zeros((n, h.shape[2]))

@@ -243,11 +243,12 @@ def test_same_scenario_and_seeds_give_the_same_samples():
 def test_site_stream_in_blocks_gives_the_offline_samples(rate):
     """Fed in uneven blocks, SiteStream gives run_site's samples bit for bit.
 
-    With every fault kind inside the window, a drifting clock and (500 Hz) the FIR.
+    With every fault kind inside the window, a drifting clock and (500 Hz) the FIR; two
+    trains, which run_site computes on two threads and the stream in line.
     """
     scn = load_scenario(CONFIG / "site_faults.yaml", {
-        "traffic.times": [3.0],
-        "traffic.wheel_flats": [], "traffic.vehicles": ["freight"], "traffic.speeds": [30.0],
+        "traffic.times": [3.0, 12.0], "traffic.wheel_flats": [],
+        "traffic.vehicles": ["freight", "passenger"], "traffic.speeds": [30.0, 30.0],
         "digitiser.sample_rate": rate, "analysis.band_max": 160.0,
         "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0],
         "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0]})
