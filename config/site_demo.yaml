@@ -38,10 +38,11 @@
       # multiple unit (emu8, 190 m) and a locomotive with 10 freight wagons (249 m). A
       # whole train runs on a circle sized for it (329 and 428 bays) for 2 laps
       # (traffic.site_laps), so its straight track reaches 385 m from the receivers:
-      # ground.table_max_distance 390 m. Cost (docs/performance.md, bench/bench_site.py,
-      # 2-core machine, load ~5): first run (cold cache) ~2.5 min per whole train for
-      # its exact-distance ground mobilities, then ~4 s of track model + convolution per
-      # whole train; peak memory ~2 GB (was OOM at 22 GB before the radii were blocked).
+      # ground.table_max_distance 390 m. Cost (docs/design.md, bench/bench_site.py; 2-core
+      # shared machine, load 4-8): first run, cold cache, 1-2.5 min per whole train (its
+      # exact-distance ground mobilities; the single cars' 44 s), then per run 4-8 s
+      # (emu8) and 11-15 s (freight) of track model and convolution; the site 600 s at
+      # 20-43x real time; peak memory 3.5 GB (two trains at a time).
       vehicles: [passenger, locomotive, emu8, passenger, freight,
                  locomotive+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon+freight_wagon,
                  coach, freight_wagon]

@@ -100,7 +100,7 @@ def site_laps(scenario, track):
     the middle of the straight track as on the configured circle, and farther for a long
     train: (laps C - span) / 2 = 105 m for ``emu8`` (2 laps of 197 m), against 67 m for a
     passenger car (4 laps of 36 m); the 4 laps of the configured count would put the far
-    end of an ``emu8``'s straight track 494 m away instead of 296 m (docs/performance.md).
+    end of an ``emu8``'s straight track 494 m away instead of 296 m (docs/design.md).
     """
     from railvib_ros.track import laps_for
     v = scenario.values

@@ -288,7 +288,10 @@ def test_station_recorders_together_give_the_one_recorder_samples(components):
         "traffic.speeds": [30.0], "receivers.components": components,
         "site.stations": ["S00", "S01", "S01", "S03"],
         "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0],
-        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0]})
+        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0],
+        # one single car needs only the default reach; vertical only, the demo's ground
+        # responses (cached by the demo fixture) serve as they are
+        **({} if components == ["z"] else {"ground.table_max_distance": 100.0})})
     whole = site.run_site(scn, 20.0)
     world = site.SiteWorld(scn, 20.0)
     recorders = {}
@@ -595,7 +598,8 @@ def _triaxial(over=None, duration=40.0):
             "receivers.y": [8.0, 16.0], "receivers.z": [0.0, 0.0],
             "receivers.components": ["x", "y", "z"], "site.stations": ["T08", "T16"],
             "traffic.times": [2.0], "traffic.vehicles": ["passenger"],
-            "traffic.speeds": [25.0], "traffic.wheel_flats": []}
+            "traffic.speeds": [25.0], "traffic.wheel_flats": [],
+            "ground.table_max_distance": 100.0}   # one single car: the default reach
     return site.run_site(load_scenario(CONFIG / "site_demo.yaml", {**base, **(over or {})}),
                          duration)
 
