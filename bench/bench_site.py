@@ -14,7 +14,9 @@ geometry's exact-distance ground mobilities on a cold cache, is timed and report
   ratio to it and timings on a loaded machine still compare;
 * per train (a fresh world, warm cache): its compute time (track model + convolution,
   what the live world's worker does ``LOOKAHEAD`` = 60 s ahead) against its pass-by
-  record's duration; and the peak resident memory of the process.
+  record's duration; and the peak resident memory of the process;
+* the whole trains in the live world's worker (a spawned, niced process, as
+  ``ground_propagation`` runs it ``LOOKAHEAD`` = 60 s ahead): in time at factor 1?
 
 ``--cold``: a fresh temporary cache directory (first-run cost of every geometry).
 ``--quick`` (CI): 60 s of site (one single car, the default 100 m reach), no target.
@@ -27,6 +29,35 @@ import time
 from pathlib import Path
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "site_demo.yaml"
+
+
+def _live_worker(scn, duration, ks, world):
+    """Time the whole trains in the live world's worker: a spawned process, niced.
+
+    As ``nodes/_site_world.py`` runs it at real-time factor > 0 (``WORKER_NICE``), one
+    train at a time, each submitted ``LOOKAHEAD`` s of site time before it is due; the
+    first call also builds the worker's world (its ground responses from the cache).
+    """
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    try:
+        from railvib_ros.nodes._site_world import LOOKAHEAD, WORKER_NICE
+    except ImportError:      # no rclpy: no live world either
+        print("  live worker: rclpy not installed, skipped")
+        return
+    from railvib_ros.site import compute_train_in_worker
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=os.nice, initargs=(WORKER_NICE,)) as ex:
+        for k in ks:
+            t0 = time.perf_counter()
+            part = ex.submit(compute_train_in_worker, dict(scn.values), duration, k).result()
+            dt = time.perf_counter() - t0
+            print(f"  live worker (nice +{WORKER_NICE}), train {k} "
+                  f"{world.trains[k].vehicle[:24]}: {dt:5.1f} s for a "
+                  f"{part[2] / world.fs:4.1f} s record, lookahead {LOOKAHEAD:g} s: "
+                  f"{'in time' if dt < LOOKAHEAD else 'LATE'} at real-time factor 1")
 
 
 def main(argv=None):
@@ -95,6 +126,8 @@ def main(argv=None):
               f"{part[2] / fresh.fs / dt:5.1f} x real time)")
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 10
     print(f"peak resident memory of the process {rss:6.0f} MB")
+    if whole:
+        _live_worker(scn, duration, whole, fresh)
     ok = args.quick or factor >= 20.0
     return 0 if ok else 1
 

@@ -84,7 +84,8 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
             "site.stations": ["S00", "S01", "S01", "S03"],
             "traffic.vehicles": ["freight", "passenger"], "traffic.speeds": [30.0, 35.0],
             "faults.starts": [4.0, 2.0, 12.0, 20.0, 0.0, 25.0, 1.0],
-            "faults.durations": [0.5, 5.0, 2.0, 3.0, 30.0, 2.0, 10.0]}
+            "faults.durations": [0.5, 5.0, 2.0, 3.0, 30.0, 2.0, 10.0],
+            "ground.table_max_distance": 100.0}     # single cars: the default reach
     scn = load_scenario(CONFIG / "site_faults.yaml", over)
     params = tmp_path / "site.yaml"
     params.write_text(scn.to_yaml())
@@ -275,7 +276,8 @@ def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_p
         "site.duration": 12.0, "traffic.times": [2.0],
         "traffic.wheel_flats": [], "traffic.vehicles": ["passenger"],
         "traffic.speeds": [30.0], "faults.starts": [4.0, 2.0, 6.0, 8.0, 0.0, 9.0, 1.0],
-        "faults.durations": [0.5, 1.0, 1.0, 1.0, 12.0, 1.0, 1.0]})
+        "faults.durations": [0.5, 1.0, 1.0, 1.0, 12.0, 1.0, 1.0],
+        "ground.table_max_distance": 100.0})     # one single car: the default reach
     params = tmp_path / "site.yaml"
     params.write_text(scn.to_yaml())
     out = tmp_path / "mseed"
