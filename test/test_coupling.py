@@ -263,8 +263,10 @@ def test_convolve_blocks_equals_direct_time_domain_convolution(block, lead):
 
 @pytest.mark.parametrize("block", [1, 37, 64, None])
 def test_convolve_blocks_of_a_moving_load_window(block):
-    """Forces on a window of sleepers moving along the track (zero elsewhere, and a silent
-    stretch): the blocks sum over the loaded sleepers only, and still give the direct sum.
+    """A moving window of loaded sleepers: the blocks still give the direct sum.
+
+    Forces on a window of sleepers moving along the track, zero elsewhere, and a stretch
+    with nothing on the track: each block sums over its loaded sleepers only.
     """
     rng = np.random.default_rng(7)
     n_t, n_s = 400, 40
