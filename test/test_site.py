@@ -50,9 +50,9 @@ def test_the_scorer_finds_the_baseline_trigger_perfect_on_the_demo_site(demo, tm
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
     trains = {(r["station"], r["start"]) for r in csv.DictReader(open(demo / "events.csv"))
               if r["kind"] == "train"}
-    assert len(trains) == 6 * 4
+    assert len(trains) == 8 * 4          # eight trains (two whole ones), four stations
     r = rows["train"]
-    assert (int(r["n_truth"]), int(r["tp"]), int(r["fp"]), int(r["fn"])) == (24, 24, 0, 0)
+    assert (int(r["n_truth"]), int(r["tp"]), int(r["fp"]), int(r["fn"])) == (32, 32, 0, 0)
     # the trigger fires within 2 s before a train's first force sample (test above) or after
     assert -2.0 <= float(r["onset_median_s"]) and float(r["onset_p95_s"]) < 10.0
     assert (out / "baseline_detections.csv").is_file()
