@@ -68,8 +68,12 @@ def main(argv=None):
     ap.add_argument("--cold", action="store_true", help="fresh temporary ground cache")
     args = ap.parse_args(argv)
     if args.cold:
+        import atexit
         import os
-        os.environ["RAILVIB_CACHE_DIR"] = tempfile.mkdtemp(prefix="railvib_bench_site_")
+        import shutil
+        cold = tempfile.mkdtemp(prefix="railvib_bench_site_")
+        atexit.register(shutil.rmtree, cold, True)     # removed at exit
+        os.environ["RAILVIB_CACHE_DIR"] = cold
     import resource
 
     from railvib_ros.config import load_scenario

@@ -56,7 +56,11 @@ def main(argv=None):
                     help="also the one-piece Bessel matrix (memory before the fix)")
     args = ap.parse_args(argv)
     if not args.warm:
-        os.environ["RAILVIB_CACHE_DIR"] = tempfile.mkdtemp(prefix="railvib_profile_")
+        import atexit
+        import shutil
+        cold = tempfile.mkdtemp(prefix="railvib_profile_")
+        atexit.register(shutil.rmtree, cold, True)     # removed at exit
+        os.environ["RAILVIB_CACHE_DIR"] = cold
     import numpy as np
 
     from railvib_ros import coupling, hybrid, site, traffic
