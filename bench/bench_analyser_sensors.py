@@ -34,7 +34,8 @@ import numpy as np
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "site_demo.yaml"
 QUICK = {"traffic.times": [15.0, 50.0], "traffic.vehicles": ["passenger", "freight"],
-         "traffic.speeds": [30.0, 22.0], "traffic.wheel_flats": [0.0, 0.0]}
+         "traffic.speeds": [30.0, 22.0], "traffic.wheel_flats": [0.0, 0.0],
+         "ground.table_max_distance": 100.0}         # single cars: the default reach
 
 
 def _monitor(rec, c, spec, block):

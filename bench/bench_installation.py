@@ -58,7 +58,8 @@ import numpy as np
 BIN = Path(sys.executable).parent
 _REF_TOPIC = "bench/reference_raw"
 QUICK = {"traffic.times": [15.0], "traffic.vehicles": ["passenger"],
-         "traffic.speeds": [25.0], "traffic.wheel_flats": [0.0]}
+         "traffic.speeds": [25.0], "traffic.wheel_flats": [0.0],
+         "ground.table_max_distance": 100.0}         # one single car: the default reach
 _TICK = os.sysconf("SC_CLK_TCK")
 
 

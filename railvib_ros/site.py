@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import sys
+import threading
 import time as _time
 from dataclasses import dataclass
 from typing import Mapping, Tuple
@@ -298,13 +299,14 @@ def train_forces(scenario, train, shared):
     """Return ``(forces, record, train scenario)``: the sleeper forces a train puts in.
 
     ``forces`` (n, n_s) N: the pass-by record of ``stream.excitation``
-    (:meth:`hybrid.Chain.force_record` of the scenario with the train's overrides and the
-    ``shared`` ones, the site's equivalent support), tapered in and out over
+    (:meth:`hybrid.Chain.force_record` of :func:`traffic.train_scenario`: the scenario with
+    the train's overrides, its laps and the ``shared`` ones, the site's equivalent
+    support), tapered in and out over
     :data:`RAMP_SECONDS` (cos²: the train approaching and leaving; an unwindowed record
     starts with a step of the static loads). ``record``: the :class:`hybrid.ForceRecord`.
     """
-    from railvib_ros import hybrid
-    scn = scenario.with_overrides({**shared, **train.overrides()})
+    from railvib_ros import hybrid, traffic
+    scn = traffic.train_scenario(scenario, train, shared)
     rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
     n_t = rec.forces.shape[0]
     ramp = min(int(round(RAMP_SECONDS * rec.fs)), n_t // 2)
@@ -435,6 +437,16 @@ class SiteWorld:
         self.base = hybrid.Chain(scn)
         self.shared = {"ballast.equivalent_stiffness": float(self.base.keq),
                        "ballast.equivalent_damping": float(self.base.ceq)}
+        # every train's straight track within the ground's reach (ConfigError naming
+        # ground.table_max_distance), before any train is computed: the circle and laps of
+        # a long train are only known here
+        from railvib_ros.track import straight_sleeper_x
+        self._geometries = {}   # straight sleeper positions (bytes) -> array
+        for veh in sorted({tr.vehicle for tr in self.trains}):
+            first = next(tr for tr in self.trains if tr.vehicle == veh)
+            chain = hybrid.Chain(traffic.train_scenario(scn, first, self.shared))
+            xs = straight_sleeper_x(chain.track, chain.laps)
+            self._geometries.setdefault(xs.tobytes(), xs)
         seed = int(v["site.seed"])
         self.site_noise = [None if v["site.noise"] == "none" else ins.NoiseSource(
             lambda f: ins.site_noise_psd(f, v["site.noise"]), self.fs, [seed, c, 0])
@@ -445,6 +457,22 @@ class SiteWorld:
         self.train_events = {}   # train index -> its impacts (times from its start)
         self._train_meta = {}    # train index -> (n forces, defect labels, passage time)
         self.timings = {"trains": 0.0}
+        self._lock = threading.Lock()     # timings, from the threads of compute_trains
+
+    def prepare(self):
+        """Fill the disk cache of the ground responses of every train geometry; return s.
+
+        One geometry per straight track (the single cars on the configured circle share
+        one; each whole train has its own): its exact-distance mobilities, minutes on a
+        cold cache (a whole train: 1-2 min), read in about a second once cached. The live
+        world calls this before its clock starts, so that its worker, computing each
+        train ``LOOKAHEAD`` s ahead, only reads them.
+        """
+        t0 = _time.perf_counter()
+        offsets = np.asarray(self.scenario.ballast.load_offsets, dtype=float)
+        for xs in self._geometries.values():
+            self.base._grid_mobility(self.fs, xs, offsets)
+        return _time.perf_counter() - t0
 
     def compute_train(self, k):
         """Return train ``k``'s response and truth (for :meth:`store_train`); no state change.
@@ -461,8 +489,27 @@ class SiteWorld:
                       f"{tr.speed:g} m/s, t = {tr.time:g} s")
         vel, n_t, events, labels, passage = train_velocity(self.base, self.scenario, tr,
                                                            self.shared)
-        self.timings["trains"] += _time.perf_counter() - t0
+        with self._lock:
+            self.timings["trains"] += _time.perf_counter() - t0
         return int(round(tr.time * self.fs)), vel * self.signs, n_t, events, labels, passage
+
+    def compute_trains(self, ks=None, workers=2):
+        """Compute and store the trains ``ks`` (default: all) on up to ``workers`` threads.
+
+        The longest records first (a whole train's track model is most of the site's
+        work; it releases the interpreter, as the FFTs do). Each train is a pure function
+        of the scenario, so the samples are those computed in line (test). Memory: the
+        working set of two trains at once (a whole train's: up to ~1.5 GB).
+        """
+        from railvib_ros import _parallel, traffic
+        ks = [k for k in (range(len(self.trains)) if ks is None else ks)
+              if k not in self.train_ends]
+        support = (self.base.keq, self.base.ceq)
+        length = {k: traffic.record_seconds(self.scenario, self.trains[k].speed,
+                                            self.trains[k], support) for k in ks}
+        order = sorted(ks, key=lambda k: -length[k])
+        for k, part in zip(order, _parallel.thread_map(self.compute_train, order, workers)):
+            self.store_train(k, part)
 
     def store_train(self, k, part):
         """Make a :meth:`compute_train` result known to the stream (first one wins)."""
@@ -476,10 +523,10 @@ class SiteWorld:
     def train_truth(self, k):
         """Return the :class:`TrainTruth` of train ``k`` (computing the train if need be)."""
         self._train(k)
+        from railvib_ros import traffic
         tr = self.trains[k]
         n_t, labels, passage = self._train_meta[k]
-        return TrainTruth(k, tr, self.scenario.with_overrides({**self.shared,
-                                                               **tr.overrides()}),
+        return TrainTruth(k, tr, traffic.train_scenario(self.scenario, tr, self.shared),
                           tr.time, self.train_ends[k], n_t, self.fs, passage, labels,
                           self.train_events[k])
 
@@ -701,11 +748,12 @@ def run_site(scenario, duration, progress=None):
 
     Notes
     -----
-    :class:`SiteStream` in one block (then flushed): a stream fed in blocks gives the
-    same samples.
+    :class:`SiteStream` in one block (then flushed), its trains computed two at a time
+    (:meth:`SiteWorld.compute_trains`): a stream fed in blocks gives the same samples.
     """
     t0 = _time.perf_counter()
     st = SiteStream(scenario, duration, progress)
+    st.world.compute_trains()          # two at a time (two cores)
     blocks = [st.advance(int(round(duration * st.fs))), st.finish()]
     d = ins.Digitised(*(np.concatenate([getattr(b.digitised, k) for b in blocks])
                         for k in ("counts", "clipped")), st.channels[0].digitiser.sample_rate,

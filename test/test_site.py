@@ -50,9 +50,9 @@ def test_the_scorer_finds_the_baseline_trigger_perfect_on_the_demo_site(demo, tm
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
     trains = {(r["station"], r["start"]) for r in csv.DictReader(open(demo / "events.csv"))
               if r["kind"] == "train"}
-    assert len(trains) == 6 * 4
+    assert len(trains) == 8 * 4          # eight trains (two whole ones), four stations
     r = rows["train"]
-    assert (int(r["n_truth"]), int(r["tp"]), int(r["fp"]), int(r["fn"])) == (24, 24, 0, 0)
+    assert (int(r["n_truth"]), int(r["tp"]), int(r["fp"]), int(r["fn"])) == (32, 32, 0, 0)
     # the trigger fires within 2 s before a train's first force sample (test above) or after
     assert -2.0 <= float(r["onset_median_s"]) and float(r["onset_p95_s"]) < 10.0
     assert (out / "baseline_detections.csv").is_file()
@@ -250,11 +250,12 @@ def test_same_scenario_and_seeds_give_the_same_samples():
 def test_site_stream_in_blocks_gives_the_offline_samples(rate):
     """Fed in uneven blocks, SiteStream gives run_site's samples bit for bit.
 
-    With every fault kind inside the window, a drifting clock and (500 Hz) the FIR.
+    With every fault kind inside the window, a drifting clock and (500 Hz) the FIR; two
+    trains, which run_site computes on two threads and the stream in line.
     """
     scn = load_scenario(CONFIG / "site_faults.yaml", {
-        "traffic.times": [3.0],
-        "traffic.wheel_flats": [], "traffic.vehicles": ["freight"], "traffic.speeds": [30.0],
+        "traffic.times": [3.0, 12.0], "traffic.wheel_flats": [],
+        "traffic.vehicles": ["freight", "passenger"], "traffic.speeds": [30.0, 30.0],
         "digitiser.sample_rate": rate, "analysis.band_max": 160.0,
         "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0, 3.0, 2.0],
         "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0, 4.0, 10.0]})
@@ -294,7 +295,10 @@ def test_station_recorders_together_give_the_one_recorder_samples(components):
         "traffic.speeds": [30.0], "receivers.components": components,
         "site.stations": ["S00", "S01", "S01", "S03"],
         "faults.starts": [4.0, 2.0, 9.0, 6.0, 0.0, 5.0, 1.0, 3.0, 2.0],
-        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0, 4.0, 10.0]})
+        "faults.durations": [0.5, 5.0, 2.0, 3.0, 20.0, 2.0, 10.0, 4.0, 10.0],
+        # one single car needs only the default reach; vertical only, the demo's ground
+        # responses (cached by the demo fixture) serve as they are
+        **({} if components == ["z"] else {"ground.table_max_distance": 100.0})})
     whole = site.run_site(scn, 20.0)
     world = site.SiteWorld(scn, 20.0)
     recorders = {}
@@ -596,7 +600,8 @@ def test_truth_csv_is_the_assessment_of_truth_mseed(faulty_dir):
     """
     pd = pytest.importorskip("pandas")
     tc = pd.read_csv(faulty_dir / "truth.csv", keep_default_na=False)
-    assert len(tc) == 6 * 4
+    n_trains = len(load_scenario(CONFIG / "site_faults.yaml").values["traffic.times"])
+    assert len(tc) == n_trains * 4
     st = obspy.read(str(faulty_dir / "truth.mseed"))
     for r in tc.itertuples():
         tr = st.select(station=r.station)[0]
@@ -673,12 +678,12 @@ def test_bench_site_runs(bench):
     ({"receivers.instrument": ["geophone_2hz"]}, r"receivers\.instrument\[0\] = "
                                                  r"'geophone_2hz': must be one of"),
     ({"traffic.speeds": [25.0]}, r"traffic\.speeds has 1 values: must have one per "
-                                 r"traffic\.times \(6\)"),
+                                 r"traffic\.times \(8\)"),
     ({"site.track_bearing": 360.0}, r"site\.track_bearing = 360\.0 deg: must be in \[0, 360\)"),
     ({"traffic.wheel_flats": [0.05]}, r"traffic\.wheel_flats has 1 values: must be \[\] or "
-                                      r"one per traffic\.times \(6\)"),
-    ({"traffic.wheel_flats": [2.0] * 6}, r"traffic\.wheel_flats\[0\] = 2\.0 m: must be"),
-    ({"traffic.vehicles": ["tram"] * 6}, r"traffic\.vehicles\[0\] = 'tram': must be "
+                                      r"one per traffic\.times \(8\)"),
+    ({"traffic.wheel_flats": [2.0] * 8}, r"traffic\.wheel_flats\[0\] = 2\.0 m: must be"),
+    ({"traffic.vehicles": ["tram"] * 8}, r"traffic\.vehicles\[0\] = 'tram': must be "
                                          r"passenger \| freight, emu8 or car presets"),
     ({"faults.kinds": ["gremlin"], "faults.receivers": ["geophone_00m"],
       "faults.starts": [0.0], "faults.durations": [1.0], "faults.amplitudes": [0.0]},
@@ -734,8 +739,9 @@ def test_a_consist_train_is_the_cars_coupled_and_sizes_its_record():
     """A train ``a+b`` is ``vehicle.consist: [a, b]``, and its record is sized for it.
 
     Its axles are the cars' (VehicleParams.consist, a second route), Hertzian contact with a
-    flat, and its record is longer than the configured circle's (the circle holds the
-    36.9 m train: laps·C/v grows with C).
+    flat, and its record is sized for it: the circle holding the 36.9 m axle span (83 bays
+    of 0.6 m: span + 2 × 6.2 m decay length) for the laps that run at least the configured
+    4 × 36 m (3 laps of 49.8 m; laps_for: 2), so laps·C/v = 7.47 s, not 7.2 s.
     """
     from railvib_ros import traffic
     from railvib_ros.vehicle import VehicleParams
@@ -749,10 +755,71 @@ def test_a_consist_train_is_the_cars_coupled_and_sizes_its_record():
     np.testing.assert_array_equal(got.axle_positions, want.axle_positions)
     np.testing.assert_array_equal(got.axle_loads, want.axle_loads)
     short = traffic.record_seconds(scn, 20.0)
-    assert traffic.record_seconds(scn, 20.0, tr) > short + 1.0
+    assert short == pytest.approx(4 * 60 * 0.6 / 20.0 + 4.0, rel=1e-12)
+    assert traffic.record_seconds(scn, 20.0, tr) == pytest.approx(3 * 83 * 0.6 / 20.0 + 4.0,
+                                                                  rel=1e-12)
     # a preset in the configured circle: the same record either way
     same = traffic.Train(0.0, "passenger", 20.0, 1)
     assert traffic.record_seconds(scn, 20.0, same) == pytest.approx(short, rel=1e-12)
+
+
+def test_whole_trains_run_the_laps_of_the_configured_distance():
+    """A train on an enlarged circle runs the fewest laps covering 4 configured laps.
+
+    By hand, from the circles (TrackParams.sized_for) and the spans: ``emu8`` (184.85 m
+    span, 329 bays = 197.4 m) and a locomotive with 10 freight wagons (243.9 m, 428 bays
+    = 256.8 m) need 2 laps (laps_for; 4 × 36 m < one circle), so their nearest axle starts
+    (laps C − span) / 2 = 105.0 m and 134.9 m from the middle of the straight track,
+    farther than a passenger car's 67.2 m (4 laps of 36 m, unchanged); the farthest
+    sleeper is (laps + 1) C / 2 away: 296.1 m and 385.2 m (4 laps would give 493.5 m).
+    """
+    from railvib_ros import traffic
+    scn = load_scenario(CONFIG / "site_demo.yaml")
+    keq, ceq = scn.equivalent_support()
+    shared = {"ballast.equivalent_stiffness": keq, "ballast.equivalent_damping": ceq}
+    cases = [("passenger", 60, 4, 67.2, 90.0), ("emu8", 329, 2, 105.0, 296.1),
+             ("locomotive" + "+freight_wagon" * 10, 428, 2, 134.9, 385.2)]
+    for veh, bays, laps, approach, far in cases:
+        tscn = traffic.train_scenario(scn, traffic.Train(0.0, veh, 30.0, 1), shared)
+        track = tscn.track_params()
+        span = tscn.vehicle_params().span
+        assert (track.n_bays, tscn.simulation_laps(track)) == (bays, laps), veh
+        c = bays * 0.6
+        assert (laps * c - span) / 2 == pytest.approx(approach, abs=0.05), veh
+        assert (laps + 1) * c / 2 == pytest.approx(far, abs=0.05), veh
+    # the configured scenario itself (predict's) keeps the configured laps
+    emu = scn.with_overrides(traffic.Train(0.0, "emu8", 30.0, 1).overrides())
+    assert emu.simulation_laps(emu.track_params(keq, ceq)) == 4
+
+
+def test_a_train_beyond_the_grounds_reach_is_refused_before_any_train():
+    """site_demo with the default 100 m reach: the whole trains' tracks do not fit."""
+    scn = load_scenario(CONFIG / "site_demo.yaml", {"ground.table_max_distance": 100.0})
+    with pytest.raises(ConfigError, match=r"ground\.table_max_distance = 100\.0 m: .*"
+                                          r"raise it to >= 297 m"):
+        site.SiteWorld(scn, 600.0)
+
+
+def test_prepare_caches_the_geometries_the_trains_use():
+    """SiteWorld.prepare asks for the mobilities of exactly the trains' straight tracks.
+
+    (So the live world's worker finds them cached.) One geometry per distinct straight
+    track: two single cars share the configured circle's, a consist has its own; each is
+    bit for bit the ``sleeper_x`` of that train's force record (the track model's).
+    """
+    scn = load_scenario(CONFIG / "site_demo.yaml", {
+        "traffic.times": [2.0, 20.0, 40.0], "traffic.wheel_flats": [],
+        "traffic.vehicles": ["passenger", "freight", "locomotive+freight_wagon"],
+        "traffic.speeds": [25.0, 30.0, 20.0]})
+    world = site.SiteWorld(scn, 60.0)
+    asked = []
+    world.base._grid_mobility = lambda fs, xs, offsets: asked.append((fs, xs, offsets))
+    world.prepare()
+    assert len(asked) == 2
+    for tr in world.trains:
+        _, rec, _ = site.train_forces(scn, tr, world.shared)
+        assert sum(fs == rec.fs and np.array_equal(xs, rec.sleeper_x)
+                   and np.array_equal(o, rec.load_offsets) for fs, xs, o in asked) == 1
 
 
 def test_generated_traffic_is_seeded_and_does_not_overlap():
@@ -790,7 +857,8 @@ def _triaxial(over=None, duration=40.0):
             "receivers.y": [8.0, 16.0], "receivers.z": [0.0, 0.0],
             "receivers.components": ["x", "y", "z"], "site.stations": ["T08", "T16"],
             "traffic.times": [2.0], "traffic.vehicles": ["passenger"],
-            "traffic.speeds": [25.0], "traffic.wheel_flats": []}
+            "traffic.speeds": [25.0], "traffic.wheel_flats": [],
+            "ground.table_max_distance": 100.0}   # one single car: the default reach
     return site.run_site(load_scenario(CONFIG / "site_demo.yaml", {**base, **(over or {})}),
                          duration)
 
