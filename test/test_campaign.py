@@ -276,7 +276,9 @@ def test_ctrl_c_keeps_finished_items(base_file, tmp_path):
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    lines = [x for x in err.strip().splitlines() if x.strip()]
+    # the first run's one-off notices (numba compiling the kernel) aside
+    lines = [x for x in err.strip().splitlines()
+             if x.strip() and not x.startswith("railvib_ros: ")]
     assert proc.returncode == 130, err
     assert "Traceback" not in err and len(lines) == 1 and "interrupted" in lines[0], err
     tab = pd.read_parquet(out / "items.parquet")

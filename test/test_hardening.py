@@ -66,8 +66,10 @@ def test_launcher_reading_a_passby_with_an_alias_bomb_falls_back_at_once():
         mon = types.SimpleNamespace(receivers=["r0", "r1"], expected={{}}, digests={{}})
         msg = types.SimpleNamespace(id=3, config_digest="d", config_yaml={ALIAS_BOMB!r})
         launch._Monitor._on_pass_by(mon, msg)
-        import resource
-        print(mon.expected[3], resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        # VmHWM, not getrusage's ru_maxrss: that one survives execve (getrusage(2)) and
+        # reports the forking pytest's own peak late in a full run
+        hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM:")]
+        print(mon.expected[3], hwm[0].split()[1])
         """, timeout=10.0, mem_bytes=3 << 30)
     assert r.returncode == 0, r.stderr[-2000:]
     names, peak_kib = r.stdout.rsplit(maxsplit=1)
