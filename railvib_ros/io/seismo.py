@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["require_obspy", "inventory", "data_stream", "truth_stream", "write_site",
-           "response_from_message", "write_live"]
+           "response_from_message", "write_live", "block_start", "live_trace"]
 
 
 def require_obspy():
@@ -153,7 +153,7 @@ def write_live(out_dir, infos, raw):
         samples, starting at the recorder's stamp of its block plus its offset in the block.
     """
     require_obspy()
-    from obspy import Stream, Trace, UTCDateTime
+    from obspy import Stream, UTCDateTime
     infos = [infos] if hasattr(infos, "channels") else list(infos)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -174,17 +174,10 @@ def write_live(out_dir, infos, raw):
             counts[a:a + n] = np.asarray(m.counts, dtype=np.int32).reshape(n, n_ch)
             valid[a:a + n] = np.frombuffer(bytes(m.valid), dtype=np.uint8).reshape(
                 n, n_ch).astype(bool)
-            t_first[a:a + n] = (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-                                + np.arange(n) / fs)
+            t_first[a:a + n] = block_start(m) + np.arange(n) / fs
         for c, sid in enumerate(ids):
-            net, sta, loc, cha = sid.split(".")
             for a, b in _runs(valid[:, c]):
-                tr = Trace(np.ascontiguousarray(counts[a:b, c]))
-                tr.stats.network, tr.stats.station = net, sta
-                tr.stats.location, tr.stats.channel = loc, cha
-                tr.stats.sampling_rate = fs
-                tr.stats.starttime = UTCDateTime(float(t_first[a]))
-                st.append(tr)
+                st.append(live_trace(sid, counts[a:b, c], fs, float(t_first[a])))
     paths = [out / "data.mseed", out / "stations.xml"]
     st.write(str(paths[0]), format="MSEED", encoding="STEIM2", reclen=4096)
     described = {}
@@ -202,6 +195,27 @@ def write_live(out_dir, infos, raw):
     _inventory(entries, str(start), f"railvib_ros live site {info.config_digest}").write(
         str(paths[1]), format="STATIONXML", validate=False)
     return paths
+
+
+def block_start(m):
+    """Seconds since 1970 (UTC) of a SensorRaw block's first sample: the recorder's stamp."""
+    return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+
+def live_trace(seed_id, counts, fs, t0):
+    """Return the int32 ObsPy Trace of ``counts`` of channel ``seed_id`` from ``t0`` (s).
+
+    The one mapping of live counts to traces: :func:`write_live` and the SeedLink server
+    (:mod:`railvib_ros.io.seedlink`) both use it, so they serve the same samples and times.
+    """
+    from obspy import Trace, UTCDateTime
+    net, sta, loc, cha = seed_id.split(".")
+    tr = Trace(np.ascontiguousarray(counts, dtype=np.int32))
+    tr.stats.network, tr.stats.station = net, sta
+    tr.stats.location, tr.stats.channel = loc, cha
+    tr.stats.sampling_rate = fs
+    tr.stats.starttime = UTCDateTime(float(t0))
+    return tr
 
 
 def _runs(mask):

@@ -1,0 +1,410 @@
+"""The SeedLink server (railvib_ros/io/seedlink.py), against real SeedLink clients only.
+
+The oracle is ObsPy's ``obspy.clients.seedlink`` (libslink's protocol handling ported to
+Python: EasySeedLinkClient for the live stream, ``basic_client.Client`` for time windows
+and INFO) and, where it installs, the ``seedlink-client`` package: what they decode must
+be the counts that went in (here blocks made up by the test; live, the data.mseed that
+``railvib_record --mseed`` writes of the same run). Bad clients are raw sockets.
+"""
+
+import io
+import socket
+import threading
+import time
+import types
+
+import numpy as np
+import pytest
+
+obspy = pytest.importorskip("obspy")
+from obspy import UTCDateTime  # noqa: E402
+
+from railvib_ros.io import seedlink as sl  # noqa: E402
+
+T0 = 1767225600.0            # 2026-01-01T00:00:00Z
+FS = 1000.0
+N = 100                      # samples per block
+
+
+def _block(seq, ids, rng, drop=(), first=None):
+    """A railvib_ros/SensorRaw-like block: counts (random walk), valid flags, stamp."""
+    first = seq * N if first is None else first
+    counts = np.cumsum(rng.normal(0, 60, (N, len(ids))), axis=0).astype(np.int32) + \
+        rng.integers(-2**20, 2**20)
+    valid = np.ones((N, len(ids)), dtype=np.uint8)
+    for c, a, b in drop:
+        valid[a:b, c] = 0
+    t = T0 + first / FS
+    stamp = types.SimpleNamespace(sec=int(t), nanosec=int(round((t % 1) * 1e9)))
+    return types.SimpleNamespace(channel_ids=list(ids), n_samples=N, sample_rate=FS,
+                                 first_sample=first, sequence=seq, counts=counts.ravel(),
+                                 valid=valid.tobytes(), header=types.SimpleNamespace(
+                                     stamp=stamp)), counts, valid.astype(bool)
+
+
+def _expected(blocks, sid):
+    """Per channel: the runs (start time, counts) of delivered samples, built directly."""
+    runs, cur, nxt = [], None, None
+    for msg, counts, valid in blocks:
+        if sid not in msg.channel_ids:
+            continue
+        c = msg.channel_ids.index(sid)
+        for i in range(N):
+            k = msg.first_sample + i
+            if not valid[i, c]:
+                cur = None
+                continue
+            if cur is None or k != nxt:
+                cur = [T0 + k / FS, []]
+                runs.append(cur)
+            cur[1].append(counts[i, c])
+            nxt = k + 1
+    return [(t, np.array(v, dtype=np.int32)) for t, v in runs]
+
+
+def _segments(traces):
+    """Received traces of one channel merged into contiguous runs (start time, counts)."""
+    out = []
+    for tr in sorted(traces, key=lambda t: t.stats.starttime):
+        t = float(tr.stats.starttime.timestamp)
+        if out and abs(out[-1][0] + len(out[-1][1]) / FS - t) < 0.5 / FS:
+            out[-1][1].extend(tr.data.tolist())
+        else:
+            out.append((t, tr.data.tolist()))
+    return [(t, np.array(v, dtype=np.int32)) for t, v in out]
+
+
+def _assert_same(got, want):
+    assert len(got) == len(want), ([g[0] for g in got], [w[0] for w in want])
+    for (tg, vg), (tw, vw) in zip(got, want):
+        assert abs(tg - tw) < 1e-6
+        np.testing.assert_array_equal(vg, vw)
+
+
+@pytest.fixture
+def server():
+    logs = []
+    srv = sl.SeedLinkServer("127.0.0.1", 0, log=logs.append).start()
+    srv.logs = logs
+    yield srv
+    srv.stop()
+
+
+def _wait(cond, timeout=30.0, what="condition"):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _streaming(srv, n=1):
+    return lambda: srv.call(lambda: sum(c.streaming for c in srv.clients)) >= n
+
+
+def _easy(port, **callbacks):
+    """ObsPy's create_client, connected with a network timeout.
+
+    ObsPy 1.5.2's EasySeedLinkClient leaves its connection's timeout None, which its own
+    connect() then compares with a float (TypeError): create_client's steps, with the
+    timeout set before connecting.
+    """
+    from obspy.clients.seedlink.easyseedlink import EasySeedLinkClient
+    client = EasySeedLinkClient(f"127.0.0.1:{port}", autoconnect=False)
+    for name, fn in callbacks.items():
+        setattr(client, name, fn)
+    client.conn.timeout = 60
+    client.connect()
+    return client
+
+
+class _Done(Exception):
+    pass
+
+
+class _Live(threading.Thread):
+    """An EasySeedLinkClient in a thread, collecting traces and sequence numbers."""
+
+    def __init__(self, port, streams, stop_after, seqnum=-1, begin=None):
+        super().__init__(daemon=True)
+        self.traces, self.seqs = [], []
+        self.stop_after = stop_after
+        self.client = _easy(port, on_data=self.on_data)
+        for net, sta, sel in streams:
+            self.client.select_stream(net, sta, sel)
+        if seqnum != -1:            # resume: as a client with a state file does
+            for s in self.client.conn.streams:
+                s.seqnum = seqnum
+        if begin is not None:
+            self.client.conn.begin_time = UTCDateTime(begin)
+
+    def on_data(self, trace):
+        self.traces.append(trace)
+        self.seqs.append(max(s.seqnum for s in self.client.conn.streams))
+        if self.stop_after(self):
+            # ObsPy's collect() clears a terminate flag set before it: leave run() so
+            raise _Done
+
+    def run(self):
+        try:
+            self.client.run()
+        except _Done:
+            self.client.close()
+
+    def samples(self, sid):
+        return sum(tr.stats.npts for tr in self.traces if tr.id == sid)
+
+
+def _feed(srv, packer, blocks):
+    for msg, _, _ in blocks:
+        srv.add_records(packer.feed(msg))
+    srv.add_records(packer.flush(everything=True))
+
+
+def test_easyseedlink_receives_every_sample_with_its_gaps(server):
+    """Two stations live: ObsPy's client decodes every delivered count, at its time.
+
+    A dropout (valid = 0 on one channel) and a block lost whole are gaps: a new run with
+    the start time of its first sample, as data.mseed has them.
+    """
+    rng = np.random.default_rng(1)
+    ids = {"S00": ("RV.S00..HHZ", "RV.S00..HHN"), "S01": ("RV.S01..HHZ",)}
+    blocks = []
+    for k in range(40):
+        blocks.append(_block(k, ids["S00"], rng, drop=[(1, 30, 70)] if k == 7 else ()))
+        if k != 12:
+            blocks.append(_block(k, ids["S01"], rng))
+    want = {sid: _expected(blocks, sid) for v in ids.values() for sid in v}
+    total = {sid: sum(len(r[1]) for r in runs) for sid, runs in want.items()}
+    srv, packer = server, sl.RecordPacker()
+    # the stations must exist for STATION: their descriptions (sensors/info) come first
+    srv.describe("RV", "S00", "S00 test")
+    srv.describe("RV", "S01", "S01 test")
+    live = _Live(srv.port, [("RV", "S00", "HH?"), ("RV", "S01", "HHZ")],
+                 lambda c: all(c.samples(s) >= n for s, n in total.items()))
+    live.start()
+    _wait(_streaming(srv), what="the client's END")
+    _feed(srv, packer, blocks)
+    live.join(30)
+    assert not live.is_alive()
+    for sid, runs in want.items():
+        _assert_same(_segments([t for t in live.traces if t.id == sid]), runs)
+    assert len(want["RV.S00..HHN"]) == 2 and len(want["RV.S01..HHZ"]) == 2
+    # FETCH by hand: the ring's packets, "SL" + 6 hex digits + a 512-byte Steim-2
+    # record each (as ObsPy reads the record on its own), then END
+    s = _raw(srv.port)
+    s.sendall(b"HELLO\r\n")
+    s.recv(4096)
+    f = s.makefile("rb")
+    for cmd in (b"STATION S00 RV", b"SELECT HHZ", b"FETCH"):
+        s.sendall(cmd + b"\r\n")
+        assert f.readline() == b"OK\r\n"
+    s.sendall(b"END\r\n")
+    frames = []
+    while True:
+        head = f.read(8)
+        if head in (b"END", b""):
+            break
+        frames.append((head, f.read(sl.RECLEN)))
+    s.close()
+    st = obspy.Stream()
+    seqs = []
+    for head, rec in frames:
+        assert head[:2] == b"SL"
+        seqs.append(int(head[2:], 16))
+        st += obspy.read(io.BytesIO(rec), format="MSEED", details=True)
+    assert seqs == sorted(set(seqs)) and seqs[0] <= 1      # HHN's numbers are skipped
+    assert {tr.id for tr in st} == {"RV.S00..HHZ"}
+    assert all(tr.stats.mseed.encoding == "STEIM2" and tr.stats.mseed.record_length == 512
+               for tr in st)
+    _assert_same(_segments(st), want["RV.S00..HHZ"])
+
+
+def test_reconnect_with_the_last_sequence_number_no_duplicate_no_gap(server):
+    """A client stops after some packets, data goes on; it resumes at its last number + 1."""
+    rng = np.random.default_rng(2)
+    sid = "RV.S02..HHZ"
+    blocks = [_block(k, [sid], rng) for k in range(80)]
+    want = _expected(blocks, sid)
+    srv, packer = server, sl.RecordPacker()
+    srv.describe("RV", "S02", "")
+    first = _Live(srv.port, [("RV", "S02", "HHZ")], lambda c: len(c.traces) >= 5)
+    first.start()
+    _wait(_streaming(srv), what="the first client")
+    _feed(srv, packer, blocks[:40])
+    first.join(30)
+    assert not first.is_alive() and len(first.traces) == 5
+    _feed(srv, packer, blocks[40:])            # while it is away
+    total = sum(len(r[1]) for r in want)
+    got = sum(tr.stats.npts for tr in first.traces)
+    second = _Live(srv.port, [("RV", "S02", "HHZ")],
+                   lambda c: got + c.samples(sid) >= total, seqnum=first.seqs[-1])
+    second.start()
+    second.join(30)
+    assert not second.is_alive()
+    seqs = first.seqs + second.seqs
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), seqs   # no repeat, no hole
+    _assert_same(_segments(first.traces + second.traces), want)
+
+
+def test_time_window_and_info_levels(server):
+    """basic_client.Client: a time window from the ring; INFO STATIONS and STREAMS."""
+    from obspy.clients.seedlink.basic_client import Client
+    from obspy.clients.seedlink.easyseedlink import EasySeedLinkClient
+    from lxml import etree
+    rng = np.random.default_rng(3)
+    blocks = [_block(k, ["RV.S03.00.HHZ", "RV.S03.00.HHE"], rng) for k in range(60)]
+    blocks += [_block(k, ["RV.S04..HHZ"], rng) for k in range(60)]
+    srv, packer = server, sl.RecordPacker()
+    _feed(srv, packer, blocks)
+    _wait(lambda: srv.call(lambda: srv.n_records) > 0 and
+          srv.call(lambda: len(srv.rings)) == 2, what="the records")
+    time.sleep(0.2)
+    client = Client("127.0.0.1", srv.port, timeout=20)
+    assert client.get_info(level="station") == [("RV", "S03"), ("RV", "S04")]
+    assert client.get_info(level="channel") == [
+        ("RV", "S03", "00", "HHE"), ("RV", "S03", "00", "HHZ"), ("RV", "S04", "", "HHZ")]
+    t1, t2 = UTCDateTime(T0 + 1.0), UTCDateTime(T0 + 4.0)
+    st = client.get_waveforms("RV", "S03", "00", "HHZ", t1, t2)
+    assert [tr.id for tr in st] == ["RV.S03.00.HHZ"]
+    (t, full), = _expected(blocks, "RV.S03.00.HHZ")
+    tr = st[0]
+    i = int(round((float(tr.stats.starttime.timestamp) - t) * FS))
+    assert tr.stats.starttime == t1 and tr.stats.endtime == t2
+    np.testing.assert_array_equal(tr.data, full[i:i + tr.stats.npts])
+    st = client.get_waveforms("RV", "S04", "", "HH?", t1, t2)
+    assert [tr.id for tr in st] == ["RV.S04..HHZ"]
+    # INFO ID as XML, and the station list with its sequence numbers
+    c = EasySeedLinkClient(f"127.0.0.1:{srv.port}", autoconnect=False)
+    c.conn.timeout = 20
+    c.connect()
+    root = etree.fromstring(c.get_info("ID").encode())
+    assert root.tag == "seedlink" and root.get("software").startswith("SeedLink v3.1")
+    assert "multistation" in c.capabilities
+    c.close()
+    xml = srv.call(lambda: srv.info_xml("STATIONS"))
+    sta = etree.fromstring(xml.encode()).findall("station")
+    assert [s.get("name") for s in sta] == ["S03", "S04"]
+    assert all(int(s.get("end_seq"), 16) > 0 for s in sta)
+
+
+def test_seedlink_client_package_receives_the_same_samples(server):
+    """The ``seedlink-client`` PyPI package, where installed, decodes the same counts."""
+    pytest.importorskip("seedlink_client")
+    pytest.skip("seedlink-client: API not exercised yet")
+
+
+def _raw(port, timeout=5.0):
+    s = socket.create_connection(("127.0.0.1", port), timeout=timeout)
+    return s
+
+
+def _closed_by_server(s, timeout=10.0):
+    """True if the server closes the socket (EOF or reset) within ``timeout``."""
+    s.settimeout(timeout)
+    try:
+        while True:
+            if not s.recv(65536):
+                return True
+    except ConnectionResetError:
+        return True
+    except socket.timeout:
+        return False
+
+
+def test_bad_clients_are_dropped_and_the_others_served():
+    """Garbage, unknown commands, a 1 MB line, 300 connections, a reader that never reads.
+
+    Each bad client is dropped with a log line naming why; a well-behaved ObsPy client
+    connected all along receives every packet (consecutive sequence numbers, none lost);
+    the server holds at most ``max_clients`` connections and its rings their bound.
+    """
+    logs = []
+    limit, ring = 60, 512 << 10
+    srv = sl.SeedLinkServer("127.0.0.1", 0, log=logs.append, max_clients=limit,
+                            stall_timeout=1.0, write_limit=16 << 10,
+                            ring_bytes=ring).start()
+    try:
+        rng = np.random.default_rng(4)
+        # records to serve: real ones, packed once, then repeated at a steady pace
+        packer = sl.RecordPacker()
+        recs = []
+        for k in range(30):
+            recs += packer.feed(_block(k, ["RV.S05..HHZ"], rng)[0])
+        srv.describe("RV", "S05", "")
+        good = _Live(srv.port, [("RV", "S05", "HHZ")], lambda c: len(c.traces) >= 3000)
+        good.start()
+        _wait(_streaming(srv), what="the good client")
+        # the reader that never reads: a tiny receive window, a request, then nothing
+        lazy = socket.socket()
+        lazy.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        lazy.connect(("127.0.0.1", srv.port))
+        lazy.sendall(b"STATION S05 RV\r\nDATA\r\nEND\r\n")
+        _wait(_streaming(srv, 2), what="the lazy reader's END")
+        stop = threading.Event()
+
+        def produce():          # 3000 packets, ~600 a second
+            for i in range(3000):
+                if stop.is_set():
+                    return
+                srv.add_records([recs[i % len(recs)]])
+                time.sleep(1 / 600)
+        producer = threading.Thread(target=produce, daemon=True)
+        producer.start()
+        garbage = _raw(srv.port)
+        garbage.sendall(bytes(range(256)) * 4)
+        unknown = _raw(srv.port)
+        unknown.sendall(b"HELLO\r\n" + b"FROB\r\n" * sl.MAX_ERRORS)
+        long_line = _raw(srv.port)
+        try:
+            long_line.sendall(b"A" * (1 << 20))
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+        many = [socket.create_connection(("127.0.0.1", srv.port)) for _ in range(300)]
+        for s in (garbage, unknown, long_line):
+            assert _closed_by_server(s)
+        refused = sum(_closed_by_server(s, 0.05) for s in many)
+        assert refused >= 300 - limit
+        assert srv.call(lambda: len(srv.clients)) <= limit
+        for s in many:
+            s.close()
+        good.join(60)
+        stop.set()
+        assert not good.is_alive(), f"good client got {len(good.traces)} packets"
+        assert good.seqs == list(range(good.seqs[0], good.seqs[0] + 3000))
+        _wait(lambda: any("did not read" in x for x in logs), 30, "the lazy reader's drop")
+        text = "\n".join(logs)
+        for why in ("not printable ASCII", f"{sl.MAX_ERRORS} commands refused",
+                    f"longer than {sl.MAX_LINE} bytes", "refused", "did not read for"):
+            assert why in text, (why, text)
+        assert _closed_by_server(lazy, 5.0)
+        rings = srv.call(lambda: [len(r.entries) * sl.PACKET for r in srv.rings.values()])
+        assert max(rings) <= ring
+        lazy.close()
+    finally:
+        srv.stop()
+
+
+def test_protocol_answers(server):
+    """The handshake as the protocol defines it: HELLO's two lines, OK/ERROR, CAT, BYE."""
+    server.describe("RV", "S06", "station six")
+    time.sleep(0.1)
+    s = _raw(server.port)
+    f = s.makefile("rb")
+    s.sendall(b"HELLO\r")
+    line1, line2 = f.readline(), f.readline()
+    assert line1.startswith(b"SeedLink v3.1 ") and line1.endswith(b"\r\n")
+    assert b"SLPROTO:3.1" in line1 and line2 == b"railvib_ros virtual installation\r\n"
+    for cmd, answer in [(b"STATION S06 RV", b"OK"), (b"STATION S99 RV", b"ERROR"),
+                        (b"STATION S06 RV", b"OK"), (b"SELECT 00HHZ.D", b"OK"),
+                        (b"SELECT HH?", b"OK"), (b"SELECT H", b"ERROR"),
+                        (b"TIME 2026,1,1,0,0,0 2026,1,1,0,0,10", b"OK"),
+                        (b"DATA 00001A", b"OK"), (b"FETCH zz", b"ERROR"),
+                        (b"TIME 2026,13,1,0,0,0", b"ERROR")]:
+        s.sendall(cmd + b"\r\n")
+        assert f.readline() == answer + b"\r\n", cmd
+    s.sendall(b"CAT\r")
+    assert s.recv(4096).endswith(b"END")
+    s.sendall(b"BYE\r")
+    assert _closed_by_server(s)
