@@ -29,6 +29,7 @@ SCRIPTS = {
     'railvib_site': 'railvib_ros.site:main',  # issue 10
     'railvib_score': 'railvib_ros.score:main',  # issue 22
     'instruments': 'railvib_ros.nodes.instruments:main',  # issue 10
+    'railvib_seedlink': 'railvib_ros.nodes.seedlink:main',  # issue 21
 }
 
 

@@ -290,9 +290,46 @@ def test_time_window_and_info_levels(server):
 
 
 def test_seedlink_client_package_receives_the_same_samples(server):
-    """The ``seedlink-client`` PyPI package, where installed, decodes the same counts."""
-    pytest.importorskip("seedlink_client")
-    pytest.skip("seedlink-client: API not exercised yet")
+    """The ``seedlink-client`` package (EarthScope; pymseed decodes): the same counts.
+
+    Dial-up (FETCH: the ring, then END) for a whole station; a second client resumes
+    after a sequence number in the middle and gets exactly the packets after it; INFO
+    STREAMS is the XML it parses.
+    """
+    seedlink_client = pytest.importorskip("seedlink_client")
+    rng = np.random.default_rng(5)
+    sid = "RV.S07..HHZ"
+    blocks = [_block(k, [sid], rng, drop=[(0, 10, 20)] if k == 20 else ())
+              for k in range(50)]
+    srv = server
+    _feed(srv, sl.RecordPacker(), blocks)
+    _wait(lambda: srv.call(lambda: srv.n_records) > 10, what="the records")
+    time.sleep(0.2)
+
+    def fetch(seqnum=None):
+        with seedlink_client.SeedLink("127.0.0.1", srv.port, timeout=20,
+                                      dialup=True) as c:
+            c.add_stream("RV_S07", "HHZ", seqnum=seqnum)
+            return [(p.seqnum, p.record()) for p in c.collect(reconnect=False)]
+    got = fetch()
+    assert [q for q, _ in got] == list(range(len(got)))
+    runs = []
+    for _, r in got:
+        assert r.sourceid == "FDSN:RV_S07__H_H_Z" and r.reclen == 512
+        r.unpack_data()
+        t = r.starttime / 1e9
+        data = np.asarray(r.np_datasamples, dtype=np.int32)
+        if runs and abs(runs[-1][0] + len(runs[-1][1]) / FS - t) < 0.5 / FS:
+            runs[-1][1].extend(data.tolist())
+        else:
+            runs.append((t, data.tolist()))
+    _assert_same([(t, np.array(v)) for t, v in runs], _expected(blocks, sid))
+    half = len(got) // 2
+    rest = fetch(seqnum=half)
+    assert [q for q, _ in rest] == list(range(half + 1, len(got)))
+    with seedlink_client.SeedLink("127.0.0.1", srv.port, timeout=20) as c:
+        xml = c.info("STREAMS")
+    assert 'seedname="HHZ"' in xml and 'name="S07"' in xml
 
 
 def _raw(port, timeout=5.0):
@@ -408,3 +445,143 @@ def test_protocol_answers(server):
     assert s.recv(4096).endswith(b"END")
     s.sendall(b"BYE\r")
     assert _closed_by_server(s)
+
+
+# ---- live: the installation (railvib_launch site_demo) served by railvib_seedlink
+
+def _exe(name):
+    import shutil
+    import sys
+    from pathlib import Path
+    path = Path(sys.executable).parent / name
+    return str(path) if path.exists() else shutil.which(name)
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _read_until(proc, text, timeout=60.0):
+    """Lines of a child's stdout up to the one containing ``text``."""
+    lines = []
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"no {text!r} in {lines}")
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+def test_live_site_demo_is_served_as_data_mseed(ros_env, tmp_path):
+    """site_demo live at factor 1: what ObsPy's clients receive = data.mseed of the run.
+
+    railvib_seedlink and railvib_record --mseed listen to the same installation; an
+    EasySeedLinkClient streams every station while the site runs (TIME from site time 0,
+    sensors/info's stamp, to 6 s: the server ends the stream itself), and after the run
+    basic_client.Client takes a window of each station. Both equal railvib_record's
+    data.mseed sample for sample, at its times.
+    """
+    import subprocess
+    from railvib_ros.msg import SensorInfo
+    from railvib_ros.nodes._probe import Listener
+    port = _free_port()
+    out = tmp_path / "mseed"
+    server = subprocess.Popen([_exe("railvib_seedlink"), "--port", str(port)], env=ros_env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    rec = subprocess.Popen([_exe("railvib_record"), "-o", str(tmp_path / "bag"), "--mseed",
+                            str(out), "--topics", "sensors/raw", "sensors/info",
+                            "--duration", "120"], env=ros_env, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True)
+    lis = launch = None
+    try:
+        _read_until(server, "serving SeedLink")
+        _read_until(rec, "recording")
+        lis = Listener({"sensors/info": SensorInfo})
+        launch = subprocess.Popen([_exe("railvib_launch"), "--params-file", "site_demo",
+                                   "--duration", "8", "--real-time-factor", "1"],
+                                  env=ros_env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+        lis.wait_for(lambda: len(lis.msgs["sensors/info"]) >= 4, 120.0, "sensors/info")
+        stamp = lis.msgs["sensors/info"][0].header.stamp
+        t0 = stamp.sec + 1e-9 * stamp.nanosec
+        stations = ["S00", "S01", "S02", "S03"]
+        _wait(lambda: _stations(port) == stations, 60.0, "the four stations' rings")
+        live = _Live(port, [("RV", s, "HHZ") for s in stations], lambda c: False,
+                     begin=t0)
+        live.client.conn.end_time = UTCDateTime(t0 + 6.0)
+        live.start()
+        text, _ = launch.communicate(timeout=240)
+        assert launch.returncode == 0, text
+        live.join(60)
+        assert not live.is_alive()
+        time.sleep(8.0)          # as test_instruments_node: the recorder's last blocks
+        rec.send_signal(2)
+        rec.communicate(timeout=60)
+        assert rec.returncode == 0
+        from obspy.clients.seedlink.basic_client import Client
+        window = [Client("127.0.0.1", port, timeout=30).get_waveforms(
+            "RV", s, "", "HHZ", UTCDateTime(t0 + 2.0), UTCDateTime(t0 + 5.0))
+            for s in stations]
+    finally:
+        if lis is not None:
+            lis.close()
+        for p in (launch, rec):
+            if p is not None and p.poll() is None:
+                p.kill()
+        server.send_signal(2)
+        tail, _ = server.communicate(timeout=30)
+    assert server.returncode == 0 and "stopped after" in tail, tail
+    assert "dropped_malformed=0" in tail and "dropped" in tail
+    ref = obspy.read(str(out / "data.mseed"))
+    for s, win in zip(stations, window):
+        sid = f"RV.{s}..HHZ"
+        (t_ref, v_ref), = _segments(ref.select(id=sid))
+        (t_live, v_live), = _segments([t for t in live.traces if t.id == sid])
+        assert abs(t_live - t_ref) < 1e-6 and len(v_live) >= 4.9 * FS
+        np.testing.assert_array_equal(v_live, v_ref[:len(v_live)])
+        (tr,) = win
+        i = int(round((float(tr.stats.starttime.timestamp) - t_ref) * FS))
+        assert abs(t_ref + i / FS - float(tr.stats.starttime.timestamp)) < 1e-6
+        assert 2999 <= tr.stats.npts <= 3001
+        np.testing.assert_array_equal(tr.data, v_ref[i:i + tr.stats.npts])
+
+
+def _stations(port):
+    """Station codes of INFO STATIONS that have packets (ObsPy's basic client)."""
+    from obspy.clients.seedlink.basic_client import Client
+    try:
+        return [s for _, s in Client("127.0.0.1", port, timeout=10).get_info(
+            level="station", cache=False)]
+    except Exception:  # noqa: BLE001 - not up yet
+        return []
+
+
+def test_launch_seedlink_option():
+    """railvib_launch --seedlink [PORT]: default 18000, range checked; not a vital node."""
+    from railvib_ros.nodes import launch
+    assert launch.parse_args(["--seedlink"])[0].seedlink == 18000
+    assert launch.parse_args(["--seedlink", "18123"])[0].seedlink == 18123
+    assert launch.parse_args([])[0].seedlink is None
+    with pytest.raises(SystemExit):
+        launch.parse_args(["--seedlink", "70000"])
+    assert "railvib_seedlink" in launch._NOT_VITAL
+
+
+def test_seedlink_script_refuses_bad_options():
+    """railvib_seedlink: a bad option is one line naming it, status 2, before any work."""
+    import subprocess
+    for args, text in [(["--port", "-1"], "--port -1: must be in [0, 65535]"),
+                       (["--ring-mib", "0"], "--ring-mib 0.0: must be in"),
+                       (["--max-clients", "0"], "--max-clients 0: must be in"),
+                       (["--flush", "nan"], "--flush nan: must be in")]:
+        r = subprocess.run([_exe("railvib_seedlink"), *args], capture_output=True,
+                           text=True, timeout=60)
+        assert r.returncode == 2 and text in r.stderr, (args, r.stderr)
+        assert r.stderr.count("\n") == 1, r.stderr

@@ -4,7 +4,7 @@ Usage::
 
     railvib_launch [--params-file FILE] [--passes N] [--real-time-factor R]
                    [--excitation total|smooth|unevenness] [--domain-id D] [--respawn]
-                   [--timeout S] [--foxglove [PORT]] [--ros-args ...]
+                   [--timeout S] [--foxglove [PORT]] [--seedlink [PORT]] [--ros-args ...]
 
 With no arguments: the paper's soft-ground passenger case (``config/soft_passenger.yaml``:
 25 m/s, receivers at 0, 8, 16 and 32 m from the track), one pass-by at wall-clock pace.
@@ -31,7 +31,9 @@ nodes in ``RAILVIB_GRAPH_KEY``, or uses the one that variable names). A pass-by 
 analysed only from well-formed OctaveBands (finite levels, one per band) of an announced
 pass-by, receiver and digest. ``--foxglove [PORT]`` also starts ``railvib_foxglove``
 (:mod:`railvib_ros.nodes.foxglove`, default port 8765) to watch the graph live in Foxglove:
-not a vital node, its end (killed, failed) is logged and the graph goes on.
+not a vital node, its end (killed, failed) is logged and the graph goes on. So is
+``railvib_seedlink`` (:mod:`railvib_ros.nodes.seedlink`), started by ``--seedlink [PORT]``
+(default port 18000): the stations' counts served over SeedLink.
 
 A stop (SIGINT, SIGTERM, to the launcher or to its whole process group) at any moment is
 status 0 without a traceback, also while the nodes are still importing: each node starts
@@ -60,8 +62,9 @@ _RESULT_WAIT = 30.0    # s after vehicle_track finished for the last results
 _RESEND = 0.5          # s between the SIGINTs of a stop
 _SITE_GRACE = 3.0      # s after the site is over for the monitor's last results
 _RESPAWN_LEASE = 30.0  # s a respawned node's predecessor may linger in the graph
-# nodes whose end does not end the graph (the Foxglove bridge is a viewer)
-_NOT_VITAL = ("railvib_foxglove",)
+# nodes whose end does not end the graph (the Foxglove bridge and the SeedLink server serve
+# viewers and back-ends)
+_NOT_VITAL = ("railvib_foxglove", "railvib_seedlink")
 # topics of the graph with exactly one publisher
 _SINGLE_PUBLISHER = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
                      "octave_bands", "metrics")
@@ -107,12 +110,18 @@ def parse_args(argv):
                    metavar="PORT",
                    help="also start the Foxglove bridge railvib_foxglove on PORT "
                         "(default 8765)")
+    p.add_argument("--seedlink", type=int, nargs="?", const=18000, default=None,
+                   metavar="PORT",
+                   help="also start the SeedLink server railvib_seedlink on PORT "
+                        "(default 18000)")
     p.add_argument("--duration", type=float, default=None,
                    help="a site scenario (traffic.*): stop when this many seconds of "
                         "site time are over (site.duration)")
     opts = p.parse_args(own)
     if opts.foxglove is not None and not 0 <= opts.foxglove <= 65535:
         p.error(f"--foxglove {opts.foxglove}: must be in [0, 65535]")
+    if opts.seedlink is not None and not 0 <= opts.seedlink <= 65535:
+        p.error(f"--seedlink {opts.seedlink}: must be in [0, 65535]")
     if opts.duration is not None and not opts.duration > 0:
         p.error(f"--duration {opts.duration}: must be > 0 s")
     if opts.passes is not None and opts.passes < 0:
@@ -548,6 +557,10 @@ def main(argv=None):
         bridge = [*_node_command("foxglove"), "--port", str(opts.foxglove)]
         children.append(_Child("railvib_foxglove",
                                bridge + (["--ros-args", *ros_args] if ros_args else []), env))
+    if opts.seedlink is not None:
+        server = [*_node_command("seedlink"), "--port", str(opts.seedlink)]
+        children.append(_Child("railvib_seedlink",
+                               server + (["--ros-args", *ros_args] if ros_args else []), env))
     # the monitor joins after the nodes are on their way (octave_bands is transient local)
     try:
         monitor = _Monitor(ros_args, scn.receivers.names,
