@@ -485,7 +485,7 @@ def test_live_site_demo_is_served_as_data_mseed(ros_env, tmp_path):
     railvib_seedlink and railvib_record --mseed listen to the same installation; an
     EasySeedLinkClient streams every station while the site runs (TIME from site time 0,
     sensors/info's stamp, to 6 s: the server ends the stream itself), and after the run
-    basic_client.Client takes a window of each station. Both equal railvib_record's
+    basic_client.Client takes a 3 s window of each station from the rings. Both equal railvib_record's
     data.mseed sample for sample, at its times.
     """
     import subprocess
@@ -526,9 +526,11 @@ def test_live_site_demo_is_served_as_data_mseed(ros_env, tmp_path):
         rec.communicate(timeout=60)
         assert rec.returncode == 0
         from obspy.clients.seedlink.basic_client import Client
+        # whole seconds: ObsPy sends TIME without the fraction (format_seedlink) and
+        # trims what it gets to the exact window afterwards
+        t1 = float(np.ceil(t0)) + 2.0
         window = [Client("127.0.0.1", port, timeout=30).get_waveforms(
-            "RV", s, "", "HHZ", UTCDateTime(t0 + 2.0), UTCDateTime(t0 + 5.0))
-            for s in stations]
+            "RV", s, "", "HHZ", UTCDateTime(t1), UTCDateTime(t1 + 3.0)) for s in stations]
     finally:
         if lis is not None:
             lis.close()
@@ -549,7 +551,7 @@ def test_live_site_demo_is_served_as_data_mseed(ros_env, tmp_path):
         (tr,) = win
         i = int(round((float(tr.stats.starttime.timestamp) - t_ref) * FS))
         assert abs(t_ref + i / FS - float(tr.stats.starttime.timestamp)) < 1e-6
-        assert 2999 <= tr.stats.npts <= 3001
+        assert 3000 <= tr.stats.npts <= 3001
         np.testing.assert_array_equal(tr.data, v_ref[i:i + tr.stats.npts])
 
 
