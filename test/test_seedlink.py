@@ -27,7 +27,7 @@ N = 100                      # samples per block
 
 
 def _block(seq, ids, rng, drop=(), first=None):
-    """A railvib_ros/SensorRaw-like block: counts (random walk), valid flags, stamp."""
+    """Return a railvib_ros/SensorRaw-like block: counts (random walk), valid flags, stamp."""
     first = seq * N if first is None else first
     counts = np.cumsum(rng.normal(0, 60, (N, len(ids))), axis=0).astype(np.int32) + \
         rng.integers(-2**20, 2**20)
@@ -104,7 +104,7 @@ def _streaming(srv, n=1):
 
 
 def _easy(port, **callbacks):
-    """ObsPy's create_client, connected with a network timeout.
+    """Return an EasySeedLinkClient connected as create_client does, with a timeout.
 
     ObsPy 1.5.2's EasySeedLinkClient leaves its connection's timeout None, which its own
     connect() then compares with a float (TypeError): create_client's steps, with the
@@ -338,7 +338,7 @@ def _raw(port, timeout=5.0):
 
 
 def _closed_by_server(s, timeout=10.0):
-    """True if the server closes the socket (EOF or reset) within ``timeout``."""
+    """Return whether the server closes the socket (EOF or reset) within ``timeout``."""
     s.settimeout(timeout)
     try:
         while True:
@@ -485,8 +485,8 @@ def test_live_site_demo_is_served_as_data_mseed(ros_env, tmp_path):
     railvib_seedlink and railvib_record --mseed listen to the same installation; an
     EasySeedLinkClient streams every station while the site runs (TIME from site time 0,
     sensors/info's stamp, to 6 s: the server ends the stream itself), and after the run
-    basic_client.Client takes a 3 s window of each station from the rings. Both equal railvib_record's
-    data.mseed sample for sample, at its times.
+    basic_client.Client takes a 3 s window of each station from the rings. Both equal
+    railvib_record's data.mseed sample for sample, at its times.
     """
     import subprocess
     from railvib_ros.msg import SensorInfo
@@ -587,3 +587,12 @@ def test_seedlink_script_refuses_bad_options():
                            text=True, timeout=60)
         assert r.returncode == 2 and text in r.stderr, (args, r.stderr)
         assert r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+def test_bench_seedlink_runs(bench):
+    """bench/bench_seedlink.py at toy size (4 stations, 15 s; must not rot)."""
+    import os
+    assert bench("bench_seedlink").main(["--quick", "--domain-id",
+                                         os.environ["ROS_DOMAIN_ID"]]) == 0

@@ -196,8 +196,8 @@ class RecordPacker:
     def _pack(self, sid, final):
         """Encode the run's pending samples; keep the last, not full, record's unless final."""
         run = self.runs[sid]
-        if not run.n or (not final and run.n < 1.2 * self.full.get(sid, 0)):
-            return []          # not yet enough for two records: spare the encoder
+        if not run.n or (not final and run.n <= self.full.get(sid, 0)):
+            return []          # not more than a full record holds: spare the encoder
         from railvib_ros.io.seismo import live_trace
         fs = self.rates[sid]
         data = np.concatenate(run.chunks) if len(run.chunks) > 1 else run.chunks[0]
@@ -254,7 +254,7 @@ class _Ring:
         return self.entries[counter - self.first]
 
     def counter_of(self, seq):
-        """The counter to start at for sequence number ``seq`` (24-bit)."""
+        """Return the counter to start at for sequence number ``seq`` (24-bit)."""
         d = (self.next - seq) % SEQ_MOD
         if d == 0 or d > SEQ_MOD // 2:          # the next packet, or one not yet used
             return self.next
@@ -277,7 +277,7 @@ class _Selection:
             fnmatch.fnmatchcase(ring.net, self.net)
 
     def wants(self, rec):
-        """Does the record pass the selectors and the time window?"""
+        """Return whether the record passes the selectors and the time window."""
         if self.begin is not None and rec.end < self.begin:
             return False
         if self.end is not None and rec.start >= self.end:
@@ -459,7 +459,7 @@ class _Client(asyncio.Protocol):
             self.reply(False)
 
     def _target(self):
-        """The station a SELECT or action applies to (uni-station: every station)."""
+        """Return the station a SELECT or action applies to (uni-station: every one)."""
         if self.current is None:
             self.current = _Selection("*", "*")
             self.current.uni = True
@@ -692,10 +692,12 @@ class SeedLinkServer:
             c.pump()
 
     def attach(self, client):
+        """Give a client that has just sent END its cursors in the rings."""
         for ring in self.rings.values():
             client.attach(ring)
 
     def refused(self, peer):
+        """Count a connection refused (over ``max_clients``); log it, once a second at most."""
         self.n_refused += 1
         now = time.monotonic()
         if now - self._refused_logged >= 1.0:
@@ -712,7 +714,7 @@ class SeedLinkServer:
         self.loop.call_later(0.5, self._watch)
 
     def info_xml(self, level, client=None):
-        """The XML of INFO ``level``, or None for a level not served."""
+        """Return the XML of INFO ``level``, or None for a level not served."""
         head = (f'<?xml version="1.0"?>\n<seedlink software={quoteattr(SOFTWARE)} '
                 f'organization={quoteattr(self.organization)} '
                 f'started="{_fmt_time(self.started)}"')
@@ -750,7 +752,7 @@ class SeedLinkServer:
         return head + ">" + "".join(body) + "</seedlink>"
 
     def info_records(self, doc):
-        """The 512-byte ASCII miniSEED records carrying ``doc``."""
+        """Return the 512-byte ASCII miniSEED records carrying ``doc``."""
         from obspy import Trace, UTCDateTime
         tr = Trace(np.frombuffer(doc.encode("utf-8"), dtype="|S1"))
         tr.stats.network, tr.stats.station, tr.stats.channel = "SL", "INFO", "INF"

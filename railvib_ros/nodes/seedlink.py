@@ -78,6 +78,7 @@ class Feeder:
             self.server.describe(net, sta, "railvib_ros " + ", ".join(sorted(set(names))))
 
     def on_raw(self, msg):
+        """Pack a block and serve its full records; a bad block is logged and counted."""
         why = check_block(msg)
         if why is None:
             try:
@@ -93,6 +94,7 @@ class Feeder:
         self._serve(recs)
 
     def flush(self, everything=False):
+        """Serve the partial records that waited ``flush_after`` s (or all of them)."""
         self._serve(self.packer.flush(everything))
 
     def _serve(self, recs):
