@@ -353,7 +353,8 @@ def _closed_by_server(s, timeout=10.0):
 def test_bad_clients_are_dropped_and_the_others_served():
     """Garbage, unknown commands, a 1 MB line, 300 connections, a reader that never reads.
 
-    Each bad client is dropped with a log line naming why; a well-behaved ObsPy client
+    Each bad client is dropped with a log line naming why (the connections within the
+    limit that never say anything after ``handshake_timeout``); a well-behaved ObsPy client
     connected all along receives every packet (consecutive sequence numbers, none lost);
     the server holds at most ``max_clients`` connections and its rings their bound.
     """
@@ -361,7 +362,7 @@ def test_bad_clients_are_dropped_and_the_others_served():
     limit, ring = 60, 512 << 10
     srv = sl.SeedLinkServer("127.0.0.1", 0, log=logs.append, max_clients=limit,
                             stall_timeout=1.0, write_limit=16 << 10,
-                            ring_bytes=ring).start()
+                            handshake_timeout=3.0, ring_bytes=ring).start()
     try:
         rng = np.random.default_rng(4)
         # records to serve: real ones, packed once, then repeated at a steady pace
@@ -404,16 +405,18 @@ def test_bad_clients_are_dropped_and_the_others_served():
         refused = sum(_closed_by_server(s, 0.05) for s in many)
         assert refused >= 300 - limit
         assert srv.call(lambda: len(srv.clients)) <= limit
-        for s in many:
-            s.close()
         good.join(60)
         stop.set()
         assert not good.is_alive(), f"good client got {len(good.traces)} packets"
         assert good.seqs == list(range(good.seqs[0], good.seqs[0] + 3000))
         _wait(lambda: any("did not read" in x for x in logs), 30, "the lazy reader's drop")
         text = "\n".join(logs)
+        _wait(lambda: any("before streaming" in x for x in logs), 30, "the silent ones' drop")
+        for s in many:
+            s.close()
         for why in ("not printable ASCII", f"{sl.MAX_ERRORS} commands refused",
-                    f"longer than {sl.MAX_LINE} bytes", "refused", "did not read for"):
+                    f"longer than {sl.MAX_LINE} bytes", "refused", "did not read for",
+                    "silent for"):
             assert why in text, (why, text)
         assert _closed_by_server(lazy, 5.0)
         rings = srv.call(lambda: [len(r.entries) * sl.PACKET for r in srv.rings.values()])

@@ -28,7 +28,8 @@ Bounds (memory is stations × ``ring_bytes`` + clients × (``write_limit`` + one
 the kernel's send buffer, :data:`SNDBUF`)):
 
 * a ring per station of at most ``ring_bytes`` (default :data:`RING_BYTES`, 4 MiB: 8066
-  packets, ~20 min of three 1 kHz channels): the oldest packets go first;
+  packets; site_demo's quiet 1 kHz channel packs 721 samples a record: 97 min of it): the
+  oldest packets go first;
 * at most ``max_clients`` connections (default :data:`MAX_CLIENTS`); one more is closed at
   once, logged (one line a second at most);
 * a command line of at most :data:`MAX_LINE` bytes, printable ASCII: a longer line, or
@@ -37,7 +38,9 @@ the kernel's send buffer, :data:`SNDBUF`)):
 * each client's send buffer holds at most ``write_limit`` bytes (default
   :data:`WRITE_LIMIT`): past that the client is not written to (its packets wait in the
   ring); one that has not read for ``stall_timeout`` s (default :data:`STALL_TIMEOUT`) is
-  dropped with a log line. The others are served from the same event loop meanwhile.
+  dropped with a log line. The others are served from the same event loop meanwhile;
+* a client silent for ``handshake_timeout`` s (default :data:`HANDSHAKE_TIMEOUT`) before it
+  starts streaming is dropped with a log line (a connection that holds a slot for nothing).
 
 The server runs an asyncio event loop in one thread (no thread per client): the producer
 (:class:`railvib_ros.nodes.seedlink` 's ROS callbacks) hands records over with
@@ -78,6 +81,7 @@ MAX_CLIENTS = 256
 WRITE_LIMIT = 256 << 10      # bytes queued per client before it is not written to
 SNDBUF = 64 << 10            # the kernel's send buffer per client (Linux doubles it)
 STALL_TIMEOUT = 30.0         # s a client may not read before it is dropped
+HANDSHAKE_TIMEOUT = 60.0     # s a client may stay silent before its END
 MAX_LINE = 255               # bytes of a command line
 MAX_ERRORS = 8               # commands answered ERROR before the client is dropped
 VERSION = "3.1"
@@ -332,6 +336,7 @@ class _Client(asyncio.Protocol):
         self.closing = False
         self.sent = 0
         self.t_connect = time.time()
+        self.t_heard = time.monotonic()
 
     # ---- asyncio callbacks
     def connection_made(self, transport):
@@ -364,6 +369,7 @@ class _Client(asyncio.Protocol):
     def data_received(self, data):
         if self.closing:
             return
+        self.t_heard = time.monotonic()
         self.inbuf += data
         while not self.closing:
             i = next((k for k, b in enumerate(self.inbuf[:MAX_LINE + 2]) if b in (10, 13)),
@@ -571,7 +577,7 @@ class SeedLinkServer:
     ----------
     host, port : str, int
         address to listen on (port 0: a free one, see :attr:`port` after :meth:`start`).
-    ring_bytes, max_clients, write_limit, stall_timeout :
+    ring_bytes, max_clients, write_limit, stall_timeout, handshake_timeout :
         the bounds of the module docstring.
     organization : str
         the second line of the HELLO answer and INFO's ``organization``.
@@ -581,13 +587,14 @@ class SeedLinkServer:
 
     def __init__(self, host="127.0.0.1", port=18000, *, ring_bytes=RING_BYTES,
                  max_clients=MAX_CLIENTS, write_limit=WRITE_LIMIT,
-                 stall_timeout=STALL_TIMEOUT, organization="railvib_ros virtual installation",
-                 log=print):
+                 stall_timeout=STALL_TIMEOUT, handshake_timeout=HANDSHAKE_TIMEOUT,
+                 organization="railvib_ros virtual installation", log=print):
         self.host, self.port = host, int(port)
         self.ring_bytes = int(ring_bytes)
         self.max_clients = int(max_clients)
         self.write_limit = int(write_limit)
         self.stall_timeout = float(stall_timeout)
+        self.handshake_timeout = float(handshake_timeout)
         self.organization = organization
         self.log = log
         self.rings = {}              # (net, sta) → _Ring
@@ -711,6 +718,8 @@ class SeedLinkServer:
             if c.paused_since is not None and now - c.paused_since > self.stall_timeout:
                 c.drop(f"did not read for {now - c.paused_since:.0f} s "
                        f"({c.transport.get_write_buffer_size()} bytes waiting)")
+            elif not c.streaming and now - c.t_heard > self.handshake_timeout:
+                c.drop(f"silent for {now - c.t_heard:.0f} s before streaming")
         self.loop.call_later(0.5, self._watch)
 
     def info_xml(self, level, client=None):

@@ -3,7 +3,8 @@
 Usage::
 
     railvib_seedlink [--port 18000] [--host 127.0.0.1] [--ring-mib 4] [--max-clients 256]
-                     [--flush S] [--stall-timeout S] [--domain-id D] [--ros-args ...]
+                     [--flush S] [--stall-timeout S] [--handshake-timeout S] [--domain-id D]
+                     [--ros-args ...]
 
 A ROS node (``railvib_seedlink``) subscribing to ``sensors/raw`` (every station's
 recorder publishes there) and ``sensors/info``: each block's counts go through
@@ -126,6 +127,8 @@ def main(argv=None):
                    help="s a sample may wait for its record to fill (default 1)")
     p.add_argument("--stall-timeout", type=float, default=sl.STALL_TIMEOUT,
                    help="s a client may not read before it is dropped (default %(default)g)")
+    p.add_argument("--handshake-timeout", type=float, default=sl.HANDSHAKE_TIMEOUT,
+                   help="s a client may stay silent before streaming (default %(default)g)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID (default: the environment's)")
     opts = p.parse_args(own)
@@ -135,7 +138,7 @@ def main(argv=None):
         p.error(f"--ring-mib {opts.ring_mib}: must be in [0.01, 4096] MiB")
     if not 1 <= opts.max_clients <= 10000:
         p.error(f"--max-clients {opts.max_clients}: must be in [1, 10000]")
-    for name in ("flush", "stall_timeout"):
+    for name in ("flush", "stall_timeout", "handshake_timeout"):
         v = getattr(opts, name)
         if not (math.isfinite(v) and 0 < v <= 3600):
             p.error(f"--{name.replace('_', '-')} {v}: must be in (0, 3600] s")
@@ -157,6 +160,7 @@ def main(argv=None):
     server = sl.SeedLinkServer(opts.host, opts.port, ring_bytes=int(opts.ring_mib * 2**20),
                                max_clients=opts.max_clients,
                                stall_timeout=opts.stall_timeout,
+                               handshake_timeout=opts.handshake_timeout,
                                log=lambda s: log.warning(s))
     try:
         server.start()
