@@ -13,7 +13,8 @@ every station (``DATA``: the next packets), and reports:
   to fill (its samples / rate: a record cannot be complete earlier);
 * CPU seconds of the railvib_seedlink process and of the graph's nodes (the world, the
   stations, the analyser) while the site streams (from the client's start: the
-  interpreters' imports left out), from /proc; the server's share as a ratio;
+  interpreters' imports left out), from /proc; the server's share as a ratio; its
+  resident memory (VmRSS) at the start and its maximum;
 * the load average at the start and end (2 cores, shared).
 
 ``--abuse N``: N idle connections and a client that never reads are opened too. The
@@ -46,6 +47,18 @@ def _cpu_seconds(pid):
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return None
+
+
+def _rss_mib(pid):
+    """Return the resident memory of a process (MiB), None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except (OSError, ValueError):
+        return None
+    return None
 
 
 def _free_port():
@@ -117,7 +130,7 @@ def main(argv=None):
     port = _free_port()
     load = os.getloadavg()
     lis = Listener({"sensors/raw": SensorRaw, SITE_CLOCK: TimeReference}, events=True)
-    pids, cpu, lines = {}, {}, []
+    pids, cpu, lines, rss = {}, {}, [], []
     import subprocess
     with tempfile.TemporaryDirectory() as d:
         params = Path(d) / "site.yaml"
@@ -158,6 +171,8 @@ def main(argv=None):
                     v = _cpu_seconds(pid)
                     if v is not None:
                         cpu[name] = v
+                    if name == "railvib_seedlink":
+                        rss.append(_rss_mib(pid) or 0.0)
                 time.sleep(0.5)
         finally:
             if proc.poll() is None:
@@ -200,7 +215,9 @@ def main(argv=None):
           f"{1e3 * (np.percentile(lat, 95) - np.percentile(blat, 95)):.0f} ms to the graph")
     print(f"CPU over the {steady:.0f} s of streaming: railvib_seedlink {server:.2f} s, the "
           f"graph's {len(total) - 1} nodes {graph:.1f} s (server / graph = "
-          f"{server / graph:.3f}); the server {server / steady * 100:.1f} % of a core")
+          f"{server / graph:.3f}); the server {server / steady * 100:.1f} % of a core, "
+          f"resident memory {rss[0] if rss else float('nan'):.0f} MiB at the client's start, "
+          f"{max(rss) if rss else float('nan'):.0f} MiB at most")
     # the well-behaved client: every packet, each station's numbers without a hole
     holes = 0
     for name in set(client.names):

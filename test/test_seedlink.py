@@ -599,3 +599,24 @@ def test_bench_seedlink_runs(bench):
     import os
     assert bench("bench_seedlink").main(["--quick", "--domain-id",
                                          os.environ["ROS_DOMAIN_ID"]]) == 0
+
+
+def test_ring_is_bounded_in_bytes_and_info_follows_it():
+    """A ring of 10 packets after 100: the last 10 kept, INFO STREAMS begins with them."""
+    from lxml import etree
+    ring = sl._Ring("RV", "S08", 10 * sl.PACKET)
+    for k in range(100):
+        cha = "HHZ" if k % 2 == 0 else "HHN"
+        ring.append(sl.Record("RV", "S08", "", cha, float(k), k + 0.5, 1, bytes(512)), k)
+    assert len(ring.entries) == 10 and ring.first == 90 and ring.next == 100
+    assert [r.start for _, r in ring.entries] == [float(k) for k in range(90, 100)]
+    assert ring.streams[("", "HHZ")][::2] == [90.0, 90] and \
+        ring.streams[("", "HHN")][::2] == [91.0, 91]
+    assert ring.counter_of(95) == 95 and ring.counter_of(3) == 90      # older: the oldest
+    assert ring.counter_of(100) == 100 and ring.counter_of(5000) == 100    # not yet: next
+    assert ring.counter_of(0xFFFFF0) == 90       # 116 back across the 24-bit wrap: oldest
+    srv = sl.SeedLinkServer()
+    srv.rings[("RV", "S08")] = ring
+    st = etree.fromstring(srv.info_xml("STREAMS").encode()).find("station")
+    assert (st.get("begin_seq"), st.get("end_seq")) == ("00005A", "000064")
+    assert sorted(s.get("begin_recno") for s in st.findall("stream")) == ["90", "91"]

@@ -251,8 +251,17 @@ class _Ring:
         st[1], st[3] = rec.end, self.next
         self.next += 1
         while len(self.entries) * PACKET > self.limit:
-            self.entries.popleft()
+            _, old = self.entries.popleft()
             self.first += 1
+            # the stream now begins with its next packet (INFO STREAMS): channels are
+            # interleaved, so it is near the front
+            key = (old.loc, old.cha)
+            nxt = next(((self.first + i, r) for i, (_, r) in enumerate(self.entries)
+                        if (r.loc, r.cha) == key), None)
+            if nxt is None:
+                del self.streams[key]
+            else:
+                self.streams[key][0], self.streams[key][2] = nxt[1].start, nxt[0]
 
     def get(self, counter):
         return self.entries[counter - self.first]
