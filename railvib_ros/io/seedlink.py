@@ -93,6 +93,24 @@ _INFO_CAPS = ("dialup", "multistation", "window-extraction", "info:id", "info:ca
 _SELECTOR = re.compile(r"^(!?)([A-Z0-9?\-]{2})?([A-Z0-9?]{3})(?:\.([DECTLO]))?$")
 
 
+def _mseed(trace, encoding):
+    """Return ``trace`` as 512-byte big-endian miniSEED records (ObsPy's libmseed writer).
+
+    ObsPy's own MSEED writer, called directly: ``Trace.write(format="MSEED")`` finds it
+    through the package metadata's entry points on every call, three quarters of the
+    cost of a 512-byte record (measured, bench/bench_seedlink.py).
+    """
+    from obspy import Stream
+    buf = io.BytesIO()
+    try:
+        from obspy.io.mseed.core import _write_mseed
+    except ImportError:  # pragma: no cover - another ObsPy layout
+        trace.write(buf, format="MSEED", reclen=RECLEN, encoding=encoding, byteorder=">")
+    else:
+        _write_mseed(Stream([trace]), buf, encoding=encoding, reclen=RECLEN, byteorder=">")
+    return buf.getvalue()
+
+
 @dataclass(frozen=True)
 class Record:
     """One 512-byte miniSEED record of a channel; times in s since 1970 (UTC)."""
@@ -205,10 +223,7 @@ class RecordPacker:
         from railvib_ros.io.seismo import live_trace
         fs = self.rates[sid]
         data = np.concatenate(run.chunks) if len(run.chunks) > 1 else run.chunks[0]
-        buf = io.BytesIO()
-        live_trace(sid, data, fs, run.t0 + run.offset / fs).write(
-            buf, format="MSEED", reclen=RECLEN, encoding="STEIM2", byteorder=">")
-        raw = buf.getvalue()
+        raw = _mseed(live_trace(sid, data, fs, run.t0 + run.offset / fs), "STEIM2")
         recs = [raw[i:i + RECLEN] for i in range(0, len(raw), RECLEN)]
         sizes = [int.from_bytes(r[30:32], "big") for r in recs]
         keep = 0 if final else sizes[-1]
@@ -775,7 +790,5 @@ class SeedLinkServer:
         tr = Trace(np.frombuffer(doc.encode("utf-8"), dtype="|S1"))
         tr.stats.network, tr.stats.station, tr.stats.channel = "SL", "INFO", "INF"
         tr.stats.starttime = UTCDateTime(time.time())
-        buf = io.BytesIO()
-        tr.write(buf, format="MSEED", reclen=RECLEN, encoding="ASCII", byteorder=">")
-        raw = buf.getvalue()
+        raw = _mseed(tr, "ASCII")
         return [raw[i:i + RECLEN] for i in range(0, len(raw), RECLEN)]
