@@ -351,7 +351,7 @@ def _closed_by_server(s, timeout=10.0):
 
 
 def test_bad_clients_are_dropped_and_the_others_served():
-    """Garbage, unknown commands, a 1 MB line, 300 connections, a reader that never reads.
+    """Garbage, unknown commands, a 1 MB line, 500 connections, a reader that never reads.
 
     Each bad client is dropped with a log line naming why (the connections within the
     limit that never say anything after ``handshake_timeout``); a well-behaved ObsPy client
@@ -399,11 +399,11 @@ def test_bad_clients_are_dropped_and_the_others_served():
             long_line.sendall(b"A" * (1 << 20))
         except (BrokenPipeError, ConnectionResetError):
             pass
-        many = [socket.create_connection(("127.0.0.1", srv.port)) for _ in range(300)]
+        many = [socket.create_connection(("127.0.0.1", srv.port)) for _ in range(500)]
         for s in (garbage, unknown, long_line):
             assert _closed_by_server(s)
         refused = sum(_closed_by_server(s, 0.05) for s in many)
-        assert refused >= 300 - limit
+        assert refused >= 500 - limit
         assert srv.call(lambda: len(srv.clients)) <= limit
         good.join(60)
         stop.set()
