@@ -620,3 +620,21 @@ def test_ring_is_bounded_in_bytes_and_info_follows_it():
     st = etree.fromstring(srv.info_xml("STREAMS").encode()).find("station")
     assert (st.get("begin_seq"), st.get("end_seq")) == ("00005A", "000064")
     assert sorted(s.get("begin_recno") for s in st.findall("stream")) == ["90", "91"]
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+def test_launch_goes_on_when_the_seedlink_server_cannot_start(ros_env):
+    """--seedlink on a port already taken: the server says why and exits 1, the site runs."""
+    import subprocess
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        r = subprocess.run([_exe("railvib_launch"), "--params-file", "site_demo",
+                            "--duration", "2", "--real-time-factor", "0", "--seedlink",
+                            str(port)], env=ros_env, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout
+    assert f"railvib_seedlink: cannot serve on 127.0.0.1:{port}" in r.stdout
+    assert "railvib_seedlink exited with status 1: the graph goes on without it" in r.stdout
