@@ -638,3 +638,24 @@ def test_launch_goes_on_when_the_seedlink_server_cannot_start(ros_env):
     assert r.returncode == 0, r.stdout
     assert f"railvib_seedlink: cannot serve on 127.0.0.1:{port}" in r.stdout
     assert "railvib_seedlink exited with status 1: the graph goes on without it" in r.stdout
+
+
+def test_malformed_blocks_are_named_before_packing():
+    """railvib_seedlink's check of a block: each defect named; a repeat refused by the packer."""
+    from railvib_ros.nodes.seedlink import check_block
+    rng = np.random.default_rng(6)
+    good, _, _ = _block(0, ["RV.S09..HHZ", "RV.S09..HHN"], rng)
+    assert check_block(good) is None
+
+    def bad(**kw):
+        m = types.SimpleNamespace(**{**vars(good), **kw})
+        return check_block(m)
+    assert "not SEED ids" in bad(channel_ids=["S09_HHZ", "RV.S09..HHN"])
+    assert "more than one station" in bad(channel_ids=["RV.S09..HHZ", "RV.S10..HHZ"])
+    assert "199 counts" in bad(counts=good.counts[:-1])
+    assert "sample_rate = nan" in bad(sample_rate=float("nan"))
+    assert "no channel_ids" in bad(channel_ids=[])
+    packer = sl.RecordPacker()
+    packer.feed(good)
+    with pytest.raises(ValueError, match="a repeat or out of order"):
+        packer.feed(good)
