@@ -447,7 +447,7 @@ def _fault_rows_by_hand():
 
 @pytest.fixture(scope="module")
 def faulty_dir(faulty, tmp_path_factory):
-    """The faults site written as railvib_site writes it."""
+    """Write the faults site as railvib_site writes it; return its directory."""
     from railvib_ros.io import seismo
     out = tmp_path_factory.mktemp("site_faults")
     seismo.write_site(faulty, out)
@@ -634,8 +634,9 @@ def test_baselines_find_each_fault_they_are_built_for(faulty_dir, tmp_path):
     """railvib_score --baseline on site_faults: each fault a health check targets is found.
 
     Flat line (stuck, dead), spikes, 50 Hz hum and polarity: recall 1 (the one injected
-    fault of the kind is matched); the train trigger finds at least 5 of 6 trains at every
-    station. Precision is what it is (reported, not asserted: the baseline to beat).
+    fault of the kind is matched); the train trigger misses at most one train per station
+    (the one under the dead channel's window). Precision is what it is (reported, not
+    asserted: the baseline to beat).
     """
     from railvib_ros import score
     out = tmp_path / "score"
@@ -643,7 +644,8 @@ def test_baselines_find_each_fault_they_are_built_for(faulty_dir, tmp_path):
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
     for kind in ("stuck", "dead", "spike", "hum", "polarity"):
         assert int(rows[kind]["n_truth"]) == 1 and int(rows[kind]["tp"]) == 1, kind
-    assert int(rows["train"]["n_truth"]) == 24 and int(rows["train"]["tp"]) >= 20
+    n = len(load_scenario(CONFIG / "site_faults.yaml").values["traffic.times"]) * 4
+    assert int(rows["train"]["n_truth"]) == n and int(rows["train"]["tp"]) >= n - 4
     dets = list(csv.DictReader(open(out / "baseline_detections.csv")))
     assert {d["kind"] for d in dets} >= {"train", "stuck", "dead", "spike", "hum", "polarity"}
 
