@@ -869,6 +869,17 @@ def _own_options(node_class, args):
     return None
 
 
+def _caused_by_interrupt(exc):
+    """Return True if ``exc`` was raised from a KeyboardInterrupt (its cause or context)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def run(node_class, args=None):
     """Run one node in this process until SIGINT/SIGTERM or the node is done.
 
@@ -911,8 +922,9 @@ def run(node_class, args=None):
     except Exception as exc:  # noqa: BLE001 - reported once, then a non-zero exit
         # a stop that lands in a C extension's module initialisation (a node imports its
         # physics lazily) surfaces as ImportError 'initialization failed' (pybind11,
-        # rpyutils): a stop all the same
-        if not (stop.set and isinstance(exc, ImportError)):
+        # rpyutils), one in a class body's __set_name__ as a RuntimeError caused by the
+        # KeyboardInterrupt: a stop all the same
+        if not (stop.set and (isinstance(exc, ImportError) or _caused_by_interrupt(exc))):
             import traceback
             _log(node, f"failed: {exc!r}\n{traceback.format_exc()}")
             code = 1

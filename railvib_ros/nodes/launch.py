@@ -218,8 +218,9 @@ def _node_command(name):
             "except KeyboardInterrupt:\n"
             "    code = 0\n"
             # the interrupt inside a C extension's initialisation comes out as ImportError
-            # (rpyutils: "initialization failed"): a stop all the same
-            "except ImportError:\n"
+            # (rpyutils: "initialization failed"), inside a class body's __set_name__ as
+            # RuntimeError (platform's uname_result, seen in CI): once stopped, a stop
+            "except Exception:\n"
             "    if not stopped:\n"
             "        raise\n"
             "    code = 0\n"
@@ -295,6 +296,7 @@ class _Monitor:
         self.expected = {}         # pass id → receiver names announced in its PassBy
         self.digests = {}          # pass id → config digest announced in its PassBy
         self.n_ignored = 0         # OctaveBands not counted (unannounced, malformed)
+        self.early = {}            # pass id → OctaveBands that came before its PassBy
         self.multiple = []         # texts: topics seen with more than one publisher
         # a site: the analyser's events (OctaveBands with a station), the trains, site time 0
         self.site_bands = {}       # (station, event) → {(receiver, component): msg}
@@ -358,6 +360,8 @@ class _Monitor:
             names = None
         self.expected[msg.id] = list(names) if names else list(self.receivers)
         self.digests[msg.id] = msg.config_digest
+        for early in getattr(self, "early", {}).pop(msg.id, ()):  # bands before their PassBy
+            self._on_bands(early)
         try:
             self.trains[msg.id] = (str(msg.vehicle), float(msg.speed), _ns(msg.start_time),
                                    _ns(msg.end_time))
@@ -380,6 +384,12 @@ class _Monitor:
                 self.n_ignored += 1
             return
         names = self.expected.get(msg.pass_by_id)
+        if names is None and len(self.early) < 100 and len(
+                self.early.get(msg.pass_by_id, ())) < 1000:
+            # its PassBy (another topic, another writer) may still be on its way: kept, and
+            # judged when it comes (bounded)
+            self.early.setdefault(msg.pass_by_id, []).append(msg)
+            return
         levels, freqs = list(msg.levels), list(msg.frequencies)
         ok = (names is not None and msg.receiver in names
               and msg.config_digest == self.digests.get(msg.pass_by_id)
@@ -408,8 +418,12 @@ class _Monitor:
             if len(infos) <= 1:
                 continue
             names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-            ghost = len({i.node_name for i in infos}) == 1 and \
-                now - respawned.get(infos[0].node_name, -math.inf) < _RESPAWN_LEASE
+            # the ghost may already have lost its name (_NODE_NAME_UNKNOWN_: the participant
+            # gone, its writer not yet expired)
+            known = {i.node_name for i in infos} - {"_NODE_NAME_UNKNOWN_"}
+            ghost = len(known) <= 1 and any(
+                now - respawned.get(n, -math.inf) < _RESPAWN_LEASE
+                for n in (known or respawned))
             if not ghost:
                 found.append(f"{t}: {', '.join(names)}")
         text = "; ".join(found)
