@@ -284,29 +284,7 @@ class SensorsInput:
             m = Assessment(**common)
             m.header.stamp, m.header.frame_id = t_end, "track"
             m.receiver = name
-            m.kb_range = spec.kb_range
-            m.kb_fmax = float(r.kb_fmax[j])
-            m.kb_fti = fill(r.kb_fti[:, j])
-            m.kb_ftm = float(r.kb_ftm[j])
-            m.kb_ftr = _rated(evm.kb_ftr[j])
-            m.a_u, m.a_o, m.a_r = float(evm.a_u), float(evm.a_o), float(evm.a_r)
-            met = evm.din4150_2_met[j]
-            m.din4150_2_met = -1 if met is None else int(bool(met))
-            m.din4150_2_rule = evm.din4150_2_rule[j]
-            m.peak_particle_velocity = float(r.ppv[j])
-            m.dominant_frequency = _rated(r.dominant_frequency[j])
-            m.dominant_frequency_fft = _rated(r.dominant_frequency_fft[j])
-            m.din4150_3_line = float(r.din4150_3_line[j])
-            m.din4150_3_ok = bool(r.din4150_3_ok[j])
-            m.vdb_max = float(r.vdb[j]) if np.isfinite(r.vdb[j]) else -999.0
-            m.fta_limit = float(evm.fta_limit)
-            m.fta_ok = bool(evm.fta_ok[j])
-            m.vdv_b = float(r.vdv_b[j])
-            m.a_w_rms = float(r.a_w_rms[j])
-            m.vdv_b_total = float(site.vdv[j])
-            m.kb_ftm_total = float(site.kb_ftm[j])
-            m.takte_total = int(site.n_takte)
-            m.kb_ftr_total = float(site.kb_ftr[j])
+            assessment_fields(m, spec, r, evm, site, j)
             m.takt_start = stamp_from_ns(int(res.takt_numbers[0]) * int(a.TAKT) * 10 ** 9)
             m.period = period
             m.site_period = site.period
@@ -384,3 +362,35 @@ class SensorsInput:
 def _rated(x):
     """``x`` as a float, -1 when not rated (NaN): messages never carry NaN."""
     return float(x) if np.isfinite(x) else -1.0
+
+
+def assessment_fields(m, spec, r, evm, site, j):
+    """Fill Assessment ``m``'s standards' values of receiver ``j`` (in place; return it).
+
+    ``r`` the assessment of the event (``evm.assessment``), ``evm`` its evaluation (the max
+    over components), ``site`` the running values; unrated values as -1 (never NaN).
+    """
+    m.kb_range = spec.kb_range
+    m.kb_fmax = float(r.kb_fmax[j])
+    m.kb_fti = fill(r.kb_fti[:, j])
+    m.kb_ftm = float(r.kb_ftm[j])
+    m.kb_ftr = _rated(evm.kb_ftr[j])
+    m.a_u, m.a_o, m.a_r = float(evm.a_u), float(evm.a_o), float(evm.a_r)
+    met = evm.din4150_2_met[j]
+    m.din4150_2_met = -1 if met is None else int(bool(met))
+    m.din4150_2_rule = evm.din4150_2_rule[j]
+    m.peak_particle_velocity = float(r.ppv[j])
+    m.dominant_frequency = _rated(r.dominant_frequency[j])
+    m.dominant_frequency_fft = _rated(r.dominant_frequency_fft[j])
+    m.din4150_3_line = float(r.din4150_3_line[j])
+    m.din4150_3_ok = bool(r.din4150_3_ok[j])
+    m.vdb_max = float(r.vdb[j]) if np.isfinite(r.vdb[j]) else -999.0
+    m.fta_limit = float(evm.fta_limit)
+    m.fta_ok = bool(evm.fta_ok[j])
+    m.vdv_b = float(r.vdv_b[j])
+    m.a_w_rms = float(r.a_w_rms[j])
+    m.vdv_b_total = float(site.vdv[j])
+    m.kb_ftm_total = float(site.kb_ftm[j])
+    m.takte_total = int(site.n_takte)
+    m.kb_ftr_total = float(site.kb_ftr[j])
+    return m

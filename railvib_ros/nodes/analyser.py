@@ -78,6 +78,7 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
 from railvib_ros import metrics, octave, stream
+from railvib_ros.nodes._sensors import assessment_fields
 from railvib_ros.msg import Assessment, GeophoneArray, OctaveBands, PassBy, VibrationMetrics
 
 _STALE = 10.0          # s of wall time without a block before a pass-by is closed
@@ -522,29 +523,7 @@ class Analyser(Node):
             m.pass_by_id = info.id
             m.receiver = name
             m.excitation = info.excitation
-            m.kb_range = spec.kb_range
-            m.kb_fmax = float(r.kb_fmax[j])
-            m.kb_fti = fill(r.kb_fti[:, j])
-            m.kb_ftm = float(r.kb_ftm[j])
-            m.kb_ftr = _rated(ev.kb_ftr[j])
-            m.a_u, m.a_o, m.a_r = float(ev.a_u), float(ev.a_o), float(ev.a_r)
-            met = ev.din4150_2_met[j]
-            m.din4150_2_met = -1 if met is None else int(bool(met))
-            m.din4150_2_rule = ev.din4150_2_rule[j]
-            m.peak_particle_velocity = float(r.ppv[j])
-            m.dominant_frequency = _rated(r.dominant_frequency[j])
-            m.dominant_frequency_fft = _rated(r.dominant_frequency_fft[j])
-            m.din4150_3_line = float(r.din4150_3_line[j])
-            m.din4150_3_ok = bool(r.din4150_3_ok[j])
-            m.vdb_max = float(r.vdb[j]) if np.isfinite(r.vdb[j]) else -999.0
-            m.fta_limit = float(ev.fta_limit)
-            m.fta_ok = bool(ev.fta_ok[j])
-            m.vdv_b = float(r.vdv_b[j])
-            m.a_w_rms = float(r.a_w_rms[j])
-            m.vdv_b_total = float(site.vdv[j])
-            m.kb_ftm_total = float(site.kb_ftm[j])
-            m.takte_total = int(site.n_takte)
-            m.kb_ftr_total = float(site.kb_ftr[j])
+            assessment_fields(m, spec, r, ev, site, j)
             m.takt_start = stamp_from_ns(int(numbers[0]) * int(assessment.TAKT) * 10 ** 9)
             m.period = period
             m.site_period = site.period
