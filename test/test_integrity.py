@@ -217,11 +217,17 @@ def test_short_lived_forger_and_jamming_announcements_change_nothing(ros_env, T)
         late.header.stamp = late.start_time = stamp(2147480000.0)      # 2038-01-19
         pub["pass_by"].publish(late)
         time.sleep(max(0.0, 0.3 - (time.monotonic() - t0)))
+        # reliable QoS does not outlive the writer: wait until every matched reader has
+        # acknowledged what was sent, else a loaded machine loses some (or all) of it
+        from rclpy.duration import Duration
+        for p in pub.values():
+            p.wait_for_all_acked(Duration(seconds=10.0))
         _leave(f, pub)
         rc = g.wait()
         lis.wait_for(lambda: len(T._final_bands(lis)) >= 8, 10.0, "both pass-bys' results")
-        lis.wait_for(lambda: T._counters(lis, "analyser").get("dropped_unverified", 0) >= 1,
-                     10.0, "the analyser's counters")
+        for node in ("ground_propagation", "analyser"):
+            lis.wait_for(lambda: T._counters(lis, node).get("dropped_unverified", 0) >= 1,
+                         10.0, f"the {node}'s counters")
     finally:
         if f is not None:           # a failed wait must not leave the forger in the domain
             _leave(f, pub)
@@ -242,12 +248,10 @@ def test_short_lived_forger_and_jamming_announcements_change_nothing(ros_env, T)
     assert all(m.complete or set(m.incomplete_reason.split(",")) <= {"publishers", "upstream"}
                for m in final), [
         (m.pass_by_id, m.receiver, m.incomplete_reason) for m in final]
-    # what reached them was dropped: a writer destroyed 0.3 s after its first sample may
-    # take unacknowledged samples with it (reliable QoS does not outlive the writer), so
-    # on a loaded machine fewer than all 24 arrive; none may count otherwise
+    # what reached them (all of it: acknowledged) was dropped, and nothing else counted
     for node in ("ground_propagation", "analyser"):
         c = T._counters(lis, node)
-        assert 1 <= c["dropped_unverified"] <= 24, (node, c)
+        assert 1 <= c.get("dropped_unverified", 0) <= 24, (node, c)
 
 
 def _channels(mcap_path):
