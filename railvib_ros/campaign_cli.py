@@ -83,6 +83,30 @@ def _sigint_ignored():
         signal.signal(signal.SIGINT, old)
 
 
+def _is_sync_cancel_race(record):
+    """Whether a log record is distributed's own race in ``sync`` on Ctrl-C.
+
+    ``distributed.utils.sync`` schedules ``cancel`` when a KeyboardInterrupt lands in its
+    wait; if that happens before its coroutine has made its future, ``cancel`` raises
+    NameError ('future' unbound) in the event loop's thread and tornado logs a traceback.
+    Nothing is lost (the interrupt is handled here), so that one record is not shown.
+    """
+    exc = record.exc_info[1] if record.exc_info else None
+    if not isinstance(exc, NameError):
+        return False
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    code = tb.tb_frame.f_code if tb is not None else None
+    return (code is not None and code.co_name == "cancel"
+            and code.co_filename.endswith(os.path.join("distributed", "utils.py")))
+
+
+class _DropSyncCancelRace(logging.Filter):
+    def filter(self, record):
+        return not _is_sync_cancel_race(record)
+
+
 WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
@@ -254,6 +278,9 @@ def main(argv=None):
     stats = {"computed": 0, "skipped": 0, "failures": {}, "seconds": 0.0}
     code = 0
     t0 = time.perf_counter()
+    app_log = logging.getLogger("tornado.application")
+    if not any(isinstance(f, _DropSyncCancelRace) for f in app_log.filters):
+        app_log.addFilter(_DropSyncCancelRace())
     try:
         from distributed import Client
         try:

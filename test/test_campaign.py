@@ -532,3 +532,30 @@ def test_an_item_runs_in_the_calling_thread(spec, monkeypatch):
 def test_bench_campaign_runs_at_toy_size(bench):
     """bench/bench_campaign.py --quick (so the benchmark cannot rot): results equal, none lost."""
     assert bench("bench_campaign").main(["--quick"]) == 0
+
+
+def test_distributed_sync_cancel_race_is_not_shown_other_errors_are():
+    """Only distributed's NameError in ``sync.<locals>.cancel`` (its Ctrl-C race) is hidden.
+
+    Seen in a full run: a SIGINT that lands before ``sync``'s coroutine made its future
+    makes tornado log that traceback beside the CLI's one line.
+    """
+    import logging
+    from railvib_ros.campaign_cli import _DropSyncCancelRace
+
+    def record_of(filename, name):
+        scope = {}
+        exec(compile(f"def {name}():\n    return future\n", filename, "exec"), scope)
+        try:
+            scope[name]()
+        except NameError:
+            return logging.LogRecord("tornado.application", logging.ERROR, filename, 1,
+                                     "Exception in callback", None, sys.exc_info())
+    race = record_of(os.path.join("site-packages", "distributed", "utils.py"), "cancel")
+    elsewhere = record_of(os.path.join("site-packages", "distributed", "client.py"), "cancel")
+    other_name = record_of(os.path.join("site-packages", "distributed", "utils.py"), "wait")
+    plain = logging.LogRecord("tornado.application", logging.ERROR, "x.py", 1, "boom", None,
+                              None)
+    keep = _DropSyncCancelRace().filter
+    assert not keep(race)
+    assert keep(elsewhere) and keep(other_name) and keep(plain)
