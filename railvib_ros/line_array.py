@@ -1,0 +1,267 @@
+"""Receivers on a line parallel to the track: the sum over the sleepers as a convolution in x.
+
+On the straight track the sleepers are at x_i = s0 + i·d_s, all with the same load points
+(y = ``load_offsets``). For receivers on a line y = y0 at x_j = x0 + j·d_r, the effective
+sleeper mobility from sleeper i to receiver j (:func:`railvib_ros.coupling.direct_sleeper_mobility`,
+any component) depends only on x_j − x_i. When d_r/d_s = p/q (small integers) both grids
+lie on the fine grid g = d_s/q = d_r/p, x_j − x_i = (x0 − s0) + m·g with the lag
+m = j·p − i·q, and the velocity
+
+    v_j[n] = Σ_i Σ_τ h_K[τ, j·p − i·q] F_i[n − τ]
+
+is a two-dimensional convolution (time × fine grid) of the forces, placed on every q-th
+node of the fine grid, with one kernel h_K of n_lags = (n_rec − 1)·p + (n_s − 1)·q + 1
+lags: O(N log N) in receivers and sleepers by FFT over x (:class:`LineConvolver`) instead of
+the n_rec × n_s products of :func:`railvib_ros.coupling.convolve`. Nothing is approximated:
+the same mobility function, the same impulse-response construction
+(:func:`railvib_ros.coupling.impulse_from_mobility`), and a circular x-transform of length
+L ≥ n_lags, which holds every lag without wrap-round (test_line_array checks it against
+the direct sum).
+
+The x-transform on the fine grid costs no more than on the coarse ones: the forces occupy
+every q-th node, so their length-L transform is the length-L/q transform of the sleeper
+forces repeated q times; the receivers are every p-th node, so their values are the
+length-L/p inverse transform of the product folded p times.
+"""
+
+from fractions import Fraction
+
+import numpy as np
+from scipy import fft as sfft
+
+from railvib_ros import coupling
+
+__all__ = ["Line", "find_line", "uniform_grid", "ratio", "LineGeometry", "line_geometry",
+           "kernel_mobility", "LineConvolver", "kernel_bytes", "MAX_DENOMINATOR"]
+
+MAX_DENOMINATOR = 16
+"""Largest p or q of the spacing ratio d_r/d_s = p/q the fast path takes (cost ∝ p·q)."""
+
+_RTOL = 1e-9
+
+
+class Line:
+    """Receivers at x0 + j·spacing, j = 0 … n − 1, all at y (track frame, m)."""
+
+    def __init__(self, x0, spacing, n, y):
+        """Store the line; ``spacing`` > 0, ``n`` >= 1."""
+        self.x0, self.spacing, self.n, self.y = float(x0), float(spacing), int(n), float(y)
+        if not (self.spacing > 0 and self.n >= 1):
+            raise ValueError(f"line spacing = {spacing} m must be > 0 and n = {n} >= 1")
+
+    @property
+    def x(self):
+        """Receiver positions along the track, m."""
+        return self.x0 + self.spacing * np.arange(self.n)
+
+    @property
+    def xy(self):
+        """(n, 2) receiver positions, m."""
+        return np.column_stack([self.x, np.full(self.n, self.y)])
+
+    def __repr__(self):
+        """Return the line's parameters."""
+        return f"Line(x0={self.x0:g}, spacing={self.spacing:g}, n={self.n}, y={self.y:g})"
+
+
+def uniform_grid(x, rtol=_RTOL):
+    """Return ``(x0, spacing)`` if ``x`` (n >= 2) is increasing with a uniform step, else None.
+
+    The tolerance is relative to the step.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    if x.size < 2:
+        return None
+    d = (x[-1] - x[0]) / (x.size - 1)
+    if not d > 0:
+        return None
+    if np.max(np.abs(x - (x[0] + d * np.arange(x.size)))) > rtol * d * max(1, x.size):
+        return None
+    return float(x[0]), float(d)
+
+
+def find_line(receivers_xy, min_receivers=2):
+    """Return the :class:`Line` the receivers form (same y, uniform increasing x), or None."""
+    rxy = np.atleast_2d(np.asarray(receivers_xy, dtype=float))
+    if rxy.shape[0] < max(2, min_receivers) or rxy.shape[1] not in (2, 3):
+        return None
+    if rxy.shape[1] == 3 and np.any(rxy[:, 2] != 0.0):
+        return None
+    if np.ptp(rxy[:, 1]) > _RTOL * max(1.0, abs(rxy[0, 1])):
+        return None
+    grid = uniform_grid(rxy[:, 0])
+    if grid is None:
+        return None
+    return Line(grid[0], grid[1], rxy.shape[0], rxy[0, 1])
+
+
+def ratio(d_r, d_s, max_denominator=MAX_DENOMINATOR, rtol=_RTOL):
+    """Return ``(p, q)`` with d_r/d_s = p/q in lowest terms (p, q <= max), or None."""
+    fr = Fraction(float(d_r) / float(d_s)).limit_denominator(max_denominator)
+    p, q = fr.numerator, fr.denominator
+    if p < 1 or p > max_denominator:
+        return None
+    if abs(p * d_s - q * d_r) > rtol * q * d_r:
+        return None
+    return p, q
+
+
+class LineGeometry:
+    """The lags of a line of receivers against a uniform straight track.
+
+    Attributes: ``p``, ``q`` (d_r = p·g, d_s = q·g), ``g`` (m), ``n_rec``, ``n_s``,
+    ``m_min`` = −(n_s − 1)·q, ``n_lags``, ``lag_x`` (n_lags,) m: receiver x minus sleeper x
+    of each lag, and ``kernel_sleeper_x``: the sleeper positions that put those offsets
+    from a receiver at (line.x0, line.y).
+    """
+
+    def __init__(self, line, s0, d_s, n_s, p, q):
+        """Lay out the lags (see :func:`line_geometry`)."""
+        self.line, self.s0, self.d_s, self.n_s = line, float(s0), float(d_s), int(n_s)
+        self.p, self.q = int(p), int(q)
+        self.g = self.d_s / self.q
+        self.n_rec = line.n
+        self.m_min = -(self.n_s - 1) * self.q
+        self.n_lags = (self.n_rec - 1) * self.p + (self.n_s - 1) * self.q + 1
+        m = self.m_min + np.arange(self.n_lags)
+        self.lag_x = (line.x0 - self.s0) + m * self.g
+        self.kernel_sleeper_x = self.s0 - m * self.g
+
+
+def line_geometry(line, sleeper_x, max_denominator=MAX_DENOMINATOR):
+    """Return the :class:`LineGeometry` of ``line`` against ``sleeper_x``, or None.
+
+    None when the sleepers are not uniform or the spacings are not in a ratio p/q with
+    p, q <= ``max_denominator`` (such receivers keep the direct sum).
+    """
+    grid = uniform_grid(sleeper_x)
+    if grid is None:
+        return None
+    if line.n == 1:
+        pq = (1, 1)
+    else:
+        pq = ratio(line.spacing, grid[1], max_denominator)
+    if pq is None:
+        return None
+    return LineGeometry(line, grid[0], grid[1], np.size(sleeper_x), *pq)
+
+
+def kernel_mobility(mobility, geometry, load_offsets, n_f, component="z"):
+    """Return the effective sleeper mobility of every lag, (n_f, 1, n_lags) m/(s·N).
+
+    :func:`railvib_ros.coupling.direct_sleeper_mobility` (same ``mobility`` callable, same
+    component conventions) for one receiver at (x0, y) and pseudo-sleepers at
+    ``geometry.kernel_sleeper_x``: the mobility of lag m is that of every sleeper-receiver
+    pair with j·p − i·q = m. Pass it to :func:`railvib_ros.coupling.impulse_from_mobility`
+    for h_K (n_taps, n_lags, 1).
+    """
+    line = geometry.line
+    return coupling.direct_sleeper_mobility(mobility, geometry.kernel_sleeper_x, load_offsets,
+                                            [(line.x0, line.y)], n_f, component)
+
+
+def _fast_lengths(geometry):
+    """Return (M, L): L = p·q·M >= n_lags, M a fast FFT length."""
+    pq = geometry.p * geometry.q
+    m = sfft.next_fast_len(-(-geometry.n_lags // pq))
+    return m, pq * m
+
+
+def kernel_bytes(geometry, n_taps, block=None):
+    """Return the bytes the kernel transform of :class:`LineConvolver` takes (complex128)."""
+    block = max(n_taps, 2048) if block is None else int(block)
+    n_fft = sfft.next_fast_len(block + n_taps - 1, real=True)
+    return 16 * (n_fft // 2 + 1) * _fast_lengths(geometry)[1]
+
+
+class LineConvolver:
+    """v[n, j] = Σ_i Σ_τ h_K[τ, j·p − i·q − m_min] F_i[n + lead − τ] by FFT in time and x.
+
+    Equal to :func:`railvib_ros.coupling.convolve` (``forces``, h, ``lead``) for the h
+    whose column (i, j) is h_K's lag j·p − i·q (to rounding), in O(n_t·L log L) with
+    L ≈ n_lags instead of O(n_t·n_s·n_rec): overlap-add in time over blocks of ``block``
+    samples (FFT size N ≥ block + n_taps − 1), one x-transform of length L per frequency.
+
+    Parameters
+    ----------
+    h : (n_taps, n_lags) or (n_taps, n_lags, n_c) m/(s·N) per sample
+        The kernel impulse responses (:func:`kernel_mobility` →
+        :func:`railvib_ros.coupling.impulse_from_mobility`), one per component.
+    geometry : LineGeometry
+    block : int or None
+        Samples per time block (default max(n_taps, 2048)). Memory: the kernel transform,
+        :func:`kernel_bytes` per component.
+    """
+
+    def __init__(self, h, geometry, block=None):
+        """Transform the kernel once (time: rfft of size N; x: fft of size L)."""
+        h = np.asarray(h, dtype=float)
+        if h.ndim == 2:
+            h = h[:, :, None]
+        if h.ndim != 3 or h.shape[1] != geometry.n_lags:
+            raise ValueError(f"h must have shape (n_taps, {geometry.n_lags}, n_c), got "
+                             f"{h.shape}")
+        self.geometry = geo = geometry
+        self.n_taps, _, self.n_c = h.shape
+        self.block = max(self.n_taps, 2048) if block is None else int(block)
+        if self.block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.n_fft = sfft.next_fast_len(self.block + self.n_taps - 1, real=True)
+        self.M, self.L = _fast_lengths(geo)
+        p, q = geo.p, geo.q
+        # receiver j is fine-grid output b = j·p + (n_s − 1)·q: that shift as a phase
+        b0 = (geo.n_s - 1) * q
+        phase = np.exp(2j * np.pi * np.arange(self.L) * b0 / self.L)
+        self._K = []
+        for c in range(self.n_c):
+            ht = sfft.rfft(h[:, :, c], n=self.n_fft, axis=0)           # (n_f, n_lags)
+            k = sfft.fft(ht, n=self.L, axis=1)
+            del ht
+            k *= phase
+            # (n_f, q, L/q): the sleeper transform (length L/q) broadcasts over q
+            self._K.append(k.reshape(k.shape[0], q, self.L // q))
+        self._Lq, self._Lp = self.L // q, self.L // p
+
+    def _block(self, fb):
+        """Return the linear response (n_fft, n_rec, n_c) to one block of forces (n_b, n_s)."""
+        geo = self.geometry
+        F = sfft.rfft(fb, n=self.n_fft, axis=0)                         # (n_f, n_s)
+        F = sfft.fft(F, n=self._Lq, axis=1)                             # (n_f, L/q)
+        out = np.empty((self.n_fft, geo.n_rec, self.n_c))
+        for c, K in enumerate(self._K):
+            C = (K * F[:, None, :]).reshape(F.shape[0], geo.p, self._Lp)
+            E = C.sum(axis=1)                                           # fold: every p-th
+            v = sfft.ifft(E, axis=1)[:, :geo.n_rec] / geo.p
+            out[:, :, c] = sfft.irfft(v, n=self.n_fft, axis=0)
+        return out
+
+    def convolve(self, forces, lead=0):
+        """Return v (n_t, n_rec, n_c) m/s for forces (n_t, n_s) N (record length, as convolve)."""
+        forces = np.asarray(forces, dtype=float)
+        geo = self.geometry
+        if forces.ndim != 2 or forces.shape[1] != geo.n_s:
+            raise ValueError(f"forces must have shape (n_t, {geo.n_s}), got {forces.shape}")
+        lead = int(lead)
+        if not 0 <= lead < self.n_taps:
+            raise ValueError(f"lead = {lead} must be in [0, n_taps = {self.n_taps})")
+        n_t = forces.shape[0]
+        out = np.zeros((lead + n_t + self.n_fft, geo.n_rec, self.n_c))
+        for a in range(0, n_t, self.block):
+            fb = forces[a:a + self.block]
+            if not np.any(fb):
+                continue
+            out[a:a + self.n_fft] += self._block(fb)
+        return out[lead:lead + n_t]
+
+    def flops(self, n_t):
+        """Return the FFT flop count (5 N log2 N per complex transform) for n_t samples."""
+        n_b = -(-int(n_t) // self.block)
+        n_f = self.n_fft // 2 + 1
+        geo = self.geometry
+
+        def cfft(n):
+            return 5.0 * n * np.log2(max(n, 2))
+        per = (2.5 * self.n_fft * np.log2(self.n_fft) * (geo.n_s + geo.n_rec * self.n_c)
+               + n_f * (cfft(self._Lq) + self.n_c * cfft(self._Lp))
+               + n_f * self.L * self.n_c * 8.0)                        # products and fold
+        return n_b * per

@@ -1,0 +1,81 @@
+"""The line fast path (railvib_ros.line_array) against the direct sum over the sleepers.
+
+The reference is today's path, independent of the fast one: the effective sleeper
+mobility of every (sleeper, receiver) pair (coupling.direct_sleeper_mobility), its impulse
+responses and coupling.convolve, the n_rec × n_s sum. The fast path must agree to 1e-6 of
+the peak velocity for spacing ratios 1, 5/3 (1 m channels over 0.6 m sleepers), 1/2 and 2,
+vertical and horizontal components, a line longer than the track, several time blocks.
+"""
+
+import numpy as np
+import pytest
+
+from railvib_ros import coupling, line_array
+
+FS, N_TAPS, LEAD, TAPER = 200.0, 256, 16, (60.0, 90.0)
+
+
+def _mobility(n_f):
+    # a damped outgoing wave with geometric spreading: r-dependent phase and decay, so the
+    # sum over sleepers partly cancels as the real one does
+    f = coupling.impulse_grid(FS, N_TAPS)[:n_f]
+
+    def mob(r):
+        r = np.asarray(r, dtype=float)[None, :]
+        k = 2 * np.pi * f[:, None] / 120.0
+        return (1e-9 * (1j * f[:, None] + 0.3) * np.exp(-1j * k * r - 0.05 * k * r)
+                / np.sqrt(r + 0.5))
+    return mob
+
+
+def _forces(n_t, sleeper_x, speed=25.0, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_t) / FS
+    x_load = sleeper_x[0] + speed * t
+    f = 1e5 * np.exp(-((sleeper_x[None, :] - x_load[:, None]) / 1.5) ** 2)
+    return f * (1 + 0.1 * rng.standard_normal(f.shape))
+
+
+def _direct(mob, sleeper_x, offsets, line, comp, forces):
+    n_f = N_TAPS // 2 + 1
+    y = coupling.direct_sleeper_mobility(mob, sleeper_x, offsets, line.xy, n_f, comp)
+    h = coupling.impulse_from_mobility(y, FS, N_TAPS, TAPER, LEAD)
+    return coupling.convolve(forces, h, lead=LEAD)
+
+
+def _fast(mob, sleeper_x, offsets, line, comp, forces, block):
+    n_f = N_TAPS // 2 + 1
+    geo = line_array.line_geometry(line, sleeper_x)
+    assert geo is not None
+    y = line_array.kernel_mobility(mob, geo, offsets, n_f, comp)
+    h = coupling.impulse_from_mobility(y, FS, N_TAPS, TAPER, LEAD)
+    return line_array.LineConvolver(h, geo, block=block).convolve(forces, LEAD)[:, :, 0], geo
+
+
+@pytest.mark.parametrize("d_r,comp,y0", [(0.6, "z", 3.0), (1.0, "x", 3.0), (0.3, "z", 0.0),
+                                         (1.2, "x", -5.0), (1.0, "y", 2.0)])
+def test_fast_path_equals_direct_sum(d_r, comp, y0):
+    d_s, n_s = 0.6, 60
+    sleeper_x = -17.7 + d_s * np.arange(n_s)
+    offsets = np.array([-0.9, -0.3, 0.3, 0.9])
+    n_rec = int(round(50.0 / d_r))
+    line = line_array.Line(-26.3, d_r, n_rec, y0)     # beyond both ends of the track
+    forces = _forces(700, sleeper_x)
+    mob = _mobility(N_TAPS // 2 + 1)
+    v_direct = _direct(mob, sleeper_x, offsets, line, comp, forces)
+    v_fast, geo = _fast(mob, sleeper_x, offsets, line, comp, forces, block=300)
+    assert geo.p * d_s == pytest.approx(geo.q * d_r)
+    peak = np.max(np.abs(v_direct))
+    assert peak > 0
+    assert np.max(np.abs(v_fast - v_direct)) <= 1e-6 * peak
+
+
+def test_geometry_detection():
+    assert line_array.ratio(1.0, 0.6) == (5, 3)
+    assert line_array.ratio(0.6, 0.6) == (1, 1)
+    assert line_array.ratio(np.pi, 0.6) is None          # incommensurate: direct sum
+    assert line_array.find_line([(0, 3), (1, 3), (2, 3)]).spacing == pytest.approx(1.0)
+    assert line_array.find_line([(0, 3), (1, 3), (2, 4)]) is None       # not parallel
+    assert line_array.find_line([(0, 3), (1, 3), (2.5, 3)]) is None     # not uniform
+    line = line_array.Line(0.0, 1.0, 4, 3.0)
+    assert line_array.line_geometry(line, [0.0, 0.6, 1.3]) is None      # sleepers not uniform
