@@ -11,11 +11,15 @@ bands.csv, velocity.npz, events.csv (the defects' impacts; header only without d
 config.yaml (with digest and version), summary.json, with the
 velocity also assessment.csv and the one-page assessment.md (DIN 4150-2/-3, FTA, BS 6472-1),
 and PNG plots (if matplotlib, the ``plot`` extra, is installed; otherwise a note says so).
+With ``das.enabled: true`` also das.h5 (DASDAE, the ``das`` extra: dascore), das_config.yaml
+and das_waterfall.png: the fibre's strain rate for the ``stream.excitation`` pass-by
+(:func:`railvib_ros.das.predict_das`).
 
 Ctrl-C (SIGINT) stops it with one line and status 130, nothing written; SIGINT is reset
 to that behaviour when inherited ignored (a background job, :mod:`railvib_ros._signals`).
 """
 
+import os
 import sys
 import time
 
@@ -127,8 +131,13 @@ def main(argv=None):
     try:
         overrides = parse_overrides(args.set)
         bar = ProgressBar(enabled=not args.quiet)
-        pred = predict(args.config, overrides, velocity=not args.no_velocity, progress=bar)
-    except (ConfigError, ValueError) as exc:
+        from railvib_ros.hybrid import load
+        scn = load(args.config, overrides)
+        if scn.values["das.enabled"]:
+            from railvib_ros.das import require_dascore
+            require_dascore()
+        pred = predict(scn, velocity=not args.no_velocity, progress=bar)
+    except (ConfigError, ValueError, ImportError) as exc:
         print(f"railvib_predict: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -138,10 +147,20 @@ def main(argv=None):
     out = write_prediction(pred, args.out, plots=not args.no_plots)
     if out["plot_note"]:
         print(f"railvib_predict: note: {out['plot_note']}", file=sys.stderr)
+    das_note = ""
+    if pred.scenario.values["das.enabled"]:
+        from railvib_ros import das
+        bar(0.99, "DAS fibre")
+        try:
+            paths = das.write_das(das.predict_das(pred.scenario), args.out,
+                                  png=not args.no_plots, scenario=pred.scenario)
+        except KeyboardInterrupt:
+            return _interrupted()
+        das_note = ", " + ", ".join(os.path.basename(p) for p in paths)
     assessed = ", assessment.csv, assessment.md" if out["assessment"] else ""
     print(f"railvib_predict: {pred.scenario.name} (digest {pred.digest}, physics "
           f"{pred.scenario.physics_digest}) -> {args.out}: "
-          f"bands.csv, velocity.npz, events.csv, config.yaml, summary.json{assessed}, "
+          f"bands.csv, velocity.npz, events.csv, config.yaml, summary.json{assessed}{das_note}, "
           f"{len(out['plots'])} plots; "
           f"levels averaged over {_averaging(pred)}; "
           f"{pred.timings['total']:.2f} s", file=sys.stderr)

@@ -388,6 +388,60 @@ class Chain:
         full[sel] = y
         return full
 
+    def _ground_mobility(self, fe, component):
+        """Return ``mobility(radii)`` → (n_fe, n_r) of the ground, "z" or "r", at ``fe`` Hz.
+
+        Two frequency ranges of about equal cost, one per core (as :meth:`_grid_mobility`).
+        """
+        d = self.scenario.ground.load_diameter
+        split = fe <= 0.6 * fe[-1]
+        ranges = [m for m in (split, ~split) if m.any()]
+
+        def mobility(r):
+            return np.concatenate(_parallel.thread_map(
+                lambda m: self.ground.mobility(fe[m], r, d, component=component), ranges))
+        return mobility
+
+    def line_impulse(self, fs, sleeper_x, load_offsets, line, components=("z",)):
+        """Return ``(h_K, geometry)`` of the line fast path, or None if the line does not fit.
+
+        :mod:`railvib_ros.line_array`: the kernel of every lag of ``line`` (a
+        :class:`~railvib_ros.line_array.Line` parallel to the track) against the uniform
+        ``sleeper_x``, the exact-distance ground mobility on the impulse grid (cached on disk,
+        keyed by the ground, the grid and the geometry), made impulse responses as
+        :meth:`impulse_responses` makes them (same taper and lead): h_K (n_taps, n_lags,
+        n_c) for :class:`~railvib_ros.line_array.LineConvolver`. Components in the core's
+        frame (z downward positive; x, y the radial response's projections).
+        """
+        from railvib_ros import line_array
+        from railvib_ros.io import cache
+        geo = line_array.line_geometry(line, sleeper_x)
+        if geo is None:
+            return None
+        n_taps = int(round(IMPULSE_SECONDS * fs))
+        f = coupling.impulse_grid(fs, n_taps)
+        sel = (f > 0) & (f <= self.scenario.ground.table_max_frequency)
+        fe = f[sel]
+        comps = tuple(components)
+        key = cache.digest("line kernel mobility v1", self.ground.digest(), fe,
+                           geo.s0, geo.d_s, geo.n_s, geo.p, geo.q, line.x0, line.y, line.n,
+                           np.asarray(load_offsets, dtype=float),
+                           float(self.scenario.ground.load_diameter), *comps)
+
+        def compute():
+            ys = [line_array.kernel_mobility(
+                self._ground_mobility(fe, "z" if c == "z" else "r"), geo, load_offsets,
+                fe.size, c)[:, 0, :] for c in comps]
+            return {"y": np.stack(ys, axis=1)}                 # (n_fe, n_c, n_lags)
+        arrays, _ = cache.load_or_compute(
+            key, compute, what=f"computing the line kernel's ground mobilities ({geo.n_lags} "
+                               f"lags, {fe.size} frequencies)")
+        y = np.zeros((f.size, len(comps), geo.n_lags), dtype=complex)
+        y[sel] = arrays["y"]
+        h = coupling.impulse_from_mobility(y, fs, n_taps, taper=self.taper(),
+                                           lead=self.impulse_lead(fs))
+        return h, geo
+
     def _mobilities(self, rec, want_transfer=True, want_h=True):
         """Fill the caches of :meth:`impulse_responses` and :meth:`transfer` (one pass).
 

@@ -79,3 +79,29 @@ def test_geometry_detection():
     assert line_array.find_line([(0, 3), (1, 3), (2.5, 3)]) is None     # not uniform
     line = line_array.Line(0.0, 1.0, 4, 3.0)
     assert line_array.line_geometry(line, [0.0, 0.6, 1.3]) is None      # sleepers not uniform
+
+
+def test_chain_line_kernel_equals_the_chain_direct_sum_on_the_real_ground():
+    """Chain.line_impulse (fast) against Chain.impulse_responses (today's path), same ground."""
+    from railvib_ros import hybrid
+    n = 6
+    scn = hybrid.load(None, {
+        "receivers.names": [f"r{i}" for i in range(n)],
+        "receivers.x": [-3.0 + 1.2 * i for i in range(n)], "receivers.y": [5.0] * n,
+        "receivers.z": [0.0] * n, "ground.table_max_frequency": 50.0,
+        "analysis.band_max": 40.0, "analysis.band_min": 4.0})
+    chain = hybrid.Chain(scn)
+    from railvib_ros.track import straight_sleeper_x
+    xs = np.asarray(straight_sleeper_x(chain.track, chain.laps), dtype=float)
+    rec = hybrid.ForceRecord(time=np.zeros(1), forces=np.zeros((1, xs.size)), sleeper_x=xs,
+                             load_offsets=np.asarray(scn.ballast.load_offsets, dtype=float),
+                             fs=1000.0, passage_time=1.0, excitation="total")
+    h, _ = chain.impulse_responses(rec)
+    hk, geo = chain.line_impulse(1000.0, xs, rec.load_offsets,
+                                 line_array.find_line(scn.receivers.xy))
+    assert (geo.p, geo.q) == (2, 1)
+    lead = chain.impulse_lead(1000.0)
+    forces = 1e4 * np.random.default_rng(0).standard_normal((2500, xs.size))
+    v = coupling.convolve(forces, h, lead=lead)
+    w = line_array.LineConvolver(hk, geo).convolve(forces, lead)[:, :, 0]
+    assert np.max(np.abs(w - v)) <= 1e-6 * np.max(np.abs(v))

@@ -145,6 +145,8 @@ def _cross_check(v):
     _check_defects(v)
     _cross_check_site(v)
     _cross_check_trigger(v)
+    from railvib_ros.das import check_das
+    check_das(v)
 
 
 _DEFECT_ARRAYS = {

@@ -1,0 +1,158 @@
+"""DAS (railvib_ros.das): gauge-averaged strain rate, the fibre's ground path, das.h5.
+
+References: the closed form of a plane wave's gauge-averaged strain rate (derived below,
+not from the code), the direct sum over the sleepers at every tap (today's path) for the
+line fast path, the white-noise density, and dascore itself reading das.h5 back and running
+its standard processing on it.
+"""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from railvib_ros import das
+from railvib_ros.config import ConfigError
+from railvib_ros.hybrid import load
+
+# a cheap ground: 50 Hz table on the paper's soft ground, a short fibre
+SMALL = {"das.enabled": True, "das.fibre_x": [-40.0, 40.0], "das.fibre_y": [3.0, 3.0],
+         "ground.table_max_frequency": 50.0, "analysis.band_max": 40.0,
+         "analysis.band_min": 4.0, "ground.table_max_distance": 140.0,
+         "analysis.excitations": ["total"]}
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 35.0])
+def test_plane_wave_strain_rate_is_the_sinc_weighted_derivative(theta_deg):
+    """v = x̂ A cos(ωt − kx); fibre at angle θ to x.
+
+    Along the fibre x = x_c + s cosθ, the axial strain rate t̂·∂v/∂s = A k cos²θ
+    sin(ωt − kx); its mean over s in [−L/2, L/2] is
+    A k cos²θ sin(ωt − k x_c) · sin(k L cosθ / 2) / (k L cosθ / 2).
+    """
+    a, k, w, gauge = 2e-3, 2 * math.pi / 23.0, 2 * math.pi * 7.0, 10.0
+    th = math.radians(theta_deg)
+    length = 120.0
+    fibre = das.Fibre([0.0, length * math.cos(th)], [3.0, 3.0 + length * math.sin(th)],
+                      1.0, gauge)
+    t = np.linspace(0.0, 0.5, 51)
+    x = fibre.tap_xy[:, 0]
+    v = np.zeros((t.size, x.size, 2))
+    v[:, :, 0] = a * np.cos(w * t[:, None] - k * x[None, :])
+    got = fibre.strain_rate(v, coupling=0.7)
+    xc = fibre.channel_xy[:, 0]
+    arg = k * gauge * math.cos(th) / 2
+    want = 0.7 * a * k * math.cos(th) ** 2 * np.sin(w * t[:, None] - k * xc[None, :]) * (
+        math.sin(arg) / arg)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * a * k)
+    assert fibre.n_channels == int((length - gauge) / 1.0 + 1e-9) + 1
+
+
+def test_channels_lie_a_half_gauge_inside_the_fibre():
+    f = das.Fibre([-10.0, 0.0, 0.0], [3.0, 3.0, 13.0], 1.0, 4.0)      # an L-shaped fibre
+    assert f.length == pytest.approx(20.0)
+    assert f.n_channels == 17
+    np.testing.assert_allclose(f.channel_s, 2.0 + np.arange(17))
+    np.testing.assert_allclose(f.channel_xy[0], [-8.0, 3.0])
+    np.testing.assert_allclose(f.channel_xy[-1], [0.0, 11.0])
+    np.testing.assert_allclose(f.channel_tangent[-1], [0.0, 1.0])
+    assert f.line is None
+    assert das.Fibre([-10.0, 10.0], [3.0, 3.0], 1.0, 4.0).line is not None
+
+
+@pytest.mark.parametrize("overrides,match", [
+    ({}, r"das\.fibre_x/das\.fibre_y: the gauge end at x = -500 m.*beyond "
+         r"ground\.table_max_distance = 100\.0 m"),
+    ({"das.gauge_length": 1.5}, r"das\.gauge_length = 1\.5 m: must be a whole number >= 2 "
+                                r"of das\.channel_spacing = 1\.0 m"),
+    ({"das.gauge_length": 2.5}, r"das\.gauge_length = 2\.5 m: must be a whole number"),
+    ({"das.channel_spacing": 0.0}, r"das\.channel_spacing = 0\.0 m: must be in \(0, 1000\]"),
+    ({"das.channel_spacing": -1.0}, r"das\.channel_spacing = -1\.0 m: must be in"),
+    ({"ground.table_max_distance": 620.0, "das.memory_budget": 100.0},
+     r"das\.memory_budget = 100\.0 MB: 991 channels .* need \d+ MB; valid: <= the budget"),
+    ({"ground.table_max_distance": 620.0, "das.sample_rate": 300.0},
+     r"das\.sample_rate = 300\.0 Hz: must be simulation\.sample_rate = 1000\.0 Hz divided"),
+    ({"das.fibre_y": [3.0]}, r"das\.fibre_x \(2 values\) and das\.fibre_y \(1\)"),
+])
+def test_bad_das_input_is_one_line_naming_the_parameter(overrides, match):
+    with pytest.raises(ConfigError, match=match) as err:
+        load(None, {"das.enabled": True, **overrides})
+    assert "\n" not in str(err.value)
+
+
+def test_disabled_das_is_not_checked():
+    assert not load(None, {"das.gauge_length": 1.5}).values["das.enabled"]
+
+
+def test_noise_has_the_stated_density_and_is_cut_independent():
+    scn = load(None, dict(SMALL, **{"das.noise_floor": 1e-8}))
+    from railvib_ros.hybrid import Chain
+    m = das.DasModel(Chain(scn))
+    n = 40000
+    x = m.noise(0, n)
+    assert np.std(x) == pytest.approx(1e-8 * math.sqrt(500.0), rel=0.01)
+    np.testing.assert_array_equal(np.concatenate([m.noise(0, 1500), m.noise(1500, n - 1500)]),
+                                  x)
+
+
+def test_fibre_fast_path_equals_direct_sum_at_every_tap():
+    from railvib_ros.hybrid import Chain
+    scn = load(None, SMALL)
+    chain = Chain(scn)
+    fast = das.DasModel(chain)
+    direct = das.DasModel(chain)
+    direct.fibre = das.Fibre([-40.0, 40.0], [3.0, 3.0], 1.0, 10.0)
+    direct.fibre.__class__ = type("_NoLine", (das.Fibre,), {"line": property(lambda s: None)})
+    n_s = 300
+    xs = (np.arange(n_s) - (n_s - 1) / 2.0) * 0.6
+    rng = np.random.default_rng(3)
+    t = np.arange(2500) / 1000.0
+    forces = 1e5 * np.exp(-((xs[None, :] + 80.0 - 25.0 * t[:, None]) / 2.0) ** 2)
+    forces *= 1 + 0.05 * rng.standard_normal(forces.shape)
+    offsets = scn.ballast.load_offsets
+    a = fast.strain_rate_model(forces, xs, offsets)
+    b = direct.strain_rate_model(forces, xs, offsets)
+    assert fast.path == "line" and direct.path == "direct"
+    peak = np.max(np.abs(b))
+    assert peak > 0
+    assert np.max(np.abs(a - b)) <= 1e-6 * peak
+
+
+def test_predict_writes_dasdae_that_dascore_reads_and_processes(tmp_path):
+    dc = pytest.importorskip("dascore", reason="the [das] extra (dascore) is not installed")
+    out = tmp_path / "out"
+    sets = []
+    for k, v in SMALL.items():
+        val = ("[" + ", ".join(repr(x) if not isinstance(x, str) else x for x in v) + "]"
+               if isinstance(v, list) else ("true" if v is True else repr(v)))
+        sets += ["--set", f"{k}={val}"]
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.cli", "soft_passenger", "--out",
+                        str(out), "--quiet", "--no-velocity", *sets],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert (out / "das_waterfall.png").stat().st_size > 1000
+    spool = dc.spool(str(out / "das.h5"))
+    assert len(spool) == 1
+    patch = spool[0]
+    assert patch.dims == ("time", "distance")
+    assert patch.attrs.gauge_length == 10.0
+    scn = load(None, SMALL)
+    assert patch.attrs.get("railvib_digest") == scn.physics_digest
+    fibre = das.Fibre.from_values(scn.values)
+    np.testing.assert_allclose(patch.coords.get_array("distance"), fibre.channel_s)
+    np.testing.assert_allclose(patch.coords.get_array("x"), fibre.channel_xy[:, 0])
+    data = np.asarray(patch.data)
+    assert data.shape[1] == fibre.n_channels and np.all(np.isfinite(data))
+    # the train passes: the strain rate is far above the interrogator's noise floor
+    assert np.max(np.abs(data)) > 1e3 * 1e-9 * math.sqrt(500.0)
+    # dascore's standard processing
+    filt = patch.pass_filter(time=(2.0, 40.0))
+    dec = filt.decimate(time=4)
+    assert dec.shape[0] == -(-data.shape[0] // 4)
+    assert np.all(np.isfinite(np.asarray(dec.data)))
+    import matplotlib
+    matplotlib.use("Agg")
+    ax = dec.viz.waterfall(show=False)
+    assert ax is not None
