@@ -32,7 +32,8 @@ from scipy import fft as sfft
 from railvib_ros import coupling
 
 __all__ = ["Line", "find_line", "uniform_grid", "ratio", "LineGeometry", "line_geometry",
-           "kernel_mobility", "LineConvolver", "kernel_bytes", "MAX_DENOMINATOR"]
+           "kernel_mobility", "LineConvolver", "LineBlockConvolver", "kernel_bytes",
+           "MAX_DENOMINATOR"]
 
 MAX_DENOMINATOR = 16
 """Largest p or q of the spacing ratio d_r/d_s = p/q the fast path takes (cost ∝ p·q)."""
@@ -265,3 +266,68 @@ class LineConvolver:
                + n_f * (cfft(self._Lq) + self.n_c * cfft(self._Lp))
                + n_f * self.L * self.n_c * 8.0)                        # products and fold
         return n_b * per
+
+
+class LineBlockConvolver:
+    """Causal block convolution of the live stream by the line fast path.
+
+    The interface of :class:`railvib_ros.stream.SparseBlockConvolver` (``process``,
+    ``process_pair``, ``twin``, ``reset``; output (n_b, n_rec·n_c), channel j·n_c + c),
+    computed by :class:`LineConvolver`'s transforms for blocks of up to ``block_length``
+    samples: the same result as :meth:`LineConvolver.convolve` of the whole record (its
+    ``lead`` = 0; the stream's lead is the :class:`railvib_ros.stream.LeadAligner`'s).
+
+    Parameters
+    ----------
+    h, geometry :
+        As :class:`LineConvolver`.
+    block_length : int
+        Largest block that :meth:`process` will be given, samples.
+    """
+
+    def __init__(self, h, geometry, block_length):
+        """Transform the kernel for blocks of up to ``block_length`` samples."""
+        self.block_length = int(block_length)
+        if self.block_length < 1:
+            raise ValueError(f"block_length = {block_length} must be >= 1")
+        self._conv = LineConvolver(h, geometry, block=self.block_length)
+        self.n_taps = self._conv.n_taps
+        self.n_sleepers = geometry.n_s
+        self.n_receivers = geometry.n_rec * self._conv.n_c
+        self.reset()
+
+    def twin(self):
+        """Return a second convolver of the same transforms (shared), in zero state."""
+        import copy
+        other = copy.copy(self)
+        other.reset()
+        return other
+
+    def reset(self):
+        """Forget the past: the next block starts from zero state."""
+        self._tail = np.zeros((self.n_taps - 1, self.n_receivers))
+
+    def process(self, block):
+        """Convolve the next ``n_b`` samples (n_b, n_s) N; return (n_b, n_rec·n_c) m/s."""
+        block = np.asarray(block, dtype=float)
+        if block.ndim != 2 or block.shape[1] != self.n_sleepers:
+            raise ValueError(f"block must have shape (n_b, {self.n_sleepers}), "
+                             f"got {block.shape}")
+        n_b = block.shape[0]
+        if n_b > self.block_length:
+            raise ValueError(f"block of {n_b} samples exceeds block_length = "
+                             f"{self.block_length}")
+        n_y = n_b + self.n_taps - 1
+        if np.any(block):
+            y = self._conv._block(block)[:n_y].reshape(n_y, self.n_receivers)
+        else:
+            y = np.zeros((n_y, self.n_receivers))
+        y[:self.n_taps - 1] += self._tail
+        self._tail = y[n_b:].copy()
+        return y[:n_b]
+
+    def process_pair(self, block, twin, twin_block):
+        """Return ``(self.process(block), twin.process(twin_block))``."""
+        if twin._conv is not self._conv:
+            raise ValueError("twin must be a twin() of this convolver (shared responses)")
+        return self.process(block), twin.process(twin_block)

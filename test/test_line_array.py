@@ -105,3 +105,35 @@ def test_chain_line_kernel_equals_the_chain_direct_sum_on_the_real_ground():
     v = coupling.convolve(forces, h, lead=lead)
     w = line_array.LineConvolver(hk, geo).convolve(forces, lead)[:, :, 0]
     assert np.max(np.abs(w - v)) <= 1e-6 * np.max(np.abs(v))
+
+
+def test_ground_propagation_streams_a_line_array_by_the_fast_path():
+    """The node's model: the line convolver streamed in blocks = the direct sparse one."""
+    pytest.importorskip("rclpy", reason="ROS 2 (the [ros] extra) is not installed")
+    from railvib_ros import hybrid, stream
+    from railvib_ros.nodes.ground_propagation import _GroundModel
+    n = 5
+    scn = hybrid.load(None, {
+        "receivers.names": [f"r{i}" for i in range(n)],
+        "receivers.x": [-4.0 + 2.4 * i for i in range(n)], "receivers.y": [6.0] * n,
+        "receivers.z": [0.0] * n, "receivers.components": ["x", "z"],
+        "ground.table_max_frequency": 50.0, "analysis.band_max": 40.0,
+        "analysis.band_min": 4.0})
+    model = _GroundModel(scn)
+    n_s = (scn.laps + 1) * scn.track["n_bays"]
+    xs = (np.arange(n_s) - (n_s - 1) / 2.0) * scn.track["sleeper_spacing"]
+    offsets = scn.ballast.load_offsets
+    fast = model.convolver(xs, offsets, scn.sample_rate, 250)
+    assert isinstance(fast, line_array.LineBlockConvolver)
+    direct = stream.SparseBlockConvolver(
+        model.impulse_responses(xs, offsets, scn.sample_rate), 250)
+    twin = fast.twin()
+    rng = np.random.default_rng(5)
+    forces = 1e4 * rng.standard_normal((1000, n_s))
+    forces[250:500] = 0.0                       # an all-zero block keeps the tail
+    a = np.concatenate([fast.process(forces[i:i + 250]) for i in range(0, 1000, 250)])
+    b = np.concatenate([direct.process(forces[i:i + 250]) for i in range(0, 1000, 250)])
+    assert a.shape == (1000, 2 * n)
+    assert np.max(np.abs(a - b)) <= 1e-6 * np.max(np.abs(b))
+    y, _ = twin.process_pair(forces[:250], fast.twin(), forces[:250])
+    np.testing.assert_array_equal(y, a[:250])

@@ -31,7 +31,10 @@ The velocity is the causal, streaming FFT convolution of the forces with the imp
 responses of the layered-ground transfer mobilities (those of the offline chain,
 :meth:`railvib_ros.hybrid.Chain.impulse_responses`), block by block with
 :class:`railvib_ros.stream.SparseBlockConvolver`: equal to the offline
-:func:`railvib_ros.coupling.convolve` of the whole record. The mobility table and the
+:func:`railvib_ros.coupling.convolve` of the whole record. Receivers on a line parallel
+to the uniform straight track (a geophone array) take the line fast path instead
+(:class:`railvib_ros.line_array.LineBlockConvolver`: a convolution in time and x, O(N log N)
+in receivers; the same result, test_line_array). The mobility table and the
 impulse responses are computed (or read from the on-disk cache, ``io/cache.py``) at
 start-up, before the node subscribes to ``sleeper_forces``, so no block arrives before it
 is ready; it subscribes only once the analyser of its namespace listens to
@@ -167,6 +170,10 @@ class _GroundModel:
         :class:`railvib_ros.coupling.BlockConvolver`, skipping the sleepers without force);
         one per layout is kept and reset, so the responses are transformed once.
         """
+        fast = self._line_convolver(sleeper_x, load_offsets, fs, block_length)
+        if fast is not None:
+            fast.reset()
+            return fast
         h = self.impulse_responses(sleeper_x, load_offsets, fs)
         if (self._conv is None or self._conv[0] is not h
                 or self._conv[1].block_length < block_length):
@@ -174,6 +181,39 @@ class _GroundModel:
         conv = self._conv[1]
         conv.reset()
         return conv
+
+
+    def _line_convolver(self, sleeper_x, load_offsets, fs, block_length):
+        """Return the line fast path's convolver, or None where it does not apply.
+
+        Receivers on a line parallel to the track (uniform spacing, one y, z = 0) over the
+        uniform straight track (:mod:`railvib_ros.line_array`): O(N log N) in receivers
+        instead of receivers × sleepers; one per layout, kept like the direct one.
+        """
+        from railvib_ros import line_array
+        scn = self.chain.scenario
+        if np.any(np.asarray(scn.receivers.z, dtype=float) != 0.0):
+            return None
+        line = line_array.find_line(scn.receivers.xy)
+        if line is None:
+            return None
+        key = ("line", float(fs), np.round(np.asarray(sleeper_x, dtype=float), 9).tobytes(),
+               np.round(np.asarray(load_offsets, dtype=float), 9).tobytes())
+        got = self._h.get(key)
+        if got is None:
+            got = self.chain.line_impulse(fs, np.asarray(sleeper_x, dtype=float),
+                                          np.asarray(load_offsets, dtype=float), line,
+                                          self.chain.components)
+            if got is None:
+                return None
+            if len(self._h) >= 4:
+                self._h.clear()
+            self._h[key] = got
+            self.n_layouts += 1
+        if (self._conv is None or self._conv[0] is not got
+                or self._conv[1].block_length < block_length):
+            self._conv = (got, line_array.LineBlockConvolver(got[0], got[1], block_length))
+        return self._conv[1]
 
 
 class GroundPropagation(Node):
