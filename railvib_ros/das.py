@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 __all__ = ["Fibre", "DasModel", "check_das", "NOISE_CHUNK", "das_patch", "write_das",
-           "waterfall_png", "predict_das", "require_dascore", "memory_bytes"]
+           "waterfall_png", "predict_das", "require_dascore", "memory_bytes", "SiteDas"]
 
 NOISE_CHUNK = 1024
 """Output samples per seeded noise chunk."""
@@ -342,6 +342,66 @@ def predict_das(scenario, chain=None):
     model = DasModel(chain)
     data = model.record(rec.forces, rec.sleeper_x, rec.load_offsets)
     return das_patch(data, model.fibre, model.fs, scn.values["site.start_time"], scn)
+
+
+class SiteDas:
+    """The fibre of a continuous site (``railvib_site``): every train, the interrogator noise.
+
+    Built before the site is computed, it checks the ``das.*`` values against every train's
+    straight track (the reach) and the record's memory (``duration`` × ``das.sample_rate`` ×
+    channels, float32, plus the kernels) against ``das.memory_budget``: a ConfigError (one
+    line) before any work. :meth:`patch` then gives each train's strain rate (the forces of
+    :func:`railvib_ros.site.train_forces`, tapered as the site's are, zero-padded by
+    ``IMPULSE_SECONDS``: its whole tail) added at its place on the site's timeline
+    (decimated at the absolute sample phase), plus the noise.
+
+    Parameters
+    ----------
+    world : railvib_ros.site.SiteWorld
+        The site's world (scenario, trains, shared support, straight-track geometries).
+    """
+
+    def __init__(self, world):
+        """Check the fibre against every train geometry and the memory budget."""
+        from railvib_ros.config import ConfigError
+        self.world = world
+        v = world.scenario.values
+        self.model = DasModel(world.base)
+        geoms = list(world._geometries.values())
+        kernel = 0.0
+        for xs in geoms:
+            check_das(dict(v, **{"das.enabled": True}), xs, "a train's")
+            kernel = max(kernel, memory_bytes(self.model.fibre, xs, self.model.fs_model,
+                                              v["ground.table_max_frequency"])[0])
+        self.n_out = int(round(world.duration * self.model.fs))
+        need = 4.0 * self.n_out * self.model.n_channels + kernel
+        if need > v["das.memory_budget"] * 1e6:
+            raise ConfigError(
+                f"das.memory_budget = {v['das.memory_budget']!r} MB: the site's DAS record "
+                f"({world.duration:g} s x {self.model.fs:g} Hz x {self.model.n_channels} "
+                f"channels, float32) and kernels need {need / 1e6:.0f} MB; valid: <= the "
+                "budget (raise das.memory_budget, shorten --duration or the fibre)")
+
+    def patch(self, progress=None):
+        """Return the site's dascore Patch (time 0 at ``site.start_time``)."""
+        from railvib_ros import hybrid, site
+        w, m = self.world, self.model
+        out = np.zeros((self.n_out, m.n_channels), dtype=np.float32)
+        for k, tr in enumerate(w.trains):
+            if progress is not None:
+                progress(min(0.99, tr.time / w.duration),
+                         f"DAS: train {k + 1}/{len(w.trains)}")
+            tapered, rec, _ = site.train_forces(w.scenario, tr, w.shared)
+            pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
+            forces = np.concatenate([tapered, np.zeros((pad, tapered.shape[1]))])
+            eps = m.strain_rate_model(forces, rec.sleeper_x, rec.load_offsets)
+            j0, y = m.decimate(eps, int(round(tr.time * m.fs_model)))
+            a, b = max(j0, 0), min(j0 + y.shape[0], self.n_out)
+            if a < b:
+                out[a:b] += y[a - j0:b - j0]
+        out += m.noise(0, self.n_out)
+        scn = w.scenario
+        return das_patch(out, m.fibre, m.fs, scn.values["site.start_time"], scn)
 
 
 def das_patch(data, fibre, fs, start_time, scenario=None, t0=0.0):

@@ -776,7 +776,9 @@ def main(argv=None):
         prog="railvib_site",
         description="Compute a continuous monitoring site offline (traffic, site noise, "
                     "instruments) and write DIR/data.mseed, DIR/stations.xml, "
-                    "DIR/truth.mseed and DIR/events.csv (needs the [seismo] extra, ObsPy).")
+                    "DIR/truth.mseed and DIR/events.csv (needs the [seismo] extra, ObsPy); "
+                    "with das.enabled: true also DIR/das.h5 (DASDAE, the [das] extra), "
+                    "das_waterfall.png and das_config.yaml.")
     ap.add_argument("config", nargs="?", default=None,
                     help="scenario YAML or built-in name (default: site_demo)")
     ap.add_argument("--duration", type=float, default=600.0, help="site duration, s")
@@ -798,6 +800,11 @@ def main(argv=None):
         if not (np.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration = {args.duration} s must be finite and > 0")
         seismo.check_site_memory(scn, args.duration)
+        site_das = None
+        if scn.values["das.enabled"]:
+            from railvib_ros import das
+            das.require_dascore()
+            site_das = das.SiteDas(SiteWorld(scn, args.duration))    # checked before work
 
         def progress(frac, msg):
             if not args.quiet:
@@ -805,6 +812,8 @@ def main(argv=None):
         t0 = _time.perf_counter()
         rec = run_site(scn, args.duration, progress)
         paths = seismo.write_site(rec, args.out)
+        if site_das is not None:
+            paths += das.write_das(site_das.patch(progress), args.out, scenario=scn)
         wall = _time.perf_counter() - t0
     except KeyboardInterrupt:
         print("railvib_site: interrupted", file=sys.stderr)

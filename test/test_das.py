@@ -156,3 +156,55 @@ def test_predict_writes_dasdae_that_dascore_reads_and_processes(tmp_path):
     matplotlib.use("Agg")
     ax = dec.viz.waterfall(show=False)
     assert ax is not None
+
+
+def _sets(values):
+    out = []
+    for k, v in values.items():
+        val = ("[" + ", ".join(repr(x) if not isinstance(x, str) else x for x in v) + "]"
+               if isinstance(v, list) else ("true" if v is True else repr(v)))
+        out += ["--set", f"{k}={val}"]
+    return out
+
+
+SITE = dict(SMALL, **{"traffic.times": [1.0], "traffic.vehicles": ["passenger"],
+                      "traffic.speeds": [25.0], "das.sample_rate": 500.0,
+                      "das.noise_floor": 0.0})
+
+
+def test_site_writes_dasdae_and_a_train_later_is_the_same_record_later(tmp_path):
+    """railvib_site's das.h5 (read by dascore) against the same train 0.5 s later in-process.
+
+    Time invariance: the train at 1.5 s instead of 1.0 s gives the same strain rate
+    250 samples (0.5 s at 500 Hz) later, the decimation at the absolute sample phase.
+    """
+    dc = pytest.importorskip("dascore", reason="the [das] extra (dascore) is not installed")
+    pytest.importorskip("obspy", reason="railvib_site needs the [seismo] extra (ObsPy)")
+    out = tmp_path / "site"
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.site", "soft_passenger",
+                        "--duration", "8", "--out", str(out), "--quiet", *_sets(SITE)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert (out / "das_waterfall.png").stat().st_size > 1000
+    patch = dc.spool(str(out / "das.h5"))[0]
+    a = np.asarray(patch.data, dtype=float)
+    assert a.shape == (4000, das.Fibre([-40.0, 40.0], [3.0, 3.0], 1.0, 10.0).n_channels)
+    t = patch.coords.get_array("time")
+    assert t[0] == np.datetime64("2026-01-01T00:00:00", "ns")
+    assert (t[1] - t[0]) == np.timedelta64(2_000_000, "ns")
+    from railvib_ros.site import SiteWorld
+    later = das.SiteDas(SiteWorld(load(None, dict(SITE, **{"traffic.times": [1.5]})), 8.0))
+    b = np.asarray(later.patch().data, dtype=float)
+    peak = np.max(np.abs(a))
+    assert peak > 0
+    np.testing.assert_allclose(b[250:], a[:-250], rtol=0, atol=1e-6 * peak)
+
+
+def test_site_das_bad_budget_is_one_line_before_work(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.site", "soft_passenger",
+                        "--duration", "600", "--out", str(tmp_path / "x"), "--quiet",
+                        *_sets(dict(SITE, **{"das.memory_budget": 150.0}))],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1
+    assert "das.memory_budget = 150.0 MB: the site's DAS record" in r.stderr
