@@ -41,6 +41,9 @@ __all__ = ["Fibre", "DasModel", "check_das", "NOISE_CHUNK", "das_patch", "write_
 NOISE_CHUNK = 1024
 """Output samples per seeded noise chunk."""
 
+OFFLINE_BLOCK = 2
+"""Time block of the fast path, in impulse-response lengths: FFTs of 3 lengths (bench_das)."""
+
 
 class Fibre:
     """The fibre's channels and gauge-end taps (see the module docstring).
@@ -141,7 +144,8 @@ def memory_bytes(fibre, sleeper_x, fs, table_max_frequency):
     line = fibre.line
     geo = None if line is None else line_array.line_geometry(line, sleeper_x)
     if geo is not None:
-        return line_array.kernel_bytes(geo, n_taps) + 16 * n_fe * geo.n_lags * 2, "line"
+        return (line_array.kernel_bytes(geo, n_taps, OFFLINE_BLOCK * n_taps)
+                + 16 * n_fe * geo.n_lags * 2), "line"
     n_pts, n_s = fibre.tap_s.size, np.size(sleeper_x)
     return 2 * n_pts * n_s * (8 * n_taps + 16 * n_fe), "direct"
 
@@ -244,7 +248,8 @@ class DasModel:
         got = None if line is None else self.chain.line_impulse(
             self.fs_model, sleeper_x, load_offsets, line, ("x",))
         if got is not None:
-            conv = line_array.LineConvolver(got[0], got[1])
+            conv = line_array.LineConvolver(got[0], got[1],
+                                            block=OFFLINE_BLOCK * got[0].shape[0])
             self.path = "line"
 
             def respond(forces):

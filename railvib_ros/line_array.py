@@ -214,13 +214,18 @@ class LineConvolver:
         b0 = (geo.n_s - 1) * q
         phase = np.exp(2j * np.pi * np.arange(self.L) * b0 / self.L)
         self._K = []
+        n_f, n_lags = self.n_fft // 2 + 1, geo.n_lags
+        chunk = 256
         for c in range(self.n_c):
-            ht = sfft.rfft(h[:, :, c], n=self.n_fft, axis=0)           # (n_f, n_lags)
-            k = sfft.fft(ht, n=self.L, axis=1)
-            del ht
-            k *= phase
+            # in place in the one (n_f, L) array, in chunks: the peak memory is h and K
+            k = np.zeros((n_f, self.L), dtype=complex)
+            for a in range(0, n_lags, chunk):
+                b = min(a + chunk, n_lags)
+                k[:, a:b] = sfft.rfft(h[:, a:b, c], n=self.n_fft, axis=0)
+            for a in range(0, n_f, chunk):
+                k[a:a + chunk] = sfft.fft(k[a:a + chunk], axis=1, overwrite_x=True) * phase
             # (n_f, q, L/q): the sleeper transform (length L/q) broadcasts over q
-            self._K.append(k.reshape(k.shape[0], q, self.L // q))
+            self._K.append(k.reshape(n_f, q, self.L // q))
         self._Lq, self._Lp = self.L // q, self.L // p
 
     def _block(self, fb):
