@@ -36,7 +36,8 @@ import math
 import numpy as np
 
 __all__ = ["Fibre", "DasModel", "check_das", "NOISE_CHUNK", "das_patch", "write_das",
-           "waterfall_png", "predict_das", "require_dascore", "memory_bytes", "SiteDas"]
+           "waterfall_png", "predict_das", "require_dascore", "memory_bytes", "SiteDas",
+           "DasStream"]
 
 NOISE_CHUNK = 1024
 """Output samples per seeded noise chunk."""
@@ -222,6 +223,7 @@ class DasModel:
         self.noise_floor = float(v["das.noise_floor"])
         self.seed = int(v["das.seed"])
         self._kernels = {}
+        self._respond = None
         self.path = None
         if self.k > 1:
             from scipy.signal import firwin
@@ -233,10 +235,16 @@ class DasModel:
         """Number of channels."""
         return self.fibre.n_channels
 
-    def _responses(self, sleeper_x, load_offsets):
-        """Return a function forces (n_t, n_s) → tap velocity (n_t, n_taps, 2), core x, y."""
+    def kernels(self, sleeper_x, load_offsets):
+        """Return ``(path, h, geometry)`` of the fibre's taps for a sleeper layout (kept: 2).
+
+        ``"line"``: the fast path's kernel h (n_taps, n_lags, 1), x only (the fibre runs
+        along x), and its :class:`~railvib_ros.line_array.LineGeometry`; ``"direct"``: h
+        (n_taps, n_s, 2·n_pts), columns x of every tap then y of every tap, geometry None.
+        Checks the reach for this layout first (ConfigError).
+        """
         import time
-        from railvib_ros import coupling, line_array
+        from railvib_ros import coupling
         key = (np.round(np.asarray(sleeper_x, dtype=float), 9).tobytes(),
                np.asarray(load_offsets, dtype=float).tobytes())
         if key in self._kernels:
@@ -248,13 +256,7 @@ class DasModel:
         got = None if line is None else self.chain.line_impulse(
             self.fs_model, sleeper_x, load_offsets, line, ("x",))
         if got is not None:
-            conv = line_array.LineConvolver(got[0], got[1],
-                                            block=OFFLINE_BLOCK * got[0].shape[0])
-            self.path = "line"
-
-            def respond(forces):
-                vx = conv.convolve(forces, lead)[:, :, 0]
-                return np.stack([vx, np.zeros_like(vx)], axis=2)
+            out = ("line", got[0], got[1])
         else:
             from railvib_ros.hybrid import IMPULSE_SECONDS
             fs = self.fs_model
@@ -269,15 +271,52 @@ class DasModel:
                                                           self.fibre.tap_xy, int(sel.sum()), c)
                 hs.append(coupling.impulse_from_mobility(y, fs, n_taps, self.chain.taper(),
                                                          lead))
-            self.path = "direct"
-
-            def respond(forces):
-                return np.stack([coupling.convolve_blocks(forces, h, lead) for h in hs],
-                                axis=2)
+            out = ("direct", np.concatenate(hs, axis=2), None)
+        self.path = out[0]
         self.timings["kernel"] += time.perf_counter() - t0
         if len(self._kernels) >= 2:
             self._kernels.clear()
-        self._kernels[key] = respond
+        self._kernels[key] = out
+        return out
+
+    def strain_from(self, v, path):
+        """Return ε̇ (n, n_ch) 1/s from a convolver's output (n, n_pts·n_c) of ``path``.
+
+        The line path has x only (the fibre runs along x): its difference directly,
+        without the y of zeros.
+        """
+        if path == "line":
+            f = self.fibre
+            n = f.n_channels
+            vx = v.reshape(v.shape[0], f.tap_s.size)
+            return (vx[:, f.m:f.m + n] - vx[:, :n]) * (
+                self.coupling * f.channel_tangent[:, 0] / f.gauge)
+        return self.fibre.strain_rate(self.taps_xy(v, path), self.coupling)
+
+    def taps_xy(self, v, path):
+        """Return tap velocities (n, n_pts, 2) from a convolver's output (n, n_pts·n_c)."""
+        n_pts = self.fibre.tap_s.size
+        if path == "line":
+            v = v.reshape(v.shape[0], n_pts)
+            return np.stack([v, np.zeros_like(v)], axis=2)
+        return np.stack([v[:, :n_pts], v[:, n_pts:]], axis=2)
+
+    def _responses(self, sleeper_x, load_offsets):
+        """Return a function forces (n_t, n_s) → ε̇ (n_t, n_ch) 1/s, noise-free."""
+        from railvib_ros import coupling, line_array
+        path, h, geo = self.kernels(sleeper_x, load_offsets)
+        if self._respond is not None and self._respond[0] is h:
+            return self._respond[1]                  # the kernel's transform, once
+        lead = self.chain.impulse_lead(self.fs_model)
+        if path == "line":
+            conv = line_array.LineConvolver(h, geo, block=OFFLINE_BLOCK * h.shape[0])
+
+            def respond(forces):
+                return self.strain_from(conv.convolve(forces, lead)[:, :, 0], path)
+        else:
+            def respond(forces):
+                return self.strain_from(coupling.convolve_blocks(forces, h, lead), path)
+        self._respond = (h, respond)
         return respond
 
     def strain_rate_model(self, forces, sleeper_x, load_offsets):
@@ -285,7 +324,7 @@ class DasModel:
         import time
         respond = self._responses(sleeper_x, load_offsets)
         t0 = time.perf_counter()
-        out = self.fibre.strain_rate(respond(np.asarray(forces, dtype=float)), self.coupling)
+        out = respond(np.asarray(forces, dtype=float))
         self.timings["convolve"] += time.perf_counter() - t0
         return out
 
@@ -321,7 +360,98 @@ class DasModel:
     def record(self, forces, sleeper_x, load_offsets):
         """Return ε̇ (n_out, n_ch) 1/s at das rate, with noise, of one force record."""
         j0, y = self.decimate(self.strain_rate_model(forces, sleeper_x, load_offsets), 0)
-        return y + self.noise(j0, y.shape[0])
+        y = y[max(0, -j0):]                   # the FIR's ringing before t = 0: not recorded
+        return y + self.noise(0, y.shape[0])
+
+
+class DasStream:
+    """The fibre's strain rate block by block from streamed force blocks (live).
+
+    The same samples as :meth:`DasModel.record` of the whole record (test_das), as far as
+    that record reaches: force block k in, the strain rate of every output sample whose
+    inputs are all in out (the convolution's ``lead`` and, with decimation, the FIR's half
+    length later), noise included. After the last force block :meth:`flush` feeds zero
+    force until the whole response is out.
+
+    Parameters
+    ----------
+    model : DasModel
+    sleeper_x, load_offsets : the pass-by's layout
+    block_length : int
+        Largest force block, samples.
+    """
+
+    def __init__(self, model, sleeper_x, load_offsets, block_length):
+        """Make the block convolver of the layout (the fast path where it applies)."""
+        from railvib_ros import line_array, stream
+        self.model = m = model
+        self.path, h, geo = m.kernels(sleeper_x, load_offsets)
+        self.conv = (line_array.LineBlockConvolver(h, geo, block_length)
+                     if self.path == "line" else stream.SparseBlockConvolver(h, block_length))
+        self.block_length = int(block_length)
+        self.n_taps = h.shape[0]
+        self.lead = m.chain.impulse_lead(m.fs_model)
+        self.half = 0 if m.k == 1 else (m._fir.size - 1) // 2
+        self._pushed = 0                               # force samples in
+        self._buf = np.zeros((0, m.n_channels))         # model-rate ε̇ not yet decimated
+        self._buf0 = 0                                  # its first model sample
+        self.next_out = 0                               # next output sample (das rate)
+
+    def process(self, block):
+        """Push a force block (n_b, n_s) N; return ``(j0, ε̇ (n, n_ch))`` 1/s at das rate."""
+        m = self.model
+        v = self.conv.process(np.asarray(block, dtype=float))
+        n_b = v.shape[0]
+        eps = m.strain_from(v, self.path)
+        first = self._pushed - self.lead                 # model sample of eps[0]
+        self._pushed += n_b
+        if first < 0:                                    # before t = 0: not in the record
+            eps, first = eps[-first:], 0
+        if self._buf.shape[0] == 0:
+            self._buf0 = first
+        self._buf = np.concatenate([self._buf, eps])
+        return self._emit()
+
+    def _emit(self):
+        m = self.model
+        end = self._buf0 + self._buf.shape[0]            # model samples known: [.., end)
+        # output j needs model samples up to j·k + half
+        last = (end - 1 - self.half) // m.k
+        j0 = self.next_out
+        if last < j0:
+            return j0, np.zeros((0, m.n_channels))
+        if m.k == 1:
+            y = self._buf[j0 - self._buf0:last + 1 - self._buf0]
+        else:
+            fir = m._fir
+            lo = j0 * m.k - self.half                    # first model sample needed
+            pad = max(0, self._buf0 - lo)                # before t = 0: zero
+            x = np.concatenate([np.zeros((pad, m.n_channels)),
+                                self._buf[max(0, lo - self._buf0):]])
+            idx = np.arange(last + 1 - j0) * m.k          # window j starts at j·k − half
+            win = np.lib.stride_tricks.sliding_window_view(x, fir.size, axis=0)
+            y = np.einsum("jcl,l->jc", win[idx], fir[::-1])
+        self.next_out = last + 1
+        keep = self.next_out * m.k - self.half           # earliest sample still needed
+        if keep > self._buf0:
+            self._buf = self._buf[keep - self._buf0:]
+            self._buf0 = keep
+        return j0, y + m.noise(j0, y.shape[0])
+
+    def remaining(self):
+        """Return the zero-force samples that :meth:`flush` feeds (the whole response)."""
+        return self.n_taps - 1 - self.lead + self.half + self.model.k
+
+    def flush(self):
+        """Feed zero force until the whole response is out; return ``(j0, ε̇)``."""
+        n_s = self.conv.n_sleepers
+        outs, j0 = [], self.next_out
+        left = self.remaining()
+        while left > 0:
+            n = min(left, self.block_length)
+            outs.append(self.process(np.zeros((n, n_s)))[1])
+            left -= n
+        return j0, np.concatenate(outs) if outs else np.zeros((0, self.model.n_channels))
 
 
 def require_dascore():

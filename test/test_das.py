@@ -208,3 +208,32 @@ def test_site_das_bad_budget_is_one_line_before_work(tmp_path):
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1
     assert "das.memory_budget = 150.0 MB: the site's DAS record" in r.stderr
+
+
+@pytest.mark.parametrize("rate", [1000.0, 250.0])
+def test_stream_in_blocks_equals_the_whole_record(rate):
+    """DasStream (live) block by block = DasModel.record of the whole record, noise included."""
+    from railvib_ros.hybrid import Chain
+    scn = load(None, dict(SMALL, **{"das.sample_rate": rate, "das.noise_floor": 1e-8}))
+    model = das.DasModel(Chain(scn))
+    n_s = (scn.laps + 1) * scn.track["n_bays"]
+    xs = (np.arange(n_s) - (n_s - 1) / 2.0) * scn.track["sleeper_spacing"]
+    t = np.arange(1500) / 1000.0
+    forces = 1e5 * np.exp(-((xs[None, :] + 30.0 - 25.0 * t[:, None]) / 2.0) ** 2)
+    offsets = scn.ballast.load_offsets
+    whole = model.record(forces, xs, offsets)
+    st = das.DasStream(model, xs, offsets, 100)
+    assert st.path == "line"
+    parts, nxt = [], 0
+    for a in range(0, forces.shape[0], 100):
+        j0, y = st.process(forces[a:a + 100])
+        assert j0 == nxt
+        nxt += y.shape[0]
+        parts.append(y)
+    got = np.concatenate(parts)
+    n = min(got.shape[0], (forces.shape[0] - 1 - st.half) // model.k)   # the record's reach
+    assert n > 0.75 * whole.shape[0]
+    peak = np.max(np.abs(whole))
+    np.testing.assert_allclose(got[:n], whole[:n], rtol=0, atol=1e-9 * peak)
+    j0, tail = st.flush()
+    assert j0 == nxt and tail.shape[0] > 0 and np.all(np.isfinite(tail))

@@ -1,0 +1,214 @@
+"""Benchmark of the line fast path (DAS fibre, geophone arrays) against the direct sum.
+
+Times, in one run (CPU seconds of this process, and wall):
+
+* ``scaling``: :class:`railvib_ros.line_array.LineConvolver` (offline, time blocks of
+  ``das.OFFLINE_BLOCK`` impulse lengths) for 16 … 4000 channels at 1 m along the default
+  track (300 sleepers at 0.6 m, 4 s impulse responses at 1 kHz), CPU s per s of data;
+  the ``reference``, :func:`railvib_ros.coupling.convolve_blocks` with the full
+  (taps × sleepers × channels) responses (today's path), timed at 16 channels in the same
+  run (both equal to 1e-9), its cost ∝ channels × sleepers extrapolated to the others;
+* ``floor``: the FFT flop count of the method (:meth:`LineConvolver.flops`: 5 N log2 N per
+  complex transform, 2.5 N log2 N per real one, plus the products) over the rate this
+  machine's scipy FFT reaches on the same transform sizes in the same run: the time the
+  method cannot go below, against the measured;
+* ``offline``: :func:`railvib_ros.das.predict_das` of the default scenario (the passenger
+  train at 25 m/s) with the default fibre (1 km at y = 3 m, 1 m channels, 10 m gauge:
+  991 channels, 1 kHz, ``ground.table_max_distance`` 620 m), warm ground cache (a first
+  untimed call fills it), split into the track model (force record), the kernel (read from
+  the cache) and the convolution; the real-time factor = record seconds / wall; target ≥ 10;
+* ``live``: per 100-sample block (``stream.block_length``, real-time budget 100 ms) the
+  :class:`railvib_ros.line_array.LineBlockConvolver` of ground_propagation for 100
+  geophones on a line (2 m apart, y = 10 m) and for the 1000-channel fibre, against
+  :class:`railvib_ros.stream.SparseBlockConvolver` (the direct live path) for 16 of the
+  geophones in the same run: p50/p95 of the block time (the node's compute share of the
+  latency, not the whole graph's).
+
+Kernels of the scaling and live parts are random (the cost does not depend on their
+values); the offline part is the real chain. ``--quick`` (CI): 16 and 64 channels only.
+Machine load is printed: on a shared machine compare the ratios.
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+FS = 1000.0
+N_TAPS = 4000
+N_S = 300
+SPACING = 0.6
+
+
+def _sleepers():
+    return (np.arange(N_S) - (N_S - 1) / 2.0) * SPACING
+
+
+def _timed(fn):
+    c0, w0 = time.process_time(), time.perf_counter()
+    out = fn()
+    return time.process_time() - c0, time.perf_counter() - w0, out
+
+
+def _fft_rate(conv):
+    """Return the FFT rate (flop/s, 5 N log2 N) of this machine on the method's sizes."""
+    from scipy import fft as sfft
+    rng = np.random.default_rng(0)
+    n_f = conv.n_fft // 2 + 1
+    rows = min(n_f, 512)
+    a = rng.standard_normal((rows, conv._Lq)) + 1j * rng.standard_normal((rows, conv._Lq))
+    t = min(_timed(lambda: sfft.fft(a, axis=1))[0] or 1e-9 for _ in range(3))
+    return rows * 5.0 * conv._Lq * np.log2(conv._Lq) / max(t, 1e-6)
+
+
+def scaling(channels, seconds):
+    """Print the scaling curve; return True if the fast path equals the direct sum."""
+    from railvib_ros import coupling, line_array
+    from railvib_ros.das import OFFLINE_BLOCK
+    xs = _sleepers()
+    rng = np.random.default_rng(1)
+    n_t = int(seconds * FS)
+    forces = 1e4 * rng.standard_normal((n_t, N_S))
+    print(f"scaling: {N_S} sleepers at {SPACING} m, impulse {N_TAPS} taps at {FS:g} Hz, "
+          f"{seconds:g} s of data per size; CPU s per s of data")
+    print(f"{'channels':>8} {'lags':>6} {'fast cpu':>9} {'wall':>7} {'GFLOP':>7} "
+          f"{'floor cpu':>9} {'meas/floor':>10} {'direct cpu':>10} {'ratio':>7}")
+    ok, direct_per = True, None
+    for n in channels:
+        line = line_array.Line(-0.5 * n, 1.0, n, 3.0)
+        geo = line_array.line_geometry(line, xs)
+        h = 1e-9 * rng.standard_normal((N_TAPS, geo.n_lags))
+        # 4000 channels: blocks of one impulse length (kernel transform 1.3 GB, not 2 GB)
+        block = (OFFLINE_BLOCK if n < 4000 else 1) * N_TAPS
+        conv = line_array.LineConvolver(h, geo, block=block)
+        if direct_per is None:
+            # the direct sum of the same kernel (column (i, j) = lag j·p − i·q + (n_s−1)·q)
+            j, i = np.arange(n)[None, :], np.arange(N_S)[:, None]
+            hd = h[:, j * geo.p - i * geo.q + (N_S - 1) * geo.q]      # (n_taps, n_s, n)
+            cpu_d, _, ref = _timed(lambda: coupling.convolve_blocks(forces, hd))
+            del hd
+            direct_per = cpu_d / seconds / n
+        del h
+        cpu, wall, out = _timed(lambda: conv.convolve(forces))
+        if direct_per is not None and n == channels[0]:
+            rel = np.max(np.abs(out[:, :, 0] - ref)) / np.max(np.abs(ref))
+            ok = rel < 1e-9
+            print(f"  (fast vs direct at {n} channels: max difference {rel:.1e} of the peak "
+                  f"{'EQUAL' if ok else 'DIFFERENT'})")
+        del out
+        flops = conv.flops(n_t)
+        floor = flops / _fft_rate(conv)
+        d = direct_per * n
+        print(f"{n:8d} {geo.n_lags:6d} {cpu / seconds:9.4f} {wall / seconds:7.4f} "
+              f"{flops / seconds / 1e9:7.2f} {floor / seconds:9.4f} {cpu / floor:10.1f} "
+              f"{d:10.3f}{'' if n == channels[0] else '*'} {d / (cpu / seconds):7.0f}")
+        del conv
+    print("  * direct extrapolated from the first size (cost ∝ channels × sleepers); "
+          f"time blocks {OFFLINE_BLOCK} impulse lengths (4000 channels: 1, for memory)")
+    return ok
+
+
+def offline():
+    """Print the 1000-channel offline figures; return True if ≥ 10× real time."""
+    from railvib_ros import das, hybrid
+    scn = hybrid.load(None, {"das.enabled": True, "ground.table_max_distance": 620.0})
+    t0 = time.perf_counter()
+    das.predict_das(scn)                                  # fills the ground cache
+    cold = time.perf_counter() - t0
+    chain = hybrid.Chain(scn)
+    c0, w0 = time.process_time(), time.perf_counter()
+    rec = chain.force_record(scn.stream.excitation)
+    w_track = time.perf_counter() - w0
+    model = das.DasModel(chain)
+    data = model.record(rec.forces, rec.sleeper_x, rec.load_offsets)
+    patch = das.das_patch(data, model.fibre, model.fs, scn.values["site.start_time"], scn)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    secs = rec.forces.shape[0] / rec.fs
+    rt = secs / wall
+    print(f"offline: {model.n_channels} channels, {secs:.2f} s record "
+          f"(the default passenger train at {scn.values['simulation.speed']:g} m/s), "
+          f"path {model.path}; first call {cold:.1f} s (ground cache)")
+    print(f"  track model {w_track:.2f} s, kernel {model.timings['kernel']:.2f} s, "
+          f"convolution + strain {model.timings['convolve']:.2f} s; total wall {wall:.2f} s, "
+          f"CPU {cpu:.2f} s: {rt:.1f}x real time for this one pass-by; patch {patch.shape}")
+    # steady state (a site's long record: the kernel made once): the pass-by ten times over
+    long = np.tile(rec.forces, (10, 1))
+    c0, w0 = time.process_time(), time.perf_counter()
+    model.decimate(model.strain_rate_model(long, rec.sleeper_x, rec.load_offsets), 0)
+    wall_l, cpu_l = time.perf_counter() - w0, time.process_time() - c0
+    secs_l = long.shape[0] / rec.fs
+    rt_l = secs_l / wall_l
+    print(f"  steady state, {secs_l:.1f} s of forces (kernel made): wall {wall_l:.2f} s, "
+          f"CPU {cpu_l:.2f} s: {rt_l:.1f}x real time by wall, {secs_l / cpu_l:.1f}x by CPU "
+          f"(target >= 10: {'PASS' if rt_l >= 10 else 'MISS'})")
+    return rt_l >= 10
+
+
+def _live_blocks(conv, n_blocks, rng, block=100):
+    times = []
+    f = np.zeros((block, conv.n_sleepers))
+    for k in range(n_blocks):
+        lo = (5 * k) % (conv.n_sleepers - 60)
+        f[:] = 0.0
+        f[:, lo:lo + 60] = 1e4 * rng.standard_normal((block, 60))   # a train's 60 sleepers
+        t0 = time.perf_counter()
+        conv.process(f)
+        times.append(time.perf_counter() - t0)
+    return np.array(times[2:]) * 1e3
+
+
+def live(n_blocks):
+    """Print the per-block times of the live convolvers; return True if p95 ≤ 100 ms."""
+    from railvib_ros import line_array, stream
+    xs = _sleepers()
+    rng = np.random.default_rng(2)
+    print(f"live: blocks of 100 samples at {FS:g} Hz (budget 100 ms), {n_blocks} blocks, "
+          "a train on 60 sleepers")
+    j, i = np.arange(16)[None, :], np.arange(N_S)[:, None]
+    res = {}
+    for name, n, d in (("geophones", 100, 2.0), ("DAS", 1010, 1.0)):
+        geo = line_array.line_geometry(line_array.Line(-0.5 * n * d, d, n, 10.0), xs)
+        h = 1e-9 * rng.standard_normal((N_TAPS, geo.n_lags))
+        conv = line_array.LineBlockConvolver(h, geo, 100)
+        if name == "geophones":
+            hd = h[:, j * geo.p - i * geo.q + (N_S - 1) * geo.q]
+            ref = _live_blocks(stream.SparseBlockConvolver(hd, 100), n_blocks, rng)
+            del hd
+        del h
+        t = _live_blocks(conv, n_blocks, rng)
+        res[name] = np.percentile(t, 95)
+        print(f"  {name:9s} {n:5d} channels, line fast path: p50 {np.median(t):6.1f} ms, "
+              f"p95 {res[name]:6.1f} ms ({100.0 / np.median(t):.1f}x real time)")
+        if name == "geophones":
+            p95 = np.percentile(ref, 95)
+            print(f"  reference SparseBlockConvolver, 16 of them: p50 {np.median(ref):6.1f} ms, "
+                  f"p95 {p95:6.1f} ms; x {n / 16:.2f} for {n}: p95 {p95 * n / 16:.0f} ms; ratio "
+                  f"{p95 * n / 16 / res[name]:.1f}x")
+        del conv
+    return res["geophones"] <= 100.0
+
+
+def main(argv=None):
+    """Run the benchmark; return 0 if the paths agree and the targets are met, else 1."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="toy sizes for CI, no targets")
+    ap.add_argument("--part", choices=("scaling", "offline", "live", "all"), default="all")
+    args = ap.parse_args(argv)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    ok = True
+    if args.part in ("scaling", "all"):
+        ok &= scaling([16, 64] if args.quick else [16, 64, 250, 1000, 2000, 4000],
+                      8.0 if args.quick else 16.0)
+    if args.quick:
+        return 0 if ok else 1
+    if args.part in ("offline", "all"):
+        ok &= offline()
+    if args.part in ("live", "all"):
+        ok &= live(40)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
