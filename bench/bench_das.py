@@ -104,7 +104,7 @@ def scaling(channels, seconds):
         print(f"{n:8d} {geo.n_lags:6d} {cpu / seconds:9.4f} {wall / seconds:7.4f} "
               f"{flops / seconds / 1e9:7.2f} {floor / seconds:9.4f} {cpu / floor:10.1f} "
               f"{d:10.3f}{'' if n == channels[0] else '*'} {d / (cpu / seconds):7.0f}")
-        del conv
+        conv = None                                   # free the kernel transform
     print("  * direct extrapolated from the first size (cost ∝ channels × sleepers); "
           f"time blocks {OFFLINE_BLOCK} impulse lengths (4000 channels: 1, for memory)")
     return ok
@@ -186,7 +186,7 @@ def live(n_blocks):
             print(f"  reference SparseBlockConvolver, 16 of them: p50 {np.median(ref):6.1f} ms, "
                   f"p95 {p95:6.1f} ms; x {n / 16:.2f} for {n}: p95 {p95 * n / 16:.0f} ms; ratio "
                   f"{p95 * n / 16 / res[name]:.1f}x")
-        del conv
+        conv = None
     return res["geophones"] <= 100.0
 
 

@@ -37,7 +37,7 @@ import numpy as np
 
 __all__ = ["Fibre", "DasModel", "check_das", "NOISE_CHUNK", "das_patch", "write_das",
            "waterfall_png", "predict_das", "require_dascore", "memory_bytes", "SiteDas",
-           "DasStream"]
+           "DasStream", "Waterfall"]
 
 NOISE_CHUNK = 1024
 """Output samples per seeded noise chunk."""
@@ -151,6 +151,9 @@ def memory_bytes(fibre, sleeper_x, fs, table_max_frequency):
     return 2 * n_pts * n_s * (8 * n_taps + 16 * n_fe), "direct"
 
 
+_DIRECT = "direct sum: the fibre is not straight along the track"
+
+
 def check_das(v, sleeper_x=None, what="the configured"):
     """Cross-check ``das.*`` (when enabled) before any work; raise ConfigError (one line).
 
@@ -196,9 +199,9 @@ def check_das(v, sleeper_x=None, what="the configured"):
         raise ConfigError(
             f"das.memory_budget = {v['das.memory_budget']!r} MB: {fibre.n_channels} channels "
             f"(das.channel_spacing = {fibre.spacing:g} m over {fibre.length:.0f} m of fibre, "
-            f"{'line fast path' if path == 'line' else 'direct sum: the fibre is not straight along the track'}"
-            f") need {need / 1e6:.0f} MB; valid: <= the budget (raise das.memory_budget, "
-            "widen das.channel_spacing or shorten the fibre)")
+            f"{'line fast path' if path == 'line' else _DIRECT}) need {need / 1e6:.0f} MB; "
+            "valid: <= the budget (raise das.memory_budget, widen das.channel_spacing or "
+            "shorten the fibre)")
     return fibre
 
 
@@ -224,6 +227,7 @@ class DasModel:
         self.seed = int(v["das.seed"])
         self._kernels = {}
         self._respond = None
+        self._block_conv = None
         self.path = None
         if self.k > 1:
             from scipy.signal import firwin
@@ -386,8 +390,13 @@ class DasStream:
         from railvib_ros import line_array, stream
         self.model = m = model
         self.path, h, geo = m.kernels(sleeper_x, load_offsets)
-        self.conv = (line_array.LineBlockConvolver(h, geo, block_length)
-                     if self.path == "line" else stream.SparseBlockConvolver(h, block_length))
+        kept = m._block_conv
+        if kept is None or kept[0] is not h or kept[1].block_length < block_length:
+            # the kernel's transforms once per layout: each pass-by a twin in zero state
+            kept = m._block_conv = (h, line_array.LineBlockConvolver(h, geo, block_length)
+                                    if self.path == "line"
+                                    else stream.SparseBlockConvolver(h, block_length))
+        self.conv = kept[1].twin()
         self.block_length = int(block_length)
         self.n_taps = h.shape[0]
         self.lead = m.chain.impulse_lead(m.fs_model)
@@ -452,6 +461,52 @@ class DasStream:
             outs.append(self.process(np.zeros((n, n_s)))[1])
             left -= n
         return j0, np.concatenate(outs) if outs else np.zeros((0, self.model.n_channels))
+
+
+class Waterfall:
+    """The last ``seconds`` of a strain-rate stream as an image (rows: time, columns: channels).
+
+    Each row is the rms over ``row_seconds`` of each channel group (at most
+    ``max_columns`` columns: neighbouring channels merged by their rms), in dB re
+    1e-9 1/s mapped linearly from ``db_range`` to 0 … 255 (mono8); the newest row at the
+    bottom. For Foxglove's Image panel (``das/waterfall``, sensor_msgs/Image).
+    """
+
+    def __init__(self, n_channels, fs, seconds=10.0, row_seconds=0.02, max_columns=500,
+                 db_range=(40.0, 140.0)):
+        """Hold ``seconds`` of rows, all at the bottom of the range."""
+        self.n_channels, self.fs = int(n_channels), float(fs)
+        self.per_row = max(1, int(round(row_seconds * self.fs)))
+        self.group = max(1, -(-self.n_channels // int(max_columns)))
+        self.n_cols = -(-self.n_channels // self.group)
+        self.n_rows = max(1, int(round(seconds / (self.per_row / self.fs))))
+        self.db_range = tuple(float(x) for x in db_range)
+        self.rows = np.zeros((self.n_rows, self.n_cols), dtype=np.uint8)
+        self._acc = np.zeros((0, self.n_channels))
+
+    def push(self, eps):
+        """Add samples (n, n_channels) 1/s; return the rows completed."""
+        self._acc = np.concatenate([self._acc, np.asarray(eps, dtype=float)])
+        n_new = self._acc.shape[0] // self.per_row
+        if n_new == 0:
+            return 0
+        x = self._acc[:n_new * self.per_row]
+        self._acc = self._acc[n_new * self.per_row:]
+        ms = np.mean(x.reshape(n_new, self.per_row, self.n_channels) ** 2, axis=1)
+        pad = self.n_cols * self.group - self.n_channels
+        ms = np.pad(ms, ((0, 0), (0, pad)))
+        n_in = np.minimum(self.group, self.n_channels - np.arange(self.n_cols) * self.group)
+        ms = ms.reshape(n_new, self.n_cols, self.group).sum(axis=2) / n_in
+        db = 10.0 * np.log10(np.maximum(ms, 1e-300) / 1e-18)       # dB re 1e-9 1/s
+        lo, hi = self.db_range
+        row = np.clip(np.round((db - lo) / (hi - lo) * 255.0), 0, 255).astype(np.uint8)
+        n_new = min(n_new, self.n_rows)
+        self.rows = np.concatenate([self.rows[n_new:], row[-n_new:]])
+        return n_new
+
+    def image(self):
+        """Return the image (n_rows, n_cols) uint8: newest row last."""
+        return self.rows.copy()
 
 
 def require_dascore():

@@ -2,10 +2,11 @@
 
 On the straight track the sleepers are at x_i = s0 + i·d_s, all with the same load points
 (y = ``load_offsets``). For receivers on a line y = y0 at x_j = x0 + j·d_r, the effective
-sleeper mobility from sleeper i to receiver j (:func:`railvib_ros.coupling.direct_sleeper_mobility`,
-any component) depends only on x_j − x_i. When d_r/d_s = p/q (small integers) both grids
-lie on the fine grid g = d_s/q = d_r/p, x_j − x_i = (x0 − s0) + m·g with the lag
-m = j·p − i·q, and the velocity
+sleeper mobility from sleeper i to receiver j
+(:func:`railvib_ros.coupling.direct_sleeper_mobility`, any component) depends only on
+x_j − x_i. When d_r/d_s = p/q (small integers) both grids lie on the fine grid
+g = d_s/q = d_r/p, x_j − x_i = (x0 − s0) + m·g with the lag m = j·p − i·q, and the
+velocity
 
     v_j[n] = Σ_i Σ_τ h_K[τ, j·p − i·q] F_i[n − τ]
 
@@ -33,6 +34,7 @@ from railvib_ros import coupling
 
 __all__ = ["Line", "find_line", "uniform_grid", "ratio", "LineGeometry", "line_geometry",
            "kernel_mobility", "LineConvolver", "LineBlockConvolver", "kernel_bytes",
+           "cheaper_than_direct",
            "MAX_DENOMINATOR"]
 
 MAX_DENOMINATOR = 16
@@ -176,6 +178,22 @@ def kernel_bytes(geometry, n_taps, block=None):
     return 16 * (n_fft // 2 + 1) * _fast_lengths(geometry)[1]
 
 
+def cheaper_than_direct(geometry, n_c, n_active):
+    """Return True if a block by the line path costs fewer flops than the direct sum.
+
+    Per frequency of a block: the line path's x-transforms, products and fold (the time
+    transforms are common to both) against the direct sum's complex multiply-add per
+    loaded sleeper (``n_active``: the live stream's blocks load only the train's span)
+    and channel. For the 1000-channel fibre the line path is 3.5× cheaper; for a few
+    geophones, or tens of them at 0.6 m, the direct one (bench_das).
+    """
+    def cfft(n):
+        return 5.0 * n * np.log2(max(n, 2))
+    _, L = _fast_lengths(geometry)
+    line = cfft(L // geometry.q) + n_c * (cfft(L // geometry.p) + 8.0 * L)
+    return line < 8.0 * n_active * geometry.n_rec * n_c
+
+
 class LineConvolver:
     """v[n, j] = Σ_i Σ_τ h_K[τ, j·p − i·q − m_min] F_i[n + lead − τ] by FFT in time and x.
 
@@ -235,8 +253,14 @@ class LineConvolver:
     def _block(self, fb):
         """Return the linear response (n_fft, n_rec, n_c) to one block of forces (n_b, n_s)."""
         geo = self.geometry
-        F = sfft.rfft(fb, n=self.n_fft, axis=0)                         # (n_f, n_s)
-        F = sfft.fft(F, n=self._Lq, axis=1)                             # (n_f, L/q)
+        # the time transform of the loaded sleepers only (a train's span: a fifth of the
+        # track in the live stream's blocks); the others are zero
+        active = np.flatnonzero(np.any(fb != 0.0, axis=0))
+        F = np.zeros((self.n_fft // 2 + 1, geo.n_s), dtype=complex)
+        if active.size:
+            lo, hi = int(active[0]), int(active[-1]) + 1
+            F[:, lo:hi] = sfft.rfft(fb[:, lo:hi], n=self.n_fft, axis=0)
+        F = sfft.fft(F, n=self._Lq, axis=1, overwrite_x=True)           # (n_f, L/q)
         out = np.empty((self.n_fft, geo.n_rec, self.n_c))
         n_f = F.shape[0]
         for c, K in enumerate(self._K):

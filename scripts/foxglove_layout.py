@@ -12,7 +12,8 @@ Panels: the geophone velocity per receiver (peak |v| of each 0.1 s block, mm/s, 
 script over ``geophones/velocity``), the band levels of the last pass-by (``octave_bands``,
 final results only, one series per receiver against the band centre), the metrics
 (``metrics``, latest message) and the receivers as a point cloud coloured by overall level
-(``geophones/levels`` in the track frame).
+(``geophones/levels`` in the track frame), and the DAS fibre's waterfall (``das/waterfall``,
+an image, when ``das.enabled``).
 """
 
 import sys
@@ -73,8 +74,14 @@ def build():
             topics={"/geophones/levels": fl.BaseRendererPointCloudTopicSettings(
                 visible=True, point_size=12.0, color_mode="colormap", color_field="level",
                 color_map="turbo")}))
+    # the DAS fibre (das.enabled): ground_propagation's waterfall image, rows time (newest
+    # at the bottom), columns channels along the fibre, 40-140 dB re 1e-9 1/s as 0-255
+    waterfall = fl.ImagePanel(
+        title="DAS waterfall: strain rate, last 10 s (rows) x channels along the fibre",
+        config=fl.ImageConfig(image_mode=fl.ImageModeConfig(image_topic="/das/waterfall")))
     left = fl.SplitContainer(direction="column", items=[
-        fl.SplitItem(content=peaks), fl.SplitItem(content=bands)])
+        fl.SplitItem(content=peaks), fl.SplitItem(content=bands),
+        fl.SplitItem(content=waterfall)])
     right = fl.SplitContainer(direction="column", items=[
         fl.SplitItem(content=cloud), fl.SplitItem(content=metrics)])
     return fl.Layout(

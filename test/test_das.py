@@ -9,6 +9,7 @@ its standard processing on it.
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -237,3 +238,83 @@ def test_stream_in_blocks_equals_the_whole_record(rate):
     np.testing.assert_allclose(got[:n], whole[:n], rtol=0, atol=1e-9 * peak)
     j0, tail = st.flush()
     assert j0 == nxt and tail.shape[0] > 0 and np.all(np.isfinite(tail))
+
+
+def test_waterfall_rows_are_the_rms_in_db_of_each_channel_group():
+    """A 50 Hz sine (one period per 20 ms row): rms A/√2; groups of 3 channels, the last of 2."""
+    n_ch, fs = 1001, 1000.0
+    w = das.Waterfall(n_ch, fs, seconds=1.0)
+    amp = 1e-6 * (1.0 + np.arange(n_ch) / n_ch)                     # 1/s
+    t = np.arange(60) / fs
+    eps = amp[None, :] * np.sin(2 * math.pi * 50.0 * t[:, None] + 0.3)
+    assert w.push(eps[:30]) == 1 and w.push(eps[30:]) == 2            # rows of 20 samples
+    img = w.image()
+    assert img.shape == (50, 334) and img.dtype == np.uint8
+    assert np.all(img[:-3] == 0)
+    ms = amp ** 2 / 2.0
+    groups = [ms[i:i + 3].mean() for i in range(0, n_ch, 3)]
+    want = np.round((10 * np.log10(np.array(groups) / 1e-18) - 40.0) / 100.0 * 255.0)
+    for r in (-3, -2, -1):
+        np.testing.assert_array_equal(img[r], want)
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+def test_live_das_blocks_equal_the_offline_record(ros_env, tmp_path):
+    """railvib_launch with das.enabled: das/strain_rate blocks = DasModel.record offline.
+
+    The streamed pass-by's forces are the offline chain's (the project's streaming
+    contract), the noise is seeded by absolute sample: the concatenated blocks equal the
+    offline record (float32 in the message) where the record reaches; and das/waterfall
+    comes as a mono8 image of the fibre's channel groups.
+    """
+    import yaml
+    from railvib_ros import hybrid
+    from railvib_ros.config import builtin_path
+    from railvib_ros.msg import DasStrainRate, PassBy
+    from railvib_ros.nodes._probe import Listener
+    from sensor_msgs.msg import Image
+    doc = yaml.safe_load(open(builtin_path("soft_passenger")).read())
+    params = next(iter(doc.values()))["ros__parameters"]
+    for key, value in dict(SMALL, **{"das.sample_rate": 500.0}).items():
+        node = params
+        *path, leaf = key.split(".")
+        for p in path:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    cfg = tmp_path / "das.yaml"
+    cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
+    lis = Listener({"pass_by": PassBy, "das/strain_rate": DasStrainRate,
+                    "das/waterfall": Image})
+    try:
+        r = subprocess.run([str(Path(sys.executable).parent / "railvib_launch"),
+                            "--params-file", str(cfg), "--passes", "1",
+                            "--real-time-factor", "0"], env=ros_env, capture_output=True,
+                           text=True, timeout=300)
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        lis.wait_for(lambda: any(m.last for m in lis.msgs["das/strain_rate"]), 20.0,
+                     "the last DAS block")
+        lis.wait_for(lambda: lis.msgs["das/waterfall"], 5.0, "a waterfall image")
+    finally:
+        lis.close()
+    blocks = sorted(lis.msgs["das/strain_rate"], key=lambda m: m.sequence)
+    assert [m.sequence for m in blocks] == list(range(len(blocks)))
+    n_ch = blocks[0].n_channels
+    got = np.concatenate([np.asarray(m.strain_rate, dtype=float).reshape(-1, n_ch)
+                          for m in blocks])
+    from railvib_ros.config import load_scenario
+    scn = load_scenario(yaml.safe_load(lis.msgs["pass_by"][0].config_yaml))
+    assert scn.values["das.enabled"] and scn.values["das.sample_rate"] == 500.0
+    chain = hybrid.Chain(scn)
+    rec = chain.force_record("total")
+    model = das.DasModel(chain)
+    want = model.record(rec.forces, rec.sleeper_x, rec.load_offsets)
+    fibre = model.fibre
+    np.testing.assert_allclose(blocks[0].channel_s, fibre.channel_s)
+    np.testing.assert_allclose(blocks[3].channel_x, fibre.channel_xy[:, 0])
+    assert blocks[0].sample_rate == 500.0 and blocks[0].gauge_length == 10.0
+    n = (rec.forces.shape[0] - 1 - (model._fir.size - 1) // 2) // model.k
+    peak = np.max(np.abs(want))
+    np.testing.assert_allclose(got[:n], want[:n], rtol=0, atol=1e-6 * peak)
+    img = lis.msgs["das/waterfall"][-1]
+    assert img.encoding == "mono8" and img.width == n_ch and img.height == 500

@@ -123,7 +123,10 @@ def test_ground_propagation_streams_a_line_array_by_the_fast_path():
     n_s = (scn.laps + 1) * scn.track["n_bays"]
     xs = (np.arange(n_s) - (n_s - 1) / 2.0) * scn.track["sleeper_spacing"]
     offsets = scn.ballast.load_offsets
-    fast = model.convolver(xs, offsets, scn.sample_rate, 250)
+    # 5 receivers: the direct sum over the loaded sleepers costs less, the node takes it
+    assert isinstance(model.convolver(xs, offsets, scn.sample_rate, 250),
+                      stream.SparseBlockConvolver)
+    fast = model._line_convolver(xs, offsets, scn.sample_rate, 250, always=True)
     assert isinstance(fast, line_array.LineBlockConvolver)
     direct = stream.SparseBlockConvolver(
         model.impulse_responses(xs, offsets, scn.sample_rate), 250)
@@ -137,3 +140,12 @@ def test_ground_propagation_streams_a_line_array_by_the_fast_path():
     assert np.max(np.abs(a - b)) <= 1e-6 * np.max(np.abs(b))
     y, _ = twin.process_pair(forces[:250], fast.twin(), forces[:250])
     np.testing.assert_array_equal(y, a[:250])
+
+
+def test_the_line_path_is_taken_where_it_costs_less():
+    """The cost model: the 1000-channel fibre by the line path, 5 geophones directly."""
+    xs = (np.arange(300) - 149.5) * 0.6
+    fibre = line_array.line_geometry(line_array.Line(-505.0, 1.0, 1010, 3.0), xs)
+    few = line_array.line_geometry(line_array.Line(-4.0, 2.4, 5, 6.0), xs)
+    assert line_array.cheaper_than_direct(fibre, 1, 60)
+    assert not line_array.cheaper_than_direct(few, 2, 60)

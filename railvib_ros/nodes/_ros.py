@@ -81,6 +81,8 @@ QOS = {
     "sensors/info": _qos(100, transient_local=True),
     "sensors/faults": _qos(100, transient_local=True),
     "site/clock": _qos(1, transient_local=True),
+    "das/strain_rate": _qos(1000),
+    "das/waterfall": _qos(2),
 }
 
 #: the KeyValue of a /diagnostics status that carries its tag (diagnostic_msgs has no field)

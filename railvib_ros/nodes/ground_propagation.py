@@ -53,6 +53,14 @@ t + lead are in (latency: the lead plus a block); the flushed response after the
 force block and the analysis stream are held until the clock reaches their last samples
 (:class:`~railvib_ros.nodes._ros.StampGate`): no block is published before it happened.
 
+With ``das.enabled: true`` it also streams the DAS fibre (:mod:`railvib_ros.das`,
+docs/das.md): ``das/strain_rate`` (railvib_ros/DasStrainRate, reliable, depth 1000), per
+force block the strain-rate samples it completes (the convolution's lead, and the
+decimation filter's half length, later), the channels' positions in every block, numbered
+from 0 per pass-by, the last one after the whole response (``last``); and once a second
+``das/waterfall`` (sensor_msgs/Image, mono8: the last 10 s, rms per 20 ms per channel
+group, 40-140 dB re 1e-9 1/s) for Foxglove's Image panel.
+
 Input checks, each logged, counted on ``~/counters`` and dropped without stopping the node:
 blocks of an unannounced pass-by (a block that overtakes its PassBy is held for up to 10 s
 first), wrong array lengths, non-finite values, a sample rate or
@@ -182,13 +190,14 @@ class _GroundModel:
         conv.reset()
         return conv
 
-
-    def _line_convolver(self, sleeper_x, load_offsets, fs, block_length):
+    def _line_convolver(self, sleeper_x, load_offsets, fs, block_length, always=False):
         """Return the line fast path's convolver, or None where it does not apply.
 
         Receivers on a line parallel to the track (uniform spacing, one y, z = 0) over the
         uniform straight track (:mod:`railvib_ros.line_array`): O(N log N) in receivers
-        instead of receivers × sleepers; one per layout, kept like the direct one.
+        instead of receivers × sleepers, where it costs less than the direct sum over the
+        loaded sleepers (:func:`~railvib_ros.line_array.cheaper_than_direct`; ``always``:
+        regardless); one per layout, kept like the direct one.
         """
         from railvib_ros import line_array
         scn = self.chain.scenario
@@ -201,6 +210,12 @@ class _GroundModel:
                np.round(np.asarray(load_offsets, dtype=float), 9).tobytes())
         got = self._h.get(key)
         if got is None:
+            geo = line_array.line_geometry(line, np.asarray(sleeper_x, dtype=float))
+            # live, the direct sum touches only the loaded sleepers (about n_bays of them)
+            n_act = min(int(scn.track["n_bays"]), np.size(sleeper_x))
+            if geo is None or not (always or line_array.cheaper_than_direct(
+                    geo, len(self.chain.components), n_act)):
+                return None
             got = self.chain.line_impulse(fs, np.asarray(sleeper_x, dtype=float),
                                           np.asarray(load_offsets, dtype=float), line,
                                           self.chain.components)
@@ -234,7 +249,7 @@ class GroundPropagation(Node):
             "dropped_size", "dropped_nan", "dropped_length", "dropped_layout", "dropped_old",
             "dropped_mid_pass_by", "dropped_magnitude", "dropped_sample_rate",
             "dropped_pass_by", "conflicts", "multiple_publishers", "gaps", "blocks_lost",
-            "pass_bys")
+            "pass_bys", "das_blocks_out")
         rec = self.scenario.receivers
         self.receiver_names = list(rec.names)
         self._rx, self._ry, self._rz = fill(rec.x), fill(rec.y), fill(rec.z)
@@ -252,6 +267,9 @@ class GroundPropagation(Node):
                                          QOS["geophones/velocity"])
         self.pub_analysis = self.create_publisher(GeophoneArray, "geophones/analysis",
                                                   QOS["geophones/analysis"])
+        self.das = None
+        if self.scenario.values["das.enabled"]:
+            self._start_das()
         self.diag = CounterPublisher(self, self.counters)
         # at factor 1 no block goes out before the time of its last sample: the flushed
         # response after the last force block, and the analysis stream, run ahead of it
@@ -273,6 +291,71 @@ class GroundPropagation(Node):
         self._gate = ConsumerGate(self, "geophones/velocity", "analyser",
                                   ignore=("vehicle_track",))
         self._wait_timer = self.create_timer(0.02, self._subscribe_when_consumed)
+
+    def _start_das(self):
+        """Make the fibre's model (das.enabled), its kernel for the layout, its publishers."""
+        from railvib_ros import das
+        from railvib_ros.msg import DasStrainRate
+        from sensor_msgs.msg import Image
+        t0 = time.monotonic()
+        m = self.das = das.DasModel(self.model.chain)
+        scn = self.scenario
+        if not scn.track["bay_lengths"]:
+            n = (scn.laps + 1) * scn.track["n_bays"]
+            xs = (np.arange(n) - (n - 1) / 2.0) * scn.track["sleeper_spacing"]
+            das.DasStream(m, xs, scn.ballast.load_offsets, scn.stream.block_length)
+        f = m.fibre
+        self._das_channels = (fill(f.channel_s), fill(f.channel_xy[:, 0]),
+                              fill(f.channel_xy[:, 1]))
+        self.pub_das = self.create_publisher(DasStrainRate, "das/strain_rate",
+                                             QOS["das/strain_rate"])
+        self.pub_waterfall = self.create_publisher(Image, "das/waterfall",
+                                                   QOS["das/waterfall"])
+        self.waterfall = das.Waterfall(m.n_channels, m.fs)
+        self._waterfall_stamp = None
+        self.create_timer(1.0, self._publish_waterfall)
+        self.get_logger().info(
+            f"DAS fibre ready in {time.monotonic() - t0:.2f} s: {m.n_channels} channels, "
+            f"{f.spacing:g} m apart, gauge {f.gauge:g} m, {m.fs:g} Hz, path {m.path}")
+
+    def _das_block(self, cur, j0, eps, last=False):
+        """Publish a DAS block (j0: its first output sample of the pass-by); feed the image."""
+        from railvib_ros.msg import DasStrainRate
+        if eps.shape[0] == 0 and not last:
+            return
+        m = self.das
+        out = DasStrainRate()
+        stamp_ns = cur["t0_ns"] + int(round(j0 * 1e9 / m.fs))
+        out.header = Header(stamp=stamp_from_ns(stamp_ns), frame_id="track")
+        out.pass_by_id = cur["info"].id
+        out.sequence = cur["das_seq"]
+        cur["das_seq"] += 1
+        out.last = bool(last)
+        out.sample_rate = m.fs
+        out.gauge_length = m.fibre.gauge
+        out.n_samples = eps.shape[0]
+        out.n_channels = m.n_channels
+        out.channel_s, out.channel_x, out.channel_y = self._das_channels
+        out.strain_rate = fill(np.asarray(eps, dtype=np.float32))
+        self.gate.publish(self.pub_das, out)
+        self.counters.inc("das_blocks_out")
+        if self.waterfall.push(eps):
+            self._waterfall_stamp = out.header.stamp
+        if last:                       # the pass-by's picture at once (factor 0 too)
+            self._publish_waterfall()
+
+    def _publish_waterfall(self):
+        """Publish the waterfall image (once a second, when it has new rows)."""
+        from sensor_msgs.msg import Image
+        if self._waterfall_stamp is None:
+            return
+        img = self.waterfall.image()
+        msg = Image(header=Header(stamp=self._waterfall_stamp, frame_id="track"),
+                    height=img.shape[0], width=img.shape[1], encoding="mono8",
+                    is_bigendian=0, step=img.shape[1])
+        msg.data = img.tobytes()
+        self.pub_waterfall.publish(msg)
+        self._waterfall_stamp = None
 
     def step(self):
         """Site mode: publish the blocks that are due (else: callbacks only)."""
@@ -391,6 +474,18 @@ class GroundPropagation(Node):
                                              info.window_flat_fraction),
                 "aaligner": stream.LeadAligner(0, ainfo.n_samples, info.block_length, n_rec)}
             self.counters.inc("pass_bys")
+            if self.das is not None:
+                from railvib_ros import das
+                try:
+                    cur["das"] = das.DasStream(self.das, read(msg.sleeper_x),
+                                               read(msg.load_offsets), info.block_length)
+                except ValueError as exc:      # a layout beyond the ground's reach
+                    self.get_logger().error(f"pass-by {pid}: no DAS: {exc}")
+                    cur["das"] = None
+                st = msg.header.stamp
+                cur["t0_ns"] = (st.sec * 1_000_000_000 + st.nanosec
+                                - int(round(seq * info.block_length * 1e9 / info.sample_rate)))
+                cur["das_seq"] = 0
         if n_s != cur["n_s"]:
             intake.drop("dropped_layout", f"pass-by {pid} block {seq}: {n_s} sleepers, "
                         f"expected {cur['n_s']}")
@@ -404,12 +499,16 @@ class GroundPropagation(Node):
             zeros = np.zeros((info.block_size(k), n_s))
             self._publish(cur, aligner.push(conv.process(zeros)))
             self._publish_analysis(cur, zeros)
+            if cur.get("das") is not None:
+                self._das_block(cur, *cur["das"].process(zeros))
         cur["headers"][seq] = msg.header
         # both streams of the block in one pass over the responses (their main cost)
         y, y_analysis = conv.process_pair(
             block, cur["aconvolver"], cur["window"].apply(block, seq * info.block_length))
         self._publish(cur, aligner.push(y))
         self._publish_analysis(cur, None, y_analysis)
+        if cur.get("das") is not None:
+            self._das_block(cur, *cur["das"].process(block))
         if msg.last or seq == info.n_blocks - 1:
             while aligner.remaining:       # the response still due after the last force
                 n_z = min(info.block_length, aligner.remaining)
@@ -418,6 +517,8 @@ class GroundPropagation(Node):
             while aaligner.remaining:      # the whole response to the windowed forces
                 n_z = min(info.block_length, aaligner.remaining)
                 self._publish_analysis(cur, np.zeros((n_z, n_s)))
+            if cur.get("das") is not None:
+                self._das_block(cur, *cur["das"].flush(), last=True)
             self.current = None
         if msg.last or status.missing:
             self.diag.update(force=True)

@@ -57,6 +57,8 @@ _TYPES = {
     "sensors/faults": "railvib_ros/msg/SensorFaults",
     "assessment": "railvib_ros/msg/Assessment",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "das/strain_rate": "railvib_ros/msg/DasStrainRate",
+    "das/waterfall": "sensor_msgs/msg/Image",
 }
 # a node's ``~/counters`` (``analyser/counters``, ``/site_a/vehicle_track/counters``)
 _COUNTERS_TYPE = "std_msgs/msg/String"
