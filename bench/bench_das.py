@@ -22,7 +22,10 @@ Times, in one run (CPU seconds of this process, and wall):
   geophones on a line (2 m apart, y = 10 m) and for the 1000-channel fibre, against
   :class:`railvib_ros.stream.SparseBlockConvolver` (the direct live path) for 16 of the
   geophones in the same run: p50/p95 of the block time (the node's compute share of the
-  latency, not the whole graph's).
+  latency, not the whole graph's);
+* ``graph``: ``railvib_launch`` live at factor 1 with those 100 geophones (ROS needed):
+  the latency of every geophone block (receipt − wall time of its last sample, as
+  ``bench_graph.py``), target p95 ≤ 200 ms.
 
 Kernels of the scaling and live parts are random (the cost does not depend on their
 values); the offline part is the real chain. ``--quick`` (CI): 16 and 64 channels only.
@@ -190,11 +193,51 @@ def live(n_blocks):
     return res["geophones"] <= 100.0
 
 
+def graph(domain_id):
+    """Run the graph live (factor 1) with 100 geophones on a line; return True if no loss.
+
+    The receivers 2 m apart at y = 10 m (x = −99 … 99 m); ground_propagation takes the line
+    path (the direct responses would take 1 GB). The line kernel is made here first (the
+    disk cache the graph reads). Latency as ``bench_graph.py``'s: receipt minus the wall
+    time of a block's last sample.
+    """
+    import tempfile
+
+    import yaml
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import bench_graph
+    from railvib_ros import hybrid, line_array
+    from railvib_ros.config import builtin_path
+    n = 100
+    rec = {"names": [f"g{j:03d}" for j in range(n)],
+           "x": [-99.0 + 2.0 * j for j in range(n)], "y": [10.0] * n, "z": [0.0] * n}
+    scn = hybrid.load(None, {f"receivers.{k}": v for k, v in rec.items()})
+    chain = hybrid.Chain(scn)
+    n_s = (scn.laps + 1) * scn.track["n_bays"]
+    xs = (np.arange(n_s) - (n_s - 1) / 2.0) * scn.track["sleeper_spacing"]
+    t0 = time.perf_counter()
+    chain.line_impulse(scn.sample_rate, xs, np.asarray(scn.ballast.load_offsets, dtype=float),
+                       line_array.find_line(scn.receivers.xy), chain.components)
+    print(f"graph: {n} geophones on a line, line kernel ready in "
+          f"{time.perf_counter() - t0:.1f} s; railvib_launch at factor 1, 1 pass-by")
+    doc = yaml.safe_load(open(builtin_path("soft_passenger")).read())
+    next(iter(doc.values()))["ros__parameters"]["receivers"] = rec
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "line_100.yaml")
+        with open(path, "w") as fh:
+            yaml.safe_dump(doc, fh, sort_keys=False)
+        env = bench_graph._env(domain_id)
+        return bench_graph._report_latency(bench_graph.bench_latency(env, 1, path),
+                                           "geophones")
+
+
 def main(argv=None):
     """Run the benchmark; return 0 if the paths agree and the targets are met, else 1."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="toy sizes for CI, no targets")
-    ap.add_argument("--part", choices=("scaling", "offline", "live", "all"), default="all")
+    ap.add_argument("--part", choices=("scaling", "offline", "live", "graph", "all"),
+                    default="all")
+    ap.add_argument("--domain-id", type=int, default=77, help="ROS domain of the graph part")
     args = ap.parse_args(argv)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     ok = True
@@ -207,6 +250,8 @@ def main(argv=None):
         ok &= offline()
     if args.part in ("live", "all"):
         ok &= live(40)
+    if args.part in ("graph", "all"):
+        ok &= graph(args.domain_id)
     return 0 if ok else 1
 
 

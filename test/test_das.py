@@ -27,7 +27,7 @@ SMALL = {"das.enabled": True, "das.fibre_x": [-40.0, 40.0], "das.fibre_y": [3.0,
 
 @pytest.mark.parametrize("theta_deg", [0.0, 35.0])
 def test_plane_wave_strain_rate_is_the_sinc_weighted_derivative(theta_deg):
-    """v = x̂ A cos(ωt − kx); fibre at angle θ to x.
+    """A plane wave v = x̂ A cos(ωt − kx); the fibre at angle θ to x.
 
     Along the fibre x = x_c + s cosθ, the axial strain rate t̂·∂v/∂s = A k cos²θ
     sin(ωt − kx); its mean over s in [−L/2, L/2] is
@@ -213,7 +213,7 @@ def test_site_das_bad_budget_is_one_line_before_work(tmp_path):
 
 @pytest.mark.parametrize("rate", [1000.0, 250.0])
 def test_stream_in_blocks_equals_the_whole_record(rate):
-    """DasStream (live) block by block = DasModel.record of the whole record, noise included."""
+    """The live DasStream block by block = DasModel.record of the whole record, with noise."""
     from railvib_ros.hybrid import Chain
     scn = load(None, dict(SMALL, **{"das.sample_rate": rate, "das.noise_floor": 1e-8}))
     model = das.DasModel(Chain(scn))

@@ -85,6 +85,7 @@ from railvib_ros import stream
 from railvib_ros.msg import GeophoneArray, PassBy, SleeperForces
 from std_msgs.msg import Header
 
+_DIRECT_BYTES = 500e6  # direct responses' transforms above this: the line path (if a line)
 _KEEP_PASS_BYS = 20    # announcements remembered (the transient-local depth is 10)
 _HOLD = 10.0           # s a block may wait for its PassBy (beyond a 3 s DDS heartbeat)
 
@@ -196,8 +197,9 @@ class _GroundModel:
         Receivers on a line parallel to the track (uniform spacing, one y, z = 0) over the
         uniform straight track (:mod:`railvib_ros.line_array`): O(N log N) in receivers
         instead of receivers × sleepers, where it costs less than the direct sum over the
-        loaded sleepers (:func:`~railvib_ros.line_array.cheaper_than_direct`; ``always``:
-        regardless); one per layout, kept like the direct one.
+        loaded sleepers (:func:`~railvib_ros.line_array.cheaper_than_direct`) or the direct
+        responses would take more than :data:`_DIRECT_BYTES` (``always``: regardless); one
+        per layout, kept like the direct one.
         """
         from railvib_ros import line_array
         scn = self.chain.scenario
@@ -213,8 +215,16 @@ class _GroundModel:
             geo = line_array.line_geometry(line, np.asarray(sleeper_x, dtype=float))
             # live, the direct sum touches only the loaded sleepers (about n_bays of them)
             n_act = min(int(scn.track["n_bays"]), np.size(sleeper_x))
-            if geo is None or not (always or line_array.cheaper_than_direct(
-                    geo, len(self.chain.components), n_act)):
+            n_c = len(self.chain.components)
+            # the direct responses' transforms: 16 B × frequencies × sleepers × channels
+            # (100 geophones: 1 GB, and as much again for h), the line kernel's ~1/30 of it
+            from scipy.fft import next_fast_len
+            from railvib_ros.hybrid import IMPULSE_SECONDS
+            n_fft = next_fast_len(int(block_length) + int(round(IMPULSE_SECONDS * fs)) - 1,
+                                  real=True)
+            direct_bytes = 16.0 * (n_fft // 2 + 1) * np.size(sleeper_x) * line.n * n_c
+            if geo is None or not (always or direct_bytes > _DIRECT_BYTES
+                                   or line_array.cheaper_than_direct(geo, n_c, n_act)):
                 return None
             got = self.chain.line_impulse(fs, np.asarray(sleeper_x, dtype=float),
                                           np.asarray(load_offsets, dtype=float), line,
