@@ -211,7 +211,9 @@ def graph(domain_id):
     n = 100
     rec = {"names": [f"g{j:03d}" for j in range(n)],
            "x": [-99.0 + 2.0 * j for j in range(n)], "y": [10.0] * n, "z": [0.0] * n}
-    scn = hybrid.load(None, {f"receivers.{k}": v for k, v in rec.items()})
+    reach = 200.0                  # m: the far receivers to the far end of the track
+    scn = hybrid.load(None, {**{f"receivers.{k}": v for k, v in rec.items()},
+                             "ground.table_max_distance": reach})
     chain = hybrid.Chain(scn)
     n_s = (scn.laps + 1) * scn.track["n_bays"]
     xs = (np.arange(n_s) - (n_s - 1) / 2.0) * scn.track["sleeper_spacing"]
@@ -221,11 +223,14 @@ def graph(domain_id):
     print(f"graph: {n} geophones on a line, line kernel ready in "
           f"{time.perf_counter() - t0:.1f} s; railvib_launch at factor 1, 1 pass-by")
     doc = yaml.safe_load(open(builtin_path("soft_passenger")).read())
-    next(iter(doc.values()))["ros__parameters"]["receivers"] = rec
+    params = next(iter(doc.values()))["ros__parameters"]
+    params["receivers"] = rec
+    params.setdefault("ground", {})["table_max_distance"] = reach
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "line_100.yaml")
         with open(path, "w") as fh:
             yaml.safe_dump(doc, fh, sort_keys=False)
+        os.environ["ROS_DOMAIN_ID"] = str(domain_id)      # the listener's, this process
         env = bench_graph._env(domain_id)
         return bench_graph._report_latency(bench_graph.bench_latency(env, 1, path),
                                            "geophones")
