@@ -252,37 +252,28 @@ class LineConvolver:
 
     def _block(self, fb):
         """Return the linear response (n_fft, n_rec, n_c) to one block of forces (n_b, n_s)."""
-        return self._blocks([fb])[0]
-
-    def _blocks(self, fbs):
-        """Return the linear responses (n_fft, n_rec, n_c) to blocks of forces (n_b, n_s).
-
-        The blocks share each read of the kernel transform (the main cost: the sensor and
-        the analysis stream of a live block cost little more than one).
-        """
         geo = self.geometry
-        n_f, n_k = self.n_fft // 2 + 1, len(fbs)
-        F = np.zeros((n_f, n_k, geo.n_s), dtype=complex)
-        for i, fb in enumerate(fbs):
-            # the time transform of the loaded sleepers only (a train's span: a fifth of
-            # the track in the live stream's blocks); the others are zero
-            active = np.flatnonzero(np.any(fb != 0.0, axis=0))
-            if active.size:
-                lo, hi = int(active[0]), int(active[-1]) + 1
-                F[:, i, lo:hi] = sfft.rfft(fb[:, lo:hi], n=self.n_fft, axis=0)
-        F = sfft.fft(F, n=self._Lq, axis=2, overwrite_x=True)           # (n_f, n_k, L/q)
-        out = np.empty((n_k, self.n_fft, geo.n_rec, self.n_c))
+        # the time transform of the loaded sleepers only (a train's span: a fifth of the
+        # track in the live stream's blocks); the others are zero
+        active = np.flatnonzero(np.any(fb != 0.0, axis=0))
+        F = np.zeros((self.n_fft // 2 + 1, geo.n_s), dtype=complex)
+        if active.size:
+            lo, hi = int(active[0]), int(active[-1]) + 1
+            F[:, lo:hi] = sfft.rfft(fb[:, lo:hi], n=self.n_fft, axis=0)
+        F = sfft.fft(F, n=self._Lq, axis=1, overwrite_x=True)           # (n_f, L/q)
+        out = np.empty((self.n_fft, geo.n_rec, self.n_c))
+        n_f = F.shape[0]
         for c, K in enumerate(self._K):
-            v = np.empty((n_f, n_k, geo.n_rec), dtype=complex)
+            v = np.empty((n_f, geo.n_rec), dtype=complex)
             # in chunks of frequencies: the product's temporaries stay small (25 % less
             # CPU at 1000 channels than whole, bench_das)
             for a in range(0, n_f, _ROWS):
                 b = min(a + _ROWS, n_f)
-                C = (K[a:b, None] * F[a:b, :, None, :]).reshape(b - a, n_k, geo.p, self._Lp)
-                E = C.sum(axis=2)                                       # fold: every p-th
-                v[a:b] = sfft.ifft(E, axis=2, overwrite_x=True)[:, :, :geo.n_rec]
+                C = (K[a:b] * F[a:b, None, :]).reshape(b - a, geo.p, self._Lp)
+                E = C.sum(axis=1)                                       # fold: every p-th
+                v[a:b] = sfft.ifft(E, axis=1, overwrite_x=True)[:, :geo.n_rec]
             v /= geo.p
-            out[:, :, :, c] = np.moveaxis(sfft.irfft(v, n=self.n_fft, axis=0), 1, 0)
+            out[:, :, c] = sfft.irfft(v, n=self.n_fft, axis=0)
         return out
 
     def convolve(self, forces, lead=0):
@@ -381,25 +372,7 @@ class LineBlockConvolver:
         return y[:n_b]
 
     def process_pair(self, block, twin, twin_block):
-        """Return ``(self.process(block), twin.process(twin_block))``, in one pass.
-
-        ``twin`` is a :meth:`twin` of this convolver; the two blocks share each read of
-        the kernel transform (:meth:`LineConvolver._blocks`).
-        """
+        """Return ``(self.process(block), twin.process(twin_block))``."""
         if twin._conv is not self._conv:
             raise ValueError("twin must be a twin() of this convolver (shared responses)")
-        a = np.asarray(block, dtype=float)
-        b = np.asarray(twin_block, dtype=float)
-        if (a.shape != b.shape or a.ndim != 2 or a.shape[1] != self.n_sleepers
-                or a.shape[0] > self.block_length):
-            return self.process(a), twin.process(b)          # raises the usual error
-        n_b = a.shape[0]
-        n_y = n_b + self.n_taps - 1
-        ys = self._conv._blocks([a, b])[:, :n_y].reshape(2, n_y, self.n_receivers)
-        out = []
-        for conv, y in ((self, ys[0]), (twin, ys[1])):
-            y = np.array(y)
-            y[:self.n_taps - 1] += conv._tail
-            conv._tail = y[n_b:].copy()
-            out.append(y[:n_b])
-        return out[0], out[1]
+        return self.process(block), twin.process(twin_block)
