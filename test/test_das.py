@@ -99,12 +99,13 @@ def test_noise_has_the_stated_density_and_is_cut_independent():
 
 
 def test_fibre_fast_path_equals_direct_sum_at_every_tap():
+    """The fibre's line path against the direct sum over the sleepers at each of its taps."""
     from railvib_ros.hybrid import Chain
-    scn = load(None, SMALL)
+    scn = load(None, dict(SMALL, **{"das.fibre_x": [-20.0, 20.0]}))     # 41 taps
     chain = Chain(scn)
     fast = das.DasModel(chain)
     direct = das.DasModel(chain)
-    direct.fibre = das.Fibre([-40.0, 40.0], [3.0, 3.0], 1.0, 10.0)
+    direct.fibre = das.Fibre([-20.0, 20.0], [3.0, 3.0], 1.0, 10.0)
     direct.fibre.__class__ = type("_NoLine", (das.Fibre,), {"line": property(lambda s: None)})
     n_s = 300
     xs = (np.arange(n_s) - (n_s - 1) / 2.0) * 0.6
