@@ -319,3 +319,8 @@ def test_live_das_blocks_equal_the_offline_record(ros_env, tmp_path):
     np.testing.assert_allclose(got[:n], want[:n], rtol=0, atol=1e-6 * peak)
     img = lis.msgs["das/waterfall"][-1]
     assert img.encoding == "mono8" and img.width == n_ch and img.height == 500
+
+
+def test_bench_das_runs_at_toy_size(bench):
+    """bench/bench_das.py --quick (so the benchmark cannot rot): the scaling at 16, 64 channels."""
+    assert bench("bench_das").main(["--quick"]) == 0
