@@ -23,7 +23,8 @@ not enter an axial strain.
 
 A straight fibre parallel to the track (one y, increasing x) with the channel spacing in a
 small-integer ratio to the sleeper spacing takes the line fast path
-(:mod:`railvib_ros.line_array`: O(N log N) in channels); any other fibre the direct sum
+(:mod:`railvib_ros.line_array`: O(N log N) in channels; its kernel products in single
+precision, within ~1e-7 of the peak, as the float32 output is); any other fibre the direct sum
 (memory n_taps × n_sleepers × n_taps-points: a few hundred channels). The interrogator's
 noise is white strain-rate noise of density ``das.noise_floor`` (1/s/√Hz, one-sided),
 seeded by ``das.seed`` per channel block of :data:`NOISE_CHUNK` samples (any cut into blocks
@@ -145,7 +146,7 @@ def memory_bytes(fibre, sleeper_x, fs, table_max_frequency):
     line = fibre.line
     geo = None if line is None else line_array.line_geometry(line, sleeper_x)
     if geo is not None:
-        return (line_array.kernel_bytes(geo, n_taps, OFFLINE_BLOCK * n_taps)
+        return (line_array.kernel_bytes(geo, n_taps, OFFLINE_BLOCK * n_taps, single=True)
                 + 16 * n_fe * geo.n_lags * 2), "line"
     n_pts, n_s = fibre.tap_s.size, np.size(sleeper_x)
     return 2 * n_pts * n_s * (8 * n_taps + 16 * n_fe), "direct"
@@ -313,7 +314,8 @@ class DasModel:
             return self._respond[1]                  # the kernel's transform, once
         lead = self.chain.impulse_lead(self.fs_model)
         if path == "line":
-            conv = line_array.LineConvolver(h, geo, block=OFFLINE_BLOCK * h.shape[0])
+            conv = line_array.LineConvolver(h, geo, block=OFFLINE_BLOCK * h.shape[0],
+                                            single=True)
 
             def respond(forces):
                 return self.strain_from(conv.convolve(forces, lead)[:, :, 0], path)
@@ -393,7 +395,8 @@ class DasStream:
         kept = m._block_conv
         if kept is None or kept[0] is not h or kept[1].block_length < block_length:
             # the kernel's transforms once per layout: each pass-by a twin in zero state
-            kept = m._block_conv = (h, line_array.LineBlockConvolver(h, geo, block_length)
+            kept = m._block_conv = (h, line_array.LineBlockConvolver(h, geo, block_length,
+                                                                     single=True)
                                     if self.path == "line"
                                     else stream.SparseBlockConvolver(h, block_length))
         self.conv = kept[1].twin()

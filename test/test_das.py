@@ -236,7 +236,9 @@ def test_stream_in_blocks_equals_the_whole_record(rate):
     n = min(got.shape[0], (forces.shape[0] - 1 - st.half) // model.k)   # the record's reach
     assert n > 0.75 * whole.shape[0]
     peak = np.max(np.abs(whole))
-    np.testing.assert_allclose(got[:n], whole[:n], rtol=0, atol=1e-9 * peak)
+    # both in single precision (the fibre's kernel products, ~1e-7 of the peak), with
+    # different FFT sizes (blocks of 100 against 8000 samples)
+    np.testing.assert_allclose(got[:n], whole[:n], rtol=0, atol=1e-6 * peak)
     j0, tail = st.flush()
     assert j0 == nxt and tail.shape[0] > 0 and np.all(np.isfinite(tail))
 
