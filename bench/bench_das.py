@@ -3,11 +3,13 @@
 Times, in one run (CPU seconds of this process, and wall):
 
 * ``scaling``: :class:`railvib_ros.line_array.LineConvolver` (offline, time blocks of
-  ``das.OFFLINE_BLOCK`` impulse lengths) for 16 … 4000 channels at 1 m along the default
-  track (300 sleepers at 0.6 m, 4 s impulse responses at 1 kHz), CPU s per s of data;
+  ``das.OFFLINE_BLOCK`` impulse lengths, single precision as the fibre's) for 16 … 4000
+  channels at 1 m along the default track (300 sleepers at 0.6 m, 4 s impulse responses
+  at 1 kHz), CPU s per s of data;
   the ``reference``, :func:`railvib_ros.coupling.convolve_blocks` with the full
   (taps × sleepers × channels) responses (today's path), timed at 16 channels in the same
-  run (both equal to 1e-9), its cost ∝ channels × sleepers extrapolated to the others;
+  run (equal to 1e-6 of the peak), its cost ∝ channels × sleepers extrapolated to the
+  others;
 * ``floor``: the FFT flop count of the method (:meth:`LineConvolver.flops`: 5 N log2 N per
   complex transform, 2.5 N log2 N per real one, plus the products) over the rate this
   machine's scipy FFT reaches on the same transform sizes in the same run: the time the
@@ -85,7 +87,7 @@ def scaling(channels, seconds):
         h = 1e-9 * rng.standard_normal((N_TAPS, geo.n_lags))
         # 4000 channels: blocks of one impulse length (kernel transform 1.3 GB, not 2 GB)
         block = (OFFLINE_BLOCK if n < 4000 else 1) * N_TAPS
-        conv = line_array.LineConvolver(h, geo, block=block)
+        conv = line_array.LineConvolver(h, geo, block=block, single=True)
         if direct_per is None:
             # the direct sum of the same kernel (column (i, j) = lag j·p − i·q + (n_s−1)·q)
             j, i = np.arange(n)[None, :], np.arange(N_S)[:, None]
@@ -97,7 +99,7 @@ def scaling(channels, seconds):
         cpu, wall, out = _timed(lambda: conv.convolve(forces))
         if direct_per is not None and n == channels[0]:
             rel = np.max(np.abs(out[:, :, 0] - ref)) / np.max(np.abs(ref))
-            ok = rel < 1e-9
+            ok = rel < 1e-6                           # single precision (as the fibre)
             print(f"  (fast vs direct at {n} channels: max difference {rel:.1e} of the peak "
                   f"{'EQUAL' if ok else 'DIFFERENT'})")
         del out
@@ -174,7 +176,7 @@ def live(n_blocks):
     for name, n, d in (("geophones", 100, 2.0), ("DAS", 1010, 1.0)):
         geo = line_array.line_geometry(line_array.Line(-0.5 * n * d, d, n, 10.0), xs)
         h = 1e-9 * rng.standard_normal((N_TAPS, geo.n_lags))
-        conv = line_array.LineBlockConvolver(h, geo, 100)
+        conv = line_array.LineBlockConvolver(h, geo, 100, single=(name == "DAS"))
         if name == "geophones":
             hd = h[:, j * geo.p - i * geo.q + (N_S - 1) * geo.q]
             ref = _live_blocks(stream.SparseBlockConvolver(hd, 100), n_blocks, rng)
