@@ -1,0 +1,384 @@
+"""Receivers on a line parallel to the track: the sum over the sleepers as a convolution in x.
+
+On the straight track the sleepers are at x_i = s0 + i·d_s, all with the same load points
+(y = ``load_offsets``). For receivers on a line y = y0 at x_j = x0 + j·d_r, the effective
+sleeper mobility from sleeper i to receiver j
+(:func:`railvib_ros.coupling.direct_sleeper_mobility`, any component) depends only on
+x_j − x_i. When d_r/d_s = p/q (small integers) both grids lie on the fine grid
+g = d_s/q = d_r/p, x_j − x_i = (x0 − s0) + m·g with the lag m = j·p − i·q, and the
+velocity
+
+    v_j[n] = Σ_i Σ_τ h_K[τ, j·p − i·q] F_i[n − τ]
+
+is a two-dimensional convolution (time × fine grid) of the forces, placed on every q-th
+node of the fine grid, with one kernel h_K of n_lags = (n_rec − 1)·p + (n_s − 1)·q + 1
+lags: O(N log N) in receivers and sleepers by FFT over x (:class:`LineConvolver`) instead of
+the n_rec × n_s products of :func:`railvib_ros.coupling.convolve`. Nothing is approximated:
+the same mobility function, the same impulse-response construction
+(:func:`railvib_ros.coupling.impulse_from_mobility`), and a circular x-transform of length
+L ≥ n_lags, which holds every lag without wrap-round (test_line_array checks it against
+the direct sum).
+
+The x-transform on the fine grid costs no more than on the coarse ones: the forces occupy
+every q-th node, so their length-L transform is the length-L/q transform of the sleeper
+forces repeated q times; the receivers are every p-th node, so their values are the
+length-L/p inverse transform of the product folded p times.
+"""
+
+from fractions import Fraction
+
+import numpy as np
+from scipy import fft as sfft
+
+from railvib_ros import coupling
+
+__all__ = ["Line", "find_line", "uniform_grid", "ratio", "LineGeometry", "line_geometry",
+           "kernel_mobility", "LineConvolver", "LineBlockConvolver", "kernel_bytes",
+           "cheaper_than_direct",
+           "MAX_DENOMINATOR"]
+
+MAX_DENOMINATOR = 16
+"""Largest p or q of the spacing ratio d_r/d_s = p/q the fast path takes (cost ∝ p·q)."""
+
+_RTOL = 1e-9
+_ROWS = 128      # frequencies per chunk of the kernel product
+
+
+class Line:
+    """Receivers at x0 + j·spacing, j = 0 … n − 1, all at y (track frame, m)."""
+
+    def __init__(self, x0, spacing, n, y):
+        """Store the line; ``spacing`` > 0, ``n`` >= 1."""
+        self.x0, self.spacing, self.n, self.y = float(x0), float(spacing), int(n), float(y)
+        if not (self.spacing > 0 and self.n >= 1):
+            raise ValueError(f"line spacing = {spacing} m must be > 0 and n = {n} >= 1")
+
+    @property
+    def x(self):
+        """Receiver positions along the track, m."""
+        return self.x0 + self.spacing * np.arange(self.n)
+
+    @property
+    def xy(self):
+        """(n, 2) receiver positions, m."""
+        return np.column_stack([self.x, np.full(self.n, self.y)])
+
+    def __repr__(self):
+        """Return the line's parameters."""
+        return f"Line(x0={self.x0:g}, spacing={self.spacing:g}, n={self.n}, y={self.y:g})"
+
+
+def uniform_grid(x, rtol=_RTOL):
+    """Return ``(x0, spacing)`` if ``x`` (n >= 2) is increasing with a uniform step, else None.
+
+    The tolerance is relative to the step.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    if x.size < 2:
+        return None
+    d = (x[-1] - x[0]) / (x.size - 1)
+    if not d > 0:
+        return None
+    if np.max(np.abs(x - (x[0] + d * np.arange(x.size)))) > rtol * d * max(1, x.size):
+        return None
+    return float(x[0]), float(d)
+
+
+def find_line(receivers_xy, min_receivers=2):
+    """Return the :class:`Line` the receivers form (same y, uniform increasing x), or None."""
+    rxy = np.atleast_2d(np.asarray(receivers_xy, dtype=float))
+    if rxy.shape[0] < max(2, min_receivers) or rxy.shape[1] not in (2, 3):
+        return None
+    if rxy.shape[1] == 3 and np.any(rxy[:, 2] != 0.0):
+        return None
+    if np.ptp(rxy[:, 1]) > _RTOL * max(1.0, abs(rxy[0, 1])):
+        return None
+    grid = uniform_grid(rxy[:, 0])
+    if grid is None:
+        return None
+    return Line(grid[0], grid[1], rxy.shape[0], rxy[0, 1])
+
+
+def ratio(d_r, d_s, max_denominator=MAX_DENOMINATOR, rtol=_RTOL):
+    """Return ``(p, q)`` with d_r/d_s = p/q in lowest terms (p, q <= max), or None."""
+    fr = Fraction(float(d_r) / float(d_s)).limit_denominator(max_denominator)
+    p, q = fr.numerator, fr.denominator
+    if p < 1 or p > max_denominator:
+        return None
+    if abs(p * d_s - q * d_r) > rtol * q * d_r:
+        return None
+    return p, q
+
+
+class LineGeometry:
+    """The lags of a line of receivers against a uniform straight track.
+
+    Attributes: ``p``, ``q`` (d_r = p·g, d_s = q·g), ``g`` (m), ``n_rec``, ``n_s``,
+    ``m_min`` = −(n_s − 1)·q, ``n_lags``, ``lag_x`` (n_lags,) m: receiver x minus sleeper x
+    of each lag, and ``kernel_sleeper_x``: the sleeper positions that put those offsets
+    from a receiver at (line.x0, line.y).
+    """
+
+    def __init__(self, line, s0, d_s, n_s, p, q):
+        """Lay out the lags (see :func:`line_geometry`)."""
+        self.line, self.s0, self.d_s, self.n_s = line, float(s0), float(d_s), int(n_s)
+        self.p, self.q = int(p), int(q)
+        self.g = self.d_s / self.q
+        self.n_rec = line.n
+        self.m_min = -(self.n_s - 1) * self.q
+        self.n_lags = (self.n_rec - 1) * self.p + (self.n_s - 1) * self.q + 1
+        m = self.m_min + np.arange(self.n_lags)
+        self.lag_x = (line.x0 - self.s0) + m * self.g
+        self.kernel_sleeper_x = self.s0 - m * self.g
+
+
+def line_geometry(line, sleeper_x, max_denominator=MAX_DENOMINATOR):
+    """Return the :class:`LineGeometry` of ``line`` against ``sleeper_x``, or None.
+
+    None when the sleepers are not uniform or the spacings are not in a ratio p/q with
+    p, q <= ``max_denominator`` (such receivers keep the direct sum).
+    """
+    grid = uniform_grid(sleeper_x)
+    if grid is None:
+        return None
+    if line.n == 1:
+        pq = (1, 1)
+    else:
+        pq = ratio(line.spacing, grid[1], max_denominator)
+    if pq is None:
+        return None
+    return LineGeometry(line, grid[0], grid[1], np.size(sleeper_x), *pq)
+
+
+def kernel_mobility(mobility, geometry, load_offsets, n_f, component="z"):
+    """Return the effective sleeper mobility of every lag, (n_f, 1, n_lags) m/(s·N).
+
+    :func:`railvib_ros.coupling.direct_sleeper_mobility` (same ``mobility`` callable, same
+    component conventions) for one receiver at (x0, y) and pseudo-sleepers at
+    ``geometry.kernel_sleeper_x``: the mobility of lag m is that of every sleeper-receiver
+    pair with j·p − i·q = m. Pass it to :func:`railvib_ros.coupling.impulse_from_mobility`
+    for h_K (n_taps, n_lags, 1).
+    """
+    line = geometry.line
+    return coupling.direct_sleeper_mobility(mobility, geometry.kernel_sleeper_x, load_offsets,
+                                            [(line.x0, line.y)], n_f, component)
+
+
+def _fast_lengths(geometry):
+    """Return (M, L): L = p·q·M >= n_lags, M a fast FFT length."""
+    pq = geometry.p * geometry.q
+    m = sfft.next_fast_len(-(-geometry.n_lags // pq))
+    return m, pq * m
+
+
+def kernel_bytes(geometry, n_taps, block=None, single=False):
+    """Return the bytes the kernel transform of :class:`LineConvolver` takes (per component)."""
+    block = max(n_taps, 2048) if block is None else int(block)
+    n_fft = sfft.next_fast_len(block + n_taps - 1, real=True)
+    return (8 if single else 16) * (n_fft // 2 + 1) * _fast_lengths(geometry)[1]
+
+
+def cheaper_than_direct(geometry, n_c, n_active):
+    """Return True if a block by the line path costs fewer flops than the direct sum.
+
+    Per frequency of a block: the line path's x-transforms, products and fold (the time
+    transforms are common to both) against the direct sum's complex multiply-add per
+    loaded sleeper (``n_active``: the live stream's blocks load only the train's span)
+    and channel. For the 1000-channel fibre the line path is 3.5× cheaper; for a few
+    geophones, or tens of them at 0.6 m, the direct one (bench_das).
+    """
+    def cfft(n):
+        return 5.0 * n * np.log2(max(n, 2))
+    _, L = _fast_lengths(geometry)
+    line = cfft(L // geometry.q) + n_c * (cfft(L // geometry.p) + 8.0 * L)
+    return line < 8.0 * n_active * geometry.n_rec * n_c
+
+
+class LineConvolver:
+    """v[n, j] = Σ_i Σ_τ h_K[τ, j·p − i·q − m_min] F_i[n + lead − τ] by FFT in time and x.
+
+    Equal to :func:`railvib_ros.coupling.convolve` (``forces``, h, ``lead``) for the h
+    whose column (i, j) is h_K's lag j·p − i·q (to rounding), in O(n_t·L log L) with
+    L ≈ n_lags instead of O(n_t·n_s·n_rec): overlap-add in time over blocks of ``block``
+    samples (FFT size N ≥ block + n_taps − 1), one x-transform of length L per frequency.
+
+    Parameters
+    ----------
+    h : (n_taps, n_lags) or (n_taps, n_lags, n_c) m/(s·N) per sample
+        The kernel impulse responses (:func:`kernel_mobility` →
+        :func:`railvib_ros.coupling.impulse_from_mobility`), one per component.
+    geometry : LineGeometry
+    block : int or None
+        Samples per time block (default max(n_taps, 2048)). Memory: the kernel transform,
+        :func:`kernel_bytes` per component.
+    workers : int
+        Time blocks computed at once, on as many threads (:meth:`convolve`).
+    single : bool
+        Keep the kernel transform and do the products in single precision (complex64):
+        half the memory and its traffic, 2.2× less CPU at 1000 channels; the result
+        within ~1e-7 of the peak (the DAS fibre, whose output is float32, uses it).
+    """
+
+    def __init__(self, h, geometry, block=None, workers=2, single=False):
+        """Transform the kernel once (time: rfft of size N; x: fft of size L)."""
+        self.workers = max(1, int(workers))
+        self.dtype = np.complex64 if single else np.complex128
+        h = np.asarray(h, dtype=float)
+        if h.ndim == 2:
+            h = h[:, :, None]
+        if h.ndim != 3 or h.shape[1] != geometry.n_lags:
+            raise ValueError(f"h must have shape (n_taps, {geometry.n_lags}, n_c), got "
+                             f"{h.shape}")
+        self.geometry = geo = geometry
+        self.n_taps, _, self.n_c = h.shape
+        self.block = max(self.n_taps, 2048) if block is None else int(block)
+        if self.block < 1:
+            raise ValueError(f"block = {block} samples must be >= 1")
+        self.n_fft = sfft.next_fast_len(self.block + self.n_taps - 1, real=True)
+        self.M, self.L = _fast_lengths(geo)
+        p, q = geo.p, geo.q
+        # receiver j is fine-grid output b = j·p + (n_s − 1)·q: that shift as a phase
+        b0 = (geo.n_s - 1) * q
+        phase = np.exp(2j * np.pi * np.arange(self.L) * b0 / self.L)
+        self._K = []
+        n_f, n_lags = self.n_fft // 2 + 1, geo.n_lags
+        chunk = 256
+        for c in range(self.n_c):
+            # in place in the one (n_f, L) array, in chunks: the peak memory is h and K
+            # (transformed in double precision, stored in self.dtype)
+            k = np.zeros((n_f, self.L), dtype=self.dtype)
+            for a in range(0, n_lags, chunk):
+                b = min(a + chunk, n_lags)
+                k[:, a:b] = sfft.rfft(h[:, a:b, c], n=self.n_fft, axis=0)
+            for a in range(0, n_f, chunk):
+                k[a:a + chunk] = sfft.fft(k[a:a + chunk].astype(complex), axis=1) * phase
+            # (n_f, q, L/q): the sleeper transform (length L/q) broadcasts over q
+            self._K.append(k.reshape(n_f, q, self.L // q))
+        self._Lq, self._Lp = self.L // q, self.L // p
+
+    def _block(self, fb):
+        """Return the linear response (n_fft, n_rec, n_c) to one block of forces (n_b, n_s)."""
+        geo = self.geometry
+        # the time transform of the loaded sleepers only (a train's span: a fifth of the
+        # track in the live stream's blocks); the others are zero
+        active = np.flatnonzero(np.any(fb != 0.0, axis=0))
+        F = np.zeros((self.n_fft // 2 + 1, geo.n_s), dtype=complex)
+        if active.size:
+            lo, hi = int(active[0]), int(active[-1]) + 1
+            F[:, lo:hi] = sfft.rfft(fb[:, lo:hi], n=self.n_fft, axis=0)
+        F = sfft.fft(F, n=self._Lq, axis=1, overwrite_x=True).astype(self.dtype, copy=False)
+        out = np.empty((self.n_fft, geo.n_rec, self.n_c))
+        n_f = F.shape[0]
+        for c, K in enumerate(self._K):
+            v = np.empty((n_f, geo.n_rec), dtype=self.dtype)
+            # in chunks of frequencies: the product's temporaries stay small (25 % less
+            # CPU at 1000 channels than whole, bench_das)
+            for a in range(0, n_f, _ROWS):
+                b = min(a + _ROWS, n_f)
+                C = (K[a:b] * F[a:b, None, :]).reshape(b - a, geo.p, self._Lp)
+                E = C.sum(axis=1)                                       # fold: every p-th
+                v[a:b] = sfft.ifft(E, axis=1, overwrite_x=True)[:, :geo.n_rec]
+            v /= geo.p
+            out[:, :, c] = sfft.irfft(v.astype(complex, copy=False), n=self.n_fft, axis=0)
+        return out
+
+    def convolve(self, forces, lead=0):
+        """Return v (n_t, n_rec, n_c) m/s for forces (n_t, n_s) N (record length, as convolve)."""
+        forces = np.asarray(forces, dtype=float)
+        geo = self.geometry
+        if forces.ndim != 2 or forces.shape[1] != geo.n_s:
+            raise ValueError(f"forces must have shape (n_t, {geo.n_s}), got {forces.shape}")
+        lead = int(lead)
+        if not 0 <= lead < self.n_taps:
+            raise ValueError(f"lead = {lead} must be in [0, n_taps = {self.n_taps})")
+        n_t = forces.shape[0]
+        out = np.zeros((lead + n_t + self.n_fft, geo.n_rec, self.n_c))
+        starts = [a for a in range(0, n_t, self.block) if np.any(forces[a:a + self.block])]
+        # two blocks at a time on two threads (the FFTs and products release the GIL);
+        # the sum in block order, so the result does not depend on the threads
+        from railvib_ros import _parallel
+        for i in range(0, len(starts), self.workers):
+            group = starts[i:i + self.workers]
+            parts = _parallel.thread_map(lambda a: self._block(forces[a:a + self.block]),
+                                         group, self.workers)
+            for a, part in zip(group, parts):
+                out[a:a + self.n_fft] += part
+        return out[lead:lead + n_t]
+
+    def flops(self, n_t):
+        """Return the FFT flop count (5 N log2 N per complex transform) for n_t samples."""
+        n_b = -(-int(n_t) // self.block)
+        n_f = self.n_fft // 2 + 1
+        geo = self.geometry
+
+        def cfft(n):
+            return 5.0 * n * np.log2(max(n, 2))
+        per = (2.5 * self.n_fft * np.log2(self.n_fft) * (geo.n_s + geo.n_rec * self.n_c)
+               + n_f * (cfft(self._Lq) + self.n_c * cfft(self._Lp))
+               + n_f * self.L * self.n_c * 8.0)                        # products and fold
+        return n_b * per
+
+
+class LineBlockConvolver:
+    """Causal block convolution of the live stream by the line fast path.
+
+    The interface of :class:`railvib_ros.stream.SparseBlockConvolver` (``process``,
+    ``process_pair``, ``twin``, ``reset``; output (n_b, n_rec·n_c), channel j·n_c + c),
+    computed by :class:`LineConvolver`'s transforms for blocks of up to ``block_length``
+    samples: the same result as :meth:`LineConvolver.convolve` of the whole record (its
+    ``lead`` = 0; the stream's lead is the :class:`railvib_ros.stream.LeadAligner`'s).
+
+    Parameters
+    ----------
+    h, geometry :
+        As :class:`LineConvolver`.
+    block_length : int
+        Largest block that :meth:`process` will be given, samples.
+    """
+
+    def __init__(self, h, geometry, block_length, single=False):
+        """Transform the kernel for blocks of up to ``block_length`` samples."""
+        self.block_length = int(block_length)
+        if self.block_length < 1:
+            raise ValueError(f"block_length = {block_length} must be >= 1")
+        self._conv = LineConvolver(h, geometry, block=self.block_length, single=single)
+        self.n_taps = self._conv.n_taps
+        self.n_sleepers = geometry.n_s
+        self.n_receivers = geometry.n_rec * self._conv.n_c
+        self.reset()
+
+    def twin(self):
+        """Return a second convolver of the same transforms (shared), in zero state."""
+        import copy
+        other = copy.copy(self)
+        other.reset()
+        return other
+
+    def reset(self):
+        """Forget the past: the next block starts from zero state."""
+        self._tail = np.zeros((self.n_taps - 1, self.n_receivers))
+
+    def process(self, block):
+        """Convolve the next ``n_b`` samples (n_b, n_s) N; return (n_b, n_rec·n_c) m/s."""
+        block = np.asarray(block, dtype=float)
+        if block.ndim != 2 or block.shape[1] != self.n_sleepers:
+            raise ValueError(f"block must have shape (n_b, {self.n_sleepers}), "
+                             f"got {block.shape}")
+        n_b = block.shape[0]
+        if n_b > self.block_length:
+            raise ValueError(f"block of {n_b} samples exceeds block_length = "
+                             f"{self.block_length}")
+        n_y = n_b + self.n_taps - 1
+        if np.any(block):
+            y = self._conv._block(block)[:n_y].reshape(n_y, self.n_receivers)
+        else:
+            y = np.zeros((n_y, self.n_receivers))
+        y[:self.n_taps - 1] += self._tail
+        self._tail = y[n_b:].copy()
+        return y[:n_b]
+
+    def process_pair(self, block, twin, twin_block):
+        """Return ``(self.process(block), twin.process(twin_block))``."""
+        if twin._conv is not self._conv:
+            raise ValueError("twin must be a twin() of this convolver (shared responses)")
+        return self.process(block), twin.process(twin_block)
