@@ -17,4 +17,15 @@ string[] receiver_names    # (n_channels,)
 int32[] counts             # (n_samples * n_channels,) row-major (samples, channels)
 uint8[] valid              # (n_samples * n_channels,) 0 = sample missing (dropout)
 uint8[] clipped            # (n_samples * n_channels,) 1 = ADC at full scale
+# The recorder's clock at the block's first sample (what it knows of its own timing, as
+# miniSEED's "clock locked" flag and blockette 1001's timing quality): CLOCK_UNKNOWN (the
+# default: a publisher that does not say), CLOCK_LOCKED, or CLOCK_UNLOCKED while a clock
+# fault acts (its GPS lost: the stamps may be off); timing_quality 0 ... 100 %
+# (railvib_ros.io.seismo.timing_quality of the clock's error; 100 locked), read only when
+# clock_state is not CLOCK_UNKNOWN.
+uint8 CLOCK_UNKNOWN=0
+uint8 CLOCK_LOCKED=1
+uint8 CLOCK_UNLOCKED=2
+uint8 clock_state
+uint8 timing_quality
 string mac                 # graph integrity: hex HMAC-SHA256 with the launch's key over topic, type and this message with mac = "" (docs/security.md); "" = untagged (no key)

@@ -312,7 +312,11 @@ def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_p
     """railvib_record --mseed: the live counts as miniSEED + StationXML, read by ObsPy.
 
     The traces hold the samples of railvib_site (dropout = a gap), the StationXML the same
-    overall sensitivity, and the start time is the recorder's stamp.
+    overall sensitivity, and the start time is the recorder's stamp. The clock jump (S01,
+    +0.25 s over [3, 4) s) is in the recorder's flags (get_flags): the run cut where the
+    instruments node's blocks turn unlocked and locked again, the records of the unlocked
+    trace (stamped 0.25 s ahead) without "clock locked" and of timing quality 0, every other
+    record of the site locked, quality 100.
     """
     obspy = pytest.importorskip("obspy")
     import time
@@ -354,7 +358,10 @@ def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_p
         n_runs = len(trs)
         got = np.concatenate([tr.data for tr in trs.sort(["starttime"])])
         np.testing.assert_array_equal(got, ref.digitised.counts[ref.valid[:, c], c])
-        assert n_runs == (2 if c == 0 else 1)   # the dropout on geophone_00m
+        # the dropout on geophone_00m; the clock jump's own trace on geophone_08m
+        assert n_runs == {0: 2, 1: 3}.get(c, 1)
+        _check_clock_flags(out / "data.mseed", ch.seed_id, trs if c == 1 else None,
+                           tmp_path)
         resp = inv.select(station=ch.station)[0][0][0].response
         assert abs(resp.instrument_sensitivity.value / ch.response.sensitivity - 1) < 1e-9
         # and evalresp of the live StationXML = the offline chain (0.01 dB, 1-400 Hz)
@@ -362,3 +369,35 @@ def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_p
         ev = resp.get_evalresp_response_for_frequencies(f, output="VEL")
         np.testing.assert_allclose(20 * np.log10(np.abs(ev)),
                                    20 * np.log10(np.abs(ch.response.response(f))), atol=0.01)
+
+
+def _check_clock_flags(path, seed_id, trs, tmp_path):
+    """Each record of ``seed_id`` in ``path``: unlocked, quality 0, iff in the jump's trace.
+
+    ``trs``: the channel's traces sorted by start time (the middle one the clock jump's),
+    or None for a channel without a clock fault. The records of a channel are in the order
+    of its traces (write_live writes run after run): the count of samples before a record
+    tells its trace.
+    """
+    import obspy
+    from obspy.io.mseed.util import get_flags
+    _, sta, _, cha = seed_id.split(".")
+    data = Path(path).read_bytes()
+    window = (0, 0)
+    if trs is not None:
+        assert abs(trs[1].stats.starttime - trs[0].stats.endtime - 0.25) < 0.01, trs
+        window = (trs[0].stats.npts, trs[0].stats.npts + trs[1].stats.npts)
+    done = n_unlocked = 0
+    for off in range(0, len(data), 4096):
+        rec = data[off:off + 4096]
+        if rec[8:13].decode().strip() != sta or rec[15:18].decode() != cha:
+            continue
+        one = tmp_path / "record.mseed"
+        one.write_bytes(rec)
+        unlocked = window[0] <= done < window[1]
+        n_unlocked += unlocked
+        f = get_flags(str(one))
+        assert f["io_and_clock_flags_counts"]["clock_locked"] == (0 if unlocked else 1), done
+        assert f["timing_quality"]["min"] == (0 if unlocked else 100), done
+        done += obspy.read(str(one))[0].stats.npts
+    assert (n_unlocked > 0) == (trs is not None)

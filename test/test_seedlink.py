@@ -659,3 +659,41 @@ def test_malformed_blocks_are_named_before_packing():
     packer.feed(good)
     with pytest.raises(ValueError, match="a repeat or out of order"):
         packer.feed(good)
+
+
+def test_packed_records_carry_the_clock_state_of_their_blocks(tmp_path):
+    """The packer's records: "clock locked" and timing quality as the blocks tell them.
+
+    Six blocks of one channel: locked, then unlocked for two (a clock jump of 10 s ahead:
+    quality 0), then locked; two blocks that do not say (CLOCK_UNKNOWN) at the end. Read
+    back by obspy.io.mseed.util.get_flags record by record: locked with quality 100 in the
+    locked runs, unlocked with quality 0 in the unlocked one (starting at its first block's
+    stamp: the jump's step is there), neither flag nor blockette 1001 where unknown.
+    """
+    from obspy.io.mseed.util import get_flags
+    rng = np.random.default_rng(8)
+    state = [1, 2, 2, 1, 0, 0]
+    step = [0.0, 10.0, 10.0, 0.0, 0.0, 0.0]
+    packer = sl.RecordPacker()
+    recs = []
+    for k in range(6):
+        msg, _, _ = _block(k, ["RV.S01..HHZ"], rng)
+        t = T0 + k * N / FS + step[k]
+        msg.header.stamp = types.SimpleNamespace(sec=int(t), nanosec=int(round((t % 1) * 1e9)))
+        msg.clock_state, msg.timing_quality = state[k], 0 if step[k] else 100
+        recs += packer.feed(msg)
+    recs += packer.flush(everything=True)
+    seen = []
+    for r in recs:
+        p = tmp_path / "r.mseed"
+        p.write_bytes(r.data)
+        f = get_flags(str(p))
+        t = r.start - T0
+        want = "unlocked" if t > 10.05 else "locked" if t < 0.35 else "unknown"
+        assert 10.05 < t < 10.3 or t < 0.6, t
+        assert f["io_and_clock_flags_counts"]["clock_locked"] == (want == "locked"), t
+        tq = f["timing_quality"]
+        assert tq.get("min") == {"locked": 100, "unlocked": 0}.get(want), (t, tq)
+        seen.append(want)
+    assert set(seen) == {"locked", "unlocked", "unknown"}
+    assert min(r.start for r in recs if r.start - T0 > 10.05) - T0 == pytest.approx(10.1, abs=1e-6)

@@ -520,7 +520,8 @@ def test_live_recording_flags_clipping_and_dropouts(tmp_path):
 
     Three blocks of 5000 samples of two channels; channel HHZ delivers nothing in the second
     (a dropout), channel HHN clips in the third: HHZ's records either side of its gap carry
-    missing/padded data, HHN's last records saturation; no clock flag (SensorRaw has none).
+    missing/padded data, HHN's last records saturation; no clock flag (the blocks leave
+    ``clock_state`` CLOCK_UNKNOWN, the default: nothing known, nothing written).
     """
     pytest.importorskip("rclpy")
     from obspy.io.mseed.util import get_flags
@@ -573,6 +574,67 @@ def test_live_recording_flags_clipping_and_dropouts(tmp_path):
     assert n["data_quality_flags_counts"]["missing_padded_data"] == 0
     assert 0 < n["data_quality_flags_counts"]["amplifier_saturation"] < n["record_count"]
     assert z["io_and_clock_flags_counts"]["clock_locked"] == 0
+
+
+def test_live_recording_flags_the_clock_as_sensorraw_tells(tmp_path):
+    """write_live: "clock locked" and the timing quality of each block's clock state.
+
+    Four blocks of 2 s of one channel, the recorder's clock locked, then unlocked for two
+    blocks 0.25 s ahead (a clock jump: timing quality 0, given by the publisher), then
+    locked again: three traces (a trace has one clock state), the second starting at its
+    block's stamp; each record read back alone by get_flags is "clock locked" exactly
+    when it lies outside the unlocked blocks, and its blockette 1001 carries its block's
+    quality.
+    """
+    pytest.importorskip("rclpy")
+    from obspy.io.mseed.util import get_flags
+    from railvib_ros.io import seismo
+    from railvib_ros.msg import ChannelResponse, SensorInfo, SensorRaw
+    t0, n, fs = 1767225600, 2000, 1000.0
+    state = [SensorRaw.CLOCK_LOCKED, SensorRaw.CLOCK_UNLOCKED, SensorRaw.CLOCK_UNLOCKED,
+             SensorRaw.CLOCK_LOCKED]
+    step = [0.0, 0.25, 0.25, 0.0]
+    rng = np.random.default_rng(2)
+    raw = []
+    for k in range(4):
+        m = SensorRaw()
+        stamp = t0 + 2 * k + step[k]
+        m.header.stamp.sec = int(stamp)
+        m.header.stamp.nanosec = int(round((stamp - int(stamp)) * 1e9))
+        m.sequence, m.first_sample, m.n_samples, m.sample_rate = k, n * k, n, fs
+        m.channel_ids, m.receiver_names = ["RV.S01..HHZ"], ["a"]
+        m.counts = rng.integers(-1000, 1000, size=n).astype(np.int32).tolist()
+        m.valid = bytes([1]) * n
+        m.clipped = bytes(n)
+        m.clock_state, m.timing_quality = state[k], (0 if step[k] else 100)
+        raw.append(m)
+    info = SensorInfo()
+    info.header.stamp.sec = t0
+    r = ChannelResponse()
+    r.channel_id, r.receiver_name, r.sensor = "RV.S01..HHZ", "a", "ideal"
+    r.normalization_factor, r.normalization_frequency = 1.0, 1.0
+    r.sensor_gain, r.digitiser_gain, r.decimation_factor = 1.0, 1.0, 1
+    r.sample_rate, r.sensitivity, r.sensitivity_frequency = fs, 1.0, 1.0
+    info.channels.append(r)
+    seismo.write_live(tmp_path / "live", info, raw)
+    path = tmp_path / "live" / "data.mseed"
+    st = obspy.read(str(path))
+    assert [tr.stats.npts for tr in st] == [n, 2 * n, n]
+    # the stamps to the µs miniSEED keeps
+    np.testing.assert_allclose([tr.stats.starttime.timestamp - t0 for tr in st],
+                               [0.0, 2.25, 6.0], atol=2e-6)
+    data = path.read_bytes()
+    seen, done = set(), 0            # records in the order of the traces: samples so far
+    for off in range(0, len(data), 4096):
+        one = tmp_path / "one.mseed"
+        one.write_bytes(data[off:off + 4096])
+        unlocked = n <= done < 3 * n
+        f = get_flags(str(one))
+        assert f["io_and_clock_flags_counts"]["clock_locked"] == (0 if unlocked else 1), done
+        assert f["timing_quality"]["min"] == (0 if unlocked else 100), done
+        done += obspy.read(str(one))[0].stats.npts
+        seen.add(unlocked)
+    assert seen == {True, False}
 
 
 def test_clipping_sets_the_saturation_flags(tmp_path):

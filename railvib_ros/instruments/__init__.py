@@ -37,7 +37,7 @@ from .digitiser import (FIR_ATTENUATION, FIR_PASS, FIR_STOP, SUPPORTED_RATES, Ch
                         Digitised, Digitiser, DigitiserStream, decimation_fir)
 from .faults import (ADC_DYNAMIC_RANGE, FAULT_KINDS, FAULT_UNITS, CountFaults, Fault,
                      adc_noise_counts, apply_count_faults, apply_ground_faults,
-                     apply_volt_faults, clock_steps)
+                     apply_volt_faults, clock_steps, clock_unlocked)
 from .health import CLIP_HOLD, ChannelHealth, ChannelStatus
 from .noise import NOISE_FRAME, SITE_NOISE, NoiseSource, noise_from_psd, site_noise_psd
 from .response import (FIRStage, GainStage, PolesZerosStage, Response, cosine_taper,
@@ -54,5 +54,5 @@ __all__ = [
     "CountFaults", "correction_sos", "G_N", "NOISE_FRAME", "FIR_PASS", "FIR_STOP",
     "FIR_ATTENUATION", "ChannelHealth", "ChannelStatus", "CLIP_HOLD", "remove_response",
     "cosine_taper", "frequency_taper", "ADC_DYNAMIC_RANGE", "FAULT_UNITS", "adc_noise_counts",
-    "clock_steps",
+    "clock_steps", "clock_unlocked",
 ]

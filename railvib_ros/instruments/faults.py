@@ -26,7 +26,8 @@ import numpy as np
 from .._checks import check_range
 
 __all__ = ["FAULT_KINDS", "FAULT_UNITS", "ADC_DYNAMIC_RANGE", "Fault", "adc_noise_counts",
-           "apply_ground_faults", "apply_volt_faults", "clock_steps", "CountFaults",
+           "apply_ground_faults", "apply_volt_faults", "clock_steps", "clock_unlocked",
+           "CountFaults",
            "apply_count_faults"]
 
 
@@ -196,6 +197,20 @@ def clock_steps(faults, true_times, channel):
     for ft in faults:
         if ft.stage == "clock" and ft.channel == channel:
             out[ft.mask(t)] += ft.amplitude
+    return out
+
+
+def clock_unlocked(faults, true_times, channel):
+    """Return (n,) bool: whether a clock fault acts on ``channel`` at ``true_times`` (s).
+
+    What the recorder knows of its clock: unlocked (its GPS lost) while a ``clock_jump``
+    acts, whatever its amplitude; miniSEED's "clock locked" flag is the complement.
+    """
+    t = np.asarray(true_times, dtype=float)
+    out = np.zeros(t.shape, dtype=bool)
+    for ft in faults:
+        if ft.stage == "clock" and ft.channel == channel:
+            out |= ft.mask(t)
     return out
 
 

@@ -128,10 +128,11 @@ class Record:
 class _Run:
     """The samples of a channel not yet in a full record (one contiguous run)."""
 
-    __slots__ = ("t0", "offset", "chunks", "n", "next_index", "waiting_since")
+    __slots__ = ("t0", "offset", "chunks", "n", "next_index", "waiting_since", "clock")
 
-    def __init__(self, t0, index, now):
+    def __init__(self, t0, index, now, clock=(0, 0)):
         self.t0 = t0                 # time of the run's first sample
+        self.clock = clock           # its blocks' (clock_state, timing_quality)
         self.offset = 0              # samples of the run already in records
         self.chunks = []
         self.n = 0
@@ -151,7 +152,10 @@ class RecordPacker:
 
     :meth:`feed` takes a block and returns the records completed; :meth:`flush` returns
     the partial records of runs that waited too long (all with ``everything=True``). A
-    block that goes back in a channel's stream (a repeat) is refused (ValueError).
+    block that goes back in a channel's stream (a repeat) is refused (ValueError). A run
+    ends where the blocks' clock state changes (as :func:`railvib_ros.io.seismo.write_live`
+    cuts its traces); its records carry "clock locked" and blockette 1001's timing quality
+    where the blocks tell them (SensorRaw ``clock_state``, ``timing_quality``).
     """
 
     def __init__(self, flush_after=1.0, clock=time.monotonic):
@@ -178,6 +182,7 @@ class RecordPacker:
                 raise ValueError(f"{sid}: block of samples {first}.. after "
                                  f"{self.expected[sid]}: a repeat or out of order")
         t_block = block_start(msg)
+        clock = (int(getattr(msg, "clock_state", 0)), int(getattr(msg, "timing_quality", 0)))
         now = self.clock()
         out = []
         for c, sid in enumerate(ids):
@@ -187,11 +192,11 @@ class RecordPacker:
             self.rates[sid] = fs
             for a, b in _runs(valid[:, c]):
                 run = self.runs.get(sid)
-                if run is not None and run.next_index != first + a:
-                    out += self._close(sid)      # a gap: the run ends
+                if run is not None and (run.next_index != first + a or run.clock != clock):
+                    out += self._close(sid)      # a gap or the clock's state: the run ends
                     run = None
                 if run is None:
-                    run = self.runs[sid] = _Run(t_block + a / fs, first + a, now)
+                    run = self.runs[sid] = _Run(t_block + a / fs, first + a, now, clock)
                 if run.n == 0:
                     run.waiting_since = now
                 run.chunks.append(counts[a:b, c])
@@ -223,8 +228,14 @@ class RecordPacker:
         from railvib_ros.io.seismo import live_trace
         fs = self.rates[sid]
         data = np.concatenate(run.chunks) if len(run.chunks) > 1 else run.chunks[0]
-        raw = _mseed(live_trace(sid, data, fs, run.t0 + run.offset / fs), "STEIM2")
+        tr = live_trace(sid, data, fs, run.t0 + run.offset / fs)
+        if run.clock[0]:
+            from obspy.core import AttribDict
+            tr.stats.mseed = AttribDict(blkt1001=AttribDict(timing_quality=run.clock[1]))
+        raw = _mseed(tr, "STEIM2")
         recs = [raw[i:i + RECLEN] for i in range(0, len(raw), RECLEN)]
+        if run.clock[0] == 1:        # SensorRaw.CLOCK_LOCKED: the fixed header's bit 5
+            recs = [r[:37] + bytes([r[37] | 0x20]) + r[38:] for r in recs]
         sizes = [int.from_bytes(r[30:32], "big") for r in recs]
         keep = 0 if final else sizes[-1]
         if not final and len(recs) < 2:

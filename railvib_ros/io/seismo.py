@@ -47,7 +47,9 @@ data present* on the records either side of a dropout; *clock locked* on every r
 those while a clock fault (``clock_jump``) acts; blockette 1001's *timing quality* per trace
 (:func:`timing_quality`: 100 while locked). A constant clock offset or drift
 (``digitiser.clock_offset``, ``drift_ppm``) is an error the recorder does not know of: it
-leaves the flags alone (a monitor has to find it).
+leaves the flags alone (a monitor has to find it). A live recording (:func:`write_live`,
+``railvib_record --mseed``) carries the same flags, from what each SensorRaw block tells
+(``valid``, ``clipped``, ``clock_state``, ``timing_quality``).
 """
 
 from __future__ import annotations
@@ -185,8 +187,12 @@ def write_live(out_dir, infos, raw):
         are placed by their ``first_sample``; a trace per contiguous run of delivered
         samples, starting at the recorder's stamp of its block plus its offset in the block.
         The quality flags the blocks tell (:func:`data_flags`): saturation where
-        ``clipped``, missing/padded data either side of a run; the clock's state is not
-        in SensorRaw, so no "clock locked" flag.
+        ``clipped``, missing/padded data either side of a run; "clock locked" and
+        blockette 1001's timing quality from each block's ``clock_state`` and
+        ``timing_quality`` (none where ``CLOCK_UNKNOWN``). A run is cut where the clock's
+        state or quality changes from one block to the next (a trace has one, as
+        :func:`data_stream`'s), the new trace starting at its block's stamp (a clock jump's
+        step is there).
     """
     require_obspy()
     from obspy import Stream, UTCDateTime
@@ -206,6 +212,7 @@ def write_live(out_dir, infos, raw):
         valid = np.zeros((total, n_ch), dtype=bool)
         clipped = np.zeros((total, n_ch), dtype=bool)
         t_first = np.full(total, np.nan)
+        clock = np.zeros((total, 2), dtype=np.int64)       # (clock_state, timing_quality)
         for m in msgs:
             a, n = m.first_sample, m.n_samples
             counts[a:a + n] = np.asarray(m.counts, dtype=np.int32).reshape(n, n_ch)
@@ -215,14 +222,16 @@ def write_live(out_dir, infos, raw):
                 clipped[a:a + n] = np.frombuffer(bytes(m.clipped), dtype=np.uint8).reshape(
                     n, n_ch).astype(bool)
             t_first[a:a + n] = block_start(m) + np.arange(n) / fs
+            clock[a:a + n] = (int(getattr(m, "clock_state", 0)),
+                              int(getattr(m, "timing_quality", 0)))
+        cut = np.flatnonzero(np.any(np.diff(clock, axis=0) != 0, axis=1)) + 1
         for c, sid in enumerate(ids):
-            for a, b in _runs(valid[:, c]):
-                tr = live_trace(sid, counts[a:b, c], fs, float(t_first[a]))
-                stamps = UTCDateTime(float(t_first[a])).timestamp + (np.arange(a, b) - a) / fs
-                tr.stats.railvib_flags = _quality(stamps, clipped[a:b, c],
-                                                  a > 0 and not valid[a - 1, c],
-                                                  b < total and not valid[b, c], None)
-                st.append(tr)
+            for a0, b0 in _runs(valid[:, c]):
+                inner = [int(k) for k in cut if a0 < k < b0]
+                for a, b in zip([a0, *inner], [*inner, b0]):
+                    st.append(_live_flagged(sid, counts[a:b, c], fs, float(t_first[a]),
+                                            clipped[a:b, c], a > 0 and not valid[a - 1, c],
+                                            b < total and not valid[b, c], clock[a]))
     paths = [out / "data.mseed", out / "stations.xml"]
     import tempfile
     with tempfile.TemporaryDirectory(dir=out, prefix=".railvib_record-") as tmp:
@@ -242,6 +251,23 @@ def write_live(out_dir, infos, raw):
     _inventory(entries, str(start), f"railvib_ros live site {info.config_digest}").write(
         str(paths[1]), format="STATIONXML", validate=False)
     return paths
+
+
+def _live_flagged(sid, counts, fs, t0, clipped, gap_before, gap_after, clock):
+    """Return the live trace of one run with its flags (:func:`write_live`).
+
+    ``clock``: the run's ``(clock_state, timing_quality)`` (SensorRaw's constants: 0
+    unknown, 1 locked, 2 unlocked).
+    """
+    from obspy.core import AttribDict
+    tr = live_trace(sid, counts, fs, t0)
+    stamps = tr.stats.starttime.timestamp + np.arange(counts.size) / fs
+    state, quality = int(clock[0]), int(clock[1])
+    tr.stats.railvib_flags = _quality(stamps, clipped, gap_before, gap_after,
+                                      None if state == 0 else state == 1)
+    if state != 0:
+        tr.stats.mseed = AttribDict(blkt1001=AttribDict(timing_quality=quality))
+    return tr
 
 
 def block_start(m):
@@ -291,12 +317,8 @@ def _stamps(record, c):
 
 def _clock_faults(record, c):
     """Return (n,) bool: whether a clock fault acts on channel ``c``'s recorder."""
-    d = record.digitised
-    m = np.zeros(d.true_times.shape, dtype=bool)
-    for ft in record.faults:
-        if ft.stage == "clock" and ft.channel == c:
-            m |= ft.mask(d.true_times)
-    return m
+    from railvib_ros import instruments as ins
+    return ins.clock_unlocked(record.faults, record.digitised.true_times, c)
 
 
 def data_stream(record):

@@ -20,7 +20,9 @@ Publishes
   ``sensors/raw`` (railvib_ros/SensorRaw, reliable, depth 1000): its digitiser counts,
   one block per world block, numbered from 0 by this station (``sequence``,
   ``first_sample``), stamped by the recorder's own clock (offset, drift, packet jitter, a
-  clock jump acting at the block's first sample);
+  clock jump acting at the block's first sample), with the clock's state there
+  (``clock_state`` unlocked and ``timing_quality`` < 100 while a clock fault acts: the
+  flags ``railvib_record --mseed`` writes);
   published as soon as the world's block is in (it is not early: the world publishes at
   the time of its last sample, and the FIR delays the recorder's samples);
   ``sensors/velocity`` (railvib_ros/GeophoneArray, window "instrument-corrected"): the
@@ -260,6 +262,7 @@ class Instruments(Node):
         """Publish a recorded block (samples from a lost world block: missing)."""
         from scipy import signal
         from railvib_ros import instruments as ins
+        from railvib_ros.io.seismo import timing_quality
         d = blk.digitised
         n = d.counts.shape[0]
         if n == 0:
@@ -280,7 +283,8 @@ class Instruments(Node):
             return
         t_stamp = self.channels[0].digitiser.packet_stamps(d.clock_times, n, self.rng)[0]
         # the recorder's one clock: a clock jump acting at the block's first sample
-        t_stamp += float(ins.clock_steps(self.recorder.faults, d.true_times[:1], 0)[0])
+        step = float(ins.clock_steps(self.recorder.faults, d.true_times[:1], 0)[0])
+        t_stamp += step
         msg = SensorRaw()
         msg.header.stamp = stamp_from_ns(self.epoch_ns + int(round(t_stamp * 1e9)))
         msg.header.frame_id = "track"
@@ -290,6 +294,12 @@ class Instruments(Node):
         msg.counts = array.array("i", d.counts.astype(np.int32).tobytes())
         msg.valid = array.array("B", valid.astype(np.uint8).tobytes())
         msg.clipped = array.array("B", d.clipped.astype(np.uint8).tobytes())
+        # what the recorder knows of its clock (miniSEED's flags downstream): unlocked while
+        # a clock fault acts, and how far off; the offset and drift it does not know of
+        if ins.clock_unlocked(self.recorder.faults, d.true_times[:1], 0)[0]:
+            msg.clock_state, msg.timing_quality = SensorRaw.CLOCK_UNLOCKED, timing_quality(step)
+        else:
+            msg.clock_state, msg.timing_quality = SensorRaw.CLOCK_LOCKED, 100
         out = GeophoneArray()
         out.header = msg.header
         out.pass_by_id, out.sequence = 0, seq
