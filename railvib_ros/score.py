@@ -208,6 +208,8 @@ def _detection(p, n, row, kinds, extent, tol):
         raise bad("station", "empty: must be a station code")
     t = {}
     for c in ("start", "end"):
+        if row.get(c) is None:
+            raise bad(c, "missing: the row has fewer fields than the header")
         t[c] = _time(row.get(c) or "")
         if t[c] is None:
             raise bad(c, f"{row.get(c)!r}: not an ISO 8601 time "

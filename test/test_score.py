@@ -143,6 +143,16 @@ def test_values_are_scored_where_both_have_one(tmp_path, truth_dir):
      "row 2, column value: 'nan': must be finite"),
     (("kind", "station", "start", "end"), ("train", "S00", _iso(20), _iso(10)),
      "row 2, column end: 2026-01-01T00:00:10.000000Z: before start"),
+    (("kind", "station", "start", "end", "value"), ("ppv", "S00", _iso(10), _iso(20), "fast"),
+     "row 2, column value: 'fast': not a number"),
+    (("kind", "station", "start", "end", "value"), ("ppv", "S00", _iso(10), _iso(20), "-inf"),
+     "row 2, column value: '-inf': must be finite"),
+    (("kind", "station", "start", "end"), ("train", " ", _iso(10), _iso(20)),
+     "row 2, column station: empty"),
+    (("kind", "station", "start", "end"), ("train", "S00", _iso(10)),
+     "row 2, column end: missing: the row has fewer fields than the header"),
+    (("kind", "station", "start", "end"), ("train", "S00", _iso(-30), _iso(20)),
+     "row 2, column start: 2025-12-31T23:59:30.000000Z: outside the site"),
 ])
 def test_bad_detections_are_one_line_naming_row_and_column(truth_dir, tmp_path, capsys,
                                                            header, row, where):
