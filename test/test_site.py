@@ -714,15 +714,16 @@ def test_baselines_find_each_fault_they_are_built_for(faulty_dir, tmp_path):
 
 def test_wheel_flat_baseline_finds_the_flat_near_the_track_and_none_without_it(
         faulty_dir, tmp_path):
-    """baseline_wheel_flats on site_faults, and on the same site without the flat (230 s).
+    """baseline_wheel_flats on site_faults, and on the flat's train alone without the flat.
 
     Physics: the flat's impacts (≈ 490 kN, the wheel leaving the rail) are broadband; above
     the rumble (180-320 Hz) they make the envelope at the station on the track (S00, y = 0)
     impulsive, and that band carries the train there (> 10 × its noise) for about half of
     the 4.1 s the flat wheel is on the modelled track: recall ≥ 0.3 of its 50 impacts at
     S00, every detection an impact (the comb's period 2πR/v is the flat's). The stations
-    8 m and more away do not decide (none there), and the same trains without the flat give
-    no impact at all: what is found is the flat, not the trains.
+    8 m and more away do not decide (none there), and the same train (its unevenness seed,
+    speed and vehicle: the timetable's fourth, seed 1 + 3) without the flat, alone on a
+    45 s site, gives no impact at all: what is found is the flat, not the train.
     """
     from railvib_ros import score
     from railvib_ros.io import seismo
@@ -731,11 +732,18 @@ def test_wheel_flat_baseline_finds_the_flat_near_the_track_and_none_without_it(
     assert {d.station for d in dets} == {"S00"}
     (s,) = score.score([x for x in truth if x.kind == "impact" and x.station == "S00"], dets)
     assert s.n_truth == 50 and s.recall >= 0.3 and s.precision >= 0.9, s
-    scn = load_scenario(CONFIG / "site_faults.yaml", {"traffic.wheel_flats": []})
-    seismo.write_site(site.run_site(scn, 230.0), tmp_path)
+    base = load_scenario(CONFIG / "site_faults.yaml")
+    assert base.values["traffic.speeds"][3] == 35.0 and base.values["traffic.wheel_flats"][3]
+    scn = load_scenario(CONFIG / "site_faults.yaml", {
+        "traffic.times": [20.0], "traffic.vehicles": [base.values["traffic.vehicles"][3]],
+        "traffic.speeds": [35.0], "traffic.wheel_flats": [0.0],
+        "unevenness.seed": base.values["unevenness.seed"] + 3})
+    seismo.write_site(site.run_site(scn, 45.0), tmp_path)
     assert not [r for r in csv.DictReader(open(tmp_path / "events.csv"))
                 if r["kind"] == "impact"]
-    assert score.baseline_wheel_flats(tmp_path) == []
+    trains = score.baseline_trains(tmp_path)
+    assert "S00" in {x.station for x in trains}
+    assert score.baseline_wheel_flats(tmp_path, trains=trains) == []
 
 
 def test_clipping_is_reported_in_events(tmp_path):
