@@ -667,11 +667,12 @@ def baseline_wheel_flats(truth_dir, radius=WHEEL_RADIUS, band=FLAT_BAND,
     1. *is there a flat?* The envelope (|Hilbert|) of the ``band`` Hz band, where a flat's
        broadband impacts stand out of the train's own rumble (sleeper passing and roughness,
        below ~150 Hz), over the train: a flat makes it impulsive, its kurtosis
-       E[e⁴]/E[e²]² above ``kurtosis``. Measured on site_faults at the station on the track
-       (S00): the 35 m/s passenger with its 50 mm flat 42, the same train without it 27, the
-       seven other trains 7-24. At 8 m and beyond the band's kurtosis is that of a train
-       rising out of the noise (2-180 on site_faults, the flat's train within the others'
-       spread), so only a station near the track decides.
+       E[e⁴]/E[e²]² above ``kurtosis``. Measured at the station on the track (S00): the
+       35 m/s passenger with its 50 mm flat 37 on site_faults (47 on site_demo), the seven
+       other trains 7-24, the same train alone without its flat 23 (a 45 s site). At 8 m and
+       beyond the band's kurtosis is that of a train rising out of the noise (2-180 on
+       site_faults, the flat's train within the others' spread), so only a station near the
+       track decides.
     2. *its period*: T = 2πR/v, R = ``radius`` (assumed, not measured), v the train's speed
        from the line's timetable (:func:`timetable`, what a monitor knows: the speed is not
        what is scored; or ``speeds``, ``[(start s, speed m/s)]``).
