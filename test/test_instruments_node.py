@@ -126,6 +126,25 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
                          lis.msgs["events"])
     _check_health(ref, lis.msgs["/diagnostics"])
     _check_faults(ref, next(iter(infos.values())), lis.msgs["sensors/faults"])
+    _check_clock_state(ref, lis.msgs["sensors/raw"])
+
+
+def _check_clock_state(ref, raw):
+    """Each block's clock state: unlocked, quality 0, iff S01's jump acts at its first sample.
+
+    The scenario's clock jump (read by hand: faults index 7, geophone_08m = S01, 8-14 s,
+    +0.25 s: timing quality 100 - 20 lg(0.25 s / 1 µs) < 0 → 0), on the site's true time of
+    the block's first sample.
+    """
+    from railvib_ros.msg import SensorRaw
+    n_unlocked = 0
+    for m in raw:
+        t = ref.digitised.true_times[m.first_sample]
+        unlocked = m.channel_ids[0].split(".")[1] == "S01" and 8.0 <= t < 14.0
+        n_unlocked += unlocked
+        assert (m.clock_state, m.timing_quality) == (
+            (SensorRaw.CLOCK_UNLOCKED, 0) if unlocked else (SensorRaw.CLOCK_LOCKED, 100)), t
+    assert n_unlocked > 0
 
 
 def _check_faults(ref, info, msgs):
