@@ -466,7 +466,7 @@ HEALTH_WINDOW = 10.0
 
 
 def baseline_health(truth_dir, flat_seconds=FLAT_SECONDS, spike_factor=SPIKE_FACTOR,
-                    hum_db=HUM_DB, window=HEALTH_WINDOW, spike_floor=1.0e4):
+                    hum_db=HUM_DB, window=HEALTH_WINDOW, spike_floor=1.0e4, trains=None):
     """Return channel-health detections on data.mseed: flat line, spikes, 50 Hz hum, polarity.
 
     The checks a network operator runs on each channel's counts (the baseline of the
@@ -484,8 +484,9 @@ def baseline_health(truth_dir, flat_seconds=FLAT_SECONDS, spike_factor=SPIKE_FAC
     * hum: the 50 Hz bin of a ``window``-s Welch spectrum ``hum_db`` dB above the median of
       the bins 2-10 Hz either side (``hum``; windows within 3 ``window`` one detection);
     * polarity against a neighbour: in each train the station's trigger finds
-      (:func:`baseline_trains`), the 2-10 Hz counts of each station's vertical channel
-      correlated with every other station's at the lag (±0.2 s) of largest |ρ|; a station
+      (``trains``, default :func:`baseline_trains`), the 2-10 Hz counts of each station's
+      vertical channel correlated with every other station's at the lag (±0.2 s) of
+      largest |ρ|; a station
       whose correlation-weighted sign is negative against the others is reversed
       (``polarity``; needs three stations or more).
     """
@@ -542,7 +543,7 @@ def baseline_health(truth_dir, flat_seconds=FLAT_SECONDS, spike_factor=SPIKE_FAC
             else:
                 merged.append([a, b])
         out += [Label("hum", station, a, b) for a, b in merged]
-    out += _polarity(truth_dir, by_station)
+    out += _polarity(truth_dir, by_station, trains)
     return out
 
 
@@ -560,12 +561,12 @@ def _spans_idx(mask):
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
 
 
-def _polarity(truth_dir, by_station, lag=0.2, band=(2.0, 10.0)):
+def _polarity(truth_dir, by_station, trains=None, lag=0.2, band=(2.0, 10.0)):
     """Polarity against the neighbours in each detected train (:func:`baseline_health`)."""
     from scipy import signal
     if len(by_station) < 3:
         return []
-    trains = baseline_trains(truth_dir)
+    trains = baseline_trains(truth_dir) if trains is None else trains
     vert = {}
     for sta, trs in by_station.items():
         z = [t for t in trs if t.stats.channel.endswith("Z")] or trs
@@ -729,7 +730,7 @@ def baseline(truth_dir):
     """Return every baseline's detections: trains, wheel-flat impacts, channel health."""
     trains = baseline_trains(truth_dir)
     return trains + baseline_wheel_flats(truth_dir, trains=trains) + \
-        baseline_health(truth_dir)
+        baseline_health(truth_dir, trains=trains)
 
 
 #: the kinds the baselines detect (a truth of another kind is not scored with --baseline)
