@@ -677,15 +677,17 @@ def baseline_wheel_flats(truth_dir, radius=WHEEL_RADIUS, band=FLAT_BAND,
     2. *its period*: T = 2πR/v, R = ``radius`` (assumed, not measured), v the train's speed
        from the line's timetable (:func:`timetable`, what a monitor knows: the speed is not
        what is scored; or ``speeds``, ``[(start s, speed m/s)]``).
-    3. *its phase*: the log envelope folded at T over the train; the fold's maximum is an
-       impact. The station's distance from the track is not corrected for (the arrival at a
-       station on the track is within a few ms of the impact near the closest approach).
+    3. *its phase*: the envelope's maximum over the train, the loudest arrival: the impact
+       nearest the station, whose path to it is the shortest (a station on the track: a
+       few ms; the arrivals before and after lag their impacts by the path, Doppler-shifted
+       as the wheel comes and goes, so a fold over the whole train would not pin the phase).
     4. *the impacts*: the comb's teeth where the band carries the train (the envelope,
        smoothed over 0.1 s, ``seen`` × above the channel's median: its noise), each an
        ``impact`` of 1 ms.
 
     Scored with the impact tolerance (0.05 s) at 35 m/s (T = 83 ms) a tooth matches an
-    impact whatever its phase: what is tested is the train-level decision and the period.
+    impact whatever its phase: the onset error tells the phase, the counts the decision
+    per train and the period.
     """
     from scipy import ndimage, signal
     trains = baseline_trains(truth_dir) if trains is None else trains
@@ -712,14 +714,11 @@ def baseline_wheel_flats(truth_dir, radius=WHEEL_RADIUS, band=FLAT_BAND,
         if env.size < fs or np.mean(env ** 4) < kurtosis * np.mean(env ** 2) ** 2:
             continue
         period = 2 * math.pi * radius / due[0]
-        le = np.log(env + 1.0)
-        n = int(round(period * fs))
-        m = le.size // n
-        fold = le[:m * n].reshape(m, n).mean(axis=0)
-        first = lab.start + int(np.argmax(fold)) / fs
+        loudest = lab.start + int(np.argmax(env)) / fs
         smooth = ndimage.uniform_filter1d(env, max(1, int(0.1 * fs)))
         noise = np.median(whole)
-        teeth = first + period * np.arange(int((lab.end - first) / period) + 1)
+        teeth = loudest + period * np.arange(-int((loudest - lab.start) / period),
+                                             int((lab.end - loudest) / period) + 1)
         k = np.clip(((teeth - lab.start) * fs).astype(int), 0, env.size - 1)
         out += [Label("impact", lab.station, t, t + 0.001)
                 for t in teeth[smooth[k] > seen * noise]]

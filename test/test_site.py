@@ -720,10 +720,14 @@ def test_wheel_flat_baseline_finds_the_flat_near_the_track_and_none_without_it(
     the rumble (180-320 Hz) they make the envelope at the station on the track (S00, y = 0)
     impulsive, and that band carries the train there (> 10 × its noise) for about half of
     the 4.1 s the flat wheel is on the modelled track: recall ≥ 0.3 of its 50 impacts at
-    S00, every detection an impact (the comb's period 2πR/v is the flat's). The stations
-    8 m and more away do not decide (none there), and the same train (its unevenness seed,
-    speed and vehicle: the timetable's fourth, seed 1 + 3) without the flat, alone on a
-    45 s site, gives no impact at all: what is found is the flat, not the train.
+    S00, every detection an impact (the comb's period 2πR/v is the flat's), late by the
+    recorder's clock error there (site_faults.yaml: 4 ms + 20 ppm × 216 s = 8.3 ms ahead)
+    and by less than 10 ms more (the comb is phased at the loudest arrival: the impact
+    within v·T/2 = 1.4 m of the station, the wave's path and rise to its envelope's peak).
+    The stations 8 m and more away do not decide (none there), and the same train (its
+    unevenness seed, speed and vehicle: the timetable's fourth, seed 1 + 3) without the
+    flat, alone on a 45 s site, gives no impact at all: what is found is the flat, not the
+    train.
     """
     from railvib_ros import score
     from railvib_ros.io import seismo
@@ -732,6 +736,8 @@ def test_wheel_flat_baseline_finds_the_flat_near_the_track_and_none_without_it(
     assert {d.station for d in dets} == {"S00"}
     (s,) = score.score([x for x in truth if x.kind == "impact" and x.station == "S00"], dets)
     assert s.n_truth == 50 and s.recall >= 0.3 and s.precision >= 0.9, s
+    clock = 0.004 + 20e-6 * 216.0
+    assert 0.0 <= s.onset_median - clock < 0.01, s
     base = load_scenario(CONFIG / "site_faults.yaml")
     assert base.values["traffic.speeds"][3] == 35.0 and base.values["traffic.wheel_flats"][3]
     scn = load_scenario(CONFIG / "site_faults.yaml", {
