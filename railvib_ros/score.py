@@ -811,3 +811,7 @@ def main(argv=None):
         paths = write_report(opts.out, scores, match(truth, dets, tol), extent)
         print(f"{prog}: wrote {', '.join(str(x) for x in paths)}", file=sys.stderr)
     return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

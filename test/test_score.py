@@ -194,3 +194,18 @@ def test_timeline_picture_is_written_with_matplotlib(truth_dir, tmp_path):
     assert score.main([str(truth_dir), str(dets), "--out", str(out)]) == 0
     png = Path(out / "timeline.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+
+
+def test_module_runs_as_the_command(truth_dir, tmp_path):
+    """``python -m railvib_ros.score`` is railvib_score: the table, and status 2 on bad rows."""
+    import subprocess
+    import sys
+    dets = _detections(tmp_path / "d.csv", _truth_rows())
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.score", str(truth_dir), str(dets)],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "| train | 6 | 6 | 6 | 0 | 0 | 1 | 1 | 1 |" in r.stdout, r.stdout
+    bad = _detections(tmp_path / "b.csv", [("tran", "S00", _iso(10), _iso(20))])
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.score", str(truth_dir), str(bad)],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
