@@ -143,6 +143,16 @@ def test_values_are_scored_where_both_have_one(tmp_path, truth_dir):
      "row 2, column value: 'nan': must be finite"),
     (("kind", "station", "start", "end"), ("train", "S00", _iso(20), _iso(10)),
      "row 2, column end: 2026-01-01T00:00:10.000000Z: before start"),
+    (("kind", "station", "start", "end", "value"), ("ppv", "S00", _iso(10), _iso(20), "fast"),
+     "row 2, column value: 'fast': not a number"),
+    (("kind", "station", "start", "end", "value"), ("ppv", "S00", _iso(10), _iso(20), "-inf"),
+     "row 2, column value: '-inf': must be finite"),
+    (("kind", "station", "start", "end"), ("train", " ", _iso(10), _iso(20)),
+     "row 2, column station: empty"),
+    (("kind", "station", "start", "end"), ("train", "S00", _iso(10)),
+     "row 2, column end: missing: the row has fewer fields than the header"),
+    (("kind", "station", "start", "end"), ("train", "S00", _iso(-30), _iso(20)),
+     "row 2, column start: 2025-12-31T23:59:30.000000Z: outside the site"),
 ])
 def test_bad_detections_are_one_line_naming_row_and_column(truth_dir, tmp_path, capsys,
                                                            header, row, where):
@@ -184,3 +194,18 @@ def test_timeline_picture_is_written_with_matplotlib(truth_dir, tmp_path):
     assert score.main([str(truth_dir), str(dets), "--out", str(out)]) == 0
     png = Path(out / "timeline.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+
+
+def test_module_runs_as_the_command(truth_dir, tmp_path):
+    """``python -m railvib_ros.score`` is railvib_score: the table, and status 2 on bad rows."""
+    import subprocess
+    import sys
+    dets = _detections(tmp_path / "d.csv", _truth_rows())
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.score", str(truth_dir), str(dets)],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "| train | 6 | 6 | 6 | 0 | 0 | 1 | 1 | 1 |" in r.stdout, r.stdout
+    bad = _detections(tmp_path / "b.csv", [("tran", "S00", _iso(10), _iso(20))])
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.score", str(truth_dir), str(bad)],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
