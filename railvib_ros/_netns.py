@@ -330,16 +330,46 @@ def link_stats(link):
     return out
 
 
-def set_link(plan, host, up):
-    """Bring host ``host``'s link up or down (its bridge end: both directions cut)."""
-    _ip("link", "set", plan.hosts[host].link, "up" if up else "down")
+def set_link(plan, host, up, peer="monitor"):
+    """Cut (``up=False``) or restore the path between hosts ``host`` and ``peer``, both ways.
+
+    Blackhole routes to each other's address in both namespaces: their unicast traffic
+    (DDS's data, heartbeats and acknowledgements) is discarded, every other host's still
+    flows (the world's blocks: a station's sensor, not a network). Multicast, DDS's
+    discovery announcements, still crosses.
+    """
+    a, b = plan.hosts[host], plan.hosts[peer]
+    for me, other in ((a, b), (b, a)):
+        _ip("route", "add" if not up else "del", "blackhole", f"{other.address}/32",
+            ns=me.netns)
 
 
 def set_mtu(plan, host, mtu):
-    """Set the MTU of both ends of host ``host``'s link."""
+    """Set the MTU of host ``host``'s path: its link's both ends, the routes to it.
+
+    A bridge does not fragment, it drops a frame larger than the port's MTU: so every
+    other host routes to this host's address with that MTU (its kernel fragments the
+    datagrams), and multicast with the smallest MTU of the run.
+    """
     h = plan.hosts[host]
-    _ip("link", "set", h.link, "mtu", str(int(mtu)))
-    _ip("link", "set", "eth0", "mtu", str(int(mtu)), ns=h.netns)
+    mtu = str(int(mtu))
+    _ip("link", "set", h.link, "mtu", mtu)
+    _ip("link", "set", "eth0", "mtu", mtu, ns=h.netns)
+    for other in plan.hosts.values():
+        if other.name == host:
+            continue
+        _ip("route", "replace", f"{h.address}/32", "dev", "eth0", "mtu", mtu,
+            ns=other.netns)
+        if plan.multicast:
+            r = _ip("-j", "route", "show", "224.0.0.0/4", check=False, ns=other.netns)
+            try:
+                cur = int(json.loads(r.stdout or "[]")[0].get("metrics", [{}])[0]
+                          .get("mtu", MAX_MTU))
+            except (ValueError, IndexError, AttributeError, KeyError, TypeError):
+                cur = MAX_MTU
+            if int(mtu) < cur:
+                _ip("route", "replace", "224.0.0.0/4", "dev", "eth0", "mtu", mtu,
+                    ns=other.netns)
 
 
 def netns_command(plan, host, argv):

@@ -16,6 +16,7 @@ namespace. One JSON object per line:
 """
 
 import json
+import os
 import signal
 import sys
 import time
@@ -27,7 +28,7 @@ def _out(obj):
 
 
 def main(argv=None):
-    """Run the probe until SIGINT/SIGTERM; return 0."""
+    """Run the probe until SIGINT/SIGTERM; then leave with status 0."""
     argv = sys.argv[1:] if argv is None else argv
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -75,7 +76,12 @@ def main(argv=None):
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    # the launcher repeats SIGINT until we are gone: the interpreter's finalisation (which
+    # resets the handlers to the default) must not die of it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    sys.stdout.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,8 @@ the record was not delivered, "stopped" for an event cut by the node's stop.
 
 ``/diagnostics`` every second: per receiver the alarm of its last event (as the ideal
 input's), and ``analyser: health``: WARN naming each station that delivered no block for
-:data:`STALE_STATION` s or lost blocks in its last event; with no station at all the one
+:data:`STALE_STATION` s (or :data:`STALE_BLOCKS` blocks' wall time, if longer: within 2 s of
+an outage at the default pace, the diagnostics being published every second) or lost blocks in its last event; with no station at all the one
 status saying what it waits for. Malformed messages are logged, counted on ``~/counters``
 and dropped.
 """
@@ -40,7 +41,8 @@ from railvib_ros.stream import monitor
 
 TRUTH_TOPIC = "pass_by"
 """The ground-truth trains (PassBy, from the world; reporting only)."""
-STALE_STATION = 2.0    # s of wall time without a block: the station is WARN
+STALE_STATION = 1.0    # s of wall time without a block: the station is WARN (at least
+STALE_BLOCKS = 5       # this many blocks' wall time: a slow real-time factor is not stale)
 _INFO_DEPTH = 256      # the reader's history of sensors/info: one sample per station writer
 _LOG_EVERY = 5.0       # s between repeated warnings of one kind
 
@@ -78,6 +80,10 @@ class SensorsInput:
         self.diag = CounterPublisher(node, self.counters)
         self.stations = {}       # station → StationMonitor
         self.last_block = {}     # station → monotonic time of its last block (or info)
+        factor = float(scn.stream.real_time_factor)
+        block_wall = scn.stream.block_length / float(scn.sample_rate) / factor \
+            if factor > 0 else 0.0
+        self.stale = max(STALE_STATION, STALE_BLOCKS * block_wall)
         self.delivered = set()   # stations that sent a block
         self.sites = {}          # station → SiteTakte (running values of its receivers)
         self.incomplete = {}     # station → reason its last event was incomplete
@@ -331,9 +337,9 @@ class SensorsInput:
         now = time.monotonic()
         for st in sorted(self.stations):
             idle = now - self.last_block.get(st, now)
-            if st not in self.delivered and idle > STALE_STATION:
+            if st not in self.delivered and idle > self.stale:
                 warns.append(f"station {st}: no sensors/raw block yet ({idle:.0f} s)")
-            elif idle > STALE_STATION:
+            elif idle > self.stale:
                 warns.append(f"station {st}: no block for {idle:.1f} s")
             if st in self.incomplete:
                 warns.append(f"station {st}: {self.incomplete[st]}")

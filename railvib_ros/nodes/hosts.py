@@ -56,6 +56,7 @@ from railvib_ros._cli import ArgumentParser, fail
 PROG = "railvib_hosts"
 _GRACE = 3.0          # s after the world and the stations finished, for the monitor
 _STOP_GRACE = 10.0    # s for the processes to end after SIGINT, then SIGKILL
+_STATION_WAIT = 30.0  # s a station may take to finish after the world did
 _T0 = time.monotonic()
 
 
@@ -376,7 +377,7 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
     pending = sorted((f for f in faults if "t" in f), key=lambda f: f["t"])
     restores = []              # (wall time, fault): links to bring up again
     events = []                # what was done, with wall times
-    t_done = None
+    t_done = t_world = None
     while True:
         time.sleep(0.05)
         now = time.time()
@@ -391,8 +392,8 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
                 if f["kind"] == "link-down":
                     _netns.set_link(plan, f["host"], False)
                     restores.append((probe.clock + (f["t"] + f["duration"]) / factor, f))
-                    _say(f"host {f['host']}: link down at site time {site_t:.2f} s for "
-                         f"{f['duration']:g} s")
+                    _say(f"host {f['host']}: link to the monitor down at site time "
+                         f"{site_t:.2f} s for {f['duration']:g} s")
                 elif f["kind"] == "kill":
                     for p in procs:
                         if p.host == f["host"]:
@@ -412,7 +413,8 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
                 _netns.set_link(plan, item[1]["host"], True)
                 events.append({"kind": "link-up", "host": item[1]["host"], "wall": now,
                                "site_t": site_t})
-                _say(f"host {item[1]['host']}: link up at site time {site_t:.2f} s")
+                _say(f"host {item[1]['host']}: link to the monitor up at site time "
+                     f"{site_t:.2f} s")
         for p in procs:
             rc = p.poll()
             if rc is None or p.killed:
@@ -422,6 +424,13 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
             why = f"exited with status {rc}" if rc >= 0 else \
                 f"was killed by {signal.Signals(-rc).name}"
             _say(f"{p.name} on host {p.host} {why}: stopping every host")
+            return 1, events
+        if t_world is None and all(p.poll() == 0 for p in procs if p.host == "world"):
+            t_world = time.monotonic()
+        late = [p for p in procs if p.host not in ("world", "monitor") and p.poll() is None]
+        if t_world is not None and late and time.monotonic() - t_world > _STATION_WAIT:
+            _say(f"{', '.join(p.name for p in late)} not finished {_STATION_WAIT:g} s after "
+                 "the world: stopping every host")
             return 1, events
         if t_done is None and all(p.poll() == 0 or p.killed for p in procs
                                   if p.host != "monitor"):
@@ -455,6 +464,7 @@ def _stop_all(procs):
             p.proc.wait()
             code = 1
         elif p.proc.returncode != 0 and not p.killed:
+            _say(f"{p.name} on host {p.host} ended with status {p.proc.returncode}")
             code = 1
     return code
 
@@ -506,12 +516,77 @@ def _summary(plan, scn, stations, probe, stats0, stats1, events, procs):
                      f"({lat[st]['samples'] / fs:.1f} s of samples), latency p50 "
                      f"{lat[st]['latency_p50'] * 1e3:.1f} ms, p95 "
                      f"{lat[st]['latency_p95'] * 1e3:.1f} ms")
+    faults = _fault_report(events, probe, c, fs)
+    for f in faults:
+        lines.append(f["line"])
     return {"run_id": plan.run_id, "subnet": plan.subnet, "multicast": plan.multicast,
+            "faults": faults,
             "hosts": hosts, "stations": lat, "events": events,
             "health": probe.health, "counters": c,
             "raw": {k: v for k, v in probe.raw.items()},
             "restarts": {p.name: p.starts - 1 for p in procs if p.starts > 1},
             "lines": lines}
+
+
+_LATE = 0.5     # s: a block that took longer from its station to the monitor came late
+
+
+def _first_health(probe, station, after):
+    """Wall time of the first health status after ``after`` naming ``station`` (or None)."""
+    for t, level, text in probe.health:
+        if t >= after and level > 0 and f"station {station}:" in text:
+            return t
+    return None
+
+
+def _fault_report(events, probe, counters, fs):
+    """Each timed fault with what the monitor saw of it (see docs/hosts.md)."""
+    out = []
+    for e in events:
+        st = e["host"]
+        blocks = probe.raw.get(st, [])
+        seen = _first_health(probe, st, e["wall"])
+        report = None if seen is None else seen - e["wall"]
+        said = "not reported" if report is None else f"reported {report:.2f} s after"
+        if e["kind"] == "link-down":
+            up = next((x["wall"] for x in events if x["kind"] == "link-up" and
+                       x["host"] == st and x["wall"] >= e["wall"]), None)
+            late = [b for b in blocks if b[4] > _LATE and b[5] >= e["wall"]]
+            seqs = sorted({b[0] for b in blocks})
+            missing = (seqs[-1] + 1 - len(seqs)) if seqs else 0
+            cc = counters.get(f"instruments_{st}", {})
+            recorded = sum(b[2] for b in blocks) + missing * (blocks[0][2] if blocks else 0)
+            out.append({
+                "kind": "link-down", "host": st, "site_t": e["site_t"],
+                "duration": e["duration"], "report_s": report,
+                "late_blocks": len(late), "late_max_s": max((b[4] for b in late),
+                                                            default=0.0),
+                "backfill_s": (max(b[5] for b in late) - up) if late and up else None,
+                "missing_blocks": missing, "received_samples": sum(b[2] for b in blocks),
+                "station_blocks": cc.get("blocks_published", 0),
+                "received_blocks": len(seqs), "recorded_samples": recorded,
+                "line": f"fault link-down {st} at site time {e['site_t']:.2f} s for "
+                        f"{e['duration']:g} s: {said} (analyser: health); "
+                        f"{len(late)} blocks delivered late (backfill, up to "
+                        f"{max((b[4] for b in late), default=0.0):.2f} s late), "
+                        f"{missing} missing; monitor received {len(seqs)} of the "
+                        f"{cc.get('blocks_published', 0)} blocks the station published"})
+        elif e["kind"] == "kill":
+            restart = next((x["wall"] for x in events if x["kind"] == "restart" and
+                            x["host"] == st and x["wall"] >= e["wall"]), None)
+            back = None
+            if restart is not None:
+                back = next((b[5] - restart for b in blocks if b[5] > restart and
+                             b[5] - b[4] > restart), None)
+            out.append({
+                "kind": "kill", "host": st, "site_t": e["site_t"], "report_s": report,
+                "restarted": restart is not None, "rejoin_s": back,
+                "line": f"fault kill {st} at site time {e['site_t']:.2f} s: {said} "
+                        "(analyser: health)" + (
+                            "" if restart is None else "; restarted, its first block at "
+                            "the monitor " + ("never" if back is None else
+                                              f"{back:.2f} s after the restart"))})
+    return out
 
 
 if __name__ == "__main__":
