@@ -411,3 +411,44 @@ def test_crash_of_a_station_stops_every_host_and_cleans_up(hosts, site_file, no_
     assert "instruments_S01 on host S01 was killed by SIGKILL: stopping every host" \
         in h.output
     _nothing_left(h, no_leftovers)
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+@pytest.mark.signals
+@needs_root
+def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers):
+    """One run with three faults: S01's link down 2 s, S02's MTU 576, S03 killed and restarted.
+
+    S01: nothing lost silently: the blocks the monitor received plus the holes in their
+    sequence = the blocks the station published, and the holes are the analyser's
+    ``blocks_lost``; the outage is on /diagnostics naming S01 within 2 s. S02: every sample
+    arrives through datagrams fragmented to 576 bytes. S03: reported after its kill; after
+    the restart its blocks reach the monitor again; the other stations are untouched.
+    """
+    summary = tmp_path / "summary.json"
+    h = hosts("--params-file", str(site_file), "--duration", str(DURATION),
+              "--real-time-factor", "1", "--link-down", "S01@10+2", "--mtu", "S02=576",
+              "--kill", "S03@14", "--restart", "--summary-json", str(summary))
+    assert h.wait() == 0, h.output[-6000:]
+    s = json.loads(summary.read_text())
+    full = round(1000.0 * DURATION)
+    faults = {f["kind"]: f for f in s["faults"]}
+    down = faults["link-down"]
+    seqs = sorted({b[0] for b in s["raw"]["S01"]})
+    holes = (seqs[-1] + 1 - len(seqs)) if seqs else 0
+    assert len(seqs) + holes == s["counters"]["instruments_S01"]["blocks_published"]
+    assert holes == down["missing_blocks"] == down["analyser_blocks_lost"]
+    if holes == 0:                       # backfill: every sample, the late ones counted
+        assert s["stations"]["S01"]["valid_samples"] == full
+        assert down["late_blocks"] > 0
+    assert down["report_s"] is not None and down["report_s"] <= 2.0 + 0.5, down
+    assert s["stations"]["S02"]["valid_samples"] == full           # MTU 576
+    assert s["stations"]["S00"]["valid_samples"] == full           # untouched
+    kill = faults["kill"]
+    assert kill["report_s"] is not None and kill["rejoin_s"] is not None, kill
+    assert s["restarts"] == {"instruments_S03": 1}
+    src = [b[5] - b[4] for b in s["raw"]["S03"]]
+    restart = next(e["wall"] for e in s["events"] if e["kind"] == "restart")
+    assert any(t > restart for t in src)
+    _nothing_left(h, no_leftovers)

@@ -556,8 +556,11 @@ def _fault_report(events, probe, counters, fs):
             missing = (seqs[-1] + 1 - len(seqs)) if seqs else 0
             cc = counters.get(f"instruments_{st}", {})
             recorded = sum(b[2] for b in blocks) + missing * (blocks[0][2] if blocks else 0)
+            an = counters.get("analyser", {})
             out.append({
                 "kind": "link-down", "host": st, "site_t": e["site_t"],
+                "analyser_blocks_lost": an.get("blocks_lost", 0),
+                "analyser_events_incomplete": an.get("events_incomplete", 0),
                 "duration": e["duration"], "report_s": report,
                 "late_blocks": len(late), "late_max_s": max((b[4] for b in late),
                                                             default=0.0),
@@ -570,7 +573,9 @@ def _fault_report(events, probe, counters, fs):
                         f"{len(late)} blocks delivered late (backfill, up to "
                         f"{max((b[4] for b in late), default=0.0):.2f} s late), "
                         f"{missing} missing; monitor received {len(seqs)} of the "
-                        f"{cc.get('blocks_published', 0)} blocks the station published"})
+                        f"{cc.get('blocks_published', 0)} blocks the station published "
+                        f"(analyser: {an.get('blocks_lost', 0)} blocks lost, "
+                        f"{an.get('events_incomplete', 0)} events incomplete)"})
         elif e["kind"] == "kill":
             restart = next((x["wall"] for x in events if x["kind"] == "restart" and
                             x["host"] == st and x["wall"] >= e["wall"]), None)
