@@ -452,3 +452,95 @@ def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers
     restart = next(e["wall"] for e in s["events"] if e["kind"] == "restart")
     assert any(t > restart for t in src)
     _nothing_left(h, no_leftovers)
+
+
+# ---------------------------------------------------------------- a campaign over the network
+CAMPAIGN_BASE = {
+    "analysis.excitations": ["total"], "analysis.band_max": 63.0,
+    "simulation.laps": 2, "simulation.sample_rate": 500.0, "track.n_bays": 40,
+    "ground.table_max_frequency": 100.0,
+    "receivers.names": ["g00", "g08"], "receivers.x": [0.0, 0.0],
+    "receivers.y": [0.0, 8.0], "receivers.z": [0.0, 0.0],
+}
+
+
+def _campaign_tables(out):
+    pd = pytest.importorskip("pandas")
+    items = pd.read_parquet(out / "items.parquet").drop(columns=["seconds", "cpu_seconds"])
+    bands = pd.read_parquet(out / "bands.parquet")
+    return (items.sort_values("digest").reset_index(drop=True),
+            bands.sort_values(list(bands.columns)).reset_index(drop=True))
+
+
+@pytest.mark.slow
+@needs_root
+def test_campaign_over_hosts_equals_local_cluster_and_survives_a_lost_worker(
+        tmp_path, no_leftovers, ros_env):
+    """``dask scheduler`` on one host, ``dask worker`` on two, railvib_campaign on a fourth.
+
+    Its tables and records equal those of a LocalCluster run bit for bit; the second
+    worker's host, SIGKILLed after the first item is written, costs no item (retried).
+    """
+    pytest.importorskip("distributed")
+    pd = pytest.importorskip("pandas")
+    import numpy as np
+    import yaml
+    from railvib_ros import campaign
+    from railvib_ros.config import load_scenario
+    base = tmp_path / "cheap.yaml"
+    base.write_text(load_scenario("soft_passenger", CAMPAIGN_BASE).to_yaml())
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump({
+        "base": str(base), "grid": {"unevenness.seed": {"range": [1, 4]},
+                                    "track.pad_stiffness": [1.0e8, 2.1e8]}}))
+    env = dict(ros_env, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    local = tmp_path / "local"
+    r = subprocess.run([_exe("railvib_campaign"), str(spec), "--out", str(local),
+                        "--workers", "2", "--quiet"], env=env, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    rid = _netns.new_run_id()
+    plan = _netns.make_plan(rid, _netns.choose_subnet(rid), ["sched", "w1", "w2", "client"])
+    _netns.create(plan)
+    procs = []
+    try:
+        sched = f"tcp://{plan.hosts['sched'].address}:8786"
+        dask = [_exe("dask")]
+        procs.append(subprocess.Popen(_netns.netns_command(plan, "sched", [
+            *dask, "scheduler", "--host", plan.hosts["sched"].address, "--port", "8786",
+            "--no-dashboard"]), env=env, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL))
+        for w in ("w1", "w2"):
+            procs.append(subprocess.Popen(_netns.netns_command(plan, w, [
+                *dask, "worker", sched, "--host", plan.hosts[w].address, "--nthreads",
+                "1", "--nworkers", "1", "--no-dashboard"]), env=env,
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        out = tmp_path / "net"
+        camp = subprocess.Popen(_netns.netns_command(plan, "client", [
+            _exe("railvib_campaign"), str(spec), "--out", str(out), "--scheduler", sched,
+            "--quiet"]), env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True)
+        killed = []
+        t_end = time.monotonic() + 600
+        while camp.poll() is None and time.monotonic() < t_end:
+            if not killed and (out / "items").is_dir() and any((out / "items").glob("*.npz")):
+                killed = _netns.kill_all_in(plan.hosts["w2"].netns, signal.SIGKILL)
+            time.sleep(0.05)
+        text = camp.communicate(timeout=60)[0]
+        assert camp.returncode == 0, text
+        assert killed, "the campaign ended before the second worker could be killed"
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+        _netns.remove_plan(plan)
+    assert not [n for n in _ours() if rid in n]
+    a, b = _campaign_tables(local), _campaign_tables(out)
+    assert len(a[0]) == 6 and set(b[0]["status"]) == {"done"}
+    pd.testing.assert_frame_equal(a[0], b[0], check_exact=True)
+    pd.testing.assert_frame_equal(a[1], b[1], check_exact=True)
+    for digest in a[0]["digest"]:
+        v1 = campaign.read_item(local, digest, velocity=True)["velocity"]["total"]
+        v2 = campaign.read_item(out, digest, velocity=True)["velocity"]["total"]
+        assert np.array_equal(v1, v2)
