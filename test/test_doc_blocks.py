@@ -38,7 +38,7 @@ ROS_AVAILABLE = importlib.util.find_spec("rclpy") is not None
 _FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 # tools a block may use beside the console scripts (checked, not run)
 _TOOLS = {"python3", "python", "pip", "pytest", "mkdir", "cd", "source", "colcon", "ros2",
-          "export", "git", ".", "cp"}
+          "export", "git", ".", "cp", "dask"}
 
 
 def _blocks():

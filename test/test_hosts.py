@@ -59,7 +59,7 @@ def no_leftovers():
 
 @pytest.fixture
 def site_file(tmp_path):
-    """A short site_demo (one train) as a resolved parameters file."""
+    """Write a short site_demo (one train) as a resolved parameters file."""
     from railvib_ros.config import load_scenario
     path = tmp_path / "site.yaml"
     path.write_text(load_scenario(CONFIG / "site_demo.yaml", SHORT).to_yaml())

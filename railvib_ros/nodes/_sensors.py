@@ -23,9 +23,9 @@ the record was not delivered, "stopped" for an event cut by the node's stop.
 ``/diagnostics`` every second: per receiver the alarm of its last event (as the ideal
 input's), and ``analyser: health``: WARN naming each station that delivered no block for
 :data:`STALE_STATION` s (or :data:`STALE_BLOCKS` blocks' wall time, if longer: within 2 s of
-an outage at the default pace, the diagnostics being published every second) or lost blocks in its last event; with no station at all the one
-status saying what it waits for. Malformed messages are logged, counted on ``~/counters``
-and dropped.
+an outage at the default pace, the diagnostics being published every second) or lost
+blocks in its last event; with no station at all the one status saying what it waits for.
+Malformed messages are logged, counted on ``~/counters`` and dropped.
 """
 
 import time

@@ -22,12 +22,17 @@ participants it takes for the same machine past the links. Discovery is Fast DDS
 multicast; ``--no-multicast`` turns multicast off on the bridge and the links, and every
 process gets ``ROS_STATIC_PEERS`` (every other host's address). Each host's loopback is up.
 
-Faults (site time, s; need a real-time factor > 0): ``--link-down S01@20+2`` takes station
-S01's link down for 2 s from site time 20 s (both directions; DDS's reliable writers
-resend what the link lost when it returns); ``--mtu S01=576`` sets its link's MTU (DDS
-fragments its datagrams); ``--kill S02@30`` SIGKILLs every process of the station's host,
-and ``--restart`` starts them again at once (the time until the monitor's first block of
-it is the rejoin time).
+Faults (site time, s; need a real-time factor > 0): ``--link-down S01@20+2`` cuts station
+S01's path to the monitor for 2 s from site time 20 s, both ways (:func:`._netns.set_link`:
+its sensor input, the world's blocks, still comes: the recorder keeps recording, and its
+``sensors/raw`` writer's history, 1000 blocks deep, is the device's buffer: DDS resends
+what the monitor did not acknowledge when the path returns); ``--mtu S01=576`` sets the
+MTU of the station's path (its link, and every host's route to it: the kernel fragments
+DDS's datagrams); ``--kill S02@30`` SIGKILLs every process of the station's host, and
+``--restart`` starts them again at once (the time until the monitor's first block of the
+new process is the rejoin time). The summary has one line per fault: when the monitor's
+``analyser: health`` on ``/diagnostics`` first named the station, the blocks delivered
+late (backfill) and those missing (holes in the sequence, as the analyser counts them).
 
 The run ends when the world and every (living) station have finished, plus 3 s for the
 monitor. Then it prints one summary line per host (blocks sent and received, bytes and
@@ -305,7 +310,6 @@ def main(argv=None):
 
 
 def _env(plan, host):
-    from railvib_ros.nodes.launch import _graph_key  # noqa: F401 - key set by _run
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
     env["RAILVIB_LAUNCHER_PID"] = str(os.getpid())
@@ -431,7 +435,9 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
         if t_world is not None and late and time.monotonic() - t_world > _STATION_WAIT:
             _say(f"{', '.join(p.name for p in late)} not finished {_STATION_WAIT:g} s after "
                  "the world: stopping every host")
-            return 1, events
+            # a restarted station that came back after the world's last block waits for
+            # blocks that will not come: not a failure (its fault line says it never rejoined)
+            return (0 if all(p.starts > 1 for p in late) else 1), events
         if t_done is None and all(p.poll() == 0 or p.killed for p in procs
                                   if p.host != "monitor"):
             t_done = time.monotonic()
