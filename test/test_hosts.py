@@ -415,7 +415,6 @@ def test_crash_of_a_station_stops_every_host_and_cleans_up(hosts, site_file, no_
 
 @pytest.mark.requires_ros
 @pytest.mark.slow
-@pytest.mark.signals
 @needs_root
 def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers):
     """One run with three faults: S01's link down 2 s, S02's MTU 576, S03 killed and restarted.

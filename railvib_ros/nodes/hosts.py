@@ -264,8 +264,8 @@ def main(argv=None):
     if not _netns.is_root():
         return fail(PROG, "needs root (CAP_NET_ADMIN) to create network namespaces, "
                     "links and a bridge: run it as root (sudo)")
+    import shutil
     for tool in ("ip", "bridge"):
-        import shutil
         if shutil.which(tool) is None:
             return fail(PROG, f"needs iproute2's {tool} on PATH")
     hosts = ["world", *stations, "monitor"]
