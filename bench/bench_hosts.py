@@ -10,7 +10,8 @@ world host, a monitor host) at real-time factor 1, twice: with multicast discove
 30 % of the run. From each run's ``--summary-json`` it reports:
 
 * **overhead** of each station's link: the bytes the station sent (counted at the bridge,
-  IP and Ethernet headers included) per second against its payload, channels × rate ×
+  IP and Ethernet headers included) per second while the site streams (from the site
+  clock to the world's end: no start-up traffic) against its payload, channels × rate ×
   4 bytes (int32 counts) per second; the ratio;
 * **latency** station → monitor of each ``sensors/raw`` block (receipt by the monitor's
   probe minus the DDS source timestamp; one machine, one clock), p50/p95 per station and
@@ -24,7 +25,7 @@ datagram of one block's size between two namespaces of the same kind of network 
 into a bridge): half its round trip is the floor of one-way latency on this machine at its
 present load; the latencies are also printed as ratios to it. The load average is printed.
 
-``--quick``: 15 s and one run (multicast), for a check that the script works.
+``--quick``: 12 s and one run (multicast), for a check that the script works.
 """
 
 import argparse
@@ -110,7 +111,7 @@ def report(s, duration, payload, ref50):
     lat_all = []
     for st, pay in payload.items():
         h, lat = s["hosts"][st], [b[4] for b in s["raw"].get(st, [])]
-        rate = h["sent_bytes"] / duration
+        rate = h["streaming_sent_bytes"] / h["streaming_seconds"]
         print(f"    {st}: link {rate / 1e3:7.1f} kB/s sent, payload {pay / 1e3:5.1f} kB/s, "
               f"overhead x{rate / pay:5.2f}; latency p50 {np.percentile(lat, 50) * 1e3:5.1f} "
               f"ms, p95 {np.percentile(lat, 95) * 1e3:5.1f} ms ({len(lat)} blocks)")
@@ -138,7 +139,7 @@ def main(argv=None):
         return 2
     from railvib_ros.config import load_scenario
     from railvib_ros.site import site_channels
-    duration = 15.0 if opts.quick else opts.duration
+    duration = 12.0 if opts.quick else opts.duration
     scn = load_scenario(CONFIG / "site_demo.yaml", SHORT)
     payload = {}
     for ch in site_channels(scn):

@@ -546,3 +546,12 @@ def test_campaign_over_hosts_equals_local_cluster_and_survives_a_lost_worker(
         v1 = campaign.read_item(local, digest, velocity=True)["velocity"]["total"]
         v2 = campaign.read_item(out, digest, velocity=True)["velocity"]["total"]
         assert np.array_equal(v1, v2)
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+@needs_root
+def test_bench_hosts_runs_at_toy_size(bench, no_leftovers):
+    """bench/bench_hosts.py --quick: one 12 s run, every sample of the stations not killed."""
+    assert bench("bench_hosts").main(["--quick"]) == 0
+    assert not (_ours() - no_leftovers)

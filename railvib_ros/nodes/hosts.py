@@ -62,6 +62,7 @@ PROG = "railvib_hosts"
 _GRACE = 3.0          # s after the world and the stations finished, for the monitor
 _STOP_GRACE = 10.0    # s for the processes to end after SIGINT, then SIGKILL
 _STATION_WAIT = 30.0  # s a station may take to finish after the world did
+_RESTARTED_WAIT = 5.0  # s for a restarted one (it may have missed the world's last block)
 _T0 = time.monotonic()
 
 
@@ -334,7 +335,7 @@ def _run(plan, scn, opts, faults, stations, tmpdir, procs, stop):
         if f["kind"] == "mtu":
             _netns.set_mtu(plan, f["host"], f["mtu"])
             _say(f"host {f['host']}: link MTU {f['mtu']} bytes")
-    stats0 = {h.name: _netns.link_stats(h.link) for h in plan.hosts.values()}
+    stats0 = _all_stats(plan)
     probe = _Probe()
     node_names = ["vehicle_track", "ground_propagation", "analyser",
                   *(f"instruments_{s}" for s in stations)]
@@ -362,12 +363,13 @@ def _run(plan, scn, opts, faults, stations, tmpdir, procs, stop):
                            _env(plan, s), plan))
     for n in ("vehicle_track", "ground_propagation"):
         procs.append(_Proc("world", n, [*_node_command(n), *ros], _env(plan, "world"), plan))
+    marks = {}
     code, events = _supervise(plan, procs, probe, faults, opts, stop, float(
-        scn.stream.real_time_factor))
+        scn.stream.real_time_factor), marks)
     code = max(code, _stop_all(procs))
     reader.join(5.0)
-    stats1 = {h.name: _netns.link_stats(h.link) for h in plan.hosts.values()}
-    summary = _summary(plan, scn, stations, probe, stats0, stats1, events, procs)
+    stats1 = _all_stats(plan)
+    summary = _summary(plan, scn, stations, probe, stats0, stats1, events, procs, marks)
     for line in summary["lines"]:
         print(line, flush=True)
     if opts.summary_json:
@@ -376,8 +378,12 @@ def _run(plan, scn, opts, faults, stations, tmpdir, procs, stop):
     return code
 
 
-def _supervise(plan, procs, probe, faults, opts, stop, factor):
-    """Run until the site is over, a stop or a failure; return ``(code, events)``."""
+def _supervise(plan, procs, probe, faults, opts, stop, factor, marks):
+    """Run until the site is over, a stop or a failure; return ``(code, events)``.
+
+    ``marks`` gets ``start`` and ``end``: (wall time, every link's counters) at the site
+    clock's first sight and when the world finished: the streaming part of the run.
+    """
     pending = sorted((f for f in faults if "t" in f), key=lambda f: f["t"])
     restores = []              # (wall time, fault): links to bring up again
     events = []                # what was done, with wall times
@@ -388,6 +394,8 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
         if stop.signum is not None:
             _say(f"{signal.Signals(stop.signum).name}: stopping")
             return 0, events
+        if probe.clock is not None and "start" not in marks:
+            marks["start"] = (now, _all_stats(plan))
         if probe.clock is not None and factor > 0:
             site_t = (now - probe.clock) * factor
             while pending and pending[0]["t"] <= site_t:
@@ -431,6 +439,7 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
             return 1, events
         if t_world is None and all(p.poll() == 0 for p in procs if p.host == "world"):
             t_world = time.monotonic()
+            marks["end"] = (time.time(), _all_stats(plan))
         late = [p for p in procs if p.host not in ("world", "monitor") and p.poll() is None]
         if t_world is not None and late and time.monotonic() - t_world > _STATION_WAIT:
             _say(f"{', '.join(p.name for p in late)} not finished {_STATION_WAIT:g} s after "
@@ -438,6 +447,11 @@ def _supervise(plan, procs, probe, faults, opts, stop, factor):
             # a restarted station that came back after the world's last block waits for
             # blocks that will not come: not a failure (its fault line says it never rejoined)
             return (0 if all(p.starts > 1 for p in late) else 1), events
+        if t_world is not None and late and all(p.starts > 1 for p in late) and \
+                time.monotonic() - t_world > _RESTARTED_WAIT:
+            _say(f"{', '.join(p.name for p in late)} (restarted) not finished "
+                 f"{_RESTARTED_WAIT:g} s after the world: it came back too late; stopping")
+            return 0, events
         if t_done is None and all(p.poll() == 0 or p.killed for p in procs
                                   if p.host != "monitor"):
             t_done = time.monotonic()
@@ -480,9 +494,15 @@ def _percentile(values, q):
     return float(np.percentile(values, q)) if len(values) else float("nan")
 
 
-def _summary(plan, scn, stations, probe, stats0, stats1, events, procs):
+def _all_stats(plan):
+    return {h.name: _netns.link_stats(h.link) for h in plan.hosts.values()}
+
+
+def _summary(plan, scn, stations, probe, stats0, stats1, events, procs, marks):
     """Return the summary: per host blocks and link bytes, latency, faults; its lines."""
     lines, hosts = [], {}
+    streaming = "start" in marks and "end" in marks
+    t_stream = marks["end"][0] - marks["start"][0] if streaming else 0.0
     c = probe.counters
     fs = float(scn.sample_rate)
     for h in plan.hosts.values():
@@ -504,12 +524,21 @@ def _summary(plan, scn, stations, probe, stats0, stats1, events, procs):
             cc = c.get(f"instruments_{h.name}", {})
             sent, received = cc.get("blocks_published", 0), cc.get("blocks_in", 0)
             what = "blocks (sensors/raw sent, world blocks received)"
+        if streaming:
+            # while the site streams (site clock to the world's end): no start-up traffic
+            a, b = marks["start"][1][h.name], marks["end"][1][h.name]
+            link["streaming_seconds"] = t_stream
+            link["streaming_sent_bytes"] = b["rx_bytes"] - a["rx_bytes"]
+            link["streaming_received_bytes"] = b["tx_bytes"] - a["tx_bytes"]
         hosts[h.name] = {"address": h.address, "netns": h.netns, "link": h.link,
                          "blocks_sent": sent, "blocks_received": received, **link}
         lines.append(f"host {h.name} ({h.address}): {what}: sent {sent}, received "
                      f"{received}; link: sent {_mb(link['sent_bytes'])} "
                      f"({link['sent_packets']} packets), received "
-                     f"{_mb(link['received_bytes'])} ({link['received_packets']} packets)")
+                     f"{_mb(link['received_bytes'])} ({link['received_packets']} packets)"
+                     + (f"; while streaming {link['streaming_sent_bytes'] / t_stream / 1e3:.1f}"
+                        f" kB/s sent, {link['streaming_received_bytes'] / t_stream / 1e3:.1f}"
+                        " kB/s received" if streaming and t_stream > 0 else ""))
     lat = {}
     for st in stations:
         blocks = probe.raw.get(st, [])
