@@ -7,7 +7,8 @@ Usage::
 Runs ``railvib_hosts`` on site_demo (one passenger train at 8 s; four station hosts, a
 world host, a monitor host) at real-time factor 1, twice: with multicast discovery and with
 ``--no-multicast`` (``ROS_STATIC_PEERS``), each time with ``--kill S02@T --restart`` at
-30 % of the run. From each run's ``--summary-json`` it reports:
+30 % of the run and ``--link-down S01@T+2`` at half of it. From each run's
+``--summary-json`` it reports:
 
 * **overhead** of each station's link: the bytes the station sent (counted at the bridge,
   IP and Ethernet headers included) per second while the site streams (from the site
@@ -16,6 +17,8 @@ world host, a monitor host) at real-time factor 1, twice: with multicast discove
 * **latency** station → monitor of each ``sensors/raw`` block (receipt by the monitor's
   probe minus the DDS source timestamp; one machine, one clock), p50/p95 per station and
   over the stations not killed;
+* **link-down**: when the monitor reported S01's outage, the blocks that came late
+  (backfill) and the missing ones;
 * **rejoin**: the time from the restart of S02's processes to the monitor's first block of
   the new process (its start-up, discovery and the first block of the site it makes); and
   the time the monitor took to report the kill on ``/diagnostics``.
@@ -46,6 +49,7 @@ SHORT = {"traffic.times": [8.0], "traffic.vehicles": ["passenger"],
          "traffic.speeds": [30.0], "traffic.wheel_flats": [0.0],
          "ground.table_max_distance": 100.0}
 KILL_AT = 0.3     # of the run: the restarted station's start-up takes 10-30 s when loaded
+LINK_AT, LINK_DOWN = 0.5, 2.0     # S01's path to the monitor cut at half the run, for 2 s
 
 _ECHO = ("import socket, sys\n"
          "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
@@ -94,6 +98,7 @@ def run(site, duration, no_multicast, tmp):
     kill_t = round(KILL_AT * duration, 1)
     cmd = [str(BIN / "railvib_hosts"), "--params-file", str(site), "--duration",
            str(duration), "--real-time-factor", "1", "--kill", f"S02@{kill_t}", "--restart",
+           "--link-down", f"S01@{round(LINK_AT * duration, 1)}+{LINK_DOWN:g}",
            "--summary-json", str(summary)]
     if no_multicast:
         cmd.append("--no-multicast")
@@ -125,6 +130,17 @@ def report(s, duration, payload, ref50):
     print(f"    kill of S02: reported on /diagnostics after "
           f"{'-' if rep is None else f'{rep:.2f} s'}; restarted, first block at the monitor "
           f"{'never' if back is None else f'{back:.2f} s'} after the restart")
+    down = next(f for f in s["faults"] if f["kind"] == "link-down")
+    print(f"    link-down of S01 ({down['duration']:g} s): reported after "
+          f"{'-' if down['report_s'] is None else '%.2f s' % down['report_s']}; "
+          f"{down['late_blocks']} blocks late (up to {down['late_max_s']:.2f} s), "
+          f"{down['missing_blocks']} missing; {down['received_blocks']} of the station's "
+          f"{down['station_blocks']} blocks received")
+    an = s["counters"].get("analyser", {})
+    gaps = s["counters"].get("instruments_S02", {}).get("world_gaps", 0)
+    print(f"    analyser: {an.get('blocks_lost', 0)} blocks lost (S02's absence: its "
+          f"restarted recorder counted {gaps} world gap(s)), "
+          f"{an.get('events_incomplete', 0)} of {an.get('events', 0)} events incomplete")
     return p50, p95, back
 
 
