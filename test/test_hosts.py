@@ -420,11 +420,12 @@ def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers
     """One run with three faults: S01's link down 2 s, S02's MTU 576, S03 killed and restarted.
 
     S01: nothing lost silently: the blocks the monitor received plus the holes in their
-    sequence = the blocks the station published, and the holes are the analyser's
-    ``blocks_lost``; the outage is on /diagnostics naming S01 within 2 s. S02: every sample
-    arrives through datagrams fragmented to 576 bytes. S03: reported after its kill; after
-    the restart (early: a loaded machine takes 10-30 s to start a node) its blocks reach
-    the monitor again; the other stations are untouched.
+    sequence = the blocks the station published, and the holes of every station are the
+    analyser's ``blocks_lost``; the outage is on /diagnostics naming S01 during it. S02:
+    every sample arrives through datagrams fragmented to 576 bytes. S03: reported after its
+    kill; after the restart (early: a loaded machine takes 10-30 s to start a node) its
+    blocks reach the monitor again and the analyser takes them, its absence a gap; the
+    other stations are untouched.
     """
     summary = tmp_path / "summary.json"
     h = hosts("--params-file", str(site_file), "--duration", str(DURATION),
@@ -435,10 +436,14 @@ def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers
     full = round(1000.0 * DURATION)
     faults = {f["kind"]: f for f in s["faults"]}
     down = faults["link-down"]
-    seqs = sorted({b[0] for b in s["raw"]["S01"]})
-    holes = (seqs[-1] + 1 - len(seqs)) if seqs else 0
-    assert len(seqs) + holes == s["counters"]["instruments_S01"]["blocks_published"]
-    assert holes == down["missing_blocks"] == down["analyser_blocks_lost"]
+    seqs = {st: sorted({b[0] for b in s["raw"][st]}) for st in s["raw"]}
+    gaps = {st: v[-1] + 1 - len(v) for st, v in seqs.items()}
+    holes = gaps["S01"]
+    assert len(seqs["S01"]) + holes == s["counters"]["instruments_S01"]["blocks_published"]
+    assert holes == down["missing_blocks"]
+    # every hole the monitor's probe saw in any station's sequence, the analyser reported
+    an = s["counters"]["analyser"]
+    assert an["blocks_lost"] == sum(gaps.values()), (an, gaps)
     if holes == 0:                       # backfill: every sample, the late ones counted
         assert s["stations"]["S01"]["valid_samples"] == full
         assert down["late_blocks"] > 0
@@ -450,6 +455,8 @@ def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers
     kill = faults["kill"]
     assert kill["report_s"] is not None and kill["rejoin_s"] is not None, kill
     assert s["restarts"] == {"instruments_S03": 1}
+    # the restarted recorder's blocks are taken (none dropped as old), its absence a gap
+    assert an["dropped_old"] == 0 and gaps["S03"] == kill["missing_blocks"] > 0, (an, gaps)
     src = [b[5] - b[4] for b in s["raw"]["S03"]]
     restart = next(e["wall"] for e in s["events"] if e["kind"] == "restart")
     assert any(t > restart for t in src)

@@ -609,7 +609,7 @@ def _fault_report(events, probe, counters, fs):
                         f"{max((b[4] for b in late), default=0.0):.2f} s late), "
                         f"{missing} missing; monitor received {len(seqs)} of the "
                         f"{cc.get('blocks_published', 0)} blocks the station published "
-                        f"(analyser: {an.get('blocks_lost', 0)} blocks lost, "
+                        f"(analyser, every station: {an.get('blocks_lost', 0)} blocks lost, "
                         f"{an.get('events_incomplete', 0)} events incomplete)"})
         elif e["kind"] == "kill":
             restart = next((x["wall"] for x in events if x["kind"] == "restart" and
@@ -618,14 +618,18 @@ def _fault_report(events, probe, counters, fs):
             if restart is not None:
                 back = next((b[5] - restart for b in blocks if b[5] > restart and
                              b[5] - b[4] > restart), None)
+            seqs = sorted({b[0] for b in blocks})
+            missing = (seqs[-1] + 1 - len(seqs)) if seqs else 0
             out.append({
                 "kind": "kill", "host": st, "site_t": e["site_t"], "report_s": report,
                 "restarted": restart is not None, "rejoin_s": back,
+                "missing_blocks": missing,
                 "line": f"fault kill {st} at site time {e['site_t']:.2f} s: {said} "
                         "(analyser: health)" + (
                             "" if restart is None else "; restarted, its first block at "
                             "the monitor " + ("never" if back is None else
-                                              f"{back:.2f} s after the restart"))})
+                                              f"{back:.2f} s after the restart")
+                            + f"; {missing} blocks missing (its absence)")})
     return out
 
 

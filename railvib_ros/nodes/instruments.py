@@ -18,9 +18,11 @@ Publishes
   time, amplitude and unit, hum's frequency): events.csv's fault rows, the truth a
   sensor-health monitor is scored against;
   ``sensors/raw`` (railvib_ros/SensorRaw, reliable, depth 1000): its digitiser counts,
-  one block per world block, numbered from 0 by this station (``sequence``,
-  ``first_sample``), stamped by the recorder's own clock (offset, drift, packet jitter, a
-  clock jump acting at the block's first sample);
+  one block per world block, numbered as the world's (``sequence``; ``first_sample`` from
+  site time 0; the numbers of world blocks that never came are skipped, so a recorder
+  restarted mid-site continues the numbering and the monitor sees its absence as a gap),
+  stamped by the recorder's own clock (offset, drift, packet jitter, a clock jump acting
+  at the block's first sample);
   published as soon as the world's block is in (it is not early: the world publishes at
   the time of its last sample, and the FIR delays the recorder's samples);
   ``sensors/velocity`` (railvib_ros/GeophoneArray, window "instrument-corrected"): the
@@ -222,6 +224,9 @@ class Instruments(Node):
                 "recorded as missing")
             self._record(self.expected * self.block, np.zeros((n_lost, len(self.index))),
                          lost=True)
+            # numbered as the world's blocks: the lost ones' numbers are skipped (a gap of
+            # that many blocks to the monitor), also by a recorder restarted mid-site
+            self.sequence = max(self.sequence, seq)
         n = int(msg.n_samples) if truth is None else truth.shape[0]
         if truth is None:
             self.counters.inc("samples_lost", n)
