@@ -28,7 +28,8 @@ datagram of one block's size between two namespaces of the same kind of network 
 into a bridge): half its round trip is the floor of one-way latency on this machine at its
 present load; the latencies are also printed as ratios to it. The load average is printed.
 
-``--quick``: 12 s and one run (multicast), for a check that the script works.
+``--quick``: 12 s and one run, with ``--no-multicast`` (the mode the other tests use
+less), for a check that the script works.
 """
 
 import argparse
@@ -171,7 +172,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         site = Path(tmp) / "site.yaml"
         site.write_text(scn.to_yaml())
-        for no_mc in ((False,) if opts.quick else (False, True)):
+        for no_mc in ((True,) if opts.quick else (False, True)):
             s, wall = run(site, duration, no_mc, tmp)
             report(s, duration, payload, ref50)
             print(f"    ({wall:.0f} s wall, start-up included)")

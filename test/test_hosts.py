@@ -349,22 +349,6 @@ def test_site_across_hosts_delivers_every_block_over_the_links(hosts, site_file,
 
 @pytest.mark.requires_ros
 @pytest.mark.slow
-@needs_root
-def test_no_multicast_discovers_by_static_peers(hosts, site_file, tmp_path, no_leftovers):
-    """--no-multicast: multicast off on the bridge, ROS_STATIC_PEERS: every block arrives."""
-    summary = tmp_path / "summary.json"
-    h = hosts("--params-file", str(site_file), "--duration", "12", "--real-time-factor",
-              "0", "--no-multicast", "--summary-json", str(summary))
-    assert h.wait() == 0, h.output[-6000:]
-    s = json.loads(summary.read_text())
-    assert s["multicast"] is False
-    for st in ("S00", "S01", "S02", "S03"):
-        assert s["stations"][st]["valid_samples"] == 12000, s["stations"][st]
-    _nothing_left(h, no_leftovers)
-
-
-@pytest.mark.requires_ros
-@pytest.mark.slow
 @pytest.mark.signals
 @needs_root
 def test_killed_runner_is_cleaned_by_the_next_and_ctrl_c_cleans_up(hosts, site_file,
@@ -558,7 +542,14 @@ def test_campaign_over_hosts_equals_local_cluster_and_survives_a_lost_worker(
 @pytest.mark.requires_ros
 @pytest.mark.slow
 @needs_root
-def test_bench_hosts_runs_at_toy_size(bench, no_leftovers):
-    """bench/bench_hosts.py --quick: one 12 s run, every sample of the stations not killed."""
+def test_bench_hosts_runs_at_toy_size_and_no_multicast_discovers_by_static_peers(
+        bench, no_leftovers, capsys):
+    """bench/bench_hosts.py --quick: one 12 s run with ``--no-multicast``.
+
+    Multicast off on the bridge and the links, discovery by ROS_STATIC_PEERS: every sample
+    of the stations not killed arrives (the bench's check), a killed one is reported.
+    """
     assert bench("bench_hosts").main(["--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "multicast off (ROS_STATIC_PEERS)" in out and "kill of S02: reported" in out, out
     assert not (_ours() - no_leftovers)
