@@ -232,9 +232,6 @@ def _mb(n):
 
 def main(argv=None):
     """Console script ``railvib_hosts``; returns the exit status."""
-    stop = _Stop()
-    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(s, stop)
     argv = sys.argv[1:] if argv is None else list(argv)
     p, opts = parse_args(argv)
     from railvib_ros.config import ConfigError, load_scenario
@@ -282,6 +279,10 @@ def main(argv=None):
         used = _netns.subnet_in_use(net)
         if used:
             return fail(PROG, f"--subnet {opts.subnet}: in use (overlaps {used})")
+    # from here on a signal is a clean stop (before it, nothing to clean: the default)
+    stop = _Stop()
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, stop)
     gone = _netns.clean_stale()
     if gone:
         _say(f"removed what an earlier run left behind (its owner is dead): "
