@@ -400,10 +400,12 @@ def test_crash_of_a_station_stops_every_host_and_cleans_up(hosts, site_file, no_
 @pytest.mark.requires_ros
 @pytest.mark.slow
 @needs_root
-def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers):
-    """One run with three faults: S01's link down 2 s, S02's MTU 576, S03 killed and restarted.
+def test_link_down_mtu_and_kill_restart(hosts, tmp_path, no_leftovers):
+    """One run with three faults: S01's link down 3 s, S02's MTU 576, S03 killed and restarted.
 
-    S01: nothing lost silently: the blocks the monitor received plus the holes in their
+    S01, whose recorder buffers 1.5 s (``digitiser.buffer``): the blocks of the outage's
+    last 1.5 s are delivered late (backfill), the older ones are lost and reported missing;
+    nothing is lost silently: the blocks the monitor received plus the holes in their
     sequence = the blocks the station published, and the holes of every station are the
     analyser's ``blocks_lost``; the outage is on /diagnostics naming S01 during it. S02:
     every sample arrives through datagrams fragmented to 576 bytes. S03: reported after its
@@ -411,9 +413,13 @@ def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers
     blocks reach the monitor again and the analyser takes them, its absence a gap; the
     other stations are untouched.
     """
+    from railvib_ros.config import load_scenario
+    site_file = tmp_path / "site.yaml"
+    site_file.write_text(load_scenario(CONFIG / "site_demo.yaml",
+                                       dict(SHORT, **{"digitiser.buffer": 1.5})).to_yaml())
     summary = tmp_path / "summary.json"
     h = hosts("--params-file", str(site_file), "--duration", str(DURATION),
-              "--real-time-factor", "1", "--link-down", "S01@10+2", "--mtu", "S02=576",
+              "--real-time-factor", "1", "--link-down", "S01@10+3", "--mtu", "S02=576",
               "--kill", "S03@4", "--restart", "--summary-json", str(summary))
     assert h.wait() == 0, h.output[-6000:]
     s = json.loads(summary.read_text())
@@ -428,9 +434,11 @@ def test_link_down_mtu_and_kill_restart(hosts, site_file, tmp_path, no_leftovers
     # every hole the monitor's probe saw in any station's sequence, the analyser reported
     an = s["counters"]["analyser"]
     assert an["blocks_lost"] == sum(gaps.values()), (an, gaps)
-    if holes == 0:                       # backfill: every sample, the late ones counted
-        assert s["stations"]["S01"]["valid_samples"] == full
-        assert down["late_blocks"] > 0
+    # 30 blocks published during the outage, the buffer holds 15: the older ones lost
+    # (their holes reported), the newer ones delivered late; a block's ack may be lost
+    # with the link, so the split is 15 give or take the round trip's few blocks
+    assert 15 - 5 <= holes <= 15 + 5 and down["late_blocks"] >= 15 - 5, (holes, down)
+    assert s["stations"]["S01"]["valid_samples"] == full - 100 * holes
     # reported during the outage, not at the end of the site (its delay is a figure of
     # bench_hosts.py: within 2 s on an idle machine)
     assert down["report_s"] is not None and down["report_s"] < 2.0 + 3.0, down

@@ -475,6 +475,10 @@ PARAMETERS: Tuple[Param, ...] = (
        _in_range(-1.0e4, 1.0e4), "[-1e4, 1e4]"),
     _p("digitiser.jitter", "double", 0.0, "s", "rms timestamp noise of each packet",
        _in_range(0.0, 1.0), "[0, 1]"),
+    _p("digitiser.buffer", "double", 100.0, "s",
+       "the recorder's store of blocks not yet acknowledged by the monitor (sensors/raw's "
+       "history): a link down for longer loses the oldest blocks, reported as missing",
+       _in_range(0.0, 3600.0, lo_open=True), "(0, 3600]"),
     _p("site.noise", "string", "none", "",
        "site background ground-velocity spectrum (railvib_ros.instruments.SITE_NOISE)",
        _one_of(("none", "quiet_rural", "busy_urban")), "none | quiet_rural | busy_urban"),
@@ -575,4 +579,5 @@ PARAMETERS: Tuple[Param, ...] = (
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
 # parameters that do not change a result (besides stream.*): see Scenario.physics_digest
-_NOT_PHYSICS = frozenset({"analysis.running_interval", "scenario.name", "vehicle.name"})
+_NOT_PHYSICS = frozenset({"analysis.running_interval", "digitiser.buffer", "scenario.name",
+                          "vehicle.name"})

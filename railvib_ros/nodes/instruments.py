@@ -17,7 +17,8 @@ Publishes
   ``sensors/info``, the faults injected into its channels (kind, SEED id, window in site
   time, amplitude and unit, hum's frequency): events.csv's fault rows, the truth a
   sensor-health monitor is scored against;
-  ``sensors/raw`` (railvib_ros/SensorRaw, reliable, depth 1000): its digitiser counts,
+  ``sensors/raw`` (railvib_ros/SensorRaw, reliable, depth ``digitiser.buffer`` s of blocks:
+  the device's buffer for a link that is down): its digitiser counts,
   one block per world block, numbered as the world's (``sequence``; ``first_sample`` from
   site time 0; the numbers of world blocks that never came are skipped, so a recorder
   restarted mid-site continues the numbering and the monitor sees its absence as a gap),
@@ -40,6 +41,8 @@ node ends after the world's last block (``last``), flushing the digitiser.
 """
 
 import array
+import copy
+import math
 import sys
 import time
 
@@ -97,7 +100,11 @@ class Instruments(Node):
         self.pub_info = self.create_publisher(SensorInfo, "sensors/info", QOS["sensors/info"])
         self.pub_faults = self.create_publisher(SensorFaults, "sensors/faults",
                                                 QOS["sensors/faults"])
-        self.pub_raw = self.create_publisher(SensorRaw, "sensors/raw", QOS["sensors/raw"])
+        # the device's buffer: what a link that is down may hold back (digitiser.buffer)
+        raw_qos = copy.copy(QOS["sensors/raw"])
+        raw_qos.depth = max(1, math.ceil(float(scn.values["digitiser.buffer"]) * self.fs
+                                         / self.block))
+        self.pub_raw = self.create_publisher(SensorRaw, "sensors/raw", raw_qos)
         self.pub_vel = self.create_publisher(GeophoneArray, "sensors/velocity",
                                              QOS["sensors/velocity"])
         from diagnostic_msgs.msg import DiagnosticArray
