@@ -42,7 +42,7 @@ from railvib_ros.stream.trigger import EventSegmenter, _Trigger
 __all__ = ["MonitorSpec", "zero_crossing_frequency", "interval_values", "LevelSegmenter",
            "AlarmState", "KbfStream", "IntervalRecord", "TransientRecord", "AlarmRecord",
            "SohRecord", "SelfTest", "self_test", "fit_step_response", "DeviceMonitor",
-           "supply_voltage", "temperature"]
+           "supply_voltage", "temperature", "StationDevice", "site_device_records"]
 
 MM = 1.0e-3
 """m/s per mm/s."""
@@ -328,8 +328,8 @@ def self_test(channel, input_rate, current):
     r = 1.0 if s.shunt is None else s.shunt / (s.shunt + s.coil_resistance)
     sens = math.sqrt(abs(amp) * s.mass * wd * r / float(current))
     nominal = (s.natural_frequency, s.effective_damping, s.effective_sensitivity)
-    ok = all(abs(e / t - 1.0) <= SELF_TEST_TOLERANCE for e, t in zip((f0, zeta, sens),
-                                                                      nominal))
+    ok = all(abs(e / t - 1.0) <= SELF_TEST_TOLERANCE
+             for e, t in zip((f0, zeta, sens), nominal))
     return SelfTest(cid, f0, zeta, sens, "pass" if ok else "fail", res)
 
 
@@ -340,7 +340,8 @@ class IntervalRecord:
 
     Per channel (``channel_ids`` order): ``ppv`` m/s, ``peak`` (stream sample of it, −1
     none), ``frequency`` Hz (zero-crossing, 0 unknown), ``kb_fmax``; per receiver
-    (``receivers``): ``resultant`` m/s. ``missing``: samples not delivered (any channel).
+    (``receivers``): ``resultant`` m/s; ``channel_receivers`` the receiver of each
+    channel. ``missing``: samples not delivered (any channel).
     ``complete``: the interval ran its full length (the last one may not).
     """
 
@@ -359,6 +360,7 @@ class IntervalRecord:
     resultant: np.ndarray
     missing: int
     complete: bool = True
+    channel_receivers: Tuple[str, ...] = ()
 
     @property
     def start_s(self):
@@ -604,7 +606,7 @@ class DeviceMonitor:
                              self.ids, self.components, ppv,
                              np.where(peak >= 0, peak + start, -1), freq, kbmax,
                              tuple(r for r, _ in self.groups), np.array(res),
-                             int((~ok).any(axis=1).sum()), complete)
+                             int((~ok).any(axis=1).sum()), complete, self.receivers)
         self.n_iv += 1
         self.iv = _Acc(self.pos)
         return rec
@@ -642,3 +644,60 @@ class DeviceMonitor:
         if self.pos > self.soh.start:
             out.append(self._soh())
         return out
+
+
+# ------------------------------------------------------------------ a station of a site
+class StationDevice:
+    """The :class:`DeviceMonitor` of one station of a site, fed its digitiser counts.
+
+    The velocity is the recorder's instrument-corrected estimate
+    (:func:`railvib_ros.instruments.correction_sos` of each channel's counts/volt, from rest:
+    the ``sensors/velocity`` of the live recorder); the start-up self-test runs on each of
+    the station's channels. ``railvib_site`` and ``railvib_mqtt`` both use this class.
+    """
+
+    def __init__(self, scenario, channels, station):
+        from railvib_ros import instruments as ins
+        from railvib_ros.site import station_channels
+        self.index = station_channels(channels, station)
+        self.channels = tuple(channels[c] for c in self.index)
+        self.station = station
+        spec = MonitorSpec.from_values(scenario.values)
+        fs = self.channels[0].digitiser.sample_rate
+        self.corr = [ins.correction_sos(c.sensor, fs) for c in self.channels]
+        self.zi = [np.zeros((s.shape[0], 2)) for s in self.corr]
+        self.cpv = np.array([c.digitiser.counts_per_volt for c in self.channels])
+        tests = tuple(self_test(c, scenario.sample_rate, spec.selftest_current)
+                      for c in self.channels)
+        start = str(scenario.values["site.start_time"])
+        hh, mm, ss = (float(x) for x in start[11:].rstrip("Z").split(":"))
+        self.monitor = DeviceMonitor(station, [c.seed_id for c in self.channels],
+                                     [c.receiver for c in self.channels],
+                                     [c.component for c in self.channels], fs, spec,
+                                     hh + mm / 60 + ss / 3600, tests)
+
+    def add(self, first_sample, counts, valid, clipped=None, clock_offset=None):
+        """Take a block of counts (n, n_ch) of this station; return the new records."""
+        from scipy import signal
+        volts = np.asarray(counts, dtype=float) / self.cpv
+        vel = np.empty_like(volts)
+        for c, sos in enumerate(self.corr):
+            vel[:, c], self.zi[c] = signal.sosfilt(sos, volts[:, c], zi=self.zi[c])
+        return self.monitor.add(first_sample, counts, vel, valid, clipped, clock_offset)
+
+    def finish(self):
+        """End the stream; return the last records."""
+        return self.monitor.finish()
+
+
+def site_device_records(record):
+    """Return ``{station: [records]}`` of a :class:`railvib_ros.site.SiteRecord`."""
+    d = record.digitised
+    out = {}
+    clock = np.asarray(d.clock_times, float) - np.asarray(d.true_times, float)
+    for station in dict.fromkeys(c.station for c in record.channels):
+        dev = StationDevice(record.scenario, record.channels, station)
+        i = dev.index
+        out[station] = dev.add(0, d.counts[:, i], record.valid[:, i], d.clipped[:, i],
+                               clock) + dev.finish()
+    return out

@@ -776,7 +776,8 @@ def main(argv=None):
         prog="railvib_site",
         description="Compute a continuous monitoring site offline (traffic, site noise, "
                     "instruments) and write DIR/data.mseed, DIR/stations.xml, "
-                    "DIR/truth.mseed and DIR/events.csv (needs the [seismo] extra, ObsPy).")
+                    "DIR/truth.mseed, DIR/events.csv and the device records DIR/intervals.csv, "
+                    "DIR/soh.csv, DIR/transients/*.mseed (needs the [seismo] extra, ObsPy).")
     ap.add_argument("config", nargs="?", default=None,
                     help="scenario YAML or built-in name (default: site_demo)")
     ap.add_argument("--duration", type=float, default=600.0, help="site duration, s")
@@ -805,6 +806,11 @@ def main(argv=None):
         t0 = _time.perf_counter()
         rec = run_site(scn, args.duration, progress)
         paths = seismo.write_site(rec, args.out)
+        from railvib_ros.io import device
+        from railvib_ros.monitor import site_device_records
+        paths += device.write_device_records(site_device_records(rec),
+                                             str(scn.values["site.network"]),
+                                             rec.start_time, args.out)
         wall = _time.perf_counter() - t0
     except KeyboardInterrupt:
         print("railvib_site: interrupted", file=sys.stderr)

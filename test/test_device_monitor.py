@@ -78,14 +78,14 @@ def test_step_triggers_with_pre_and_post_time_and_intervals():
     assert np.array_equal(t.counts[:, 2], np.rint(v[1800:2850, 2] * 1e7))
     iv = [r for r in recs if isinstance(r, m.IntervalRecord)]
     assert [(r.start, r.end, r.complete) for r in iv] == [(k * 1000, k * 1000 + 1000, True)
-                                                         for k in range(6)]
+                                                          for k in range(6)]
     assert iv[2].ppv[2] == 2e-3 and iv[2].peak[2] == 2300 and iv[2].ppv[0] == 1.5e-3
     # the resultant: |(−1.5, 0, 2)| mm/s = 2.5 mm/s at sample 2450
     assert iv[2].resultant[0] == pytest.approx(2.5e-3, rel=1e-12)
     assert iv[1].ppv.max() == 0.0
     soh = [r for r in recs if isinstance(r, m.SohRecord)]
     assert [(r.start, r.end, r.delivered) for r in soh] == [(0, 2000, 6000), (2000, 4000, 6000),
-                                                           (4000, 6000, 6000)]
+                                                            (4000, 6000, 6000)]
 
 
 def test_a_long_trigger_is_cut_at_max_length():
@@ -114,7 +114,7 @@ def test_alarm_records_through_the_monitor():
     al = [r for r in _run(_monitor(alarm_levels=(1.0, 3.0)), v, [1005])
           if isinstance(r, m.AlarmRecord)]
     assert [(r.sample, r.previous, r.level) for r in al] == [(1000, 0, 2), (1500, 2, 1),
-                                                            (1600, 1, 0)]
+                                                             (1600, 1, 0)]
     assert al[0].threshold_mm_s == 3.0 and al[1].threshold_mm_s == pytest.approx(2.4)
 
 

@@ -239,18 +239,21 @@ def _vehicle_of(v):
 
 
 def _cross_check_trigger(v):
-    """Check the analyser's trigger: sta < lta, off < on, max_length > pre + post."""
-    t = {k: v["analyser.trigger." + k] for k in ("sta", "lta", "on", "off", "pre", "post",
-                                                 "max_length")}
-    if t["sta"] >= t["lta"]:
-        raise ConfigError("analyser.trigger.sta = %r s: must be < analyser.trigger.lta = %r s"
-                          % (t["sta"], t["lta"]))
-    if t["off"] >= t["on"]:
-        raise ConfigError("analyser.trigger.off = %r: must be < analyser.trigger.on = %r"
-                          % (t["off"], t["on"]))
-    if t["max_length"] <= t["pre"] + t["post"]:
-        raise ConfigError("analyser.trigger.max_length = %r s: must be > analyser.trigger.pre"
-                          " + post = %r s" % (t["max_length"], t["pre"] + t["post"]))
+    """Check the analyser's and the monitor's triggers: sta < lta, off < on, max_length >
+    pre + post; and the monitor's alarm levels ascending."""
+    for p in ("analyser.trigger.", "monitor.trigger."):
+        t = {k: v[p + k] for k in ("sta", "lta", "on", "off", "pre", "post", "max_length")}
+        if t["sta"] >= t["lta"]:
+            raise ConfigError("%ssta = %r s: must be < %slta = %r s"
+                              % (p, t["sta"], p, t["lta"]))
+        if t["off"] >= t["on"]:
+            raise ConfigError("%soff = %r: must be < %son = %r" % (p, t["off"], p, t["on"]))
+        if t["max_length"] <= t["pre"] + t["post"]:
+            raise ConfigError("%smax_length = %r s: must be > %spre + post = %r s"
+                              % (p, t["max_length"], p, t["pre"] + t["post"]))
+    levels = list(v["monitor.alarm_levels"])
+    if any(b <= a for a, b in zip(levels, levels[1:])):
+        raise ConfigError("monitor.alarm_levels = %r mm/s: must be ascending" % (levels,))
 
 
 def _cross_check_site(v):

@@ -173,14 +173,15 @@ class Scenario:
         """Return the digest of what determines the results (16 hex digits).
 
         :attr:`digest` of the parameters but ``stream.*`` (pacing, block size, fault
-        injection), ``analysis.running_interval`` (interim results only) and the labels
-        ``scenario.name`` and ``vehicle.name``.
+        injection), ``monitor.*`` (the device records' settings),
+        ``analysis.running_interval`` (interim results only) and the labels ``scenario.name``
+        and ``vehicle.name``.
 
         Equal for ``railvib_predict`` and a graph run at any real-time factor of the same
         physics; every result (offline and live) carries it.
         """
         return _digest({k: v for k, v in self.values.items() if k not in _NOT_PHYSICS
-                        and not k.startswith("stream.")})
+                        and not k.startswith(("stream.", "monitor."))})
 
     def to_yaml(self, node="/**"):
         """Return the full configuration as a ROS 2 parameters YAML text."""
