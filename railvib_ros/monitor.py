@@ -237,12 +237,12 @@ class AlarmState:
 
 # ------------------------------------------------------------------ state of health
 def supply_voltage(t_utc_hours):
-    """Simulated supply voltage of a solar-buffered 12 V battery, V (diurnal, 12.2-13.4 V)."""
+    """Return the simulated supply voltage of a solar-buffered 12 V battery, V (12.2-13.4)."""
     return 12.8 + 0.6 * np.sin(2 * np.pi * (np.asarray(t_utc_hours) - 9.0) / 24.0)
 
 
 def temperature(t_utc_hours):
-    """Simulated enclosure temperature, °C (diurnal, 5-15 °C, warmest at 15:00 UTC)."""
+    """Return the simulated enclosure temperature, °C (diurnal, 5-15 °C, warmest at 15:00 UTC)."""
     return 10.0 + 5.0 * np.sin(2 * np.pi * (np.asarray(t_utc_hours) - 9.0) / 24.0)
 
 

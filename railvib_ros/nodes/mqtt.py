@@ -1,0 +1,229 @@
+"""railvib_mqtt: every station's device records (intervals, transients, alarms, SOH) over MQTT.
+
+Usage::
+
+    railvib_mqtt --broker HOST:PORT [--connect-timeout S] [--queue N] [--transients-dir DIR]
+                 [--domain-id D] --ros-args --params-file SITE.yaml
+
+A ROS node (``railvib_mqtt``) subscribing to ``sensors/raw`` (every station's recorder
+publishes there) and ``sensors/info`` (site time 0, for the SOH's clock offset); each
+station's blocks go through a :class:`railvib_ros.monitor.StationDevice` (the same
+records ``railvib_site`` writes to intervals.csv, soh.csv and transients/) and out as JSON
+(docs/mqtt.md) through a :class:`railvib_ros.io.mqtt.MqttBridge`: topics
+``railvib/<network>/<station>/{interval,transient,alarm,soh}``, QoS 1, SOH retained, a
+last will (retained ``online: false`` SOH) per station. ``--transients-dir``: each
+transient is also written there as miniSEED and its JSON links to it (``file://``).
+``railvib_launch --mqtt HOST:PORT`` starts it beside the graph (not a vital node).
+
+At start the broker must accept a TCP connection within ``--connect-timeout`` s (tried
+every 0.5 s; default 10): otherwise one line and exit status 2. Later outages are
+bridged: Paho reconnects (every 2 s at most) and re-sends the queue (``--queue``
+messages per station at most; beyond, records are dropped and counted). Malformed blocks
+are logged, counted and dropped. Exit status: 0 on SIGINT/SIGTERM, 2 on a bad option or
+an unreachable broker.
+"""
+
+import math
+import signal
+import sys
+import time
+
+import numpy as np
+
+from railvib_ros._cli import ArgumentParser
+
+_SPIN = 0.05
+
+
+class Feeder:
+    """sensors/raw → one StationDevice per station → the MQTT bridge."""
+
+    def __init__(self, node, scenario, bridge, counters, transients_dir=None):
+        from railvib_ros.msg import SensorInfo, SensorRaw
+        from railvib_ros.nodes._ros import QOS
+        from railvib_ros.site import site_channels
+        self.node, self.scenario, self.bridge, self.counters = node, scenario, bridge, counters
+        self.channels = site_channels(scenario)
+        self.devices = {}
+        self.epoch_ns = None
+        self.dir = transients_dir
+        self.log = node.get_logger()
+        node.create_subscription(SensorRaw, "sensors/raw", self.on_raw, QOS["sensors/raw"])
+        node.create_subscription(SensorInfo, "sensors/info", self.on_info, QOS["sensors/info"])
+
+    def on_info(self, msg):
+        """Site time 0 (the stamp of sensors/info)."""
+        self.epoch_ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+    def _device(self, station):
+        from railvib_ros.monitor import StationDevice
+        dev = self.devices.get(station)
+        if dev is None:
+            dev = self.devices[station] = StationDevice(self.scenario, self.channels, station)
+            self.bridge.add_station(station)
+        return dev
+
+    def on_raw(self, msg):
+        """Feed a block to its station's device; publish the records it completes."""
+        from railvib_ros.nodes.seedlink import check_block
+        why = check_block(msg)
+        dev = None
+        if why is None:
+            station = msg.channel_ids[0].split(".")[1]
+            known = {c.station for c in self.channels}
+            if station not in known:
+                why = f"station {station} is not one of this site's ({', '.join(sorted(known))})"
+            else:
+                dev = self._device(station)
+                ids = [c.seed_id for c in dev.channels]
+                if list(msg.channel_ids) != ids:
+                    why = f"channel_ids {list(msg.channel_ids)[:4]}: expected {ids[:4]}"
+        if why is not None:
+            self.counters.inc("dropped_malformed")
+            self.log.warning(f"sensors/raw block {msg.sequence} dropped: {why}",
+                             throttle_duration_sec=1.0)
+            return
+        n, k = int(msg.n_samples), len(msg.channel_ids)
+        counts = np.frombuffer(msg.counts, dtype=np.int32).reshape(n, k)
+        valid = np.frombuffer(msg.valid, dtype=np.uint8).reshape(n, k).astype(bool)
+        clipped = (np.frombuffer(msg.clipped, dtype=np.uint8).reshape(n, k).astype(bool)
+                   if len(msg.clipped) == n * k else None)
+        clock = None
+        if self.epoch_ns is not None:
+            st = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            off = (st - self.epoch_ns) / 1e9 - int(msg.first_sample) / float(msg.sample_rate)
+            clock = np.full(n, off)
+        self.counters.inc("blocks")
+        self._publish(dev.add(int(msg.first_sample), counts, valid, clipped, clock))
+
+    def _publish(self, recs):
+        from railvib_ros import monitor as m
+        if self.dir is not None:
+            from railvib_ros.io import device
+            for r in recs:
+                if isinstance(r, m.TransientRecord):
+                    path = self.dir / device.transient_file(self.bridge.network, r)
+                    device.transient_stream(r, self.bridge.network,
+                                            self.bridge.start_time).write(
+                        str(path), format="MSEED", encoding="STEIM2", reclen=512)
+        self.counters.inc("records", len(recs))
+        self.bridge.publish(recs)
+
+    def finish(self):
+        """The stations' last records (partial interval and SOH, a transient in progress)."""
+        for dev in self.devices.values():
+            self._publish(dev.finish())
+
+
+def main(argv=None):
+    """Console script ``railvib_mqtt``; returns the exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        own, ros_args = argv[:i], argv[i:]
+    else:
+        own, ros_args = argv, []
+    from railvib_ros.io import mqtt
+    p = ArgumentParser(prog="railvib_mqtt",
+                       description="Publish every station's device records (intervals, "
+                                   "transients, alarms, SOH) as JSON to an MQTT broker.")
+    p.add_argument("--broker", required=True, help="HOST:PORT of the MQTT broker")
+    p.add_argument("--connect-timeout", type=float, default=10.0,
+                   help="s the broker may take to accept a connection at start (default 10)")
+    p.add_argument("--queue", type=int, default=mqtt.QUEUE_LIMIT,
+                   help="messages queued per station while the broker is away "
+                        "(default %(default)d)")
+    p.add_argument("--transients-dir", default=None,
+                   help="also write each transient there as miniSEED (its JSON links to it)")
+    p.add_argument("--client-prefix", default="railvib",
+                   help="MQTT client ids are PREFIX-STATION (default railvib)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID (default: the environment's)")
+    opts = p.parse_args(own)
+    try:
+        host, port = mqtt.parse_broker(opts.broker)
+    except ValueError as exc:
+        p.error(str(exc))
+    if not (math.isfinite(opts.connect_timeout) and 0 <= opts.connect_timeout <= 3600):
+        p.error(f"--connect-timeout {opts.connect_timeout}: must be in [0, 3600] s")
+    if not 1 <= opts.queue <= 10**7:
+        p.error(f"--queue {opts.queue}: must be in [1, 1e7]")
+    tdir = None
+    if opts.transients_dir is not None:
+        from pathlib import Path
+        tdir = Path(opts.transients_dir).resolve()
+        if not tdir.is_dir():
+            p.error(f"--transients-dir {opts.transients_dir}: not a directory")
+    try:
+        import paho.mqtt.client  # noqa: F401
+    except ImportError:
+        print("railvib_mqtt: error: needs paho-mqtt (pip install 'railvib_ros[mqtt]')",
+              file=sys.stderr)
+        return 2
+    probe = mqtt.MqttBridge(host, port, "", "")
+    try:
+        probe.check_reachable(opts.connect_timeout)
+    except mqtt.BrokerUnreachable as exc:
+        print(f"railvib_mqtt: error: {exc}", file=sys.stderr)
+        return 2
+    from railvib_ros import config
+    from railvib_ros.nodes._ros import (CounterPublisher, Node, _Executor, declare_scenario,
+                                        init_or_exit, rclpy, set_domain_id)
+    from railvib_ros.stream import Counters
+    set_domain_id(p, opts.domain_id)
+    init_or_exit("railvib_mqtt", ros_args)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+    node = Node("railvib_mqtt")
+    log = node.get_logger()
+    try:
+        scn = declare_scenario(node)
+        if not scn.is_site:
+            raise config.ConfigError("railvib_mqtt: the scenario has no traffic: it is not a "
+                                     "site (e.g. --params-file config/site_demo.yaml)")
+    except config.ConfigError as exc:
+        print(f"railvib_mqtt: error: {exc}", file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
+    counters = Counters("blocks", "records", "dropped_malformed", "dropped_unverified")
+    node.counters = counters
+    bridge = mqtt.MqttBridge(host, port, str(scn.values["site.network"]),
+                             str(scn.values["site.start_time"]),
+                             client_prefix=opts.client_prefix, queue_limit=opts.queue,
+                             link=(lambda r: "file://" + str(tdir / _file(scn, r)))
+                             if tdir else None,
+                             log=lambda s: log.warning(s))
+    feeder = Feeder(node, scn, bridge, counters, tdir)
+    CounterPublisher(node, counters)
+    print(f"railvib_mqtt: publishing the device records to {host}:{port} "
+          f"(railvib/{bridge.network}/<station>/...)", flush=True)
+    ex = _Executor()
+    ex.add_node(node)
+    t0 = time.monotonic()
+    try:
+        while not stop:
+            ex.spin_once(timeout_sec=_SPIN)
+    finally:
+        feeder.finish()
+        ok = bridge.flush(5.0)
+        c = dict(bridge.counters)
+        bridge.close()
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    print(f"railvib_mqtt: stopped after {time.monotonic() - t0:.0f} s; {counters.summary()}; "
+          f"{c['published']} messages, {c['dropped_queue_full']} dropped (queue full)"
+          + ("" if ok else "; some not acknowledged by the broker"), flush=True)
+    return 0
+
+
+def _file(scn, rec):
+    from railvib_ros.io.device import transient_file
+    return transient_file(str(scn.values["site.network"]), rec)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
