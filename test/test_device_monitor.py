@@ -183,3 +183,40 @@ def _channel(sensor):
     dig = ins.Digitiser(1000.0, 24, 2.5)
     return SiteChannel("g", "RV", "S01", "", "HHZ", 0.0, 0.0, sensor, dig,
                        dig.response(sensor, 1000.0))
+
+
+@pytest.mark.slow
+def test_railvib_site_writes_the_device_records(tmp_path):
+    """railvib_site: intervals.csv, soh.csv, transients/*.mseed, checked with ObsPy.
+
+    The transients' counts are data.mseed's at the same times (ObsPy reads both); the
+    intervals cover the run without overlap; the self-test passes on every geophone.
+    """
+    import csv
+    obspy = pytest.importorskip("obspy")
+    from railvib_ros.site import main
+    assert main(["site_demo", "--duration", "50", "--out", str(tmp_path), "--quiet",
+                 "--set", "monitor.interval=10.0", "--set", "monitor.soh_interval=25.0"]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "intervals.csv")))
+    stations = sorted({r["station"] for r in rows})
+    assert stations == ["S00", "S01", "S02", "S03"]
+    for s in stations:
+        mine = [r for r in rows if r["station"] == s]
+        assert [int(r["index"]) for r in mine] == list(range(5))
+        assert mine[0]["start_utc"] == "2026-01-01T00:00:00.000000Z"
+        assert all(a["end_utc"] == b["start_utc"] for a, b in zip(mine, mine[1:]))
+    # the train passes at 40-46 s: interval 4 holds the largest PPV, nearest receiver first
+    ppv4 = [float(r["ppv_mm_s"]) for r in rows if r["index"] == "4"]
+    assert ppv4 == sorted(ppv4, reverse=True) and ppv4[0] > 10 * max(
+        float(r["ppv_mm_s"]) for r in rows if r["index"] == "0")
+    soh = list(csv.DictReader(open(tmp_path / "soh.csv")))
+    assert {r["self_test_status"] for r in soh if r["index"] == "0"} == {"pass"}
+    assert [int(r["delivered_samples"]) for r in soh if r["station"] == "S00"] == [25000, 25000]
+    data = obspy.read(str(tmp_path / "data.mseed"))
+    files = sorted((tmp_path / "transients").glob("*.mseed"))
+    assert files and files[0].name == "RV.S00.000000.mseed"
+    for f in files:
+        for tr in obspy.read(str(f)):
+            ref = data.select(id=tr.id).slice(tr.stats.starttime, tr.stats.endtime)
+            assert len(ref) == 1 and ref[0].stats.starttime == tr.stats.starttime
+            np.testing.assert_array_equal(tr.data, ref[0].data)

@@ -15,7 +15,8 @@ pytestmark = pytest.mark.requires_ros
 
 MESSAGES = ('SleeperForces', 'GeophoneArray', 'OctaveBands', 'PassBy', 'VibrationMetrics',
             'Assessment', 'TrackEvent', 'SensorRaw', 'SensorInfo', 'ChannelResponse',
-            'SensorFaults', 'InstrumentFault')
+            'SensorFaults', 'InstrumentFault', 'MonitorInterval', 'MonitorTransient',
+            'MonitorSoh')
 
 # Publisher process: a transient-local PassBy first (a late-joining subscriber must still get
 # it), then, once the subscriber is matched, N_BLOCKS SleeperForces blocks whose forces are

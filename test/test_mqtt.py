@@ -236,3 +236,97 @@ def test_unreachable_broker_at_start_is_one_line_and_status_2():
     r = subprocess.run([sys.executable, "-m", "railvib_ros.nodes.mqtt", "--broker", "nohost"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--broker" in r.stderr
+
+
+# ---- live: railvib_launch site_demo --mqtt, the recorders' monitor/* topics
+
+def _exe(name):
+    from pathlib import Path
+    path = Path(sys.executable).parent / name
+    return str(path) if path.exists() else shutil.which(name)
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+def test_live_site_demo_over_mqtt_and_monitor_topics(ros_env, broker, site_records, tmp_path):
+    """railvib_mqtt beside railvib_launch site_demo: what a Paho subscriber and monitor/* get.
+
+    The oracle is the offline site (railvib_site's records of the same scenario: the live
+    samples are railvib_site's): every complete interval and every transient of the first
+    50 s arrives over MQTT with the same values, the transient's miniSEED beside it, and
+    the recorders publish the same intervals and the start-up self-test on
+    monitor/interval and monitor/soh. The bridge is started first (a late joiner misses
+    the first blocks of sensors/raw, which is volatile).
+    """
+    from pathlib import Path
+    import railvib_ros
+    from railvib_ros.msg import MonitorInterval, MonitorSoh, MonitorTransient
+    from railvib_ros.nodes._probe import Listener
+    rec, records = site_records
+    sub = Subscriber(broker.port)
+    assert sub.wait(lambda m: True, 1)
+    lis = Listener({"monitor/interval": MonitorInterval, "monitor/soh": MonitorSoh,
+                    "monitor/transient": MonitorTransient})
+    params = ["-p", "monitor.interval:=5.0", "-p", "monitor.soh_interval:=10.0"]
+    yaml = Path(railvib_ros.__file__).parent / "scenarios" / "site_demo.yaml"
+    bridge = subprocess.Popen([_exe("railvib_mqtt"), "--broker", f"127.0.0.1:{broker.port}",
+                               "--transients-dir", str(tmp_path), "--ros-args",
+                               "--params-file", str(yaml), *params],
+                              env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(bridge.stdout.readline, "")),
+                              daemon=True)
+    reader.start()
+    try:
+        t_end = time.monotonic() + 60
+        while not any("publishing the device records" in x for x in lines):
+            assert time.monotonic() < t_end and bridge.poll() is None, lines
+            time.sleep(0.1)
+        r = subprocess.run([_exe("railvib_launch"), "--params-file", "site_demo",
+                            "--duration", "50", "--real-time-factor", "0", "--ros-args",
+                            *params], env=ros_env, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True, timeout=400)
+        assert r.returncode == 0, r.stdout[-3000:]
+        want = {k: j for k, j in _expected(rec, records).items()
+                if (k[1] == "interval" and j["end_utc"] <= "2026-01-01T00:00:50")
+                or (k[1] == "transient" and j["end_utc"] <= "2026-01-01T00:00:49")}
+        assert {k[1] for k in want} == {"interval", "transient"}
+        assert sub.wait(lambda m: set(want) <= set(_received(m)), 30), \
+            sorted(set(want) - set(_received(sub.msgs)))[:5]
+        got = _received(sub.msgs)
+        lis.wait_for(lambda: len(lis.msgs["monitor/interval"]) >= 4 * 10, 30, "intervals")
+        print("DEBUG", [(m.station, m.index, m.missing_samples) for m in lis.msgs["monitor/interval"]][:12])
+        print("DEBUG", [(k, j["missing_samples"]) for k, j in got.items() if k[1] == "interval"][:12])
+        for k, j in want.items():
+            g = dict(got[k])
+            if k[1] == "transient":
+                path = Path(g.pop("mseed").removeprefix("file://"))
+                j.pop("mseed")
+                assert path.parent == tmp_path and path.is_file()
+            assert g == j, k
+        lis.wait_for(lambda: len(lis.msgs["monitor/interval"]) >= 4 * 10, 30, "intervals")
+        live = {(m.station, m.index): m for m in lis.msgs["monitor/interval"]}
+        for (sta, kind, idx), j in want.items():
+            if kind == "interval":
+                m = live[(sta, idx)]
+                assert [round(p * 1e3, 6) for p in m.ppv] == [
+                    c["ppv_mm_s"] for c in j["channels"]]
+        first = [m for m in lis.msgs["monitor/soh"] if m.index == 0]
+        assert {m.station for m in first} == set(records)
+        assert all(set(m.self_test_status) == {"pass"} for m in first)
+        assert {m.station for m in lis.msgs["monitor/transient"]} >= {"S00"}
+    finally:
+        lis.close()
+        sub.close()
+        bridge.send_signal(2)
+        bridge.wait(60)
+        reader.join(10)
+    tail = "".join(lines[-5:])
+    assert bridge.returncode == 0 and "dropped_malformed=0" in tail, tail
+
+
+def test_launch_mqtt_option_is_checked():
+    r = subprocess.run([_exe("railvib_launch"), "--mqtt", "localhost"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2 and "--mqtt" in r.stderr

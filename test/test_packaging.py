@@ -30,6 +30,7 @@ SCRIPTS = {
     'railvib_score': 'railvib_ros.score:main',  # issue 22
     'instruments': 'railvib_ros.nodes.instruments:main',  # issue 10
     'railvib_seedlink': 'railvib_ros.nodes.seedlink:main',  # issue 21
+    'railvib_mqtt': 'railvib_ros.nodes.mqtt:main',  # issue 21
 }
 
 

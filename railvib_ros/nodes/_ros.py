@@ -81,6 +81,10 @@ QOS = {
     "sensors/info": _qos(100, transient_local=True),
     "sensors/faults": _qos(100, transient_local=True),
     "site/clock": _qos(1, transient_local=True),
+    # device records (railvib_ros.monitor), one writer per station
+    "monitor/interval": _qos(100, transient_local=True),
+    "monitor/transient": _qos(100, transient_local=True),
+    "monitor/soh": _qos(100, transient_local=True),
 }
 
 #: the KeyValue of a /diagnostics status that carries its tag (diagnostic_msgs has no field)

@@ -25,6 +25,11 @@ Publishes
   the time of its last sample, and the FIR delays the recorder's samples);
   ``sensors/velocity`` (railvib_ros/GeophoneArray, window "instrument-corrected"): the
   recursive estimate :func:`railvib_ros.instruments.correction_sos`, m/s, z up;
+  ``monitor/interval``, ``monitor/transient``, ``monitor/soh`` (railvib_ros/MonitorInterval,
+  MonitorTransient, MonitorSoh; reliable, transient local): the station's device records
+  (:class:`railvib_ros.monitor.DeviceMonitor` of its counts and sensors/velocity; the
+  records ``railvib_site`` writes to intervals.csv, transients/*.mseed and soh.csv, and
+  ``railvib_mqtt`` publishes);
   ``/diagnostics``: one status per channel (``instruments_<STATION>: <SEED id>``: WARN
   while it clips or a scheduled fault acts on it) and one for the station's stream.
 
@@ -122,6 +127,13 @@ class Instruments(Node):
         self.n_out = 0
         self.finished = False
         self._t_block = None         # monotonic time of the last world block
+        # the station's device records (railvib_ros.monitor): monitor/interval, transient, soh
+        from railvib_ros.monitor import StationDevice
+        from railvib_ros.msg import MonitorInterval, MonitorSoh, MonitorTransient
+        self.device = StationDevice(scn, channels, station).monitor
+        self.pub_monitor = {t: self.create_publisher(cls, t, QOS[t]) for t, cls in (
+            ("monitor/interval", MonitorInterval), ("monitor/transient", MonitorTransient),
+            ("monitor/soh", MonitorSoh))}
         wait_for_site_clock(self, self._on_clock)
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
                                  QOS["geophones/velocity"])
@@ -310,7 +322,18 @@ class Instruments(Node):
         self.pub_raw.publish(msg)
         self.pub_vel.publish(out)
         self.counters.inc("blocks_published")
+        # the clock offset as a reader of sensors/raw sees it (railvib_mqtt: the same records)
+        off = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec - self.epoch_ns) / 1e9 \
+            - first / float(d.fs)
+        self._publish_records(self.device.add(first, d.counts, vel, valid, d.clipped,
+                                              np.full(n, off)))
         self.diag.update()
+
+    def _publish_records(self, recs):
+        from railvib_ros.nodes._monitor_msgs import TOPICS, to_message
+        for r in recs:
+            if type(r) in TOPICS:
+                self.pub_monitor[TOPICS[type(r)]].publish(to_message(r, self.epoch_ns))
 
     # ------------------------------------------------------------------ health, end
     def _publish_diagnostics(self):
@@ -338,6 +361,8 @@ class Instruments(Node):
         self.pub_diagnostics.publish(arr)
 
     def _finish(self):
+        if self.epoch_ns is not None:
+            self._publish_records(self.device.finish())
         t_end = time.monotonic() + 5.0
         while not self.stop.set and time.monotonic() < t_end:
             if self.pub_raw.wait_for_all_acked(Duration(seconds=0.05)):

@@ -4,7 +4,8 @@ Usage::
 
     railvib_launch [--params-file FILE] [--passes N] [--real-time-factor R]
                    [--excitation total|smooth|unevenness] [--domain-id D] [--respawn]
-                   [--timeout S] [--foxglove [PORT]] [--seedlink [PORT]] [--ros-args ...]
+                   [--timeout S] [--foxglove [PORT]] [--seedlink [PORT]] [--mqtt HOST:PORT]
+                   [--ros-args ...]
 
 With no arguments: the paper's soft-ground passenger case (``config/soft_passenger.yaml``:
 25 m/s, receivers at 0, 8, 16 and 32 m from the track), one pass-by at wall-clock pace.
@@ -33,7 +34,9 @@ pass-by, receiver and digest. ``--foxglove [PORT]`` also starts ``railvib_foxglo
 (:mod:`railvib_ros.nodes.foxglove`, default port 8765) to watch the graph live in Foxglove:
 not a vital node, its end (killed, failed) is logged and the graph goes on. So is
 ``railvib_seedlink`` (:mod:`railvib_ros.nodes.seedlink`), started by ``--seedlink [PORT]``
-(default port 18000): the stations' counts served over SeedLink.
+(default port 18000): the stations' counts served over SeedLink; and ``railvib_mqtt``
+(:mod:`railvib_ros.nodes.mqtt`), started by ``--mqtt HOST:PORT`` on a site: the stations'
+device records (intervals, transients, alarms, SOH) published to that broker.
 
 A stop (SIGINT, SIGTERM, to the launcher or to its whole process group) at any moment is
 status 0 without a traceback, also while the nodes are still importing: each node starts
@@ -64,7 +67,7 @@ _SITE_GRACE = 3.0      # s after the site is over for the monitor's last results
 _RESPAWN_LEASE = 30.0  # s a respawned node's predecessor may linger in the graph
 # nodes whose end does not end the graph (the Foxglove bridge and the SeedLink server serve
 # viewers and back-ends)
-_NOT_VITAL = ("railvib_foxglove", "railvib_seedlink")
+_NOT_VITAL = ("railvib_foxglove", "railvib_seedlink", "railvib_mqtt")
 # topics of the graph with exactly one publisher
 _SINGLE_PUBLISHER = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
                      "octave_bands", "metrics")
@@ -114,6 +117,9 @@ def parse_args(argv):
                    metavar="PORT",
                    help="also start the SeedLink server railvib_seedlink on PORT "
                         "(default 18000)")
+    p.add_argument("--mqtt", default=None, metavar="HOST:PORT",
+                   help="a site: also start railvib_mqtt, the device records to the MQTT "
+                        "broker HOST:PORT")
     p.add_argument("--duration", type=float, default=None,
                    help="a site scenario (traffic.*): stop when this many seconds of "
                         "site time are over (site.duration)")
@@ -122,6 +128,12 @@ def parse_args(argv):
         p.error(f"--foxglove {opts.foxglove}: must be in [0, 65535]")
     if opts.seedlink is not None and not 0 <= opts.seedlink <= 65535:
         p.error(f"--seedlink {opts.seedlink}: must be in [0, 65535]")
+    if opts.mqtt is not None:
+        from railvib_ros.io.mqtt import parse_broker
+        try:
+            parse_broker(opts.mqtt)
+        except ValueError as exc:
+            p.error(str(exc).replace("--broker", "--mqtt"))
     if opts.duration is not None and not opts.duration > 0:
         p.error(f"--duration {opts.duration}: must be > 0 s")
     if opts.passes is not None and opts.passes < 0:
@@ -575,6 +587,12 @@ def main(argv=None):
         server = [*_node_command("seedlink"), "--port", str(opts.seedlink)]
         children.append(_Child("railvib_seedlink",
                                server + (["--ros-args", *ros_args] if ros_args else []), env))
+    if opts.mqtt is not None and stations:
+        children.append(_Child("railvib_mqtt", [
+            *_node_command("mqtt"), "--broker", opts.mqtt, "--ros-args", "--params-file",
+            str(params), *ros_args], env))
+    elif opts.mqtt is not None:
+        _say("--mqtt: the scenario is not a site (no traffic): railvib_mqtt not started")
     # the monitor joins after the nodes are on their way (octave_bands is transient local)
     try:
         monitor = _Monitor(ros_args, scn.receivers.names,
