@@ -16,7 +16,7 @@ pytestmark = pytest.mark.requires_ros
 MESSAGES = ('SleeperForces', 'GeophoneArray', 'OctaveBands', 'PassBy', 'VibrationMetrics',
             'Assessment', 'TrackEvent', 'SensorRaw', 'SensorInfo', 'ChannelResponse',
             'SensorFaults', 'InstrumentFault', 'MonitorInterval', 'MonitorTransient',
-            'MonitorSoh')
+            'MonitorSoh', 'MonitorAlarm')
 
 # Publisher process: a transient-local PassBy first (a late-joining subscriber must still get
 # it), then, once the subscriber is matched, N_BLOCKS SleeperForces blocks whose forces are

@@ -248,18 +248,14 @@ def _exe(name):
 
 @pytest.mark.requires_ros
 @pytest.mark.slow
-def test_live_site_demo_over_mqtt_and_monitor_topics(ros_env, broker, site_records, tmp_path):
-    """railvib_mqtt beside railvib_launch site_demo: what a Paho subscriber and monitor/* get.
+def test_live_site_demo_over_mqtt_and_monitor_topics(ros_env, broker, site_records):
+    """railvib_launch site_demo --mqtt: what a Paho subscriber and monitor/* receive.
 
     The oracle is the offline site (railvib_site's records of the same scenario: the live
-    samples are railvib_site's): every complete interval and every transient of the first
-    50 s arrives over MQTT with the same values, the transient's miniSEED beside it, and
-    the recorders publish the same intervals and the start-up self-test on
-    monitor/interval and monitor/soh. The bridge is started first (a late joiner misses
-    the first blocks of sensors/raw, which is volatile).
+    samples are railvib_site's): every interval, transient and alarm of the first 50 s
+    arrives over MQTT with the same values, and the recorders publish the same intervals
+    and the start-up self-test on monitor/interval and monitor/soh.
     """
-    from pathlib import Path
-    import railvib_ros
     from railvib_ros.msg import MonitorInterval, MonitorSoh, MonitorTransient
     from railvib_ros.nodes._probe import Listener
     rec, records = site_records
@@ -267,44 +263,26 @@ def test_live_site_demo_over_mqtt_and_monitor_topics(ros_env, broker, site_recor
     assert sub.wait(lambda m: True, 1)
     lis = Listener({"monitor/interval": MonitorInterval, "monitor/soh": MonitorSoh,
                     "monitor/transient": MonitorTransient})
-    params = ["-p", "monitor.interval:=5.0", "-p", "monitor.soh_interval:=10.0"]
-    yaml = Path(railvib_ros.__file__).parent / "scenarios" / "site_demo.yaml"
-    bridge = subprocess.Popen([_exe("railvib_mqtt"), "--broker", f"127.0.0.1:{broker.port}",
-                               "--transients-dir", str(tmp_path), "--ros-args",
-                               "--params-file", str(yaml), *params],
-                              env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True)
-    lines = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(bridge.stdout.readline, "")),
-                              daemon=True)
-    reader.start()
     try:
-        t_end = time.monotonic() + 60
-        while not any("publishing the device records" in x for x in lines):
-            assert time.monotonic() < t_end and bridge.poll() is None, lines
-            time.sleep(0.1)
         r = subprocess.run([_exe("railvib_launch"), "--params-file", "site_demo",
-                            "--duration", "50", "--real-time-factor", "0", "--ros-args",
-                            *params], env=ros_env, stdout=subprocess.PIPE,
-                           stderr=subprocess.STDOUT, text=True, timeout=400)
+                            "--duration", "50", "--real-time-factor", "0", "--mqtt",
+                            f"127.0.0.1:{broker.port}", "--ros-args",
+                            "-p", "monitor.interval:=5.0", "-p", "monitor.soh_interval:=10.0"],
+                           env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           text=True, timeout=400)
         assert r.returncode == 0, r.stdout[-3000:]
+        assert "railvib_mqtt: stopped" in r.stdout and "dropped_malformed=0" in r.stdout, \
+            r.stdout[-3000:]
         want = {k: j for k, j in _expected(rec, records).items()
                 if (k[1] == "interval" and j["end_utc"] <= "2026-01-01T00:00:50")
-                or (k[1] == "transient" and j["end_utc"] <= "2026-01-01T00:00:49")}
-        assert {k[1] for k in want} == {"interval", "transient"}
+                or (k[1] == "transient" and j["end_utc"] <= "2026-01-01T00:00:49")
+                or (k[1] == "alarm" and j["time_utc"] <= "2026-01-01T00:00:49")}
+        assert {k[1] for k in want} == {"interval", "transient", "alarm"}
         assert sub.wait(lambda m: set(want) <= set(_received(m)), 30), \
             sorted(set(want) - set(_received(sub.msgs)))[:5]
         got = _received(sub.msgs)
-        lis.wait_for(lambda: len(lis.msgs["monitor/interval"]) >= 4 * 10, 30, "intervals")
-        print("DEBUG", [(m.station, m.index, m.missing_samples) for m in lis.msgs["monitor/interval"]][:12])
-        print("DEBUG", [(k, j["missing_samples"]) for k, j in got.items() if k[1] == "interval"][:12])
         for k, j in want.items():
-            g = dict(got[k])
-            if k[1] == "transient":
-                path = Path(g.pop("mseed").removeprefix("file://"))
-                j.pop("mseed")
-                assert path.parent == tmp_path and path.is_file()
-            assert g == j, k
+            assert got[k] == j, k
         lis.wait_for(lambda: len(lis.msgs["monitor/interval"]) >= 4 * 10, 30, "intervals")
         live = {(m.station, m.index): m for m in lis.msgs["monitor/interval"]}
         for (sta, kind, idx), j in want.items():
@@ -319,11 +297,6 @@ def test_live_site_demo_over_mqtt_and_monitor_topics(ros_env, broker, site_recor
     finally:
         lis.close()
         sub.close()
-        bridge.send_signal(2)
-        bridge.wait(60)
-        reader.join(10)
-    tail = "".join(lines[-5:])
-    assert bridge.returncode == 0 and "dropped_malformed=0" in tail, tail
 
 
 def test_launch_mqtt_option_is_checked():

@@ -85,6 +85,7 @@ QOS = {
     "monitor/interval": _qos(100, transient_local=True),
     "monitor/transient": _qos(100, transient_local=True),
     "monitor/soh": _qos(100, transient_local=True),
+    "monitor/alarm": _qos(100, transient_local=True),
 }
 
 #: the KeyValue of a /diagnostics status that carries its tag (diagnostic_msgs has no field)

@@ -25,8 +25,9 @@ Publishes
   the time of its last sample, and the FIR delays the recorder's samples);
   ``sensors/velocity`` (railvib_ros/GeophoneArray, window "instrument-corrected"): the
   recursive estimate :func:`railvib_ros.instruments.correction_sos`, m/s, z up;
-  ``monitor/interval``, ``monitor/transient``, ``monitor/soh`` (railvib_ros/MonitorInterval,
-  MonitorTransient, MonitorSoh; reliable, transient local): the station's device records
+  ``monitor/interval``, ``monitor/transient``, ``monitor/soh``, ``monitor/alarm``
+  (railvib_ros/MonitorInterval, MonitorTransient, MonitorSoh, MonitorAlarm; reliable,
+  transient local, depth 100): the station's device records
   (:class:`railvib_ros.monitor.DeviceMonitor` of its counts and sensors/velocity; the
   records ``railvib_site`` writes to intervals.csv, transients/*.mseed and soh.csv, and
   ``railvib_mqtt`` publishes);
@@ -129,11 +130,11 @@ class Instruments(Node):
         self._t_block = None         # monotonic time of the last world block
         # the station's device records (railvib_ros.monitor): monitor/interval, transient, soh
         from railvib_ros.monitor import StationDevice
-        from railvib_ros.msg import MonitorInterval, MonitorSoh, MonitorTransient
+        from railvib_ros.msg import MonitorAlarm, MonitorInterval, MonitorSoh, MonitorTransient
         self.device = StationDevice(scn, channels, station).monitor
         self.pub_monitor = {t: self.create_publisher(cls, t, QOS[t]) for t, cls in (
             ("monitor/interval", MonitorInterval), ("monitor/transient", MonitorTransient),
-            ("monitor/soh", MonitorSoh))}
+            ("monitor/soh", MonitorSoh), ("monitor/alarm", MonitorAlarm))}
         wait_for_site_clock(self, self._on_clock)
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
                                  QOS["geophones/velocity"])
@@ -332,8 +333,7 @@ class Instruments(Node):
     def _publish_records(self, recs):
         from railvib_ros.nodes._monitor_msgs import TOPICS, to_message
         for r in recs:
-            if type(r) in TOPICS:
-                self.pub_monitor[TOPICS[type(r)]].publish(to_message(r, self.epoch_ns))
+            self.pub_monitor[TOPICS[type(r)]].publish(to_message(r, self.epoch_ns))
 
     # ------------------------------------------------------------------ health, end
     def _publish_diagnostics(self):

@@ -5,10 +5,10 @@ Usage::
     railvib_mqtt --broker HOST:PORT [--connect-timeout S] [--queue N] [--transients-dir DIR]
                  [--domain-id D] --ros-args --params-file SITE.yaml
 
-A ROS node (``railvib_mqtt``) subscribing to ``sensors/raw`` (every station's recorder
-publishes there) and ``sensors/info`` (site time 0, for the SOH's clock offset); each
-station's blocks go through a :class:`railvib_ros.monitor.StationDevice` (the same
-records ``railvib_site`` writes to intervals.csv, soh.csv and transients/) and out as JSON
+A ROS node (``railvib_mqtt``) subscribing to ``monitor/interval``, ``monitor/transient``,
+``monitor/alarm`` and ``monitor/soh`` (transient local: every station's recorder publishes
+its device records there, the records ``railvib_site`` writes to intervals.csv, soh.csv and
+transients/; a bridge joining late still gets the last 100 of each) and out as JSON
 (docs/mqtt.md) through a :class:`railvib_ros.io.mqtt.MqttBridge`: topics
 ``railvib/<network>/<station>/{interval,transient,alarm,soh}``, QoS 1, SOH retained, a
 last will (retained ``online: false`` SOH) per station. ``--transients-dir``: each
@@ -18,7 +18,7 @@ transient is also written there as miniSEED and its JSON links to it (``file://`
 At start the broker must accept a TCP connection within ``--connect-timeout`` s (tried
 every 0.5 s; default 10): otherwise one line and exit status 2. Later outages are
 bridged: Paho reconnects (every 2 s at most) and re-sends the queue (``--queue``
-messages per station at most; beyond, records are dropped and counted). Malformed blocks
+messages per station at most; beyond, records are dropped and counted). Malformed records
 are logged, counted and dropped. Exit status: 0 on SIGINT/SIGTERM, 2 on a bad option or
 an unreachable broker.
 """
@@ -28,91 +28,50 @@ import signal
 import sys
 import time
 
-import numpy as np
-
 from railvib_ros._cli import ArgumentParser
 
 _SPIN = 0.05
 
 
 class Feeder:
-    """sensors/raw → one StationDevice per station → the MQTT bridge."""
+    """monitor/* (the recorders' device records) → the MQTT bridge."""
 
-    def __init__(self, node, scenario, bridge, counters, transients_dir=None):
-        from railvib_ros.msg import SensorInfo, SensorRaw
+    def __init__(self, node, bridge, counters, transients_dir=None):
+        from railvib_ros.msg import MonitorAlarm, MonitorInterval, MonitorSoh, MonitorTransient
         from railvib_ros.nodes._ros import QOS
-        from railvib_ros.site import site_channels
-        self.node, self.scenario, self.bridge, self.counters = node, scenario, bridge, counters
-        self.channels = site_channels(scenario)
-        self.devices = {}
-        self.epoch_ns = None
+        self.node, self.bridge, self.counters = node, bridge, counters
         self.dir = transients_dir
         self.log = node.get_logger()
-        node.create_subscription(SensorRaw, "sensors/raw", self.on_raw, QOS["sensors/raw"])
-        node.create_subscription(SensorInfo, "sensors/info", self.on_info, QOS["sensors/info"])
+        self.seen = set()
+        for t, cls in (("monitor/interval", MonitorInterval),
+                       ("monitor/transient", MonitorTransient), ("monitor/soh", MonitorSoh),
+                       ("monitor/alarm", MonitorAlarm)):
+            node.create_subscription(cls, t, self.on_record, QOS[t])
 
-    def on_info(self, msg):
-        """Site time 0 (the stamp of sensors/info)."""
-        self.epoch_ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-
-    def _device(self, station):
-        from railvib_ros.monitor import StationDevice
-        dev = self.devices.get(station)
-        if dev is None:
-            dev = self.devices[station] = StationDevice(self.scenario, self.channels, station)
-            self.bridge.add_station(station)
-        return dev
-
-    def on_raw(self, msg):
-        """Feed a block to its station's device; publish the records it completes."""
-        from railvib_ros.nodes.seedlink import check_block
-        why = check_block(msg)
-        dev = None
-        if why is None:
-            station = msg.channel_ids[0].split(".")[1]
-            known = {c.station for c in self.channels}
-            if station not in known:
-                why = f"station {station} is not one of this site's ({', '.join(sorted(known))})"
-            else:
-                dev = self._device(station)
-                ids = [c.seed_id for c in dev.channels]
-                if list(msg.channel_ids) != ids:
-                    why = f"channel_ids {list(msg.channel_ids)[:4]}: expected {ids[:4]}"
+    def on_record(self, msg):
+        """Publish one record; a malformed one is logged, counted and dropped."""
+        from railvib_ros import monitor as m
+        from railvib_ros.nodes._monitor_msgs import check_message, from_message
+        why = check_message(msg)
         if why is not None:
             self.counters.inc("dropped_malformed")
-            self.log.warning(f"sensors/raw block {msg.sequence} dropped: {why}",
+            self.log.warning(f"{type(msg).__name__} of {msg.station!r} dropped: {why}",
                              throttle_duration_sec=1.0)
             return
-        n, k = int(msg.n_samples), len(msg.channel_ids)
-        counts = np.frombuffer(msg.counts, dtype=np.int32).reshape(n, k)
-        valid = np.frombuffer(msg.valid, dtype=np.uint8).reshape(n, k).astype(bool)
-        clipped = (np.frombuffer(msg.clipped, dtype=np.uint8).reshape(n, k).astype(bool)
-                   if len(msg.clipped) == n * k else None)
-        clock = None
-        if self.epoch_ns is not None:
-            st = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-            off = (st - self.epoch_ns) / 1e9 - int(msg.first_sample) / float(msg.sample_rate)
-            clock = np.full(n, off)
-        self.counters.inc("blocks")
-        self._publish(dev.add(int(msg.first_sample), counts, valid, clipped, clock))
-
-    def _publish(self, recs):
-        from railvib_ros import monitor as m
-        if self.dir is not None:
+        rec = from_message(msg)
+        # a transient-local record delivered again (a rematch) is published once
+        key = (type(rec).__name__, rec.station,
+               getattr(rec, "index", getattr(rec, "number", getattr(rec, "sample", 0))))
+        if key in self.seen:
+            return
+        self.seen.add(key)
+        if self.dir is not None and isinstance(rec, m.TransientRecord):
             from railvib_ros.io import device
-            for r in recs:
-                if isinstance(r, m.TransientRecord):
-                    path = self.dir / device.transient_file(self.bridge.network, r)
-                    device.transient_stream(r, self.bridge.network,
-                                            self.bridge.start_time).write(
-                        str(path), format="MSEED", encoding="STEIM2", reclen=512)
-        self.counters.inc("records", len(recs))
-        self.bridge.publish(recs)
-
-    def finish(self):
-        """The stations' last records (partial interval and SOH, a transient in progress)."""
-        for dev in self.devices.values():
-            self._publish(dev.finish())
+            path = self.dir / device.transient_file(self.bridge.network, rec)
+            device.transient_stream(rec, self.bridge.network, self.bridge.start_time).write(
+                str(path), format="MSEED", encoding="STEIM2", reclen=512)
+        self.counters.inc("records")
+        self.bridge.publish([rec])
 
 
 def main(argv=None):
@@ -187,7 +146,7 @@ def main(argv=None):
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
-    counters = Counters("blocks", "records", "dropped_malformed", "dropped_unverified")
+    counters = Counters("records", "dropped_malformed", "dropped_unverified")
     node.counters = counters
     bridge = mqtt.MqttBridge(host, port, str(scn.values["site.network"]),
                              str(scn.values["site.start_time"]),
@@ -195,7 +154,7 @@ def main(argv=None):
                              link=(lambda r: "file://" + str(tdir / _file(scn, r)))
                              if tdir else None,
                              log=lambda s: log.warning(s))
-    feeder = Feeder(node, scn, bridge, counters, tdir)
+    Feeder(node, bridge, counters, tdir)
     CounterPublisher(node, counters)
     print(f"railvib_mqtt: publishing the device records to {host}:{port} "
           f"(railvib/{bridge.network}/<station>/...)", flush=True)
@@ -206,7 +165,6 @@ def main(argv=None):
         while not stop:
             ex.spin_once(timeout_sec=_SPIN)
     finally:
-        feeder.finish()
         ok = bridge.flush(5.0)
         c = dict(bridge.counters)
         bridge.close()
