@@ -105,7 +105,7 @@ class Subscriber:
 
 @pytest.fixture(scope="module")
 def site_records():
-    """The device records of 60 s of site_demo (a train at 40 s; 5 s intervals, 10 s SOH)."""
+    """Return the device records of 60 s of site_demo (a train at 40 s; 5 s intervals, 10 s SOH)."""
     from railvib_ros.config import load_scenario
     from railvib_ros.monitor import site_device_records
     from railvib_ros.site import run_site

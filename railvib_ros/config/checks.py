@@ -239,8 +239,10 @@ def _vehicle_of(v):
 
 
 def _cross_check_trigger(v):
-    """Check the analyser's and the monitor's triggers: sta < lta, off < on, max_length >
-    pre + post; and the monitor's alarm levels ascending."""
+    """Check the triggers (analyser's, monitor's) and the monitor's alarm levels.
+
+    sta < lta, off < on, max_length > pre + post; alarm levels ascending.
+    """
     for p in ("analyser.trigger.", "monitor.trigger."):
         t = {k: v[p + k] for k in ("sta", "lta", "on", "off", "pre", "post", "max_length")}
         if t["sta"] >= t["lta"]:
