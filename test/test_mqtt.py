@@ -105,7 +105,7 @@ class Subscriber:
 
 @pytest.fixture(scope="module")
 def site_records():
-    """Return the device records of 60 s of site_demo (a train at 40 s; 5 s intervals, 10 s SOH)."""
+    """Return the device records of 60 s of site_demo (train at 40 s; 5 s intervals, 10 s SOH)."""
     from railvib_ros.config import load_scenario
     from railvib_ros.monitor import site_device_records
     from railvib_ros.site import run_site
@@ -303,3 +303,40 @@ def test_launch_mqtt_option_is_checked():
     r = subprocess.run([_exe("railvib_launch"), "--mqtt", "localhost"], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 2 and "--mqtt" in r.stderr
+
+
+@pytest.mark.requires_ros
+def test_monitor_messages_round_trip_and_malformed_ones_are_named(site_records):
+    """to_message then from_message gives the record back; a malformed message is named."""
+    import numpy as np
+    from railvib_ros.nodes._monitor_msgs import check_message, from_message, to_message
+    _, records = site_records
+    recs = records["S00"]
+    assert {type(r).__name__ for r in recs} == {"IntervalRecord", "TransientRecord",
+                                                "AlarmRecord", "SohRecord"}
+    for r in recs:
+        msg = to_message(r, 1_700_000_000 * 10**9)
+        assert check_message(msg) is None
+        back = from_message(msg)
+        for k, x in vars(r).items():
+            if k == "n_channels":
+                continue
+            y = getattr(back, k)
+            if isinstance(x, np.ndarray):
+                np.testing.assert_array_equal(x, y)
+            elif k == "self_tests":
+                assert [(s.channel_id, s.status, s.natural_frequency) for s in x] == [
+                    (s.channel_id, s.status, s.natural_frequency) for s in y]
+            else:
+                assert x == y, k
+    iv = to_message(next(r for r in recs if type(r).__name__ == "IntervalRecord"), 0)
+    iv.ppv = iv.ppv[:0]
+    assert "per-channel fields" in check_message(iv)
+    tr = to_message(next(r for r in recs if type(r).__name__ == "TransientRecord"), 0)
+    tr.n_samples += 1
+    assert "do not match" in check_message(tr)
+    al = to_message(next(r for r in recs if type(r).__name__ == "AlarmRecord"), 0)
+    al.value = float("nan")
+    assert check_message(al) == "non-finite values"
+    al.station = ""
+    assert check_message(al) == "no station"
