@@ -776,7 +776,8 @@ def main(argv=None):
         prog="railvib_site",
         description="Compute a continuous monitoring site offline (traffic, site noise, "
                     "instruments) and write DIR/data.mseed, DIR/stations.xml, "
-                    "DIR/truth.mseed and DIR/events.csv (needs the [seismo] extra, ObsPy); "
+                    "DIR/truth.mseed, DIR/events.csv and the device records DIR/intervals.csv, "
+                    "DIR/soh.csv, DIR/transients/*.mseed (needs the [seismo] extra, ObsPy); "
                     "with das.enabled: true also DIR/das.h5 (DASDAE, the [das] extra), "
                     "das_waterfall.png and das_config.yaml.")
     ap.add_argument("config", nargs="?", default=None,
@@ -814,6 +815,11 @@ def main(argv=None):
         paths = seismo.write_site(rec, args.out)
         if site_das is not None:
             paths += das.write_das(site_das.patch(progress), args.out, scenario=scn)
+        from railvib_ros.io import device
+        from railvib_ros.monitor import site_device_records
+        paths += device.write_device_records(site_device_records(rec),
+                                             str(scn.values["site.network"]),
+                                             rec.start_time, args.out)
         wall = _time.perf_counter() - t0
     except KeyboardInterrupt:
         print("railvib_site: interrupted", file=sys.stderr)

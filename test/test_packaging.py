@@ -31,6 +31,7 @@ SCRIPTS = {
     'instruments': 'railvib_ros.nodes.instruments:main',  # issue 10
     'railvib_seedlink': 'railvib_ros.nodes.seedlink:main',  # issue 21
     'railvib_hosts': 'railvib_ros.nodes.hosts:main',  # issue 20
+    'railvib_mqtt': 'railvib_ros.nodes.mqtt:main',  # issue 21
 }
 
 
