@@ -509,6 +509,7 @@ class DeviceMonitor:
         self.soh = _Acc(0)
         self.n_iv = 0
         self.n_soh_done = 0
+        self.soh_next = self.n_soh      # the SOH periods' grid (an on-demand test cuts one)
         groups = list(dict.fromkeys(self.receivers))
         self.groups = [(r, [c for c in range(n) if self.receivers[c] == r]) for r in groups]
 
@@ -571,7 +572,7 @@ class DeviceMonitor:
         while a < n:
             # self.pos is the stream sample of block sample a
             b_iv = (self.n_iv + 1) * self.n_interval - self.pos
-            b_soh = (self.n_soh_done + 1) * self.n_soh - self.pos
+            b_soh = self.soh_next - self.pos
             b = min(n, a + b_iv, a + b_soh)
             self.iv.v.append(v0[a:b])
             self.iv.valid.append(valid[a:b])
@@ -585,8 +586,9 @@ class DeviceMonitor:
             a = b
             if self.pos == (self.n_iv + 1) * self.n_interval:
                 out.append(self._interval(True))
-            if self.pos == (self.n_soh_done + 1) * self.n_soh:
+            if self.pos == self.soh_next:
                 out.append(self._soh())
+                self.soh_next += self.n_soh
         for ev in evs:
             out.append(self._transient(ev))
         return out
@@ -611,7 +613,16 @@ class DeviceMonitor:
         self.iv = _Acc(self.pos)
         return rec
 
-    def _soh(self):
+    def self_test_now(self, self_tests):
+        """An on-demand self-test: return the SOH record of the period so far, cut here.
+
+        ``self_tests`` (tuple of SelfTest) go into that record; the next SOH period starts
+        at the current sample. The stream itself is not touched (the simulated calibration
+        drive does not disturb the recorded samples).
+        """
+        return [self._soh(tuple(self_tests))]
+
+    def _soh(self, self_tests=None):
         s = self.soh
         hours = self.start_hours + (s.start / self.fs) / 3600.0
         clock = 0.0 if s.clock is None else s.clock
@@ -619,7 +630,8 @@ class DeviceMonitor:
                         len(self.ids), s.delivered, s.clipped, self.gaps, clock,
                         "locked" if abs(clock) <= 1e-3 else "offset",
                         float(supply_voltage(hours)), float(temperature(hours)),
-                        self.self_tests if self.n_soh_done == 0 else ())
+                        (self.self_tests if self.n_soh_done == 0 else ())
+                        if self_tests is None else self_tests)
         self.n_soh_done += 1
         self.soh = _Acc(self.pos)
         return rec
@@ -667,14 +679,22 @@ class StationDevice:
         self.corr = [ins.correction_sos(c.sensor, fs) for c in self.channels]
         self.zi = [np.zeros((s.shape[0], 2)) for s in self.corr]
         self.cpv = np.array([c.digitiser.counts_per_volt for c in self.channels])
-        tests = tuple(self_test(c, scenario.sample_rate, spec.selftest_current)
-                      for c in self.channels)
+        self._test_args = (scenario.sample_rate, spec.selftest_current)
+        tests = self.run_self_tests()
         start = str(scenario.values["site.start_time"])
         hh, mm, ss = (float(x) for x in start[11:].rstrip("Z").split(":"))
         self.monitor = DeviceMonitor(station, [c.seed_id for c in self.channels],
                                      [c.receiver for c in self.channels],
                                      [c.component for c in self.channels], fs, spec,
                                      hh + mm / 60 + ss / 3600, tests)
+
+    def run_self_tests(self):
+        """Return the calibration-step self-test of each of the station's channels."""
+        return tuple(self_test(c, *self._test_args) for c in self.channels)
+
+    def self_test_now(self):
+        """Run the self-test on demand; return the SOH record that reports it."""
+        return self.monitor.self_test_now(self.run_self_tests())
 
     def add(self, first_sample, counts, valid, clipped=None, clock_offset=None):
         """Take a block of counts (n, n_ch) of this station; return the new records."""

@@ -777,7 +777,8 @@ def main(argv=None):
         description="Compute a continuous monitoring site offline (traffic, site noise, "
                     "instruments) and write DIR/data.mseed, DIR/stations.xml, "
                     "DIR/truth.mseed, DIR/events.csv and the device records DIR/intervals.csv, "
-                    "DIR/soh.csv, DIR/transients/*.mseed (needs the [seismo] extra, ObsPy); "
+                    "DIR/soh.csv, DIR/alarms.csv, DIR/transients/*.mseed (needs the [seismo] "
+                    "extra, ObsPy); "
                     "with das.enabled: true also DIR/das.h5 (DASDAE, the [das] extra), "
                     "das_waterfall.png and das_config.yaml.")
     ap.add_argument("config", nargs="?", default=None,

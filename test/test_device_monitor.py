@@ -187,7 +187,7 @@ def _channel(sensor):
 
 @pytest.mark.slow
 def test_railvib_site_writes_the_device_records(tmp_path):
-    """railvib_site: intervals.csv, soh.csv, transients/*.mseed, checked with ObsPy.
+    """railvib_site: intervals.csv, soh.csv, alarms.csv, transients/*.mseed (ObsPy checks).
 
     The transients' counts are data.mseed's at the same times (ObsPy reads both); the
     intervals cover the run without overlap; the self-test passes on every geophone.
@@ -212,6 +212,20 @@ def test_railvib_site_writes_the_device_records(tmp_path):
     soh = list(csv.DictReader(open(tmp_path / "soh.csv")))
     assert {r["self_test_status"] for r in soh if r["index"] == "0"} == {"pass"}
     assert [int(r["delivered_samples"]) for r in soh if r["station"] == "S00"] == [25000, 25000]
+    # alarms.csv: per station a chain of level changes, each from the level before it, a
+    # raise at or above its threshold and a clearing below it; the train raises them
+    alarms = list(csv.DictReader(open(tmp_path / "alarms.csv")))
+    assert {r["station"] for r in alarms} <= set(stations) and alarms
+    for s in stations:
+        mine = [r for r in alarms if r["station"] == s]
+        level = 0
+        for r in mine:
+            assert int(r["previous_level"]) == level != int(r["level"]), mine
+            level = int(r["level"])
+            v, thr = float(r["value_mm_s"]), float(r["threshold_mm_s"])
+            assert (v >= thr) if r["state"] == "raised" else (v < thr), r
+    raised = [r["time_utc"] for r in alarms if r["state"] == "raised"]
+    assert all("2026-01-01T00:00:38" <= t <= "2026-01-01T00:00:50" for t in raised), raised
     data = obspy.read(str(tmp_path / "data.mseed"))
     files = sorted((tmp_path / "transients").glob("*.mseed"))
     assert files and files[0].name == "RV.S00.000000.mseed"
@@ -220,3 +234,35 @@ def test_railvib_site_writes_the_device_records(tmp_path):
             ref = data.select(id=tr.id).slice(tr.stats.starttime, tr.stats.endtime)
             assert len(ref) == 1 and ref[0].stats.starttime == tr.stats.starttime
             np.testing.assert_array_equal(tr.data, ref[0].data)
+
+
+def test_self_test_on_demand_reports_in_a_cut_soh_record():
+    """StationDevice.self_test_now: an SOH record of the period so far with the self-test.
+
+    The fit recovers the datasheet's f0, damping and sensitivity (the 2 % of the start-up
+    test) at any time; the next SOH period starts where the request cut it and ends on the
+    periods' grid (multiples of monitor.soh_interval), not a period after the cut.
+    """
+    from railvib_ros.config import load_scenario
+    from railvib_ros.site import site_channels
+    scn = load_scenario("site_demo", {"monitor.soh_interval": 10.0})
+    channels = site_channels(scn)
+    dev = m.StationDevice(scn, channels, "S00")
+    fs = dev.channels[0].digitiser.sample_rate
+    n = int(3.5 * fs)
+    counts = np.zeros((n, len(dev.channels)))
+    assert not [r for r in dev.add(0, counts, np.ones_like(counts, bool))
+                if isinstance(r, m.SohRecord)]
+    (rec,) = dev.self_test_now()
+    assert isinstance(rec, m.SohRecord) and (rec.index, rec.start, rec.end) == (0, 0, n)
+    for ch, t in zip(dev.channels, rec.self_tests):
+        s = ch.sensor
+        assert t.status == "pass" and t.channel_id == ch.seed_id
+        assert abs(t.natural_frequency / s.natural_frequency - 1) < 0.02
+        assert abs(t.damping / s.effective_damping - 1) < 0.02
+        assert abs(t.sensitivity / s.effective_sensitivity - 1) < 0.02
+    out = dev.add(n, np.zeros((int(10 * fs), len(dev.channels))),
+                  np.ones((int(10 * fs), len(dev.channels)), bool))
+    soh = [r for r in out if isinstance(r, m.SohRecord)]
+    assert [(r.index, r.start, r.end, r.self_tests) for r in soh] == [
+        (1, n, int(10 * fs), ())]

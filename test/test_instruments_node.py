@@ -420,3 +420,51 @@ def _check_clock_flags(path, seed_id, trs, tmp_path):
         assert f["timing_quality"]["min"] == (0 if unlocked else 100), done
         done += obspy.read(str(one))[0].stats.npts
     assert (n_unlocked > 0) == (trs is not None)
+
+
+def test_self_test_on_demand(ros_env):
+    """monitor/self_test 'S01' (std_msgs/String): that recorder reports a self-test at once.
+
+    One instruments process alone (no world): given a site clock, a request naming another
+    station changes nothing, one naming S01 makes it publish an SOH record whose self-test
+    passes on every channel (the fit within 10 % of the datasheet; test_device_monitor
+    holds the 2 %).
+    """
+    import time
+    from sensor_msgs.msg import TimeReference
+    from std_msgs.msg import String
+    from railvib_ros.msg import MonitorSoh
+    from railvib_ros.nodes._ros import QOS
+    proc = subprocess.Popen([_exe("instruments"), "--ros-args", "--params-file",
+                             str(CONFIG / "site_demo.yaml"), "-p", "station:=S01"],
+                            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    lis = Listener({"monitor/soh": MonitorSoh}, tagged=False)
+    try:
+        clock = lis.node.create_publisher(TimeReference, "site/clock", QOS["site/clock"])
+        req = lis.node.create_publisher(String, "monitor/self_test", QOS["monitor/self_test"])
+        msg = TimeReference()
+        msg.header.stamp.sec = 1767225600          # site time 0 = 2026-01-01T00:00:00Z
+        msg.time_ref.sec = int(time.time())
+        clock.publish(msg)
+        lis.wait_for(lambda: req.get_subscription_count() > 0, 60, "the recorder")
+        time.sleep(1.0)                              # its site clock in
+        req.publish(String(data="S02"))
+        time.sleep(1.0)
+        assert lis.msgs["monitor/soh"] == []
+        t_end = time.monotonic() + 30
+        while not lis.msgs["monitor/soh"] and time.monotonic() < t_end:
+            req.publish(String(data="S01"))          # again until the node has the clock
+            time.sleep(1.0)
+        soh = lis.msgs["monitor/soh"]
+        assert soh and soh[0].station == "S01" and soh[0].index == 0, soh
+        assert soh[0].self_test_status and set(soh[0].self_test_status) == {"pass"}
+    finally:
+        lis.close()
+        proc.send_signal(2)
+        try:
+            out, _ = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    assert "Traceback" not in out, out

@@ -5,8 +5,9 @@ schemas; units in the field names). Times are UTC, ISO 8601 with microseconds, o
 station's sample numbering: sample i at ``site.start_time`` + i/fs (the digitiser's FIR
 delay is corrected, as in data.mseed). ``railvib_site`` writes ``intervals.csv`` (a row
 per interval and channel), ``soh.csv`` (a row per SOH record and channel, the self-test
-columns filled in the first) and ``transients/<NET>.<STA>.<number>.mseed`` (the counts of
-every channel of a triggered record, Steim-2).
+columns filled in the first), ``alarms.csv`` (a row per change of a station's alarm level)
+and ``transients/<NET>.<STA>.<number>.mseed`` (the counts of every channel of a triggered
+record, Steim-2).
 """
 
 import csv
@@ -19,7 +20,8 @@ import numpy as np
 from railvib_ros import monitor as m
 
 __all__ = ["utc", "record_json", "transient_file", "INTERVAL_COLUMNS", "SOH_COLUMNS",
-           "interval_rows", "soh_rows", "write_device_records", "DEVICE_FILES"]
+           "ALARM_COLUMNS", "interval_rows", "soh_rows", "alarm_row", "write_device_records",
+           "DEVICE_FILES"]
 
 SCHEMA_VERSION = 1
 INTERVAL_COLUMNS = ("station", "index", "start_utc", "end_utc", "complete", "missing_samples",
@@ -29,7 +31,9 @@ SOH_COLUMNS = ("station", "index", "start_utc", "end_utc", "delivered_samples",
                "clipped_samples", "gaps", "clock_offset_s", "clock_status", "supply_v",
                "temperature_c", "channel_id", "self_test_status", "self_test_f0_hz",
                "self_test_damping", "self_test_sensitivity_v_per_m_s")
-DEVICE_FILES = ("intervals.csv", "soh.csv", "transients")
+ALARM_COLUMNS = ("station", "time_utc", "level", "previous_level", "state", "value_mm_s",
+                 "threshold_mm_s")
+DEVICE_FILES = ("intervals.csv", "soh.csv", "alarms.csv", "transients")
 
 
 def _epoch(start_time):
@@ -138,6 +142,12 @@ def soh_rows(rec, network, start_time, channel_ids):
     return rows
 
 
+def alarm_row(rec, network, start_time):
+    """Return the alarms.csv row of an :class:`AlarmRecord`."""
+    j = record_json(rec, network, start_time)
+    return {"station": rec.station, **{k: j[k] for k in ALARM_COLUMNS[1:]}}
+
+
 def transient_stream(rec, network, start_time):
     """Return the ObsPy ``Stream`` of a transient record's counts (one trace per channel)."""
     from obspy import Stream, Trace, UTCDateTime
@@ -153,7 +163,7 @@ def transient_stream(rec, network, start_time):
 
 
 def write_device_records(records, network, start_time, out_dir):
-    """Write intervals.csv, soh.csv and transients/*.mseed of ``{station: [records]}``.
+    """Write intervals.csv, soh.csv, alarms.csv, transients/*.mseed of ``{station: [records]}``.
 
     Returns their paths. The files are written beside their final names and renamed into
     place (a reader never sees half a file); the transients directory is replaced whole.
@@ -164,11 +174,14 @@ def write_device_records(records, network, start_time, out_dir):
     tmp = Path(tempfile.mkdtemp(prefix=".railvib_device-", dir=out))
     try:
         with open(tmp / "intervals.csv", "w", newline="", encoding="utf-8") as fi, \
-                open(tmp / "soh.csv", "w", newline="", encoding="utf-8") as fs:
+                open(tmp / "soh.csv", "w", newline="", encoding="utf-8") as fs, \
+                open(tmp / "alarms.csv", "w", newline="", encoding="utf-8") as fa:
             wi = csv.DictWriter(fi, fieldnames=list(INTERVAL_COLUMNS))
             ws = csv.DictWriter(fs, fieldnames=list(SOH_COLUMNS))
+            wa = csv.DictWriter(fa, fieldnames=list(ALARM_COLUMNS))
             wi.writeheader()
             ws.writeheader()
+            wa.writeheader()
             (tmp / "transients").mkdir()
             for station, recs in records.items():
                 ids = None
@@ -180,14 +193,17 @@ def write_device_records(records, network, start_time, out_dir):
                                 key=lambda r: r.index):
                     ws.writerows(soh_rows(r, network, start_time,
                                           ids or [s.channel_id for s in r.self_tests]))
+                wa.writerows(alarm_row(r, network, start_time)
+                             for r in sorted((r for r in recs if isinstance(r, m.AlarmRecord)),
+                                             key=lambda r: r.sample))
                 for r in recs:
                     if isinstance(r, m.TransientRecord):
                         transient_stream(r, network, start_time).write(
                             str(tmp / "transients" / transient_file(network, r)),
                             format="MSEED", encoding="STEIM2", reclen=512)
         paths = [out / name for name in DEVICE_FILES]
-        if paths[2].exists():
-            shutil.rmtree(paths[2])
+        if paths[3].exists():
+            shutil.rmtree(paths[3])
         for name, dst in zip(DEVICE_FILES, paths):
             os.replace(tmp / name, dst)
     finally:

@@ -88,6 +88,8 @@ QOS = {
     "monitor/transient": _qos(100, transient_local=True),
     "monitor/soh": _qos(100, transient_local=True),
     "monitor/alarm": _qos(100, transient_local=True),
+    # a self-test on demand (std_msgs/String: a station code, '' = every station)
+    "monitor/self_test": _qos(10),
 }
 
 #: the KeyValue of a /diagnostics status that carries its tag (diagnostic_msgs has no field)

@@ -34,8 +34,9 @@ Publishes
   (railvib_ros/MonitorInterval, MonitorTransient, MonitorSoh, MonitorAlarm; reliable,
   transient local, depth 100): the station's device records
   (:class:`railvib_ros.monitor.DeviceMonitor` of its counts and sensors/velocity; the
-  records ``railvib_site`` writes to intervals.csv, transients/*.mseed and soh.csv, and
-  ``railvib_mqtt`` publishes);
+  records ``railvib_site`` writes to intervals.csv, transients/*.mseed, soh.csv and
+  alarms.csv, and ``railvib_mqtt`` publishes); a std_msgs/String on ``monitor/self_test``
+  naming the station (or '') runs the self-test on demand: an SOH record reports it;
   ``/diagnostics``: one status per channel (``instruments_<STATION>: <SEED id>``: WARN
   while it clips or a scheduled fault acts on it) and one for the station's stream.
 
@@ -102,7 +103,7 @@ class Instruments(Node):
         self.block = scn.stream.block_length
         self.counters = stream.Counters(
             "blocks_in", "blocks_published", "blocks_missing", "world_gaps",
-            "samples_lost", "dropped_malformed", "dropped_old")
+            "samples_lost", "dropped_malformed", "dropped_old", "self_tests")
         self.pub_info = self.create_publisher(SensorInfo, "sensors/info", QOS["sensors/info"])
         self.pub_faults = self.create_publisher(SensorFaults, "sensors/faults",
                                                 QOS["sensors/faults"])
@@ -142,10 +143,14 @@ class Instruments(Node):
         # the station's device records (railvib_ros.monitor): monitor/interval, transient, soh
         from railvib_ros.monitor import StationDevice
         from railvib_ros.msg import MonitorAlarm, MonitorInterval, MonitorSoh, MonitorTransient
-        self.device = StationDevice(scn, channels, station).monitor
+        self.station_device = StationDevice(scn, channels, station)
+        self.device = self.station_device.monitor
         self.pub_monitor = {t: self.create_publisher(cls, t, QOS[t]) for t, cls in (
             ("monitor/interval", MonitorInterval), ("monitor/transient", MonitorTransient),
             ("monitor/soh", MonitorSoh), ("monitor/alarm", MonitorAlarm))}
+        from std_msgs.msg import String
+        self.create_subscription(String, "monitor/self_test", self._on_self_test,
+                                 QOS["monitor/self_test"])
         wait_for_site_clock(self, self._on_clock)
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
                                  QOS["geophones/velocity"])
@@ -351,6 +356,17 @@ class Instruments(Node):
         self._publish_records(self.device.add(first, d.counts, vel, valid, d.clipped,
                                               np.full(n, off)))
         self.diag.update()
+
+    def _on_self_test(self, msg):
+        """A self-test on demand (data: this station's code, or '' for every station)."""
+        if msg.data not in ("", self.station):
+            return
+        if self.epoch_ns is None or self.finished:
+            self.get_logger().warning("self-test request before the site clock or after the "
+                                      "site's end: ignored")
+            return
+        self.counters.inc("self_tests")
+        self._publish_records(self.station_device.self_test_now())
 
     def _publish_records(self, recs):
         from railvib_ros.nodes._monitor_msgs import TOPICS, to_message
