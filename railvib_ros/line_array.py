@@ -42,6 +42,7 @@ MAX_DENOMINATOR = 16
 
 _RTOL = 1e-9
 _ROWS = 128      # frequencies per chunk of the kernel product
+_ROWS_P = 8      # frequencies per chunk of the partitioned products (in cache)
 
 
 class Line:
@@ -323,10 +324,20 @@ class LineBlockConvolver:
     """Causal block convolution of the live stream by the line fast path.
 
     The interface of :class:`railvib_ros.stream.SparseBlockConvolver` (``process``,
-    ``process_pair``, ``twin``, ``reset``; output (n_b, n_rec·n_c), channel j·n_c + c),
-    computed by :class:`LineConvolver`'s transforms for blocks of up to ``block_length``
-    samples: the same result as :meth:`LineConvolver.convolve` of the whole record (its
-    ``lead`` = 0; the stream's lead is the :class:`railvib_ros.stream.LeadAligner`'s).
+    ``process_pair``, ``twin``, ``reset``; output (n_b, n_rec·n_c), channel j·n_c + c): the
+    same result as :meth:`LineConvolver.convolve` of the whole record (its ``lead`` = 0;
+    the stream's lead is the :class:`railvib_ros.stream.LeadAligner`'s), for any cut of
+    the record into blocks of up to ``block_length`` samples.
+
+    By default a uniformly partitioned overlap-save (a frequency-domain delay line): the
+    kernel cut in time into P = ⌈n_taps / B⌉ parts of B = ``block_length`` samples, each
+    transformed by an rfft of 2B and the x-fft of :class:`LineConvolver`; per frame of B
+    samples one transform of the input (time and x), the P spectral products summed with
+    the kept spectra of the last P frames, one fold and inverse transform. A block that
+    does not end a frame recomputes only its frame's own part (j = 0). The sum over the
+    past frames (j ≥ 1) does not need the new block: :meth:`prepare` computes it ahead,
+    off the latency path (the node calls it after publishing); :meth:`process_pair` takes
+    both streams' sums in one pass over the kernel. docs/das.md has the costs.
 
     Parameters
     ----------
@@ -334,14 +345,29 @@ class LineBlockConvolver:
         As :class:`LineConvolver`.
     block_length : int
         Largest block that :meth:`process` will be given, samples.
+    single : bool
+        Kernel transform and products in complex64 (as :class:`LineConvolver`).
+    partitioned : bool
+        False: each block by :class:`LineConvolver`'s overlap-add with an FFT over the
+        whole kernel length (the former path, kept as the bench's reference).
     """
 
-    def __init__(self, h, geometry, block_length, single=False):
+    def __init__(self, h, geometry, block_length, single=False, partitioned=True):
         """Transform the kernel for blocks of up to ``block_length`` samples."""
         self.block_length = int(block_length)
         if self.block_length < 1:
             raise ValueError(f"block_length = {block_length} must be >= 1")
-        self._conv = LineConvolver(h, geometry, block=self.block_length, single=single)
+        h = np.asarray(h, dtype=float)
+        if h.ndim == 2:
+            h = h[:, :, None]
+        if h.ndim != 3 or h.shape[1] != geometry.n_lags:
+            raise ValueError(f"h must have shape (n_taps, {geometry.n_lags}, n_c), got "
+                             f"{h.shape}")
+        self.partitioned = bool(partitioned)
+        if self.partitioned:
+            self._conv = _Partitioned(h, geometry, self.block_length, single)
+        else:
+            self._conv = LineConvolver(h, geometry, block=self.block_length, single=single)
         self.n_taps = self._conv.n_taps
         self.n_sleepers = geometry.n_s
         self.n_receivers = geometry.n_rec * self._conv.n_c
@@ -356,18 +382,78 @@ class LineBlockConvolver:
 
     def reset(self):
         """Forget the past: the next block starts from zero state."""
-        self._tail = np.zeros((self.n_taps - 1, self.n_receivers))
+        if not self.partitioned:
+            self._tail = np.zeros((self.n_taps - 1, self.n_receivers))
+            return
+        kp, B, n_s = self._conv, self.block_length, self.n_sleepers
+        self._ring = np.zeros((kp.P, kp.n_f, kp._Lq), dtype=kp.dtype)
+        self._frame = 0                      # index of the frame being filled
+        self._fill = 0                       # its samples so far
+        self._window = np.zeros((2 * B, n_s))  # the previous frame, then this one
+        self._past = None                    # Σ_{j ≥ 1} K_j X_{frame − j}, once computed
+        self._last_loaded = -kp.P - 1        # the last frame with a nonzero force
 
-    def process(self, block):
-        """Convolve the next ``n_b`` samples (n_b, n_s) N; return (n_b, n_rec·n_c) m/s."""
+    def _check(self, block):
         block = np.asarray(block, dtype=float)
         if block.ndim != 2 or block.shape[1] != self.n_sleepers:
             raise ValueError(f"block must have shape (n_b, {self.n_sleepers}), "
                              f"got {block.shape}")
-        n_b = block.shape[0]
-        if n_b > self.block_length:
-            raise ValueError(f"block of {n_b} samples exceeds block_length = "
+        if block.shape[0] > self.block_length:
+            raise ValueError(f"block of {block.shape[0]} samples exceeds block_length = "
                              f"{self.block_length}")
+        return block
+
+    def _quiet(self):
+        """True if the kept spectra are all zero (the past adds nothing)."""
+        # frame k's output depends on the input frames k − P … k
+        return self._frame - self._last_loaded > self._conv.P
+
+    def _state(self):
+        return self._ring, self._frame % self._conv.P
+
+    def prepare(self):
+        """Compute the past frames' sum for the next block ahead of it (no output)."""
+        if self.partitioned and self._past is None and not self._quiet():
+            self._past = self._conv.accumulate([self._state()], 1)[0]
+
+    def process(self, block):
+        """Convolve the next ``n_b`` samples (n_b, n_s) N; return (n_b, n_rec·n_c) m/s."""
+        block = self._check(block)
+        if not self.partitioned:
+            return self._process_overlap_add(block)
+        kp, B = self._conv, self.block_length
+        outs, i = [], 0
+        while i < block.shape[0]:
+            m = min(B - self._fill, block.shape[0] - i)
+            part = block[i:i + m]
+            w = self._window
+            w[B + self._fill:B + self._fill + m] = part
+            if np.any(part):
+                self._last_loaded = self._frame
+            if self._quiet():
+                outs.append(np.zeros((m, self.n_receivers)))
+            else:
+                self.prepare()
+                X = kp.spectrum(w)
+                self._ring[self._frame % kp.P] = X
+                Y = self._past.copy()
+                for c, K in enumerate(kp.K):
+                    Y[c] += K[0] * X[:, None, :]
+                outs.append(kp.output(Y)[self._fill:self._fill + m])
+            self._fill += m
+            i += m
+            if self._fill == B:                       # the frame is complete: the next
+                w[:B] = w[B:]
+                w[B:] = 0.0
+                self._frame += 1
+                self._fill = 0
+                self._past = None
+                if self._quiet():
+                    self._ring[self._frame % kp.P] = 0.0
+        return np.concatenate(outs) if len(outs) != 1 else outs[0]
+
+    def _process_overlap_add(self, block):
+        n_b = block.shape[0]
         n_y = n_b + self.n_taps - 1
         if np.any(block):
             y = self._conv._block(block)[:n_y].reshape(n_y, self.n_receivers)
@@ -378,7 +464,85 @@ class LineBlockConvolver:
         return y[:n_b]
 
     def process_pair(self, block, twin, twin_block):
-        """Return ``(self.process(block), twin.process(twin_block))``."""
+        """Return ``(self.process(block), twin.process(twin_block))``.
+
+        The two streams' past sums in one pass over the kernel.
+        """
         if twin._conv is not self._conv:
             raise ValueError("twin must be a twin() of this convolver (shared responses)")
+        if (self.partitioned and self._past is None and twin._past is None
+                and not self._quiet() and not twin._quiet()):
+            self._past, twin._past = self._conv.accumulate([self._state(), twin._state()], 1)
         return self.process(block), twin.process(twin_block)
+
+
+class _Partitioned:
+    """The kernel of :class:`LineBlockConvolver` partitioned in time (shared by twins).
+
+    h split into P = ⌈n_taps / B⌉ parts of B samples, each transformed by an rfft of 2B in
+    time and the fft of length L in x (the phase of :class:`LineConvolver`): K (P, B + 1,
+    q, L/q) per component.
+    """
+
+    def __init__(self, h, geometry, B, single):
+        self.geometry = geo = geometry
+        self.B = B
+        self.dtype = np.complex64 if single else np.complex128
+        self.n_taps, _, self.n_c = h.shape
+        self.P = -(-self.n_taps // B)
+        self.M, self.L = _fast_lengths(geo)
+        p, q = geo.p, geo.q
+        self._Lq, self._Lp = self.L // q, self.L // p
+        self.n_f = B + 1
+        phase = np.exp(2j * np.pi * np.arange(self.L) * (geo.n_s - 1) * q / self.L)
+        self.K = []
+        for c in range(self.n_c):
+            k = np.empty((self.P, self.n_f, self.L), dtype=self.dtype)
+            for j in range(self.P):
+                part = np.zeros((2 * B, self.L))
+                seg = h[j * B:(j + 1) * B, :, c]
+                part[:seg.shape[0], :geo.n_lags] = seg
+                k[j] = sfft.fft(sfft.rfft(part, axis=0), axis=1) * phase
+            self.K.append(k.reshape(self.P, self.n_f, q, self._Lq))
+
+    def spectrum(self, window):
+        """Return X (B + 1, L/q) of a (2B, n_s) input window: rfft in time, fft in x."""
+        active = np.flatnonzero(np.any(window != 0.0, axis=0))
+        X = np.zeros((self.n_f, self.geometry.n_s), dtype=complex)
+        if active.size:
+            lo, hi = int(active[0]), int(active[-1]) + 1
+            X[:, lo:hi] = sfft.rfft(window[:, lo:hi], axis=0)
+        return sfft.fft(X, n=self._Lq, axis=1, overwrite_x=True).astype(self.dtype,
+                                                                         copy=False)
+
+    def accumulate(self, states, first):
+        """Return, per state, Σ_{j ≥ first} K_j X_{k − j}, (n_c, B + 1, q, L/q) each.
+
+        ``states``: (ring (P, B + 1, L/q), slot of X_k) pairs; one pass over K for all of
+        them (the sensor and the analysis streams share its reads).
+        """
+        P, q = self.P, self.geometry.q
+        outs = [np.zeros((self.n_c, self.n_f, q, self._Lq), dtype=self.dtype)
+                for _ in states]
+        tmp = np.empty((_ROWS_P, q, self._Lq), dtype=self.dtype)
+        for c, K in enumerate(self.K):
+            for a in range(0, self.n_f, _ROWS_P):
+                b = min(a + _ROWS_P, self.n_f)
+                t = tmp[:b - a]
+                for j in range(first, P):
+                    Kj = K[j, a:b]
+                    for (ring, slot), out in zip(states, outs):
+                        np.multiply(Kj, ring[(slot - j) % P, a:b, None, :], out=t)
+                        out[c, a:b] += t
+        return outs
+
+    def output(self, Y):
+        """Return the last B samples of the inverse transforms of Y, (B, n_rec·n_c)."""
+        geo = self.geometry
+        out = np.empty((self.B, geo.n_rec, self.n_c))
+        for c in range(self.n_c):
+            E = Y[c].reshape(self.n_f, geo.p, self._Lp).sum(axis=1)       # fold: every p-th
+            v = sfft.ifft(E, axis=1, overwrite_x=True)[:, :geo.n_rec] / geo.p
+            out[:, :, c] = sfft.irfft(v.astype(complex, copy=False), n=2 * self.B,
+                                      axis=0)[self.B:]
+        return out.reshape(self.B, geo.n_rec * self.n_c)
