@@ -424,6 +424,11 @@ class DasStream:
         self._buf = np.concatenate([self._buf, eps])
         return self._emit()
 
+    def prepare(self):
+        """Do the next block's work that needs no new input (after publishing this one)."""
+        if hasattr(self.conv, "prepare"):
+            self.conv.prepare()
+
     def _emit(self):
         m = self.model
         end = self._buf0 + self._buf.shape[0]            # model samples known: [.., end)

@@ -42,7 +42,7 @@ MAX_DENOMINATOR = 16
 
 _RTOL = 1e-9
 _ROWS = 128      # frequencies per chunk of the kernel product
-_ROWS_P = 8      # frequencies per chunk of the partitioned products (in cache)
+_CHUNK_P = 1 << 17   # complex values per chunk of the partitioned products (in cache)
 
 
 class Line:
@@ -411,10 +411,20 @@ class LineBlockConvolver:
     def _state(self):
         return self._ring, self._frame % self._conv.P
 
-    def prepare(self):
-        """Compute the past frames' sum for the next block ahead of it (no output)."""
-        if self.partitioned and self._past is None and not self._quiet():
-            self._past = self._conv.accumulate([self._state()], 1)[0]
+    def prepare(self, twin=None):
+        """Compute the past frames' sum for the next block ahead of it (no output).
+
+        With ``twin`` (a :meth:`twin` of this one), its sum too, in the same pass.
+        """
+        if not self.partitioned:
+            return
+        todo = [c for c in ((self, twin) if twin is not None else (self,))
+                if c._past is None and not c._quiet()]
+        if twin is not None and twin._conv is not self._conv:
+            raise ValueError("twin must be a twin() of this convolver (shared responses)")
+        if todo:
+            for c, past in zip(todo, self._conv.accumulate([c._state() for c in todo], 1)):
+                c._past = past
 
     def process(self, block):
         """Convolve the next ``n_b`` samples (n_b, n_s) N; return (n_b, n_rec·n_c) m/s."""
@@ -470,9 +480,7 @@ class LineBlockConvolver:
         """
         if twin._conv is not self._conv:
             raise ValueError("twin must be a twin() of this convolver (shared responses)")
-        if (self.partitioned and self._past is None and twin._past is None
-                and not self._quiet() and not twin._quiet()):
-            self._past, twin._past = self._conv.accumulate([self._state(), twin._state()], 1)
+        self.prepare(twin)
         return self.process(block), twin.process(twin_block)
 
 
@@ -512,8 +520,8 @@ class _Partitioned:
         if active.size:
             lo, hi = int(active[0]), int(active[-1]) + 1
             X[:, lo:hi] = sfft.rfft(window[:, lo:hi], axis=0)
-        return sfft.fft(X, n=self._Lq, axis=1, overwrite_x=True).astype(self.dtype,
-                                                                         copy=False)
+        X = sfft.fft(X, n=self._Lq, axis=1, overwrite_x=True)
+        return X.astype(self.dtype, copy=False)
 
     def accumulate(self, states, first):
         """Return, per state, Σ_{j ≥ first} K_j X_{k − j}, (n_c, B + 1, q, L/q) each.
@@ -524,10 +532,12 @@ class _Partitioned:
         P, q = self.P, self.geometry.q
         outs = [np.zeros((self.n_c, self.n_f, q, self._Lq), dtype=self.dtype)
                 for _ in states]
-        tmp = np.empty((_ROWS_P, q, self._Lq), dtype=self.dtype)
+        # rows of ~1e5 values: 20-40 % less CPU than 8 rows or all of them (bench_das)
+        rows = int(np.clip(_CHUNK_P // self.L, 4, self.n_f))
+        tmp = np.empty((rows, q, self._Lq), dtype=self.dtype)
         for c, K in enumerate(self.K):
-            for a in range(0, self.n_f, _ROWS_P):
-                b = min(a + _ROWS_P, self.n_f)
+            for a in range(0, self.n_f, rows):
+                b = min(a + rows, self.n_f)
                 t = tmp[:b - a]
                 for j in range(first, P):
                     Kj = K[j, a:b]

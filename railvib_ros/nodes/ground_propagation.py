@@ -237,7 +237,9 @@ class _GroundModel:
             self.n_layouts += 1
         if (self._conv is None or self._conv[0] is not got
                 or self._conv[1].block_length < block_length):
-            self._conv = (got, line_array.LineBlockConvolver(got[0], got[1], block_length))
+            # single precision: ~1e-7 of the peak (the bound is 1e-6), half the kernel's reads
+            self._conv = (got, line_array.LineBlockConvolver(got[0], got[1], block_length,
+                                                             single=True))
         return self._conv[1]
 
 
@@ -530,6 +532,13 @@ class GroundPropagation(Node):
             if cur.get("das") is not None:
                 self._das_block(cur, *cur["das"].flush(), last=True)
             self.current = None
+        else:
+            # the next block's sums over the past frames, now that this one is out: off
+            # the latency path (the partitioned line convolver; both streams in one pass)
+            if hasattr(conv, "prepare"):
+                conv.prepare(cur["aconvolver"])
+            if cur.get("das") is not None:
+                cur["das"].prepare()
         if msg.last or status.missing:
             self.diag.update(force=True)
 
