@@ -107,6 +107,78 @@ def test_chain_line_kernel_equals_the_chain_direct_sum_on_the_real_ground():
     assert np.max(np.abs(w - v)) <= 1e-6 * np.max(np.abs(v))
 
 
+@pytest.mark.parametrize("d_r,comp,block,single", [(1.0, "x", 50, False), (0.6, "z", 37, True),
+                                                   (1.2, "y", 64, True), (1.0, "z", 300, False)])
+def test_partitioned_live_blocks_equal_the_direct_sum_for_any_cut(d_r, comp, block, single):
+    """The partitioned block convolver, fed any cut of the record, = coupling.convolve.
+
+    Cuts at random samples (blocks shorter than a frame, frames split), a silence longer
+    than the kernel (the quiet state), a twin on half the forces through process_pair and
+    prepare in any order; 1e-6 of the peak (single precision ~1e-7, double ~1e-13).
+    """
+    d_s, n_s = 0.6, 60
+    sleeper_x = -17.7 + d_s * np.arange(n_s)
+    offsets = np.array([-0.9, -0.3, 0.3, 0.9])
+    line = line_array.Line(-26.3, d_r, int(round(50.0 / d_r)), 3.0)
+    n_f = N_TAPS // 2 + 1
+    mob = _mobility(n_f)
+    forces = _forces(1400, sleeper_x)
+    forces[400:800] = 0.0                      # > n_taps of silence: the quiet state
+    y = coupling.direct_sleeper_mobility(mob, sleeper_x, offsets, line.xy, n_f, comp)
+    v_direct = coupling.convolve(forces, coupling.impulse_from_mobility(y, FS, N_TAPS,
+                                                                        TAPER, LEAD))
+    geo = line_array.line_geometry(line, sleeper_x)
+    h = coupling.impulse_from_mobility(line_array.kernel_mobility(mob, geo, offsets, n_f, comp),
+                                       FS, N_TAPS, TAPER, LEAD)
+    conv = line_array.LineBlockConvolver(h, geo, block, single=single)
+    twin = conv.twin()
+    rng = np.random.default_rng(11)
+    cuts = np.unique(np.concatenate([[0, 1400], rng.integers(1, 1400, 40),
+                                     np.arange(0, 1400, block)]))
+    a, b = [], []
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        u = rng.random()
+        if u < 0.4:
+            ya, yb = conv.process_pair(forces[lo:hi], twin, 0.5 * forces[lo:hi])
+        else:
+            ya, yb = conv.process(forces[lo:hi]), twin.process(0.5 * forces[lo:hi])
+        a.append(ya)
+        b.append(yb)
+        if u > 0.7:
+            conv.prepare(twin if u > 0.85 else None)
+    a, b = np.concatenate(a), np.concatenate(b)
+    peak = np.max(np.abs(v_direct))
+    assert a.shape == v_direct.shape and peak > 0
+    assert np.max(np.abs(a - v_direct)) <= 1e-6 * peak
+    assert np.max(np.abs(b - 0.5 * v_direct)) <= 1e-6 * peak
+    ref = line_array.LineBlockConvolver(h, geo, block, partitioned=False)
+    c = np.concatenate([ref.process(forces[i:i + block]) for i in range(0, 1400, block)])
+    assert np.max(np.abs(a - c)) <= 1e-6 * peak
+
+
+@pytest.mark.parametrize("d_r,block,n_taps", [(1.0, 50, 252), (0.6, 37, 260), (2.0, 64, 64)])
+def test_partitioned_blocks_with_a_random_kernel_equal_the_direct_sum(d_r, block, n_taps):
+    """A random kernel (its last taps as large as the first): every partition counts.
+
+    The direct sum with h's lag j·p − i·q as the (sleeper i, receiver j) response, to
+    1e-12 of the peak in double precision; cuts as above, silences longer than the kernel.
+    """
+    rng = np.random.default_rng(3)
+    sleeper_x = -17.7 + 0.6 * np.arange(40)
+    geo = line_array.line_geometry(line_array.Line(-20.3, d_r, int(round(30.0 / d_r)), 3.0),
+                                   sleeper_x)
+    h = rng.standard_normal((n_taps, geo.n_lags))
+    i, j = np.arange(geo.n_s)[:, None], np.arange(geo.n_rec)[None, :]
+    forces = rng.standard_normal((1000, geo.n_s))
+    forces[300:400] = forces[600:] = 0.0
+    v_direct = coupling.convolve(forces, h[:, j * geo.p - i * geo.q - geo.m_min])
+    conv = line_array.LineBlockConvolver(h, geo, block)
+    cuts = np.unique(np.concatenate([[0, 1000], rng.integers(1, 1000, 30),
+                                     np.arange(0, 1000, block)]))
+    a = np.concatenate([conv.process(forces[lo:hi]) for lo, hi in zip(cuts[:-1], cuts[1:])])
+    assert np.max(np.abs(a - v_direct)) <= 1e-12 * np.max(np.abs(v_direct))
+
+
 def test_ground_propagation_streams_a_line_array_by_the_fast_path():
     """The node's model: the line convolver streamed in blocks = the direct sparse one."""
     pytest.importorskip("rclpy", reason="ROS 2 (the [ros] extra) is not installed")
