@@ -21,10 +21,12 @@ Times, in one run (CPU seconds of this process, and wall):
   the cache) and the convolution; the real-time factor = record seconds / wall; target ≥ 10;
 * ``live``: per 100-sample block (``stream.block_length``, real-time budget 100 ms) the
   :class:`railvib_ros.line_array.LineBlockConvolver` of ground_propagation for 100
-  geophones on a line (2 m apart, y = 10 m) and for the 1000-channel fibre, against
+  geophones on a line (2 m apart, y = 10 m; both streams, process_pair) and for the
+  1000-channel fibre, partitioned (the live path) against the former overlap-add
+  (``partitioned=False``) on the same blocks, and
   :class:`railvib_ros.stream.SparseBlockConvolver` (the direct live path) for 16 of the
-  geophones in the same run: p50/p95 of the block time (the node's compute share of the
-  latency, not the whole graph's);
+  geophones in the same run: CPU per block (with ``prepare``, the sums over past frames
+  the node does after publishing) and the latency part (the block's call, without it);
 * ``graph``: ``railvib_launch`` live at factor 1 with those 100 geophones (ROS needed):
   the latency of every geophone block (receipt − wall time of its last sample, as
   ``bench_graph.py``), target p95 ≤ 200 ms.
@@ -151,48 +153,75 @@ def offline():
     return rt_l >= 10
 
 
-def _live_blocks(conv, n_blocks, rng, block=100):
-    times = []
+def _live_blocks(conv, n_blocks, rng, block=100, twin=None):
+    """Return the wall and CPU ms of each block (after two warm-up blocks).
+
+    With ``twin``: both streams of the node (the block and its windowed copy, here half
+    of it) by process_pair. A partitioned convolver's sums over the past frames
+    (``prepare``, which the node runs after publishing) are timed apart: (latency part,
+    the whole block's CPU).
+    """
+    wall, cpu = [], []
     f = np.zeros((block, conv.n_sleepers))
     for k in range(n_blocks):
         lo = (5 * k) % (conv.n_sleepers - 60)
         f[:] = 0.0
         f[:, lo:lo + 60] = 1e4 * rng.standard_normal((block, 60))   # a train's 60 sleepers
+        c0 = time.process_time()
         t0 = time.perf_counter()
-        conv.process(f)
-        times.append(time.perf_counter() - t0)
-    return np.array(times[2:]) * 1e3
+        if twin is None:
+            conv.process(f)
+        else:
+            conv.process_pair(f, twin, 0.5 * f)
+        wall.append(time.perf_counter() - t0)
+        if getattr(conv, "partitioned", False):
+            conv.prepare(twin)
+        cpu.append(time.process_time() - c0)
+    return np.array(wall[2:]) * 1e3, np.array(cpu[2:]) * 1e3
 
 
 def live(n_blocks):
-    """Print the per-block times of the live convolvers; return True if p95 ≤ 100 ms."""
+    """Print the per-block times of the live convolvers; return True if the targets hold.
+
+    Targets: the fibre's CPU per 100 ms block ≤ 100 ms (≤ 1 core) and its latency share
+    p95 ≤ 200 ms; the geophones' (both streams) likewise. The former overlap-add path
+    (``partitioned=False``) is timed on the same blocks in the same run.
+    """
     from railvib_ros import line_array, stream
     xs = _sleepers()
     rng = np.random.default_rng(2)
     print(f"live: blocks of 100 samples at {FS:g} Hz (budget 100 ms), {n_blocks} blocks, "
-          "a train on 60 sleepers")
+          "a train on 60 sleepers; load average before: "
+          f"{os.getloadavg()[0]:.1f}")
     j, i = np.arange(16)[None, :], np.arange(N_S)[:, None]
-    res = {}
+    ok = True
     for name, n, d in (("geophones", 100, 2.0), ("DAS", 1010, 1.0)):
         geo = line_array.line_geometry(line_array.Line(-0.5 * n * d, d, n, 10.0), xs)
         h = 1e-9 * rng.standard_normal((N_TAPS, geo.n_lags))
-        conv = line_array.LineBlockConvolver(h, geo, 100, single=(name == "DAS"))
         if name == "geophones":
             hd = h[:, j * geo.p - i * geo.q + (N_S - 1) * geo.q]
-            ref = _live_blocks(stream.SparseBlockConvolver(hd, 100), n_blocks, rng)
-            del hd
+            sp = stream.SparseBlockConvolver(hd, 100)
+            w, c = _live_blocks(sp, n_blocks, rng, twin=sp.twin())
+            del hd, sp
+            print(f"  reference SparseBlockConvolver, 16 of the geophones, both streams: "
+                  f"CPU p50 {np.median(c):6.1f} ms; x {n / 16:.2f} for {n}: "
+                  f"{np.median(c) * n / 16:.0f} ms")
+        res = {}
+        for label, part in (("overlap-add (former)", False), ("partitioned", True)):
+            conv = line_array.LineBlockConvolver(h, geo, 100, single=True, partitioned=part)
+            twin = conv.twin() if name == "geophones" else None
+            w, c = _live_blocks(conv, n_blocks, rng, twin=twin)
+            res[part] = np.median(c), np.percentile(w, 95), np.percentile(c, 95)
+            print(f"  {name:9s} {n:5d} channels{', both streams' if twin else ''}, {label}: "
+                  f"CPU per block p50 {res[part][0]:6.1f} ms, p95 {res[part][2]:6.1f} ms "
+                  f"({100.0 / res[part][0]:.1f}x real time); latency part p50 "
+                  f"{np.median(w):6.1f} ms, p95 {res[part][1]:6.1f} ms")
+            conv = twin = None
         del h
-        t = _live_blocks(conv, n_blocks, rng)
-        res[name] = np.percentile(t, 95)
-        print(f"  {name:9s} {n:5d} channels, line fast path: p50 {np.median(t):6.1f} ms, "
-              f"p95 {res[name]:6.1f} ms ({100.0 / np.median(t):.1f}x real time)")
-        if name == "geophones":
-            p95 = np.percentile(ref, 95)
-            print(f"  reference SparseBlockConvolver, 16 of them: p50 {np.median(ref):6.1f} ms, "
-                  f"p95 {p95:6.1f} ms; x {n / 16:.2f} for {n}: p95 {p95 * n / 16:.0f} ms; ratio "
-                  f"{p95 * n / 16 / res[name]:.1f}x")
-        conv = None
-    return res["geophones"] <= 100.0
+        print(f"  {name}: former / partitioned CPU per block {res[False][0] / res[True][0]:.1f}x")
+        ok &= res[True][2] <= 100.0 and res[True][1] <= 200.0
+    print(f"  load average after: {os.getloadavg()[0]:.1f}")
+    return ok
 
 
 def graph(domain_id):
@@ -256,7 +285,7 @@ def main(argv=None):
     if args.part in ("offline", "all"):
         ok &= offline()
     if args.part in ("live", "all"):
-        ok &= live(40)
+        ok &= live(30)
     if args.part in ("graph", "all"):
         ok &= graph(args.domain_id)
     return 0 if ok else 1
