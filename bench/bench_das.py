@@ -267,11 +267,104 @@ def graph(domain_id):
                                            "geophones")
 
 
+def _node_cpu(pattern):
+    """Return {pid: CPU s} of this user's processes whose command line has ``pattern``."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for pid in os.listdir("/proc"):
+        try:
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()
+            if pattern in cmd and "bench_das" not in cmd:
+                st = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+                out[int(pid)] = (int(st[11]) + int(st[12])) / tick
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def graph_das(domain_id):
+    """Run the graph live (factor 1) with the default 1 km fibre; return True if none lost.
+
+    The DAS blocks' latency (receipt minus the wall time of a block's last sample) and
+    ground_propagation's CPU over the pass-by (/proc, sampled while it runs). The fibre's
+    kernel is made here first (the disk cache the node reads).
+    """
+    import shutil
+    import subprocess
+    import tempfile
+    import threading
+
+    import yaml
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import bench_graph
+    from railvib_ros import das, hybrid
+    from railvib_ros.config import builtin_path
+    from railvib_ros.msg import DasStrainRate, GeophoneArray
+    from railvib_ros.nodes._probe import Listener
+    over = {"das.enabled": True, "ground.table_max_distance": 620.0}
+    scn = hybrid.load(None, over)
+    t0 = time.perf_counter()
+    model = das.DasModel(hybrid.Chain(scn))
+    rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
+    model.kernels(rec.sleeper_x, rec.load_offsets)
+    print(f"graph-das: {model.n_channels} channels, kernel ready in "
+          f"{time.perf_counter() - t0:.1f} s; railvib_launch at factor 1, 1 pass-by; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    env = bench_graph._env(domain_id)
+    lis = Listener({"das/strain_rate": DasStrainRate, "geophones/velocity": GeophoneArray},
+                   name="bench_das_listener", events=True)
+    doc = yaml.safe_load(open(builtin_path("soft_passenger")).read())
+    params = next(iter(doc.values()))["ros__parameters"]
+    params.setdefault("das", {})["enabled"] = True
+    params.setdefault("ground", {})["table_max_distance"] = 620.0
+    tmp = tempfile.mkdtemp()
+    path = os.path.join(tmp, "das.yaml")
+    with open(path, "w") as fh:
+        yaml.safe_dump(doc, fh, sort_keys=False)
+    proc = subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file", path,
+                             "--passes", "1", "--real-time-factor", "1.0"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    cpu, done = {}, threading.Event()
+
+    def sample():
+        while not done.wait(0.5):
+            cpu.update(_node_cpu("ground_propagation"))
+    th = threading.Thread(target=sample, daemon=True)
+    th.start()
+    rc, out = bench_graph._finish(proc, 900)
+    shutil.rmtree(tmp, ignore_errors=True)
+    done.set()
+    th.join()
+    time.sleep(0.5)
+    lis.close()
+    msgs, t = lis.msgs["das/strain_rate"], lis.t_recv["das/strain_rate"]
+    lat = np.array([tr - (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+                          + m.n_samples / m.sample_rate)
+                    for m, tr in zip(msgs, t) if m.n_samples]) * 1e3
+    if rc != 0 or lat.size == 0:
+        print(f"   FAILED (status {rc})\n{out[-3000:]}")
+        return False
+    seqs = sorted(m.sequence for m in msgs)
+    lost = seqs[-1] + 1 - len(set(seqs))
+    span = t[-1] - t[0]
+    n_cpu = sum(cpu.values())
+    p95 = np.percentile(lat, 95)
+    print(f"   {lat.size} DAS blocks x {msgs[0].n_channels} channels: latency p50 "
+          f"{np.median(lat):.1f} ms, p95 {p95:.1f} ms, max {lat.max():.1f} ms (of which the "
+          f"convolution's lead 250 ms; target p95 <= 200 ms: "
+          f"{'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {lost}")
+    print(f"   ground_propagation: {n_cpu:.1f} s CPU over its run (start-up, kernel from the "
+          f"cache, {span:.1f} s of DAS stream); load average {os.getloadavg()[0]:.1f}")
+    return lost == 0
+
+
 def main(argv=None):
     """Run the benchmark; return 0 if the paths agree and the targets are met, else 1."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="toy sizes for CI, no targets")
-    ap.add_argument("--part", choices=("scaling", "offline", "live", "graph", "all"),
+    ap.add_argument("--part", choices=("scaling", "offline", "live", "graph", "graph-das",
+                                       "all"),
                     default="all")
     ap.add_argument("--domain-id", type=int, default=77, help="ROS domain of the graph part")
     args = ap.parse_args(argv)
@@ -288,6 +381,8 @@ def main(argv=None):
         ok &= live(30)
     if args.part in ("graph", "all"):
         ok &= graph(args.domain_id)
+    if args.part in ("graph-das", "all"):
+        ok &= graph_das(args.domain_id)
     return 0 if ok else 1
 
 
