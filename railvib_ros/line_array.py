@@ -404,7 +404,7 @@ class LineBlockConvolver:
         return block
 
     def _quiet(self):
-        """True if the kept spectra are all zero (the past adds nothing)."""
+        """Return True if the kept spectra are all zero (the past adds nothing)."""
         # frame k's output depends on the input frames k − P … k
         return self._frame - self._last_loaded > self._conv.P
 
