@@ -267,26 +267,28 @@ def graph(domain_id):
                                            "geophones")
 
 
-def _node_cpu(pattern):
-    """Return {pid: CPU s} of this user's processes whose command line has ``pattern``."""
+def _child_cpu(parent, pattern):
+    """Return the CPU s of ``parent``'s child processes whose command line has ``pattern``."""
     tick = os.sysconf("SC_CLK_TCK")
-    out = {}
+    total = 0.0
     for pid in os.listdir("/proc"):
         try:
-            cmd = open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()
-            if pattern in cmd and "bench_das" not in cmd:
-                st = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-                out[int(pid)] = (int(st[11]) + int(st[12])) / tick
+            st = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            if int(st[1]) != parent:
+                continue
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+            if pattern.encode() in cmd:
+                total += (int(st[11]) + int(st[12])) / tick
         except (OSError, ValueError, IndexError):
             continue
-    return out
+    return total
 
 
 def graph_das(domain_id):
     """Run the graph live (factor 1) with the default 1 km fibre; return True if none lost.
 
     The DAS blocks' latency (receipt minus the wall time of a block's last sample) and
-    ground_propagation's CPU over the pass-by (/proc, sampled while it runs). The fibre's
+    ground_propagation's CPU while the DAS streams (/proc, sampled every 0.25 s). The fibre's
     kernel is made here first (the disk cache the node reads).
     """
     import shutil
@@ -325,11 +327,11 @@ def graph_das(domain_id):
     proc = subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file", path,
                              "--passes", "1", "--real-time-factor", "1.0"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    cpu, done = {}, threading.Event()
+    cpu, done = [], threading.Event()
 
-    def sample():
-        while not done.wait(0.5):
-            cpu.update(_node_cpu("ground_propagation"))
+    def sample():                       # (wall, CPU s) of the graph's ground_propagation
+        while not done.wait(0.25):
+            cpu.append((time.time(), _child_cpu(proc.pid, "nodes.ground_propagation")))
     th = threading.Thread(target=sample, daemon=True)
     th.start()
     rc, out = bench_graph._finish(proc, 900)
@@ -348,15 +350,21 @@ def graph_das(domain_id):
     seqs = sorted(m.sequence for m in msgs)
     lost = seqs[-1] + 1 - len(set(seqs))
     span = t[-1] - t[0]
-    n_cpu = sum(cpu.values())
+    # its CPU while the DAS streams (the first block's receipt to the last's)
+    cw = np.array(cpu)
+    inside = cw[(cw[:, 0] >= t[0]) & (cw[:, 0] <= t[-1])]
+    cores = ((inside[-1, 1] - inside[0, 1]) / (inside[-1, 0] - inside[0, 0])
+             if inside.shape[0] > 1 else float("nan"))
     p95 = np.percentile(lat, 95)
     print(f"   {lat.size} DAS blocks x {msgs[0].n_channels} channels: latency p50 "
           f"{np.median(lat):.1f} ms, p95 {p95:.1f} ms, max {lat.max():.1f} ms (of which the "
           f"convolution's lead 250 ms; target p95 <= 200 ms: "
           f"{'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {lost}")
-    print(f"   ground_propagation: {n_cpu:.1f} s CPU over its run (start-up, kernel from the "
-          f"cache, {span:.1f} s of DAS stream); load average {os.getloadavg()[0]:.1f}")
-    return lost == 0
+    print(f"   ground_propagation while the DAS streams ({span:.1f} s): {cores:.2f} cores "
+          f"(target <= 1: {'PASS' if cores <= 1.0 else 'MISS'}); its whole run "
+          f"{cw[-1, 1]:.1f} s CPU (start-up: the kernel from the cache); load average "
+          f"{os.getloadavg()[0]:.1f}")
+    return lost == 0 and cores <= 1.0
 
 
 def main(argv=None):
