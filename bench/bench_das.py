@@ -362,7 +362,7 @@ def graph_das(domain_id):
           f"{'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {lost}")
     print(f"   ground_propagation while the DAS streams ({span:.1f} s): {cores:.2f} cores "
           f"(target <= 1: {'PASS' if cores <= 1.0 else 'MISS'}); its whole run "
-          f"{cw[-1, 1]:.1f} s CPU (start-up: the kernel from the cache); load average "
+          f"{cw[:, 1].max():.1f} s CPU (start-up: the fibre's kernel); load average "
           f"{os.getloadavg()[0]:.1f}")
     return lost == 0 and cores <= 1.0
 
