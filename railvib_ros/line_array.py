@@ -179,20 +179,25 @@ def kernel_bytes(geometry, n_taps, block=None, single=False):
     return (8 if single else 16) * (n_fft // 2 + 1) * _fast_lengths(geometry)[1]
 
 
-def cheaper_than_direct(geometry, n_c, n_active):
-    """Return True if a block by the line path costs fewer flops than the direct sum.
+def cheaper_than_direct(geometry, n_c, n_active, n_taps, block):
+    """Return True if a live block by the line path costs fewer flops than the direct sum.
 
-    Per frequency of a block: the line path's x-transforms, products and fold (the time
-    transforms are common to both) against the direct sum's complex multiply-add per
-    loaded sleeper (``n_active``: the live stream's blocks load only the train's span)
-    and channel. For the 1000-channel fibre the line path is 3.5× cheaper; for a few
-    geophones, or tens of them at 0.6 m, the direct one (bench_das).
+    Per block of ``block`` samples, with responses of ``n_taps``: the partitioned line
+    path (:class:`LineBlockConvolver`: P = ⌈n_taps / block⌉ spectral products of
+    (block + 1) × L and the x-transforms of block + 1 frequencies; the time transforms are
+    common to both) against the direct sum's complex multiply-add per loaded sleeper
+    (``n_active``: the live stream's blocks load only the train's span), channel and
+    frequency of its FFT of block + n_taps − 1. The 1000-channel fibre is ~5× cheaper by
+    the line path, 5 geophones by the direct one.
     """
     def cfft(n):
         return 5.0 * n * np.log2(max(n, 2))
     _, L = _fast_lengths(geometry)
-    line = cfft(L // geometry.q) + n_c * (cfft(L // geometry.p) + 8.0 * L)
-    return line < 8.0 * n_active * geometry.n_rec * n_c
+    n_b = int(block) + 1
+    parts = -(-int(n_taps) // int(block))
+    line = n_b * (cfft(L // geometry.q) + n_c * (cfft(L // geometry.p) + 8.0 * L * parts))
+    n_f = sfft.next_fast_len(int(block) + int(n_taps) - 1, real=True) // 2 + 1
+    return line < 8.0 * n_f * n_active * geometry.n_rec * n_c
 
 
 class LineConvolver:

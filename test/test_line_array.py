@@ -219,5 +219,5 @@ def test_the_line_path_is_taken_where_it_costs_less():
     xs = (np.arange(300) - 149.5) * 0.6
     fibre = line_array.line_geometry(line_array.Line(-505.0, 1.0, 1010, 3.0), xs)
     few = line_array.line_geometry(line_array.Line(-4.0, 2.4, 5, 6.0), xs)
-    assert line_array.cheaper_than_direct(fibre, 1, 60)
-    assert not line_array.cheaper_than_direct(few, 2, 60)
+    assert line_array.cheaper_than_direct(fibre, 1, 60, 4000, 100)
+    assert not line_array.cheaper_than_direct(few, 2, 60, 4000, 100)

@@ -220,11 +220,12 @@ class _GroundModel:
             # (100 geophones: 1 GB, and as much again for h), the line kernel's ~1/30 of it
             from scipy.fft import next_fast_len
             from railvib_ros.hybrid import IMPULSE_SECONDS
-            n_fft = next_fast_len(int(block_length) + int(round(IMPULSE_SECONDS * fs)) - 1,
-                                  real=True)
+            n_taps = int(round(IMPULSE_SECONDS * fs))
+            n_fft = next_fast_len(int(block_length) + n_taps - 1, real=True)
             direct_bytes = 16.0 * (n_fft // 2 + 1) * np.size(sleeper_x) * line.n * n_c
-            if geo is None or not (always or direct_bytes > _DIRECT_BYTES
-                                   or line_array.cheaper_than_direct(geo, n_c, n_act)):
+            cheaper = geo is not None and line_array.cheaper_than_direct(
+                geo, n_c, n_act, n_taps, block_length)
+            if geo is None or not (always or direct_bytes > _DIRECT_BYTES or cheaper):
                 return None
             got = self.chain.line_impulse(fs, np.asarray(sleeper_x, dtype=float),
                                           np.asarray(load_offsets, dtype=float), line,
