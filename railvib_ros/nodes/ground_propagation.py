@@ -526,12 +526,14 @@ class GroundPropagation(Node):
             while aligner.remaining:       # the response still due after the last force
                 n_z = min(info.block_length, aligner.remaining)
                 self._publish(cur, aligner.push(conv.process(np.zeros((n_z, n_s)))))
+            if cur.get("das") is not None:
+                # before the analysis stream's end, which ends the pass-by for the graph
+                # (the partitioned convolvers' flush costs as much as streaming)
+                self._das_block(cur, *cur["das"].flush(), last=True)
             aaligner = cur["aaligner"]
             while aaligner.remaining:      # the whole response to the windowed forces
                 n_z = min(info.block_length, aaligner.remaining)
                 self._publish_analysis(cur, np.zeros((n_z, n_s)))
-            if cur.get("das") is not None:
-                self._das_block(cur, *cur["das"].flush(), last=True)
             self.current = None
         else:
             # the next block's sums over the past frames, now that this one is out: off
