@@ -21,10 +21,12 @@ Times, in one run (CPU seconds of this process, and wall):
   the cache) and the convolution; the real-time factor = record seconds / wall; target ≥ 10;
 * ``live``: per 100-sample block (``stream.block_length``, real-time budget 100 ms) the
   :class:`railvib_ros.line_array.LineBlockConvolver` of ground_propagation for 100
-  geophones on a line (2 m apart, y = 10 m) and for the 1000-channel fibre, against
+  geophones on a line (2 m apart, y = 10 m; both streams, process_pair) and for the
+  1000-channel fibre, partitioned (the live path) against the former overlap-add
+  (``partitioned=False``) on the same blocks, and
   :class:`railvib_ros.stream.SparseBlockConvolver` (the direct live path) for 16 of the
-  geophones in the same run: p50/p95 of the block time (the node's compute share of the
-  latency, not the whole graph's);
+  geophones in the same run: CPU per block (with ``prepare``, the sums over past frames
+  the node does after publishing) and the latency part (the block's call, without it);
 * ``graph``: ``railvib_launch`` live at factor 1 with those 100 geophones (ROS needed):
   the latency of every geophone block (receipt − wall time of its last sample, as
   ``bench_graph.py``), target p95 ≤ 200 ms.
@@ -151,48 +153,75 @@ def offline():
     return rt_l >= 10
 
 
-def _live_blocks(conv, n_blocks, rng, block=100):
-    times = []
+def _live_blocks(conv, n_blocks, rng, block=100, twin=None):
+    """Return the wall and CPU ms of each block (after two warm-up blocks).
+
+    With ``twin``: both streams of the node (the block and its windowed copy, here half
+    of it) by process_pair. A partitioned convolver's sums over the past frames
+    (``prepare``, which the node runs after publishing) are timed apart: (latency part,
+    the whole block's CPU).
+    """
+    wall, cpu = [], []
     f = np.zeros((block, conv.n_sleepers))
     for k in range(n_blocks):
         lo = (5 * k) % (conv.n_sleepers - 60)
         f[:] = 0.0
         f[:, lo:lo + 60] = 1e4 * rng.standard_normal((block, 60))   # a train's 60 sleepers
+        c0 = time.process_time()
         t0 = time.perf_counter()
-        conv.process(f)
-        times.append(time.perf_counter() - t0)
-    return np.array(times[2:]) * 1e3
+        if twin is None:
+            conv.process(f)
+        else:
+            conv.process_pair(f, twin, 0.5 * f)
+        wall.append(time.perf_counter() - t0)
+        if getattr(conv, "partitioned", False):
+            conv.prepare(twin)
+        cpu.append(time.process_time() - c0)
+    return np.array(wall[2:]) * 1e3, np.array(cpu[2:]) * 1e3
 
 
 def live(n_blocks):
-    """Print the per-block times of the live convolvers; return True if p95 ≤ 100 ms."""
+    """Print the per-block times of the live convolvers; return True if the targets hold.
+
+    Targets: the fibre's CPU per 100 ms block ≤ 100 ms (≤ 1 core) and its latency share
+    p95 ≤ 200 ms; the geophones' (both streams) likewise. The former overlap-add path
+    (``partitioned=False``) is timed on the same blocks in the same run.
+    """
     from railvib_ros import line_array, stream
     xs = _sleepers()
     rng = np.random.default_rng(2)
     print(f"live: blocks of 100 samples at {FS:g} Hz (budget 100 ms), {n_blocks} blocks, "
-          "a train on 60 sleepers")
+          "a train on 60 sleepers; load average before: "
+          f"{os.getloadavg()[0]:.1f}")
     j, i = np.arange(16)[None, :], np.arange(N_S)[:, None]
-    res = {}
+    ok = True
     for name, n, d in (("geophones", 100, 2.0), ("DAS", 1010, 1.0)):
         geo = line_array.line_geometry(line_array.Line(-0.5 * n * d, d, n, 10.0), xs)
         h = 1e-9 * rng.standard_normal((N_TAPS, geo.n_lags))
-        conv = line_array.LineBlockConvolver(h, geo, 100, single=(name == "DAS"))
         if name == "geophones":
             hd = h[:, j * geo.p - i * geo.q + (N_S - 1) * geo.q]
-            ref = _live_blocks(stream.SparseBlockConvolver(hd, 100), n_blocks, rng)
-            del hd
+            sp = stream.SparseBlockConvolver(hd, 100)
+            w, c = _live_blocks(sp, n_blocks, rng, twin=sp.twin())
+            del hd, sp
+            print(f"  reference SparseBlockConvolver, 16 of the geophones, both streams: "
+                  f"CPU p50 {np.median(c):6.1f} ms; x {n / 16:.2f} for {n}: "
+                  f"{np.median(c) * n / 16:.0f} ms")
+        res = {}
+        for label, part in (("overlap-add (former)", False), ("partitioned", True)):
+            conv = line_array.LineBlockConvolver(h, geo, 100, single=True, partitioned=part)
+            twin = conv.twin() if name == "geophones" else None
+            w, c = _live_blocks(conv, n_blocks, rng, twin=twin)
+            res[part] = np.median(c), np.percentile(w, 95), np.percentile(c, 95)
+            print(f"  {name:9s} {n:5d} channels{', both streams' if twin else ''}, {label}: "
+                  f"CPU per block p50 {res[part][0]:6.1f} ms, p95 {res[part][2]:6.1f} ms "
+                  f"({100.0 / res[part][0]:.1f}x real time); latency part p50 "
+                  f"{np.median(w):6.1f} ms, p95 {res[part][1]:6.1f} ms")
+            conv = twin = None
         del h
-        t = _live_blocks(conv, n_blocks, rng)
-        res[name] = np.percentile(t, 95)
-        print(f"  {name:9s} {n:5d} channels, line fast path: p50 {np.median(t):6.1f} ms, "
-              f"p95 {res[name]:6.1f} ms ({100.0 / np.median(t):.1f}x real time)")
-        if name == "geophones":
-            p95 = np.percentile(ref, 95)
-            print(f"  reference SparseBlockConvolver, 16 of them: p50 {np.median(ref):6.1f} ms, "
-                  f"p95 {p95:6.1f} ms; x {n / 16:.2f} for {n}: p95 {p95 * n / 16:.0f} ms; ratio "
-                  f"{p95 * n / 16 / res[name]:.1f}x")
-        conv = None
-    return res["geophones"] <= 100.0
+        print(f"  {name}: former / partitioned CPU per block {res[False][0] / res[True][0]:.1f}x")
+        ok &= res[True][2] <= 100.0 and res[True][1] <= 200.0
+    print(f"  load average after: {os.getloadavg()[0]:.1f}")
+    return ok
 
 
 def graph(domain_id):
@@ -238,11 +267,112 @@ def graph(domain_id):
                                            "geophones")
 
 
+def _child_cpu(parent, pattern):
+    """Return the CPU s of ``parent``'s child processes whose command line has ``pattern``."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in os.listdir("/proc"):
+        try:
+            st = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            if int(st[1]) != parent:
+                continue
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+            if pattern.encode() in cmd:
+                total += (int(st[11]) + int(st[12])) / tick
+        except (OSError, ValueError, IndexError):
+            continue
+    return total
+
+
+def graph_das(domain_id):
+    """Run the graph live (factor 1) with the default 1 km fibre; return True if none lost.
+
+    The DAS blocks' latency (receipt minus the wall time of a block's last sample) and
+    ground_propagation's CPU while the DAS streams (/proc, sampled every 0.25 s). The fibre's
+    kernel is made here first (the disk cache the node reads).
+    """
+    import shutil
+    import subprocess
+    import tempfile
+    import threading
+
+    import yaml
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import bench_graph
+    from railvib_ros import das, hybrid
+    from railvib_ros.config import builtin_path
+    from railvib_ros.msg import DasStrainRate, GeophoneArray
+    from railvib_ros.nodes._probe import Listener
+    over = {"das.enabled": True, "ground.table_max_distance": 620.0}
+    scn = hybrid.load(None, over)
+    t0 = time.perf_counter()
+    model = das.DasModel(hybrid.Chain(scn))
+    rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
+    model.kernels(rec.sleeper_x, rec.load_offsets)
+    print(f"graph-das: {model.n_channels} channels, kernel ready in "
+          f"{time.perf_counter() - t0:.1f} s; railvib_launch at factor 1, 1 pass-by; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    env = bench_graph._env(domain_id)
+    lis = Listener({"das/strain_rate": DasStrainRate, "geophones/velocity": GeophoneArray},
+                   name="bench_das_listener", events=True)
+    doc = yaml.safe_load(open(builtin_path("soft_passenger")).read())
+    params = next(iter(doc.values()))["ros__parameters"]
+    params.setdefault("das", {})["enabled"] = True
+    params.setdefault("ground", {})["table_max_distance"] = 620.0
+    tmp = tempfile.mkdtemp()
+    path = os.path.join(tmp, "das.yaml")
+    with open(path, "w") as fh:
+        yaml.safe_dump(doc, fh, sort_keys=False)
+    proc = subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file", path,
+                             "--passes", "1", "--real-time-factor", "1.0"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    cpu, done = [], threading.Event()
+
+    def sample():                       # (wall, CPU s) of the graph's ground_propagation
+        while not done.wait(0.25):
+            cpu.append((time.time(), _child_cpu(proc.pid, "nodes.ground_propagation")))
+    th = threading.Thread(target=sample, daemon=True)
+    th.start()
+    rc, out = bench_graph._finish(proc, 900)
+    shutil.rmtree(tmp, ignore_errors=True)
+    done.set()
+    th.join()
+    time.sleep(0.5)
+    lis.close()
+    msgs, t = lis.msgs["das/strain_rate"], lis.t_recv["das/strain_rate"]
+    lat = np.array([tr - (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+                          + m.n_samples / m.sample_rate)
+                    for m, tr in zip(msgs, t) if m.n_samples]) * 1e3
+    if rc != 0 or lat.size == 0:
+        print(f"   FAILED (status {rc})\n{out[-3000:]}")
+        return False
+    seqs = sorted(m.sequence for m in msgs)
+    lost = seqs[-1] + 1 - len(set(seqs))
+    span = t[-1] - t[0]
+    # its CPU while the DAS streams (the first block's receipt to the last's)
+    cw = np.array(cpu)
+    inside = cw[(cw[:, 0] >= t[0]) & (cw[:, 0] <= t[-1])]
+    cores = ((inside[-1, 1] - inside[0, 1]) / (inside[-1, 0] - inside[0, 0])
+             if inside.shape[0] > 1 else float("nan"))
+    p95 = np.percentile(lat, 95)
+    print(f"   {lat.size} DAS blocks x {msgs[0].n_channels} channels: latency p50 "
+          f"{np.median(lat):.1f} ms, p95 {p95:.1f} ms, max {lat.max():.1f} ms (of which the "
+          f"convolution's lead 250 ms; target p95 <= 200 ms: "
+          f"{'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {lost}")
+    print(f"   ground_propagation while the DAS streams ({span:.1f} s): {cores:.2f} cores "
+          f"(target <= 1: {'PASS' if cores <= 1.0 else 'MISS'}); its whole run "
+          f"{cw[:, 1].max():.1f} s CPU (start-up: the fibre's kernel); load average "
+          f"{os.getloadavg()[0]:.1f}")
+    return lost == 0 and cores <= 1.0
+
+
 def main(argv=None):
     """Run the benchmark; return 0 if the paths agree and the targets are met, else 1."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="toy sizes for CI, no targets")
-    ap.add_argument("--part", choices=("scaling", "offline", "live", "graph", "all"),
+    ap.add_argument("--part", choices=("scaling", "offline", "live", "graph", "graph-das",
+                                       "all"),
                     default="all")
     ap.add_argument("--domain-id", type=int, default=77, help="ROS domain of the graph part")
     args = ap.parse_args(argv)
@@ -256,9 +386,11 @@ def main(argv=None):
     if args.part in ("offline", "all"):
         ok &= offline()
     if args.part in ("live", "all"):
-        ok &= live(40)
+        ok &= live(30)
     if args.part in ("graph", "all"):
         ok &= graph(args.domain_id)
+    if args.part in ("graph-das", "all"):
+        ok &= graph_das(args.domain_id)
     return 0 if ok else 1
 
 

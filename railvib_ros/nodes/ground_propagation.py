@@ -220,11 +220,12 @@ class _GroundModel:
             # (100 geophones: 1 GB, and as much again for h), the line kernel's ~1/30 of it
             from scipy.fft import next_fast_len
             from railvib_ros.hybrid import IMPULSE_SECONDS
-            n_fft = next_fast_len(int(block_length) + int(round(IMPULSE_SECONDS * fs)) - 1,
-                                  real=True)
+            n_taps = int(round(IMPULSE_SECONDS * fs))
+            n_fft = next_fast_len(int(block_length) + n_taps - 1, real=True)
             direct_bytes = 16.0 * (n_fft // 2 + 1) * np.size(sleeper_x) * line.n * n_c
-            if geo is None or not (always or direct_bytes > _DIRECT_BYTES
-                                   or line_array.cheaper_than_direct(geo, n_c, n_act)):
+            cheaper = geo is not None and line_array.cheaper_than_direct(
+                geo, n_c, n_act, n_taps, block_length)
+            if geo is None or not (always or direct_bytes > _DIRECT_BYTES or cheaper):
                 return None
             got = self.chain.line_impulse(fs, np.asarray(sleeper_x, dtype=float),
                                           np.asarray(load_offsets, dtype=float), line,
@@ -237,7 +238,9 @@ class _GroundModel:
             self.n_layouts += 1
         if (self._conv is None or self._conv[0] is not got
                 or self._conv[1].block_length < block_length):
-            self._conv = (got, line_array.LineBlockConvolver(got[0], got[1], block_length))
+            # single precision: ~1e-7 of the peak (the bound is 1e-6), half the kernel's reads
+            self._conv = (got, line_array.LineBlockConvolver(got[0], got[1], block_length,
+                                                             single=True))
         return self._conv[1]
 
 
@@ -523,13 +526,22 @@ class GroundPropagation(Node):
             while aligner.remaining:       # the response still due after the last force
                 n_z = min(info.block_length, aligner.remaining)
                 self._publish(cur, aligner.push(conv.process(np.zeros((n_z, n_s)))))
+            if cur.get("das") is not None:
+                # before the analysis stream's end, which ends the pass-by for the graph
+                # (the partitioned convolvers' flush costs as much as streaming)
+                self._das_block(cur, *cur["das"].flush(), last=True)
             aaligner = cur["aaligner"]
             while aaligner.remaining:      # the whole response to the windowed forces
                 n_z = min(info.block_length, aaligner.remaining)
                 self._publish_analysis(cur, np.zeros((n_z, n_s)))
-            if cur.get("das") is not None:
-                self._das_block(cur, *cur["das"].flush(), last=True)
             self.current = None
+        else:
+            # the next block's sums over the past frames, now that this one is out: off
+            # the latency path (the partitioned line convolver; both streams in one pass)
+            if hasattr(conv, "prepare"):
+                conv.prepare(cur["aconvolver"])
+            if cur.get("das") is not None:
+                cur["das"].prepare()
         if msg.last or status.missing:
             self.diag.update(force=True)
 
