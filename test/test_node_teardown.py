@@ -112,3 +112,51 @@ def test_teardown_watchdog_ends_a_process_whose_teardown_holds_the_gil():
     assert r.returncode != 0
     # the stuck frame: re.match (re.py before Python 3.11, re/__init__.py since)
     assert "Timeout" in r.stderr and " in match" in r.stderr, r.stderr[-2000:]
+
+
+def test_stamp_gate_holds_each_block_until_its_last_sample_and_per_topic():
+    """StampGate: a block goes out once the clock reaches its last sample, in order per topic.
+
+    Seen with bench_graph at factor 1: one queue for every topic let the next pass-by's
+    velocity blocks wait behind the previous pass-by's analysis blocks (stamped seconds
+    later): p95 2.3 s instead of the lead plus a block. Blocks of another topic due later
+    must not hold a block that is due.
+    """
+    import time
+    from types import SimpleNamespace as NS
+    from railvib_ros.nodes._ros import StampGate
+
+    class Node:
+        def create_timer(self, period, cb):
+            return None
+
+    class Pub:
+        def __init__(self):
+            self.out = []
+
+        def publish(self, msg):
+            self.out.append((msg.name, time.time_ns()))
+
+    def block(name, t_first_ns, n=100, fs=1000.0):
+        return NS(name=name, n_samples=n, sample_rate=fs,
+                  header=NS(stamp=NS(sec=t_first_ns // 10**9, nanosec=t_first_ns % 10**9)))
+
+    gate = StampGate(Node(), True)
+    gate.shift_ns = 0
+    vel, ana = Pub(), Pub()
+    now = time.time_ns()
+    gate.publish(ana, block("ana_late", now + 10**9))          # due in ~1.1 s
+    gate.publish(vel, block("vel_due", now - 2 * 10**8))        # due already
+    gate.publish(vel, block("vel_soon", now + 10**8))           # due in ~0.2 s
+    gate.publish(vel, block("vel_after", now + 2 * 10**8))      # due in ~0.3 s
+    assert [n for n, _ in vel.out] == ["vel_due"] and ana.out == []
+    t_end = time.monotonic() + 3.0
+    while gate.pending and time.monotonic() < t_end:
+        gate.flush()
+        time.sleep(0.005)
+    assert [n for n, _ in vel.out] == ["vel_due", "vel_soon", "vel_after"]
+    assert [n for n, _ in ana.out] == ["ana_late"]
+    due = {"vel_soon": now + 10**8, "vel_after": now + 2 * 10**8, "ana_late": now + 10**9}
+    for name, t in vel.out[1:] + ana.out:
+        assert t >= due[name] + int(99e6), name      # not before its last sample
+    assert ana.out[0][1] > vel.out[-1][1]

@@ -11,6 +11,7 @@ from the one schema, :data:`railvib_ros.config.PARAMETERS`, and validated into a
 """
 
 import array
+import collections
 import json
 import os
 import signal
@@ -557,20 +558,21 @@ class StampGate:
 
     At real-time factor 1 a live consumer must never receive a block "from the future":
     :meth:`publish` passes a message on at once if it is due, else queues it (in order,
-    per gate) and a timer publishes it when it is. Due is the stamp of its last sample
-    (``header.stamp`` + (``n_samples`` − 1)/``sample_rate``, for a message with those
-    fields) on the wall clock. Simulated time runs on the wall clock shifted by a constant
-    (``stream.start_time``): :meth:`observe` learns that shift from the input blocks, which
-    arrive once they are due (the smallest lag seen; the wall clock itself until then).
-    With ``enabled`` False (other factors: simulated time runs apart from the wall clock)
-    it publishes at once.
+    per publisher: a topic's blocks keep their order, and a block due now never waits
+    behind another topic's later one) and a timer publishes it when it is. Due is the stamp
+    of its last sample (``header.stamp`` + (``n_samples`` − 1)/``sample_rate``, for a
+    message with those fields) on the wall clock. Simulated time runs on the wall clock
+    shifted by a constant (``stream.start_time``): :meth:`observe` learns that shift from
+    the input blocks, which arrive once they are due (the smallest lag seen; the wall clock
+    itself until then). With ``enabled`` False (other factors: simulated time runs apart
+    from the wall clock) it publishes at once.
     """
 
     def __init__(self, node, enabled, period=0.01):
         """Gate the publications of ``node``."""
         self.enabled = bool(enabled)
         self.shift_ns = None          # wall − simulated time, ns (learnt by observe)
-        self._queue = []              # (due ns, publisher, message), in order
+        self._queues = {}             # publisher → deque of (due ns, message), in order
         if self.enabled:
             node.create_timer(period, self.flush)
 
@@ -589,25 +591,33 @@ class StampGate:
         if self.shift_ns is None or lag < self.shift_ns:
             self.shift_ns = lag
 
+    @property
+    def pending(self):
+        """Number of messages held."""
+        return sum(len(q) for q in self._queues.values())
+
     def publish(self, pub, msg):
         """Publish ``msg`` on ``pub`` once the clock reaches its last sample."""
         due = self.last_sample_ns(msg) + (self.shift_ns or 0)
-        if not self.enabled or (not self._queue and time.time_ns() >= due):
+        queue = self._queues.get(pub)
+        if not self.enabled or (not queue and time.time_ns() >= due):
             pub.publish(msg)
             return
-        self._queue.append((due, pub, msg))
+        if queue is None:
+            queue = self._queues[pub] = collections.deque()
+        queue.append((due, msg))
 
     def flush(self):
         """Publish the queued messages that are due."""
         now = time.time_ns()
-        while self._queue and self._queue[0][0] <= now:
-            _, pub, msg = self._queue.pop(0)
-            pub.publish(msg)
+        for pub, queue in self._queues.items():
+            while queue and queue[0][0] <= now:
+                pub.publish(queue.popleft()[1])
 
     def drain(self, timeout):
         """Publish what is queued as it falls due, for at most ``timeout`` s (stopping)."""
         t_end = time.monotonic() + float(timeout)
-        while self._queue and time.monotonic() < t_end:
+        while self.pending and time.monotonic() < t_end:
             self.flush()
             time.sleep(0.01)
 
