@@ -614,7 +614,7 @@ class DeviceMonitor:
         return rec
 
     def self_test_now(self, self_tests):
-        """An on-demand self-test: return the SOH record of the period so far, cut here.
+        """Report an on-demand self-test: the SOH record of the period so far, cut here.
 
         ``self_tests`` (tuple of SelfTest) go into that record; the next SOH period starts
         at the current sample. The stream itself is not touched (the simulated calibration

@@ -358,7 +358,7 @@ class Instruments(Node):
         self.diag.update()
 
     def _on_self_test(self, msg):
-        """A self-test on demand (data: this station's code, or '' for every station)."""
+        """Run a self-test on demand (data: this station's code, or '' for every station)."""
         if msg.data not in ("", self.station):
             return
         if self.epoch_ns is None or self.finished:
