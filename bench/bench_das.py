@@ -29,7 +29,12 @@ Times, in one run (CPU seconds of this process, and wall):
   the node does after publishing) and the latency part (the block's call, without it);
 * ``graph``: ``railvib_launch`` live at factor 1 with those 100 geophones (ROS needed):
   the latency of every geophone block (receipt − wall time of its last sample, as
-  ``bench_graph.py``), target p95 ≤ 200 ms.
+  ``bench_graph.py``), target p95 ≤ 200 ms;
+* ``site``: the installation (``railvib_launch`` on site_demo, its first train alone at
+  5 s, 30 s, factor 1) with the default 1 km fibre (991 channels): the latency of every
+  das/strain_rate block (receipt − wall time of its last sample on the site clock, from
+  ``site/clock``'s time_ref, as ``bench_installation.py``), target p95 ≤ 200 ms, and the
+  CPU of ground_propagation (and of its train worker) while the fibre streams.
 
 Kernels of the scaling and live parts are random (the cost does not depend on their
 values); the offline part is the real chain. ``--quick`` (CI): 16 and 64 channels only.
@@ -367,12 +372,105 @@ def graph_das(domain_id):
     return lost == 0 and cores <= 1.0
 
 
+def _proc_cpu():
+    """Return {pid: (ppid, CPU s, command line)} of every process (/proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for pid in os.listdir("/proc"):
+        try:
+            st = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+            out[int(pid)] = (int(st[1]), (int(st[11]) + int(st[12])) / tick, cmd)
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def site_das(domain_id, duration=30.0):
+    """The installation live (factor 1) with the 1 km fibre; return True if none lost.
+
+    See the module docstring (``site``). ground_propagation's CPU: its own process and its
+    train worker (its child), sampled every 0.25 s from /proc.
+    """
+    import subprocess
+    import tempfile
+    import threading
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import bench_graph
+    from railvib_ros.config import load_scenario
+    from railvib_ros.msg import DasStrainRate
+    from railvib_ros.nodes._probe import Listener
+    from railvib_ros.nodes._ros import QOS
+    from railvib_ros.nodes._site import read_site_clock
+    from sensor_msgs.msg import TimeReference
+    scn = load_scenario("site_demo", {
+        "traffic.times": [5.0], "traffic.vehicles": ["passenger"], "traffic.speeds": [25.0],
+        "traffic.wheel_flats": [0.0], "site.duration": duration,
+        "stream.real_time_factor": 1.0, "das.enabled": True,
+        "ground.table_max_distance": 620.0})
+    print(f"site: site_demo's first train at 5 s, {duration:g} s at factor 1, the default "
+          f"fibre; load average {os.getloadavg()[0]:.1f}", flush=True)
+    env = bench_graph._env(domain_id)
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    lis = Listener({"das/strain_rate": DasStrainRate}, name="bench_das_site_listener",
+                   events=True)
+    lis.subscribe("site/clock", TimeReference, QOS["site/clock"])
+    with tempfile.TemporaryDirectory(prefix="bench_das_site_") as d:
+        path = os.path.join(d, "site.yaml")
+        with open(path, "w") as fh:
+            fh.write(scn.to_yaml())
+        proc = subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file",
+                                 path], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        cpu, done = [], threading.Event()
+
+        def sample():                   # (wall, ground_propagation CPU s, its worker's)
+            while not done.wait(0.25):
+                table = _proc_cpu()
+                gp = [p for p, (pp, _, c) in table.items()
+                      if pp == proc.pid and b"nodes.ground_propagation" in c]
+                work = sum(c for p, (pp, c, _) in table.items() if gp and pp == gp[0])
+                cpu.append((time.time(), sum(table[p][1] for p in gp), work))
+        th = threading.Thread(target=sample, daemon=True)
+        th.start()
+        rc, out = bench_graph._finish(proc, duration + 900)
+        done.set()
+        th.join()
+    time.sleep(0.5)
+    lis.close()
+    msgs, t = lis.msgs["das/strain_rate"], lis.t_recv["das/strain_rate"]
+    clocks = lis.msgs["site/clock"]
+    if rc != 0 or not msgs or not clocks:
+        print(f"   FAILED (status {rc}, {len(msgs)} blocks, {len(clocks)} site/clock)\n"
+              f"{out[-3000:]}")
+        return False
+    epoch_ns, wall_epoch_ns = read_site_clock(clocks[0])
+    lat = np.array([tr - (wall_epoch_ns + m.header.stamp.sec * 10**9
+                          + m.header.stamp.nanosec - epoch_ns
+                          + round((m.n_samples - 1) * 1e9 / m.sample_rate)) * 1e-9
+                    for m, tr in zip(msgs, t)]) * 1e3
+    seqs = sorted(m.sequence for m in msgs)
+    lost = seqs[-1] + 1 - len(set(seqs))
+    cw = np.array(cpu)
+    inside = cw[(cw[:, 0] >= t[0]) & (cw[:, 0] <= t[-1])]
+    span = inside[-1, 0] - inside[0, 0] if inside.shape[0] > 1 else float("nan")
+    cores = (inside[-1, 1] - inside[0, 1]) / span
+    worker = (inside[-1, 2] - inside[0, 2]) / span
+    p95 = np.percentile(lat, 95)
+    print(f"   {lat.size} DAS blocks x {msgs[0].n_channels} channels: latency p50 "
+          f"{np.median(lat):.1f} ms, p95 {p95:.1f} ms, max {lat.max():.1f} ms (target p95 "
+          f"<= 200 ms: {'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {lost}")
+    print(f"   ground_propagation while the fibre streams ({span:.1f} s): {cores:.2f} cores, "
+          f"its train worker {worker:.2f} cores; load average {os.getloadavg()[0]:.1f}")
+    return lost == 0 and p95 <= 200.0
+
+
 def main(argv=None):
     """Run the benchmark; return 0 if the paths agree and the targets are met, else 1."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="toy sizes for CI, no targets")
     ap.add_argument("--part", choices=("scaling", "offline", "live", "graph", "graph-das",
-                                       "all"),
+                                       "site", "all"),
                     default="all")
     ap.add_argument("--domain-id", type=int, default=77, help="ROS domain of the graph part")
     args = ap.parse_args(argv)
@@ -391,6 +489,8 @@ def main(argv=None):
         ok &= graph(args.domain_id)
     if args.part in ("graph-das", "all"):
         ok &= graph_das(args.domain_id)
+    if args.part in ("site", "all"):
+        ok &= site_das(args.domain_id)
     return 0 if ok else 1
 
 

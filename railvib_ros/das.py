@@ -559,8 +559,12 @@ class SiteDas:
         The site's world (scenario, trains, shared support, straight-track geometries).
     """
 
-    def __init__(self, world):
-        """Check the fibre against every train geometry and the memory budget."""
+    def __init__(self, world, record=True):
+        """Check the fibre against every train geometry and the memory budget.
+
+        ``record`` False (the live stream, :mod:`railvib_ros.nodes._site_world`): no whole
+        record is held, the budget is checked against the kernels only.
+        """
         from railvib_ros.config import ConfigError
         self.world = world
         v = world.scenario.values
@@ -572,7 +576,7 @@ class SiteDas:
             kernel = max(kernel, memory_bytes(self.model.fibre, xs, self.model.fs_model,
                                               v["ground.table_max_frequency"])[0])
         self.n_out = int(round(world.duration * self.model.fs))
-        need = 4.0 * self.n_out * self.model.n_channels + kernel
+        need = 4.0 * self.n_out * self.model.n_channels * bool(record) + kernel
         if need > v["das.memory_budget"] * 1e6:
             raise ConfigError(
                 f"das.memory_budget = {v['das.memory_budget']!r} MB: the site's DAS record "
@@ -580,20 +584,32 @@ class SiteDas:
                 f"channels, float32) and kernels need {need / 1e6:.0f} MB; valid: <= the "
                 "budget (raise das.memory_budget, shorten --duration or the fibre)")
 
+    def train_part(self, k):
+        """Return ``(j0, ε̇ (n, n_ch) float32)`` 1/s: train ``k`` alone, from output sample j0.
+
+        Its forces (:func:`railvib_ros.site.train_forces`, zero-padded by
+        ``IMPULSE_SECONDS``: the whole tail) through the fibre's kernel, decimated at the
+        absolute sample phase of its start on the site's timeline; no noise.
+        """
+        from railvib_ros import hybrid, site
+        w, m = self.world, self.model
+        tr = w.trains[k]
+        tapered, rec, _ = site.train_forces(w.scenario, tr, w.shared)
+        pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
+        forces = np.concatenate([tapered, np.zeros((pad, tapered.shape[1]))])
+        eps = m.strain_rate_model(forces, rec.sleeper_x, rec.load_offsets)
+        j0, y = m.decimate(eps, int(round(tr.time * m.fs_model)))
+        return j0, np.asarray(y, dtype=np.float32)
+
     def patch(self, progress=None):
         """Return the site's dascore Patch (time 0 at ``site.start_time``)."""
-        from railvib_ros import hybrid, site
         w, m = self.world, self.model
         out = np.zeros((self.n_out, m.n_channels), dtype=np.float32)
         for k, tr in enumerate(w.trains):
             if progress is not None:
                 progress(min(0.99, tr.time / w.duration),
                          f"DAS: train {k + 1}/{len(w.trains)}")
-            tapered, rec, _ = site.train_forces(w.scenario, tr, w.shared)
-            pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
-            forces = np.concatenate([tapered, np.zeros((pad, tapered.shape[1]))])
-            eps = m.strain_rate_model(forces, rec.sleeper_x, rec.load_offsets)
-            j0, y = m.decimate(eps, int(round(tr.time * m.fs_model)))
+            j0, y = self.train_part(k)
             a, b = max(j0, 0), min(j0 + y.shape[0], self.n_out)
             if a < b:
                 out[a:b] += y[a - j0:b - j0]

@@ -720,11 +720,13 @@ class SiteStream:
 _WORKER_STREAMS = {}
 
 
-def compute_train_in_worker(values, duration, k):
+def compute_train_in_worker(values, duration, k, das=False):
     """:meth:`SiteWorld.compute_train` of train ``k``, for a worker process.
 
     ``values``: the scenario's parameters (``Scenario.values``, picklable). The stream (its
-    chain and impulse responses) is built once per process and scenario.
+    chain and impulse responses) is built once per process and scenario. ``das``: return
+    ``(part, (j0, ε̇))``, the train's fibre strain rate too
+    (:meth:`railvib_ros.das.SiteDas.train_part`).
     """
     from railvib_ros.config import scenario_from_parameters
     scn = scenario_from_parameters(dict(values))
@@ -732,7 +734,15 @@ def compute_train_in_worker(values, duration, k):
     if key not in _WORKER_STREAMS:
         _WORKER_STREAMS.clear()
         _WORKER_STREAMS[key] = SiteWorld(scn, duration)
-    return _WORKER_STREAMS[key].compute_train(k)
+    world = _WORKER_STREAMS[key]
+    part = world.compute_train(k)
+    if not das:
+        return part
+    from railvib_ros import das as das_mod
+    fibre = _WORKER_STREAMS.get((key, "das"))
+    if fibre is None:
+        fibre = _WORKER_STREAMS[(key, "das")] = das_mod.SiteDas(world, record=False)
+    return part, fibre.train_part(k)
 
 
 def run_site(scenario, duration, progress=None):

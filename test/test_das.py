@@ -326,3 +326,67 @@ def test_live_das_blocks_equal_the_offline_record(ros_env, tmp_path):
 def test_bench_das_runs_at_toy_size(bench):
     """bench/bench_das.py --quick (so the benchmark cannot rot): the scaling at 16, 64 channels."""
     assert bench("bench_das").main(["--quick"]) == 0
+
+
+@pytest.mark.requires_ros
+@pytest.mark.slow
+def test_live_site_das_blocks_equal_railvib_site_record(ros_env, tmp_path):
+    """A site (site_demo, two cars, 30 s) with das.enabled, live at factor 0: das.h5's samples.
+
+    The installation's ground_propagation streams das/strain_rate continuously on the site
+    clock (the train's part computed in its worker, the interrogator noise between): the
+    blocks, in sequence without a gap, each starting where the one before ended, equal
+    :class:`das.SiteDas`'s record (the arrays railvib_site writes to das.h5) over the whole
+    site, to the float32 of the message; das/waterfall comes as the fibre's image.
+    """
+    from railvib_ros.config import builtin_path, load_scenario
+    from railvib_ros.msg import DasStrainRate
+    from railvib_ros.nodes._probe import Listener
+    from railvib_ros.site import SiteWorld
+    from sensor_msgs.msg import Image
+    # two cars: the first computed before the clock starts, the second in the worker
+    over = {"site.duration": 30.0, "traffic.times": [4.0, 16.0],
+            "traffic.vehicles": ["passenger", "passenger"], "traffic.speeds": [30.0, 25.0],
+            "traffic.wheel_flats": [0.0, 0.0], "receivers.names": ["geophone_08m"],
+            "receivers.x": [0.0], "receivers.y": [8.0], "receivers.z": [0.0],
+            "site.stations": ["S00"],
+            "ground.table_max_distance": 150.0,          # the car's track + a 120 m fibre
+            "das.enabled": True, "das.fibre_x": [-60.0, 60.0], "das.fibre_y": [3.0, 3.0],
+            "das.channel_spacing": 2.0, "das.sample_rate": 500.0}
+    scn = load_scenario(builtin_path("site_demo"), over)
+    params = tmp_path / "site.yaml"
+    params.write_text(scn.to_yaml())
+    lis = Listener({"das/strain_rate": DasStrainRate, "das/waterfall": Image})
+    try:
+        r = subprocess.run([str(Path(sys.executable).parent / "railvib_launch"),
+                            "--params-file", str(params), "--real-time-factor", "0"],
+                           env=ros_env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        lis.wait_for(lambda: any(m.last for m in lis.msgs["das/strain_rate"]), 20.0,
+                     "the last DAS block")
+        lis.wait_for(lambda: lis.msgs["das/waterfall"], 5.0, "a waterfall image")
+    finally:
+        lis.close()
+    blocks = sorted(lis.msgs["das/strain_rate"], key=lambda m: m.sequence)
+    assert [m.sequence for m in blocks] == list(range(len(blocks)))
+    assert blocks[-1].last and not any(m.last for m in blocks[:-1])
+    t0 = blocks[0].header.stamp.sec * 10**9 + blocks[0].header.stamp.nanosec
+    n_ch = blocks[0].n_channels
+    pos = 0
+    for m in blocks:                 # each block's stamp is the time of its first sample
+        ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        assert abs(ns - t0 - pos * 2_000_000) <= 1
+        pos += m.n_samples
+    got = np.concatenate([np.asarray(m.strain_rate, dtype=float).reshape(-1, n_ch)
+                          for m in blocks])
+    want = np.asarray(das.SiteDas(SiteWorld(scn, 30.0)).patch().data, dtype=float)
+    assert got.shape == want.shape == (15000, n_ch)
+    np.testing.assert_allclose(blocks[0].channel_s,
+                               das.Fibre([-60.0, 60.0], [3.0, 3.0], 2.0, 10.0).channel_s)
+    peak = np.max(np.abs(want))
+    assert peak > 100 * scn.values["das.noise_floor"]     # the trains, not only noise
+    for t in (4.0, 16.0):            # each car's strain rate, well above the noise
+        assert np.max(np.abs(want[int(t * 500):int((t + 8.0) * 500)])) > 0.2 * peak
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6 * peak)
+    img = lis.msgs["das/waterfall"][-1]
+    assert img.encoding == "mono8" and img.width == n_ch

@@ -27,10 +27,18 @@ the last block has ``last = true`` and the node ends.
 
 GeophoneArray of this stream: ``pass_by_id`` 0, ``sequence`` the block number from site
 time 0 (block k starts at model sample k·block_length), ``window`` "", ``complete`` true.
+
+With ``das.enabled: true`` the fibre too (:class:`railvib_ros.das.SiteDas`, the samples of
+``railvib_site``'s das.h5): each train's strain rate computed in the worker with its
+velocity, summed on the site's timeline with the interrogator noise, and published on
+``das/strain_rate`` after each velocity block (the output samples up to that block's last
+sample: never before their time), ``pass_by_id`` 0, ``sequence`` from site time 0;
+``das/waterfall`` at most once a second.
 """
 
 import time
 
+import numpy as np
 from rclpy.duration import Duration
 
 from railvib_ros import stream
@@ -77,6 +85,9 @@ class SiteGround:
         self._components = list(rec.components)
         self._job = None
         self._executor = None
+        self.das = None
+        if v["das.enabled"]:
+            self._start_das(node)
         if self.world.trains:
             # the ground responses of every train geometry (minutes each on a cold cache;
             # a whole train has its own) and the first train: before the clock starts, so
@@ -86,6 +97,8 @@ class SiteGround:
                 node.get_logger().info(f"ground responses of the trains' geometries ready "
                                        f"in {t_prep:.1f} s")
             self.world.store_train(0, self.world.compute_train(0))
+            if self.das is not None:
+                self._das_parts[0] = self.das.train_part(0)
             self.counters.inc("trains")
         if len(self.world.trains) > 1:
             self._submit(1)
@@ -101,6 +114,34 @@ class SiteGround:
             f"{self.fs:g} Hz, {len(self.world.trains)} trains in "
             f"{'endless' if self.endless else '%g s' % self.duration}, stations "
             f"{', '.join(self.stations)}, real-time factor {self.rtf:g}")
+
+    def _start_das(self, node):
+        """The fibre (checked before any work), its timeline and publishers."""
+        from sensor_msgs.msg import Image
+        from railvib_ros import das
+        from railvib_ros.msg import DasStrainRate
+        self.das = das.SiteDas(self.world, record=False)
+        m = self.das.model
+        self.das_n_out = int(round(self.duration * m.fs))
+        self.das_pos = 0                       # next output sample (das rate)
+        self.das_seq = 0
+        self._das_parts = {}                   # train index -> (j0, ε̇ float32)
+        # output j needs model samples up to j·k + half: a train that starts up to that
+        # much after a velocity block's end already acts in its DAS samples
+        self._das_margin = (0 if m.k == 1 else (m._fir.size - 1) // 2) + m.k
+        f = m.fibre
+        self._das_channels = (fill(f.channel_s), fill(f.channel_xy[:, 0]),
+                              fill(f.channel_xy[:, 1]))
+        self.counters.set("das_blocks_out", 0)
+        self.pub_das = node.create_publisher(DasStrainRate, "das/strain_rate",
+                                             QOS["das/strain_rate"])
+        self.pub_waterfall = node.create_publisher(Image, "das/waterfall",
+                                                   QOS["das/waterfall"])
+        self.waterfall = das.Waterfall(m.n_channels, m.fs)
+        self._waterfall_t = 0.0
+        node.get_logger().info(
+            f"DAS fibre: {m.n_channels} channels, {f.spacing:g} m apart, gauge "
+            f"{f.gauge:g} m, {m.fs:g} Hz")
 
     # ------------------------------------------------------------------ start
     def _devices_ready(self):
@@ -149,7 +190,8 @@ class SiteGround:
         while self.world.pos < self.n_total:
             end = min(self.world.pos + self.block, self.n_total)
             job = self._job
-            if job is not None and job[0] in self.world.trains_due(end):
+            reach = end + (self._das_margin if self.das is not None else 0)
+            if job is not None and job[0] in self.world.trains_due(reach):
                 if not job[1].done():
                     return 0.005     # the worker is computing a train this block needs
                 self._collect()
@@ -164,6 +206,8 @@ class SiteGround:
             start = self.world.pos
             truth = self.world.advance(end - start)
             self._publish(start, truth, end >= self.n_total)
+            if self.das is not None:
+                self._publish_das(end)
             turns += 1
         self._finish()
         return None
@@ -188,6 +232,61 @@ class SiteGround:
         self.sequence += 1
         self.counters.inc("blocks_out")
         self.diag.update()
+
+    def _publish_das(self, end):
+        """Publish the fibre's output samples up to model sample ``end`` (exclusive)."""
+        from std_msgs.msg import Header
+        from railvib_ros.msg import DasStrainRate
+        m = self.das.model
+        j1 = min(self.das_n_out, (end - 1) // m.k + 1)
+        j0 = self.das_pos
+        if j1 <= j0:
+            return
+        n = j1 - j0
+        eps = m.noise(j0, n)
+        reach = j1 * m.k + self._das_margin
+        for k in sorted(self.world.trains_due(reach)):
+            if k not in self._das_parts:
+                if self._job is not None and self._job[0] == k:
+                    self._collect()           # its result (the step loop waited for it)
+                else:
+                    self._das_parts[k] = self.das.train_part(k)      # not ahead: in line
+            a0, y = self._das_parts[k]
+            a, b = max(j0, a0), min(j1, a0 + y.shape[0])
+            if a < b:
+                eps[a - j0:b - j0] += y[a - a0:b - a0]
+        for k, (a0, y) in list(self._das_parts.items()):
+            if a0 + y.shape[0] <= j1:
+                self._das_parts[k] = (a0, y[:0])     # passed
+        self.das_pos = j1
+        out = DasStrainRate()
+        out.header = Header(stamp=stamp_from_ns(self.epoch_ns + int(round(j0 * 1e9 / m.fs))),
+                            frame_id="track")
+        out.pass_by_id = 0
+        out.sequence = self.das_seq
+        self.das_seq += 1
+        out.last = bool(j1 >= self.das_n_out)
+        out.sample_rate = m.fs
+        out.gauge_length = m.fibre.gauge
+        out.n_samples = n
+        out.n_channels = m.n_channels
+        out.channel_s, out.channel_x, out.channel_y = self._das_channels
+        out.strain_rate = fill(eps.astype(np.float32))
+        self.pub_das.publish(out)
+        self.counters.inc("das_blocks_out")
+        if self.waterfall.push(eps) and (out.last or time.monotonic() - self._waterfall_t
+                                         >= 1.0):
+            self._publish_waterfall(out.header.stamp)
+
+    def _publish_waterfall(self, stamp):
+        from sensor_msgs.msg import Image
+        from std_msgs.msg import Header
+        img = self.waterfall.image()
+        msg = Image(header=Header(stamp=stamp, frame_id="track"), height=img.shape[0],
+                    width=img.shape[1], encoding="mono8", is_bigendian=0, step=img.shape[1])
+        msg.data = img.tobytes()
+        self.pub_waterfall.publish(msg)
+        self._waterfall_t = time.monotonic()
 
     def _finish(self):
         t_end = time.monotonic() + 5.0
@@ -220,13 +319,16 @@ class SiteGround:
     def _submit(self, k):
         from railvib_ros.site import compute_train_in_worker
         fut = self._pool().submit(compute_train_in_worker, dict(self.scenario.values),
-                                  self.duration, k)
+                                  self.duration, k, self.das is not None)
         self._job = (k, fut)
 
     def _collect(self):
         k, fut = self._job
         self._job = None
-        self.world.store_train(k, fut.result())
+        part = fut.result()
+        if self.das is not None:
+            part, self._das_parts[k] = part
+        self.world.store_train(k, part)
         self.counters.inc("trains")
 
     def _prefetch(self):
