@@ -30,11 +30,13 @@ Times, in one run (CPU seconds of this process, and wall):
 * ``graph``: ``railvib_launch`` live at factor 1 with those 100 geophones (ROS needed):
   the latency of every geophone block (receipt − wall time of its last sample, as
   ``bench_graph.py``), target p95 ≤ 200 ms;
-* ``site``: the installation (``railvib_launch`` on site_demo, its first train alone at
-  5 s, 30 s, factor 1) with the default 1 km fibre (991 channels): the latency of every
-  das/strain_rate block (receipt − wall time of its last sample on the site clock, from
-  ``site/clock``'s time_ref, as ``bench_installation.py``), target p95 ≤ 200 ms, and the
-  CPU of ground_propagation (and of its train worker) while the fibre streams.
+* ``site``: the installation (``railvib_launch`` on site_demo, its first two trains
+  moved to 5 and 20 s, 40 s, factor 1: the first computed before the clock starts, the
+  second by the world's worker while the stream runs) with the default 1 km fibre (991
+  channels): the latency of every das/strain_rate block (receipt − wall time of its last
+  sample on the site clock, from ``site/clock``'s time_ref, as ``bench_installation.py``),
+  target p95 ≤ 200 ms, and the CPU of ground_propagation (and of its train worker) while
+  the fibre streams.
 
 Kernels of the scaling and live parts are random (the cost does not depend on their
 values); the offline part is the real chain. ``--quick`` (CI): 16 and 64 channels only.
@@ -386,7 +388,7 @@ def _proc_cpu():
     return out
 
 
-def site_das(domain_id, duration=30.0):
+def site_das(domain_id, duration=40.0):
     """The installation live (factor 1) with the 1 km fibre; return True if none lost.
 
     See the module docstring (``site``). ground_propagation's CPU: its own process and its
@@ -404,12 +406,13 @@ def site_das(domain_id, duration=30.0):
     from railvib_ros.nodes._site import read_site_clock
     from sensor_msgs.msg import TimeReference
     scn = load_scenario("site_demo", {
-        "traffic.times": [5.0], "traffic.vehicles": ["passenger"], "traffic.speeds": [25.0],
-        "traffic.wheel_flats": [0.0], "site.duration": duration,
+        "traffic.times": [5.0, 20.0], "traffic.vehicles": ["passenger", "locomotive"],
+        "traffic.speeds": [25.0, 20.0], "traffic.wheel_flats": [0.0, 0.0],
+        "site.duration": duration,
         "stream.real_time_factor": 1.0, "das.enabled": True,
         "ground.table_max_distance": 620.0})
-    print(f"site: site_demo's first train at 5 s, {duration:g} s at factor 1, the default "
-          f"fibre; load average {os.getloadavg()[0]:.1f}", flush=True)
+    print(f"site: site_demo's first two trains at 5 and 20 s, {duration:g} s at factor 1, "
+          f"the default fibre; load average {os.getloadavg()[0]:.1f}", flush=True)
     env = bench_graph._env(domain_id)
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     lis = Listener({"das/strain_rate": DasStrainRate}, name="bench_das_site_listener",
