@@ -389,7 +389,7 @@ def _proc_cpu():
 
 
 def site_das(domain_id, duration=40.0):
-    """The installation live (factor 1) with the 1 km fibre; return True if none lost.
+    """Run the installation live (factor 1) with the 1 km fibre; True if none lost, p95 met.
 
     See the module docstring (``site``). ground_propagation's CPU: its own process and its
     train worker (its child), sampled every 0.25 s from /proc.

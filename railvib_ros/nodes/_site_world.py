@@ -116,7 +116,7 @@ class SiteGround:
             f"{', '.join(self.stations)}, real-time factor {self.rtf:g}")
 
     def _start_das(self, node):
-        """The fibre (checked before any work), its timeline and publishers."""
+        """Make the fibre (checked before any work), its timeline and publishers."""
         from sensor_msgs.msg import Image
         from railvib_ros import das
         from railvib_ros.msg import DasStrainRate
