@@ -389,7 +389,7 @@ def _proc_cpu():
 
 
 def site_das(domain_id, duration=40.0):
-    """Run the installation live (factor 1) with the 1 km fibre; True if none lost, p95 met.
+    """Run the installation live (factor 1), the 1 km fibre; True: none lost or early, p95 met.
 
     See the module docstring (``site``). ground_propagation's CPU: its own process and its
     train worker (its child), sampled every 0.25 s from /proc.
@@ -460,12 +460,14 @@ def site_das(domain_id, duration=40.0):
     cores = (inside[-1, 1] - inside[0, 1]) / span
     worker = (inside[-1, 2] - inside[0, 2]) / span
     p95 = np.percentile(lat, 95)
-    print(f"   {lat.size} DAS blocks x {msgs[0].n_channels} channels: latency p50 "
+    early = int(np.sum(lat < 0))        # before the clock reached its last sample: none
+    print(f"   {lat.size} DAS blocks x {msgs[0].n_channels} channels: latency min "
+          f"{lat.min():.1f} ms ({early} before their last sample), p50 "
           f"{np.median(lat):.1f} ms, p95 {p95:.1f} ms, max {lat.max():.1f} ms (target p95 "
           f"<= 200 ms: {'PASS' if p95 <= 200.0 else 'MISS'}); blocks lost {lost}")
     print(f"   ground_propagation while the fibre streams ({span:.1f} s): {cores:.2f} cores, "
           f"its train worker {worker:.2f} cores; load average {os.getloadavg()[0]:.1f}")
-    return lost == 0 and p95 <= 200.0
+    return lost == 0 and early == 0 and p95 <= 200.0
 
 
 def main(argv=None):
