@@ -147,7 +147,7 @@ def local_cluster(n_workers):
 
 
 def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocity=True,
-                 on_result=None):
+                 on_result=None, should_stop=None):
     """Run the items not done yet on a Dask client and write their NPZ files.
 
     Parameters
@@ -164,6 +164,9 @@ def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocit
         Compute and store the velocity records.
     on_result : callable(item), optional
         Called after each item's NPZ is written (tests use it to kill a worker).
+    should_stop : callable() -> bool, optional
+        Asked after each item: True raises KeyboardInterrupt there (a SIGINT that Python
+        swallowed, e.g. one landing in a ctypes callback of ObsPy's miniSEED writer).
 
     Returns
     -------
@@ -207,6 +210,8 @@ def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocit
             fut.release()
             if progress is not None:
                 progress(done, failed)
+            if should_stop is not None and should_stop():
+                raise KeyboardInterrupt
     finally:
         stats["computed"] = done
         stats["seconds"] = time.perf_counter() - t0
@@ -243,10 +248,24 @@ def _fail(text, code=2):
 
 def main(argv=None):
     """Entry point of ``railvib_campaign``; returns the exit status."""
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
-        # started in the background (nohup, `&`): Python installed no KeyboardInterrupt
-        # handler; Ctrl-C / SIGINT must still stop the campaign cleanly
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    # Ctrl-C / SIGINT stops the campaign cleanly, also when started in the background
+    # (nohup, `&`: SIGINT ignored); the interrupt is also remembered, since Python swallows
+    # one that lands in a ctypes callback ("Exception ignored ..."): the loop stops there
+    interrupts = []
+
+    def on_sigint(signum, frame):
+        interrupts.append(signum)
+        raise KeyboardInterrupt
+
+    original = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        return _main(argv, interrupts)
+    finally:
+        signal.signal(signal.SIGINT, original if original is not None
+                      else signal.default_int_handler)
+
+
+def _main(argv, interrupts):
     args = _parser().parse_args(argv)
     if args.workers is not None and args.workers < 1:
         return _fail(f"--workers {args.workers}: must be >= 1")
@@ -295,7 +314,10 @@ def main(argv=None):
         campaign.write_campaign_yaml(out, spec, items, n_dup)
         bar = _Progress(len(items), enabled=not args.quiet)
         stats = run_campaign(client, spec, items, out, progress=bar, retries=args.retries,
-                             velocity=not args.no_velocity)
+                             velocity=not args.no_velocity,
+                             should_stop=lambda: bool(interrupts))
+        if interrupts:
+            code = 130
     except KeyboardInterrupt:
         code = 130      # the shell's status for SIGINT
     finally:

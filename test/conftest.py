@@ -82,17 +82,25 @@ def pytest_configure(config):
             'messages: install it (`pip install ".[ros,test]"`) and run `pytest`, not '
             '`python -m pytest` (that puts the current directory first on sys.path); '
             'RAILVIB_TEST_SOURCE_TREE=1 allows it for a quick run of ROS-free tests')
+    # every process its own domain id: the run's, and each pytest-xdist worker's
     os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+    if os.environ.get('PYTEST_XDIST_WORKER') and os.environ.get(_SESSION_ENV):
+        return      # a worker: the key and the cache of the run that started it
     # one graph key for the session (docs/security.md): graphs started by the tests, their
     # listeners and the recorders share it, so the tests' own publishers are insiders; a
     # test of an outsider uses a plain rclpy node
     from railvib_ros.stream import integrity
-    key_dir = tempfile.mkdtemp(prefix='railvib_test_key_')
-    os.environ[integrity.KEY_ENV] = str(integrity.create_key_file(key_dir))
+    global _key_dir
+    _key_dir = tempfile.mkdtemp(prefix='railvib_test_key_')
+    os.environ[integrity.KEY_ENV] = str(integrity.create_key_file(_key_dir))
     _use_test_cache()
+    os.environ[_SESSION_ENV] = str(os.getpid())
 
 
 _test_cache = None  # the temporary cache directory of this run (removed at its end)
+_key_dir = None     # the directory of this run's graph key (removed at its end)
+# set by the run for the pytest-xdist workers it starts: they share its key and cache
+_SESSION_ENV = '_RAILVIB_TEST_SESSION'
 
 
 def _use_test_cache():
@@ -111,10 +119,8 @@ def pytest_unconfigure(config):
     import shutil
     if _test_cache is not None:
         shutil.rmtree(_test_cache, ignore_errors=True)
-    from railvib_ros.stream import integrity
-    path = os.environ.get(integrity.KEY_ENV, '')
-    if Path(path).name == 'graph.key' and Path(path).parent.name.startswith('railvib_test_key_'):
-        shutil.rmtree(Path(path).parent, ignore_errors=True)
+    if _key_dir is not None:
+        shutil.rmtree(_key_dir, ignore_errors=True)
 
 
 def pytest_report_header(config):
