@@ -77,7 +77,7 @@ def _segments(traces):
 def _assert_same(got, want):
     assert len(got) == len(want), ([g[0] for g in got], [w[0] for w in want])
     for (tg, vg), (tw, vw) in zip(got, want):
-        assert abs(tg - tw) < 1e-6
+        assert abs(tg - tw) < 3e-6        # 1 us miniSEED times as float64 (above)
         np.testing.assert_array_equal(vg, vw)
 
 
@@ -549,11 +549,13 @@ def test_live_site_demo_is_served_as_data_mseed(ros_env, tmp_path):
         sid = f"RV.{s}..HHZ"
         (t_ref, v_ref), = _segments(ref.select(id=sid))
         (t_live, v_live), = _segments([t for t in live.traces if t.id == sid])
-        assert abs(t_live - t_ref) < 1e-6 and len(v_live) >= 4.9 * FS
+        # miniSEED times are kept to 1 us (blockette 1001) and read as float64 seconds of
+        # ~1.8e9 (0.24 us apart): two such times of the same sample differ by < 3 us
+        assert abs(t_live - t_ref) < 3e-6 and len(v_live) >= 4.9 * FS
         np.testing.assert_array_equal(v_live, v_ref[:len(v_live)])
         (tr,) = win
         i = int(round((float(tr.stats.starttime.timestamp) - t_ref) * FS))
-        assert abs(t_ref + i / FS - float(tr.stats.starttime.timestamp)) < 1e-6
+        assert abs(t_ref + i / FS - float(tr.stats.starttime.timestamp)) < 3e-6
         assert 3000 <= tr.stats.npts <= 3001
         np.testing.assert_array_equal(tr.data, v_ref[i:i + tr.stats.npts])
 
