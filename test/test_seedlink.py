@@ -77,7 +77,7 @@ def _segments(traces):
 def _assert_same(got, want):
     assert len(got) == len(want), ([g[0] for g in got], [w[0] for w in want])
     for (tg, vg), (tw, vw) in zip(got, want):
-        assert abs(tg - tw) < 3e-6        # 1 us miniSEED times as float64 (above)
+        assert abs(tg - tw) < 3e-6        # 1 us miniSEED times as float64 seconds
         np.testing.assert_array_equal(vg, vw)
 
 
