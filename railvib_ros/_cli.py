@@ -67,3 +67,12 @@ def out_dir_error(option, path):
     if probe.exists() and not os.access(probe, os.W_OK | os.X_OK):
         return f"{option} {path}: {probe} is not writable"
     return None
+
+
+def split_ros_args(argv):
+    """Return ``(own, ros_args)``: ``argv`` before ``--ros-args``, and from it on (or [])."""
+    argv = list(argv)
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        return argv[:i], argv[i:]
+    return argv, []

@@ -20,16 +20,9 @@ import time
 
 import numpy as np
 
-from railvib_ros._cli import ArgumentParser
+from railvib_ros._cli import ArgumentParser, split_ros_args
 
 _SCALAR_TYPES = (bool, int, float, str)
-
-
-def _split_ros_args(argv):
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        return argv[:i], argv[i:]
-    return argv, []
 
 
 def message_class(type_name):
@@ -106,7 +99,7 @@ def _qos_for(node, topic):
 def main(argv=None):
     """Console script ``railvib_echo``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else argv
-    own, ros_args = _split_ros_args(list(argv))
+    own, ros_args = split_ros_args(list(argv))
     p = ArgumentParser(prog="railvib_echo",
                        description="Print a summary of each message on a topic.")
     p.add_argument("topic", help="topic name (relative names use the node namespace)")

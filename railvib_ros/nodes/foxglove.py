@@ -40,18 +40,11 @@ import sys
 import threading
 import time
 
-from railvib_ros._cli import ArgumentParser
+from railvib_ros._cli import ArgumentParser, split_ros_args
 
 _DISCOVERY_PERIOD = 1.0   # s between topic discoveries (a timer)
 _SERVICE_PERIOD = 0.1     # s between applications of the clients' subscription requests
 _SPIN = 0.25              # s per executor slice (only to check the stop flag)
-
-
-def _split_ros_args(argv):
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        return argv[:i], argv[i:]
-    return argv, []
 
 
 class Bridge:
@@ -166,7 +159,7 @@ class Bridge:
 def main(argv=None):
     """Console script ``railvib_foxglove``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    own, ros_args = _split_ros_args(argv)
+    own, ros_args = split_ros_args(argv)
     p = ArgumentParser(
         prog="railvib_foxglove",
         description="Serve the graph's topics to Foxglove (WebSocket, subprotocol "

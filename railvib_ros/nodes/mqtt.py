@@ -28,7 +28,7 @@ import signal
 import sys
 import time
 
-from railvib_ros._cli import ArgumentParser
+from railvib_ros._cli import ArgumentParser, split_ros_args
 
 _SPIN = 0.05
 
@@ -77,11 +77,7 @@ class Feeder:
 def main(argv=None):
     """Console script ``railvib_mqtt``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        own, ros_args = argv[:i], argv[i:]
-    else:
-        own, ros_args = argv, []
+    own, ros_args = split_ros_args(argv)
     from railvib_ros.io import mqtt
     p = ArgumentParser(prog="railvib_mqtt",
                        description="Publish every station's device records (intervals, "

@@ -37,7 +37,7 @@ import sys
 import time
 from datetime import datetime
 
-from railvib_ros._cli import ArgumentParser
+from railvib_ros._cli import ArgumentParser, split_ros_args
 
 DEFAULT_TOPICS = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
                   "octave_bands", "metrics", "geophones/levels")
@@ -78,11 +78,7 @@ def _qos_yaml(q):
 def main(argv=None):
     """Console script ``railvib_record``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        own, ros_args = argv[:i], argv[i:]
-    else:
-        own, ros_args = argv, []
+    own, ros_args = split_ros_args(argv)
     p = ArgumentParser(prog="railvib_record",
                        description="Record railvib topics to an MCAP bag.")
     p.add_argument("-o", "--output", default=None,

@@ -28,7 +28,7 @@ import signal
 import sys
 import time
 
-from railvib_ros._cli import ArgumentParser
+from railvib_ros._cli import ArgumentParser, split_ros_args
 
 _SPIN = 0.05            # s per executor slice (the stop flag, the flush timer)
 _SEED_ID = re.compile(r"^[A-Z0-9]{1,2}\.[A-Z0-9]{1,5}\.[A-Z0-9]{0,2}\.[A-Z0-9]{3}$")
@@ -107,11 +107,7 @@ class Feeder:
 def main(argv=None):
     """Console script ``railvib_seedlink``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        own, ros_args = argv[:i], argv[i:]
-    else:
-        own, ros_args = argv, []
+    own, ros_args = split_ros_args(argv)
     from railvib_ros.io import seedlink as sl
     p = ArgumentParser(prog="railvib_seedlink",
                        description="Serve the stations' counts (sensors/raw) over SeedLink "
