@@ -76,7 +76,7 @@ _PING = ("import socket, sys, time, json\n"
 
 def reference(n=100, size=600):
     """Half the round trip of a UDP echo between two namespaces (s): the latency floor."""
-    from railvib_ros import _netns
+    from railvib_ros.nodes import _netns
     rid = _netns.new_run_id()
     plan = _netns.make_plan(rid, _netns.choose_subnet(rid), ["a", "b"])
     _netns.create(plan)

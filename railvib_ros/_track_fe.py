@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from . import _kernels
+from railvib_ros import _kernels
 
 __all__ = ["Mesh", "ModalModel", "element_matrices", "assemble", "track_modes", "state_modes",
            "modal_dense", "bay_matrices", "modal_cyclic", "modal_model", "sleeper_forces"]

@@ -467,7 +467,7 @@ def _assessment(v, fs, spec):
 def run_item(values, velocity=True):
     """Predict one item: the pure per-item function of a campaign.
 
-    The item runs in the calling thread (:func:`railvib_ros._parallel.serial`: the
+    The item runs in the calling thread (:func:`railvib_ros.util.parallel.serial`: the
     prediction's own two-thread overlap is off), so a worker of one thread uses one core
     and W workers use W; the results are the same to the bit as with the threads.
 
@@ -494,7 +494,8 @@ def run_item(values, velocity=True):
         assessed), ``events`` (list of :data:`EVENT_COLUMNS` rows) and
         ``velocity`` (dict excitation → (n_t, n_rec) m/s, downward positive).
     """
-    from railvib_ros import _parallel, hybrid, metrics
+    from railvib_ros import hybrid, metrics
+    from railvib_ros.util import parallel as _parallel
     from railvib_ros.io.results import BANDS_COLUMNS
     t0, c0 = time.perf_counter(), time.process_time()
     scn = _scenario(values)

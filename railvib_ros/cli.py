@@ -16,7 +16,7 @@ and das_waterfall.png: the fibre's strain rate for the ``stream.excitation`` pas
 (:func:`railvib_ros.das.predict_das`).
 
 Ctrl-C (SIGINT) stops it with one line and status 130, nothing written; SIGINT is reset
-to that behaviour when inherited ignored (a background job, :mod:`railvib_ros._signals`).
+to that behaviour when inherited ignored (a background job, :mod:`railvib_ros.util.signals`).
 """
 
 import os
@@ -114,7 +114,7 @@ def _interrupted():
 
 def main(argv=None):
     """Entry point of ``railvib_predict``; returns the process exit code."""
-    from railvib_ros._signals import restore_sigint
+    from railvib_ros.util.signals import restore_sigint
     restore_sigint()
     parser = _parser()
     args = parser.parse_args(argv)

@@ -60,7 +60,7 @@ import numpy as np
 from scipy import fft as sfft
 from scipy.signal import windows as sw
 
-from railvib_ros import _parallel
+from railvib_ros.util import parallel as _parallel
 
 __all__ = ["WINDOWS", "window", "record_freqs", "spectrum", "one_sided_psd", "record_psd",
            "sleeper_mobility", "sleeper_mobilities", "spectral_response", "taper_weights",

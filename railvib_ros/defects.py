@@ -67,7 +67,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import check_range
+from railvib_ros.util.checks import check_range
 
 __all__ = ["WheelFlat", "RailDip", "RailJoint", "VoidedSleeper", "Event", "KINDS",
            "check_defects", "wheel_depths", "passages", "impact_events", "describe",

@@ -58,7 +58,8 @@ from typing import Callable, Dict, Mapping, Optional
 import numpy as np
 
 from railvib_ros import __version__
-from railvib_ros import _parallel, coupling
+from railvib_ros import coupling
+from railvib_ros.util import parallel as _parallel
 from railvib_ros.octave import BandLevels, band_levels, third_octave_bands
 
 __all__ = ["ForceRecord", "Prediction", "Chain", "force_record", "predict",

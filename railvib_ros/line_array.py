@@ -302,7 +302,7 @@ class LineConvolver:
         starts = [a for a in range(0, n_t, self.block) if np.any(forces[a:a + self.block])]
         # two blocks at a time on two threads (the FFTs and products release the GIL);
         # the sum in block order, so the result does not depend on the threads
-        from railvib_ros import _parallel
+        from railvib_ros.util import parallel as _parallel
         for i in range(0, len(starts), self.workers):
             group = starts[i:i + self.workers]
             parts = _parallel.thread_map(lambda a: self._block(forces[a:a + self.block]),

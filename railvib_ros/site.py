@@ -501,7 +501,8 @@ class SiteWorld:
         of the scenario, so the samples are those computed in line (test). Memory: the
         working set of two trains at once (a whole train's: up to ~1.5 GB).
         """
-        from railvib_ros import _parallel, traffic
+        from railvib_ros import traffic
+        from railvib_ros.util import parallel as _parallel
         ks = [k for k in (range(len(self.trains)) if ks is None else ks)
               if k not in self.train_ends]
         support = (self.base.keq, self.base.ceq)

@@ -712,9 +712,9 @@ def _progress(quiet):
 def main(argv=None):
     """Entry point of ``railvib_study``; returns the process exit code.
 
-    SIGINT is reset to KeyboardInterrupt when inherited ignored (:mod:`railvib_ros._signals`).
+    SIGINT is reset to KeyboardInterrupt when inherited ignored (:mod:`railvib_ros.util.signals`).
     """
-    from railvib_ros._signals import restore_sigint
+    from railvib_ros.util.signals import restore_sigint
     restore_sigint()
     from railvib_ros._cli import ArgumentParser
     p = ArgumentParser(prog="railvib_study",

@@ -110,13 +110,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _kernels, decimation
-from . import defects as _defects
-from ._checks import check_range
-from ._track_fe import Mesh, modal_model, track_modes
-from ._track_fe import sleeper_forces as _ground_forces
-from .unevenness import Unevenness
-from .vehicle import VehicleParams
+from railvib_ros import _kernels, decimation
+from railvib_ros import defects as _defects
+from railvib_ros.util.checks import check_range
+from railvib_ros._track_fe import Mesh, modal_model, track_modes
+from railvib_ros._track_fe import sleeper_forces as _ground_forces
+from railvib_ros.unevenness import Unevenness
+from railvib_ros.vehicle import VehicleParams
 
 __all__ = ["TrackParams", "VehicleParams", "TrackResult", "simulate", "excitation_arguments",
            "boef_deflection", "track_modes", "laps_for", "straight_sleeper_x"]
@@ -554,7 +554,7 @@ def _slow_first_call(loop):
     if getattr(loop, "signatures", None) != [] or _FIRST_CALL:
         return contextlib.nullcontext()     # the numpy twin, or compiled/announced already
     _FIRST_CALL.append(True)
-    from railvib_ros._notice import slow_step
+    from railvib_ros.util.notice import slow_step
     return slow_step("preparing the vehicle/track kernel (numba compiles it once per "
                      "installation, ~15 s, and loads it from its cache afterwards)")
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import check_range
+from railvib_ros.util.checks import check_range
 
 __all__ = ["VehicleParams", "WHEEL_RADIUS_RANGE", "hertz_stiffness_scaled"]
 

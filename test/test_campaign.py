@@ -515,7 +515,7 @@ def test_local_workers_keep_the_allocator_and_run_no_profiler(client2):
 def test_an_item_runs_in_the_calling_thread(spec, monkeypatch):
     """run_item starts no thread: a worker of one thread then uses one core."""
     import threading
-    from railvib_ros import _parallel
+    from railvib_ros.util import parallel as _parallel
     started = []
     real = threading.Thread.start
 

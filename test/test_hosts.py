@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from railvib_ros import _netns
+from railvib_ros.nodes import _netns
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 BIN = Path(sys.executable).parent

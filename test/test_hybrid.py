@@ -212,7 +212,7 @@ _STATUS_130 = (130, -2)
 def _sigint_ignored():
     """preexec_fn: start the child with SIGINT ignored, as a background job of a script is.
 
-    The CLIs reset it themselves (railvib_ros._signals), so the tests below pass however
+    The CLIs reset it themselves (railvib_ros.util.signals), so the tests below pass however
     pytest itself was started (foreground, ``pytest &``, nohup).
     """
     import signal

@@ -3,7 +3,7 @@
 import io
 import time
 
-from railvib_ros import _notice
+from railvib_ros.util import notice as _notice
 from railvib_ros.io import cache
 
 

@@ -1,4 +1,4 @@
-"""railvib_ros._parallel: results in order, errors raised, and a signal need not wait."""
+"""railvib_ros.util.parallel: results in order, errors raised, and a signal need not wait."""
 
 import subprocess
 import sys
@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from railvib_ros import _parallel
+from railvib_ros.util import parallel as _parallel
 
 
 def test_thread_map_keeps_the_order_of_the_items():
@@ -58,7 +58,7 @@ def test_an_interrupted_caller_does_not_wait_for_the_workers():
     """
     script = textwrap.dedent("""
         import signal, sys, time
-        from railvib_ros import _parallel
+        from railvib_ros.util import parallel as _parallel
         signal.setitimer(signal.ITIMER_REAL, 0.3)
         signal.signal(signal.SIGALRM, signal.default_int_handler)
         try:

@@ -3,7 +3,7 @@
 import sys
 import weakref
 
-from railvib_ros import _signals
+from railvib_ros.util import signals as _signals
 
 
 def test_an_exception_raised_in_a_weakref_callback_or_del_is_lost():

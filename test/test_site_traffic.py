@@ -61,7 +61,7 @@ def test_every_train_of_the_timetable_streamed_once_and_computed_once(monkeypatc
         epoch_ns=0, clock=stream.SimClock(1.0, wall_epoch=0.0, sim_epoch=0.0), k=0,
         current=None, _jobs={}, finished=False, _t_log=0.0, _compute=compute)
     announced_at = []
-    from railvib_ros import _parallel
+    from railvib_ros.util import parallel as _parallel
     with _parallel.serial():               # the jobs run in line: no thread timing
         while now["t"] < 700.0:
             n_before = len(pub_pass.msgs)

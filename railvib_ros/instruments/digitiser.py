@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._checks import check_range
+from railvib_ros.util.checks import check_range
 from .response import FIRStage, GainStage, Response
 
 __all__ = ["SUPPORTED_RATES", "FIR_PASS", "FIR_STOP", "FIR_ATTENUATION", "decimation_fir",

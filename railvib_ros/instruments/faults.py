@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import check_range
+from railvib_ros.util.checks import check_range
 
 __all__ = ["FAULT_KINDS", "FAULT_UNITS", "ADC_DYNAMIC_RANGE", "Fault", "adc_noise_counts",
            "apply_ground_faults", "apply_volt_faults", "clock_steps", "clock_unlocked",

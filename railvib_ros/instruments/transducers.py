@@ -16,7 +16,7 @@ from typing import Optional
 
 import numpy as np
 
-from .._checks import check_range
+from railvib_ros.util.checks import check_range
 from .response import PolesZerosStage
 
 __all__ = ["BOLTZMANN", "ROOM_TEMPERATURE", "G_N", "Geophone", "Accelerometer", "Ideal",

@@ -162,7 +162,7 @@ def load_or_compute(key, compute, directory=None, enabled=True, what=None):
     """Return the cached arrays for ``key``, computing and storing them on a miss.
 
     A miss that takes more than 2 s says so on stderr (``what``, default "computing a
-    cache entry", :func:`railvib_ros._notice.slow_step`).
+    cache entry", :func:`railvib_ros.util.notice.slow_step`).
 
     Parameters
     ----------
@@ -186,7 +186,7 @@ def load_or_compute(key, compute, directory=None, enabled=True, what=None):
         got = load(key, directory)
         if got is not None:
             return got, True
-    from railvib_ros._notice import slow_step
+    from railvib_ros.util.notice import slow_step
     where = f"; cached in {_resolve(directory)} afterwards" if enabled else ""
     with slow_step(f"{what or 'computing a cache entry'}{where}"):
         arrays = compute()

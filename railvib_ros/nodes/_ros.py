@@ -41,7 +41,8 @@ except ImportError:  # pragma: no cover - older rclpy
 
 import numpy as np
 
-from railvib_ros import _parallel, _signals, config, stream
+from railvib_ros import config, stream
+from railvib_ros.util import parallel as _parallel, signals as _signals
 from railvib_ros.stream import from_stamp, integrity, to_stamp
 
 __all__ = [

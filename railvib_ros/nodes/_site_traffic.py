@@ -24,7 +24,8 @@ import time
 
 from rclpy.duration import Duration
 
-from railvib_ros import _parallel, stream
+from railvib_ros import stream
+from railvib_ros.util import parallel as _parallel
 from railvib_ros.msg import SleeperForces
 from railvib_ros.nodes._ros import fill, stamp_from_ns
 from railvib_ros.nodes._site import pass_by_message, track_event_messages

@@ -6,7 +6,7 @@ Usage::
                   [--no-multicast] [--subnet CIDR] [--link-down ST@T+D ...]
                   [--mtu ST=BYTES ...] [--kill ST@T ...] [--restart] [--summary-json FILE]
 
-Builds a test network (:mod:`railvib_ros._netns`: one bridge, one veth link per host, a
+Builds a test network (:mod:`railvib_ros.nodes._netns`: one bridge, one veth link per host, a
 /24 of 198.18.0.0/15 that nothing uses, names with this run's id) and runs the site's graph
 across it, each host's processes started with ``ip netns exec``:
 
@@ -55,7 +55,7 @@ import threading
 import time
 from pathlib import Path
 
-from railvib_ros import _netns
+from railvib_ros.nodes import _netns
 from railvib_ros._cli import ArgumentParser, fail
 
 PROG = "railvib_hosts"

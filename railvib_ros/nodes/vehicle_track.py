@@ -59,7 +59,8 @@ from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
 from rclpy.duration import Duration
 from rclpy._rclpy_pybind11 import RCLError
 
-from railvib_ros import __version__, _parallel, stream
+from railvib_ros import __version__, stream
+from railvib_ros.util import parallel as _parallel
 from railvib_ros.msg import GeophoneArray, PassBy, SleeperForces, TrackEvent
 
 _WINDOW = 64           # blocks in flight at real-time factor 0
