@@ -1,4 +1,4 @@
-"""Benchmark of the vehicle/track time-domain model (railvib_ros.track.simulate).
+"""Benchmark of the vehicle/track time-domain model (railvib_ros.track.model.simulate).
 
 Times, on one core (BLAS limited to one thread):
 
@@ -46,11 +46,11 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from railvib_ros import _kernels  # noqa: E402
-from railvib_ros import track as track_mod  # noqa: E402
-from railvib_ros.track import (TrackParams, VehicleParams, boef_deflection,  # noqa: E402
-                               laps_for, simulate)
-from railvib_ros.unevenness import Unevenness  # noqa: E402
+from railvib_ros.track import _kernels  # noqa: E402
+from railvib_ros.track import model as track_mod  # noqa: E402
+from railvib_ros.track.model import (TrackParams, VehicleParams,  # noqa: E402
+                                     boef_deflection, laps_for, simulate)
+from railvib_ros.track.unevenness import Unevenness  # noqa: E402
 
 
 def _best(func, repeat):

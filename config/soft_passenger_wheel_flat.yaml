@@ -1,7 +1,7 @@
 # The reference case (soft ground, passenger vehicle, 25 m/s) with a 50 mm rounded wheel flat
 # on the third wheelset: what a trackside monitor is built to detect. Impacts need the Hertz
 # contact with loss of contact; the contact is resolved at 20 kHz and the sleeper forces are
-# decimated (anti-alias FIR) to the 1 kHz stream rate (railvib_ros.track.simulate).
+# decimated (anti-alias FIR) to the 1 kHz stream rate (railvib_ros.track.model.simulate).
 # The ground truth of every impact is in the prediction's events.csv and on the `events` topic.
 /**:
   ros__parameters:

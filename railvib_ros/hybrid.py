@@ -114,7 +114,7 @@ class ForceRecord:
         s, train length / speed.
     excitation : str
         "smooth", "unevenness" or "total".
-    events : tuple of railvib_ros.defects.Event
+    events : tuple of railvib_ros.track.defects.Event
         The defect impacts of this record (ground truth), times from its first sample.
     defects : tuple of str
         Labels of the defects of the scenario that act on this record.
@@ -217,10 +217,10 @@ class Chain:
 
     def force_record(self, excitation):
         """Return the :class:`ForceRecord` of one excitation (runs the track model)."""
-        from railvib_ros.track import simulate
+        from railvib_ros.track.model import simulate
         if excitation not in EXCITATIONS:
             raise ValueError(f"excitation = {excitation!r}; expected one of {EXCITATIONS}")
-        from railvib_ros.defects import describe
+        from railvib_ros.track.defects import describe
         scn = self.scenario
         rough = excitation in ("unevenness", "total")
         loaded = excitation != "unevenness"
@@ -228,7 +228,7 @@ class Chain:
         # carries nothing to impact with, and a void never closes; an impact (flat, dip,
         # joint) is resolved at defects.contact_sample_rate and the sleeper forces are
         # decimated to the stream rate
-        from railvib_ros.defects import VoidedSleeper
+        from railvib_ros.track.defects import VoidedSleeper
         defects = scn.defects() if loaded else ()
         extra = {"defects": defects} if defects else {}
         # the internal rate is the scenario's, whichever excitation: the unevenness alone
@@ -565,7 +565,7 @@ class Prediction:
     timings : dict
         s per stage.
     version : str
-    events : dict excitation → tuple of railvib_ros.defects.Event
+    events : dict excitation → tuple of railvib_ros.track.defects.Event
         Ground truth of the defect impacts (time from the start of the record, straight-track
         position, wheelset, kind, peak and minimum contact force); empty tuples without
         defects.

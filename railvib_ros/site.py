@@ -322,7 +322,7 @@ def train_velocity(base, scenario, train, shared):
 
     ``v`` (n, n_ch) m/s, the hybrid model's channels (z downward positive): the response to
     :func:`train_forces` zero-padded by ``IMPULSE_SECONDS`` (its whole tail); ``events``
-    the :class:`railvib_ros.defects.Event` of its wheel defects, times from its first
+    the :class:`railvib_ros.track.defects.Event` of its wheel defects, times from its first
     force sample (``ForceRecord.events``); ``defects`` their labels
     (``ForceRecord.defects``); ``passage_time`` (s) the train's length over its speed.
 
@@ -440,7 +440,7 @@ class SiteWorld:
         # every train's straight track within the ground's reach (ConfigError naming
         # ground.table_max_distance), before any train is computed: the circle and laps of
         # a long train are only known here
-        from railvib_ros.track import straight_sleeper_x
+        from railvib_ros.track.model import straight_sleeper_x
         self._geometries = {}   # straight sleeper positions (bytes) -> array
         for veh in sorted({tr.vehicle for tr in self.trains}):
             first = next(tr for tr in self.trains if tr.vehicle == veh)

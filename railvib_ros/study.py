@@ -306,7 +306,7 @@ def _v_ground(fig_dir, lines):
 
 def _v_track(fig_dir, lines, chain):
     """Check the static deflection, sleeper passing and contact force of the track model."""
-    from railvib_ros.track import boef_deflection, simulate
+    from railvib_ros.track.model import boef_deflection, simulate
     tr, veh, scn = chain.track, chain.vehicle, chain.scenario
     res = simulate(tr, veh, speed=scn.speed, laps=scn.laps, unevenness=None,
                    static_loads=True, fs=scn.sample_rate)

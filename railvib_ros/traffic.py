@@ -33,7 +33,7 @@ import numpy as np
 __all__ = ["Train", "trains", "record_seconds", "train_scenario", "site_laps"]
 
 VEHICLE_PRESETS = ("passenger", "freight")
-"""Single-vehicle presets of :meth:`railvib_ros.vehicle.VehicleParams.from_name`."""
+"""Single-vehicle presets of :meth:`railvib_ros.track.vehicle.VehicleParams.from_name`."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class Train:
     time : float, s
         Site time of the first sample of its pass-by record.
     vehicle : str
-        Vehicle preset (:meth:`railvib_ros.vehicle.VehicleParams.from_name`), or a whole
+        Vehicle preset (:meth:`railvib_ros.track.vehicle.VehicleParams.from_name`), or a whole
         train (``vehicle.consist``): one train preset (``emu8``) or car presets joined by
         ``+`` (``locomotive+freight_wagon+freight_wagon``), leading car first.
     speed : float, m/s
@@ -64,7 +64,7 @@ class Train:
 
     def overrides(self):
         """Return the scenario overrides (dotted names) that make this train's pass-by."""
-        from railvib_ros.vehicle import VehicleParams
+        from railvib_ros.track.vehicle import VehicleParams
         common = {"simulation.speed": float(self.speed), "unevenness.seed": int(self.seed)}
         if self.flat_length > 0:
             common.update({"defects.wheel_flat.wheelset": [0],
@@ -95,14 +95,14 @@ def site_laps(scenario, track):
     :meth:`Scenario.simulation_laps`. On a circle enlarged for a long train
     (:meth:`TrackParams.sized_for`) the laps are counted in distance: the fewest that run
     at least ``simulation.laps`` configured circumferences, and at least
-    :func:`railvib_ros.track.laps_for` (one circumference of straight track passed by
+    :func:`railvib_ros.track.model.laps_for` (one circumference of straight track passed by
     every axle). So the nearest axle starts (and the last one ends) at least as far from
     the middle of the straight track as on the configured circle, and farther for a long
     train: (laps C - span) / 2 = 105 m for ``emu8`` (2 laps of 197 m), against 67 m for a
     passenger car (4 laps of 36 m); the 4 laps of the configured count would put the far
     end of an ``emu8``'s straight track 494 m away instead of 296 m (docs/design.md).
     """
-    from railvib_ros.track import laps_for
+    from railvib_ros.track.model import laps_for
     v = scenario.values
     bays = v["track.bay_lengths"]
     if bays or track.n_bays <= v["track.n_bays"]:

@@ -323,7 +323,7 @@ def test_events_of_a_prediction_become_ground_truth_rows(spec, tmp_path):
     import dataclasses
 
     @dataclasses.dataclass(frozen=True)
-    class Event:                       # the fields of railvib_ros.defects.Event
+    class Event:                       # the fields of railvib_ros.track.defects.Event
         time: float
         position: float
         wheelset: int

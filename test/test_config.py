@@ -150,7 +150,7 @@ def test_every_parameter_is_documented_with_unit_and_range():
 def test_schema_defaults_agree_with_the_physics_dataclasses():
     # Two places state the Table 2/3 defaults (the file schema and the API dataclasses):
     # they must describe the same track and vehicle.
-    from railvib_ros.track import TrackParams, VehicleParams
+    from railvib_ros.track.model import TrackParams, VehicleParams
     s = load_scenario(None)
     tp = TrackParams(ballast_stiffness=7.88e7, ballast_damping=1.16e5)
     for key, val in s.track.items():

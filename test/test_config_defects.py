@@ -3,7 +3,7 @@
 import pytest
 
 from railvib_ros.config import ConfigError, load_scenario
-from railvib_ros.defects import WheelFlat
+from railvib_ros.track.defects import WheelFlat
 
 FLAT = "soft_passenger_wheel_flat"
 

@@ -13,7 +13,7 @@ import pytest
 
 from railvib_ros import config as config_mod
 from railvib_ros.config import ConfigError, load_scenario
-from railvib_ros.track import TrackParams, VehicleParams, boef_deflection, laps_for, simulate
+from railvib_ros.track.model import TrackParams, VehicleParams, boef_deflection, laps_for, simulate
 
 SOFT = TrackParams()
 

@@ -1,4 +1,4 @@
-"""Defect profiles, their validation and the kinematic ground truth (railvib_ros.defects).
+"""Defect profiles, their validation and the kinematic ground truth (railvib_ros.track.defects).
 
 Pure numpy: the profiles against closed forms and an independent geometric construction, the
 passage times against the maxima of the sampled profiles (a second route).
@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.defects import (JOINT_RAMP, RailDip, RailJoint, VoidedSleeper, WheelFlat,
-                                 check_defects, passages, straight_range, wheel_depths)
+from railvib_ros.track.defects import (JOINT_RAMP, RailDip, RailJoint, VoidedSleeper,
+                                       WheelFlat, check_defects, passages, straight_range,
+                                       wheel_depths)
 
 R = 0.46  # m
 
@@ -140,7 +141,7 @@ def test_events_csv_has_one_row_per_event(tmp_path):
     import csv
     from types import SimpleNamespace
 
-    from railvib_ros.defects import Event
+    from railvib_ros.track.defects import Event
     from railvib_ros.io.results import EVENTS_COLUMNS, write_events_csv
     ev = (Event(0.25, -3.5, 2, "wheel_flat", 0, 2.5e5, 0.2504, 0.0, 1.083e5),
           Event(0.5, 1.0, 0, "rail_dip", 1, 1.5e5, 0.5012, 4.0e4, 1.083e5))

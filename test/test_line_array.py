@@ -91,7 +91,7 @@ def test_chain_line_kernel_equals_the_chain_direct_sum_on_the_real_ground():
         "receivers.z": [0.0] * n, "ground.table_max_frequency": 50.0,
         "analysis.band_max": 40.0, "analysis.band_min": 4.0})
     chain = hybrid.Chain(scn)
-    from railvib_ros.track import straight_sleeper_x
+    from railvib_ros.track.model import straight_sleeper_x
     xs = np.asarray(straight_sleeper_x(chain.track, chain.laps), dtype=float)
     rec = hybrid.ForceRecord(time=np.zeros(1), forces=np.zeros((1, xs.size)), sleeper_x=xs,
                              load_offsets=np.asarray(scn.ballast.load_offsets, dtype=float),

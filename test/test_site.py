@@ -76,7 +76,7 @@ def _bands_db(x, fs, centres):
 
 def test_schema_names_match_the_objects():
     """The config's name lists are the presets and kinds the modules implement."""
-    from railvib_ros.vehicle import VehicleParams
+    from railvib_ros.track.vehicle import VehicleParams
     assert sorted(INSTRUMENT_PRESETS) == sorted(ins.SENSOR_PRESETS)
     assert tuple(FAULT_KINDS) == ins.FAULT_KINDS
     assert tuple(DIGITISER_RATES) == ins.SUPPORTED_RATES
@@ -848,7 +848,7 @@ def test_a_consist_train_is_the_cars_coupled_and_sizes_its_record():
     4 × 36 m (3 laps of 49.8 m; laps_for: 2), so laps·C/v = 7.47 s, not 7.2 s.
     """
     from railvib_ros import traffic
-    from railvib_ros.vehicle import VehicleParams
+    from railvib_ros.track.vehicle import VehicleParams
     scn = load_scenario(CONFIG / "site_demo.yaml")
     tr = traffic.Train(0.0, "locomotive+freight_wagon", 20.0, 1, 0.04)
     over = tr.overrides()

@@ -95,8 +95,8 @@ def test_track_modes_are_shared_per_track_and_read_only():
 
     import numpy as np
 
-    from railvib_ros import track as tr
-    from railvib_ros._track_fe import modal_model
+    from railvib_ros.track import model as tr
+    from railvib_ros.track.fe import modal_model
     t1 = tr.TrackParams(n_bays=20)
     a = tr._cached_modal_model(t1, "auto")
     assert tr._cached_modal_model(tr.TrackParams(n_bays=20), "auto") is a   # equal track

@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros import _kernels
-from railvib_ros import track as track_mod
-from railvib_ros.track import (TrackParams, VehicleParams, boef_deflection,
-                               excitation_arguments, simulate)
-from railvib_ros.unevenness import Unevenness, default_levels
+from railvib_ros.track import _kernels
+from railvib_ros.track import model as track_mod
+from railvib_ros.track.model import (TrackParams, VehicleParams, boef_deflection,
+                                     excitation_arguments, simulate)
+from railvib_ros.track.unevenness import Unevenness, default_levels
 
 SOFT = TrackParams(ballast_stiffness=7.88e7, ballast_damping=1.16e5)  # Table 2, soft ground
 
@@ -308,7 +308,7 @@ def test_bloch_and_plain_sums_agree_without_and_with_defects(monkeypatch):
     # With defects (a flat at contact_fs > fs, chunked; a voided sleeper in the Newton
     # solve) the same holds, and the defect terms stay on the whole shapes either way.
     pytest.importorskip("numba")
-    from railvib_ros.defects import VoidedSleeper, WheelFlat
+    from railvib_ros.track.defects import VoidedSleeper, WheelFlat
     rough = Unevenness.default(seed=2)
     cases = [dict(vehicle=VehicleParams.passenger(), laps=1, unevenness=rough),
              dict(vehicle=VehicleParams.passenger(contact="hertz"), laps=2, unevenness=rough,
@@ -397,7 +397,7 @@ def test_sleeper_forces_by_fft_equal_the_matrix_product():
     # wavenumbers (_track_fe.sleeper_forces); the matrix product Re(sleeper_map @ eta) is
     # the definition. Random modal states, even and odd bay counts: rounding only (1e-12
     # of the largest force).
-    from railvib_ros._track_fe import modal_cyclic, sleeper_forces
+    from railvib_ros.track.fe import modal_cyclic, sleeper_forces
     rng = np.random.default_rng(7)
     for tr in (TrackParams(n_bays=24), TrackParams(n_bays=25, elements_per_bay=3)):
         model = modal_cyclic(tr)

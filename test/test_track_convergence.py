@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.track import TrackParams, VehicleParams, simulate
-from railvib_ros.unevenness import Unevenness
+from railvib_ros.track.model import TrackParams, VehicleParams, simulate
+from railvib_ros.track.unevenness import Unevenness
 
 ROUGH = Unevenness.default(seed=1)
 
@@ -87,7 +87,7 @@ def test_a_long_train_converges_in_time_step_and_modes_at_reduced_size():
     # defaults (modes to 3 kHz, dt = 0.25 ms) against half the step and against every mode
     # of the finite-element model. Same bounds as for the paper's vehicle above (< 1 % and
     # < 2 % rms on the sleeper forces); measured ~0.1 % for both.
-    from railvib_ros.track import laps_for
+    from railvib_ros.track.model import laps_for
     train = VehicleParams.consist(["coach"] * 3)
     track = TrackParams(n_bays=TrackParams().sized_for(train))
     run = dict(speed=40.0, laps=laps_for(train, track), unevenness=ROUGH)

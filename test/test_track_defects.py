@@ -14,8 +14,8 @@ import pytest
 from scipy import signal
 
 from railvib_ros.decimation import decimate
-from railvib_ros.defects import RailDip, RailJoint, VoidedSleeper, WheelFlat
-from railvib_ros.track import TrackParams, VehicleParams, simulate
+from railvib_ros.track.defects import RailDip, RailJoint, VoidedSleeper, WheelFlat
+from railvib_ros.track.model import TrackParams, VehicleParams, simulate
 
 P, MW, R = 100e3, 1200.0, 0.46
 FLAT = WheelFlat(0, 0.05, start=3.0)  # 50 mm rounded, depth L^2/(16 R) = 0.34 mm
@@ -239,7 +239,7 @@ def sound():
 
 
 def test_voided_sleeper_kernel_and_numpy_twin_agree():
-    from railvib_ros import _kernels
+    from railvib_ros.track import _kernels
     if not _kernels.HAVE_NUMBA:
         pytest.skip("numba not installed: the twin is the only kernel")
     veh = VehicleParams.passenger(contact="hertz")

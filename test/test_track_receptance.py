@@ -18,8 +18,8 @@ K = 0 and w = 0 this is the BOEF 1/(8 EI beta^3)). e^{+iwt} convention.
 import numpy as np
 import pytest
 
-from railvib_ros.track import TrackParams, VehicleParams, simulate
-from railvib_ros.unevenness import Unevenness
+from railvib_ros.track.model import TrackParams, VehicleParams, simulate
+from railvib_ros.track.unevenness import Unevenness
 
 SOFT = TrackParams(ballast_stiffness=7.88e7, ballast_damping=1.16e5)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from railvib_ros.unevenness import ISO_3095_LIMIT, Unevenness, default_levels, iso3095_levels
+from railvib_ros.track.unevenness import ISO_3095_LIMIT, Unevenness, default_levels, iso3095_levels
 
 
 def _band_levels(x, r, centres):

@@ -7,8 +7,8 @@ the scalar) and the Hertz law's own algebra (linearisation at the static load).
 import numpy as np
 import pytest
 
-from railvib_ros.track import TrackParams, VehicleParams, simulate
-from railvib_ros.unevenness import Unevenness
+from railvib_ros.track.model import TrackParams, VehicleParams, simulate
+from railvib_ros.track.unevenness import Unevenness
 
 
 def test_per_axle_fields_broadcast_and_keep_scalars():

@@ -159,7 +159,7 @@ _DEFECT_ARRAYS = {
 
 def _defects_from_values(v):
     """Build the defect objects of ``defects.*`` (lengths already cross-checked)."""
-    from railvib_ros import defects as d
+    from railvib_ros.track import defects as d
     out = []
     pre = "defects.wheel_flat."
     for i, (ws, length) in enumerate(zip(v[pre + "wheelset"], v[pre + "length"])):
@@ -196,7 +196,7 @@ def _check_defects(v):
         raise ConfigError("defects.%s" % exc) from None
     if not found:
         return
-    from railvib_ros import defects as d
+    from railvib_ros.track import defects as d
     bays = v["track.bay_lengths"]
     circ = sum(bays) if bays else v["track.n_bays"] * v["track.sleeper_spacing"]
     laps = v["simulation.laps"]
@@ -227,7 +227,7 @@ def _check_defects(v):
 
 def _vehicle_of(v):
     """Return the VehicleParams of validated values ``v`` (as :meth:`Scenario.vehicle_params`)."""
-    from railvib_ros.vehicle import VehicleParams
+    from railvib_ros.track.vehicle import VehicleParams
     cars = list(v.get("vehicle.consist") or ())
     if cars:
         return VehicleParams.consist(cars[0] if cars[0] in TRAIN_PRESETS else cars,

@@ -253,8 +253,8 @@ class Scenario:
         return (b.equivalent_stiffness or keq), (b.equivalent_damping or ceq)
 
     def track_params(self, keq=None, ceq=None):
-        """Return the :class:`railvib_ros.track.TrackParams` (keq, ceq computed if None)."""
-        from railvib_ros.track import TrackParams
+        """Return the :class:`railvib_ros.track.model.TrackParams` (keq, ceq computed if None)."""
+        from railvib_ros.track.model import TrackParams
         if keq is None or ceq is None:
             k, c = self.equivalent_support()
             keq = k if keq is None else keq
@@ -273,19 +273,19 @@ class Scenario:
     def simulation_laps(self, track):
         """Laps to run: ``simulation.laps``, or more if the train needs them.
 
-        At least :func:`railvib_ros.track.laps_for` (one circumference of straight track
+        At least :func:`railvib_ros.track.model.laps_for` (one circumference of straight track
         passed by every axle); the paper's 4 laps exceed the 2 its vehicle needs.
         """
-        from railvib_ros.track import laps_for
+        from railvib_ros.track.model import laps_for
         return max(int(self.laps), laps_for(self.vehicle_params(), track))
 
     def vehicle_params(self):
-        """Return the :class:`railvib_ros.vehicle.VehicleParams` of the scenario.
+        """Return the :class:`railvib_ros.track.vehicle.VehicleParams` of the scenario.
 
         With ``vehicle.consist`` the train of :meth:`VehicleParams.consist` (named
         ``vehicle.name``, contact law ``vehicle.contact``), else the explicit axles.
         """
-        from railvib_ros.vehicle import VehicleParams
+        from railvib_ros.track.vehicle import VehicleParams
         v = self.vehicle
         if v["consist"]:
             cars = list(v["consist"])
@@ -298,11 +298,11 @@ class Scenario:
                              length=v["length"])
 
     def unevenness(self, seed=None):
-        """Return the :class:`railvib_ros.unevenness.Unevenness` (seed overridable).
+        """Return the :class:`railvib_ros.track.unevenness.Unevenness` (seed overridable).
 
         ``unevenness.spectrum``: paper (default), iso3095 or user (the table).
         """
-        from railvib_ros.unevenness import Unevenness
+        from railvib_ros.track.unevenness import Unevenness
         s = self.unevenness_seed if seed is None else int(seed)
         if self.unevenness_table is None:
             return Unevenness.named(self.unevenness_spectrum, seed=s)
@@ -310,7 +310,7 @@ class Scenario:
         return Unevenness(list(wl), list(lv), seed=s)
 
     def defects(self):
-        """Return the local defects (tuple of :mod:`railvib_ros.defects` objects)."""
+        """Return the local defects (tuple of :mod:`railvib_ros.track.defects` objects)."""
         return _defects_from_values(self.values)
 
     @property

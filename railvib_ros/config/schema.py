@@ -15,7 +15,7 @@ from typing import Any, Callable, Optional, Tuple
 
 EXCITATIONS = ("smooth", "unevenness", "total")
 WINDOWS = ("rectangular", "hann", "tukey")
-# Presets of railvib_ros.vehicle.VehicleParams.consist (a test checks they match)
+# Presets of railvib_ros.track.vehicle.VehicleParams.consist (a test checks they match)
 CAR_PRESETS = ("coach", "freight_wagon", "locomotive", "emu_motor", "emu_trailer",
                "passenger", "freight")
 TRAIN_PRESETS = ("emu8",)
@@ -130,7 +130,7 @@ def _p(name, type_, default, unit, description, check=None, valid="", read_only=
 
 
 # Names the instrument and site parameters accept (railvib_ros.instruments and
-# railvib_ros.vehicle hold the objects; test_site checks these lists against them).
+# railvib_ros.track.vehicle hold the objects; test_site checks these lists against them).
 INSTRUMENT_PRESETS = ("ideal", "geophone_4.5hz", "geophone_10hz", "accelerometer_mems")
 DIGITISER_RATES = (250.0, 500.0, 1000.0, 2000.0)
 VEHICLE_PRESETS = ("passenger", "freight")
@@ -418,7 +418,7 @@ PARAMETERS: Tuple[Param, ...] = (
        "local time of the site minus UTC, for the day/night periods of the stamps (the "
        "stamps count UTC seconds; 0 = UTC; no daylight saving)", _quarter_hours,
        "[-12, 14], whole quarter hours", False),
-    # --- local defects (railvib_ros.defects): parallel arrays, one entry per defect
+    # --- local defects (railvib_ros.track.defects): parallel arrays, one entry per defect
     _p("defects.wheel_flat.wheelset", "int[]", [], "",
        "wheelset of each wheel flat (0 = leading axle)", _in_range(0, 10000),
        "an axle index of the vehicle"),

@@ -1,9 +1,4 @@
-"""Range check shared by the track and vehicle parameter classes and :func:`track.simulate`.
-
-It lives in its own module because :mod:`railvib_ros.vehicle` and :mod:`railvib_ros.track` both
-validate their inputs with it, and the vehicle module must not import the track module (the
-track module imports the vehicle one, to re-export ``VehicleParams``).
-"""
+"""Range check shared by every parameter class: errors name the parameter, value and range."""
 
 from __future__ import annotations
 

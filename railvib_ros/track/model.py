@@ -7,31 +7,31 @@ This module is the time-domain simulation and its inputs and outputs: :class:`Tr
 ``rail_displacement``, ``passage_time``), :func:`excitation_arguments` and the closed-form
 :func:`boef_deflection`. It composes three lower layers, none of which imports it:
 
-* :mod:`railvib_ros.vehicle`: :class:`VehicleParams` (the wheelsets, their presets and the
+* :mod:`railvib_ros.track.vehicle`: :class:`VehicleParams` (the wheelsets, their presets and the
   contact-law constants), re-exported here because the public API fixed by the issue is
-  ``from railvib_ros.track import TrackParams, VehicleParams, simulate``;
-* :mod:`railvib_ros._track_fe`: finite-element assembly of the circular track, its modes
+  ``from railvib_ros.track.model import TrackParams, VehicleParams, simulate``;
+* :mod:`railvib_ros.track.fe`: finite-element assembly of the circular track, its modes
   (per Bloch wavenumber on a uniform circle, or from the whole model), the damped first-order
   modal model and the shape functions at the contact point; ``track_modes`` is re-exported;
-* :mod:`railvib_ros._kernels`: the compiled time-stepping loop (with its numpy twin).
+* :mod:`railvib_ros.track._kernels`: the compiled time-stepping loop (with its numpy twin).
 
 Model
 -----
-* Track (details in :mod:`railvib_ros._track_fe`): both rails as one Euler-Bernoulli beam of
+* Track (details in :mod:`railvib_ros.track.fe`): both rails as one Euler-Bernoulli beam of
   Hermite elements on rail pads, sleeper masses and the **equivalent ballast + ground
   support** keq, ceq per sleeper, ``n_bays`` bays closed into a **circle**; solved by modal
   summation, undamped modes up to ``mode_cutoff`` (3 kHz as in the paper: 147 modes for the
   reference track) with the non-proportional damping kept as the full modal damping matrix,
   diagonalised once as a first-order system so that a time step costs
   O(n_modes x n_wheels).
-* Wheelsets in physical coordinates (:mod:`railvib_ros.vehicle`): unsprung masses Mw carrying
+* Wheelsets in physical coordinates (:mod:`railvib_ros.track.vehicle`): unsprung masses Mw carrying
   the static axle loads P on a contact spring (linear kH, or Hertz ``F = C_H delta^{3/2}`` with
   loss of contact, ``C_H`` such that the linearisation at the static load is kH). The rail
   displacement under a wheel and the distribution of the contact force to the rail DOFs use
   the Hermite shape functions of the element under the moving contact point: this is what
   creates the sleeper-passing excitation at ``speed / sleeper_spacing`` (and a small
   element-passing artefact at ``speed / element length``, quantified in
-  :mod:`railvib_ros._track_fe`; use ``elements_per_bay=8`` when the smooth-track spectrum
+  :mod:`railvib_ros.track.fe`; use ``elements_per_bay=8`` when the smooth-track spectrum
   above ~120 Hz itself matters).
 * Ground forces ``F_i = keq u_i + ceq du_i/dt`` under every sleeper (Eq. 4), compression > 0.
 
@@ -90,14 +90,14 @@ by bench/bench_track.py on a shared 2-core machine (load 4-5): 0.08-0.12 s once 
 (50-70 x real time), 21-44 x faster than the numpy twin of the step loop; a fresh process
 takes 1.1-2.5 s with the numba cache.
 On a uniform circle the step loop can evaluate the modal sums by Bloch wavenumber
-(:mod:`railvib_ros._kernels`): per step O(period n_modes + n_wheels n_bays) instead of
+(:mod:`railvib_ros.track._kernels`): per step O(period n_modes + n_wheels n_bays) instead of
 O(4 n_wheels n_modes) over the whole shape matrices. This pays from about two coaches on, so
 :func:`simulate` takes it where the cost model of ``_bloch_sums_pay`` says it does: the 4-lap
 passenger run is 1.3-1.7 x faster on the plain sums, the 8-car train ``emu8`` (32 axles, 329
 bays, 806 modes, 2 laps at 40 m/s, 39 480 steps) 1.75 x faster on the Bloch sums, 3.2-3.5 s
 wall (bench, load 2-3.7 on 2 cores; the kernel 59 us per step). The ground forces of a
 uniform circle come from one inverse FFT over the wavenumbers per sample
-(:func:`railvib_ros._track_fe.sleeper_forces`). Compilation with an empty numba cache takes
+(:func:`railvib_ros.track.fe.sleeper_forces`). Compilation with an empty numba cache takes
 about 20 s CPU.
 """
 
@@ -110,13 +110,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from railvib_ros import _kernels, decimation
-from railvib_ros import defects as _defects
+from railvib_ros import decimation
+from railvib_ros.track import _kernels
+from railvib_ros.track import defects as _defects
 from railvib_ros.util.checks import check_range
-from railvib_ros._track_fe import Mesh, modal_model, track_modes
-from railvib_ros._track_fe import sleeper_forces as _ground_forces
-from railvib_ros.unevenness import Unevenness
-from railvib_ros.vehicle import VehicleParams
+from railvib_ros.track.fe import Mesh, modal_model, track_modes
+from railvib_ros.track.fe import sleeper_forces as _ground_forces
+from railvib_ros.track.unevenness import Unevenness
+from railvib_ros.track.vehicle import VehicleParams
 
 __all__ = ["TrackParams", "VehicleParams", "TrackResult", "simulate", "excitation_arguments",
            "boef_deflection", "track_modes", "laps_for", "straight_sleeper_x"]
@@ -402,7 +403,7 @@ class TrackResult:
     n_modes : int
         Undamped track modes kept.
     defects : tuple
-        The :mod:`railvib_ros.defects` of the run.
+        The :mod:`railvib_ros.track.defects` of the run.
     contact_fs : float, Hz
         Sample rate of the wheel quantities (an integer multiple of ``fs``).
     """
@@ -438,7 +439,7 @@ class TrackResult:
         return np.arange(self.contact_forces.shape[0]) / self.contact_fs
 
     def events(self):
-        """Return the defect impacts of the run (list of :class:`railvib_ros.defects.Event`).
+        """Return the defect impacts of the run (list of :class:`railvib_ros.track.defects.Event`).
 
         One per wheel and pass over a rail defect, one per wheel revolution of a flat: the
         kinematic time and straight-track position of the defect's centre at the contact,
@@ -625,7 +626,7 @@ def _bloch_sums_pay(n_wheels, n_modes, blk_start, period):
 
 
 def _void_arrays(defects, track, model, gain, t_step, speed, laps):
-    """Kernel inputs of the voided sleepers (:class:`railvib_ros.defects.VoidedSleeper`).
+    """Kernel inputs of the voided sleepers (:class:`railvib_ros.track.defects.VoidedSleeper`).
 
     The void exists under one straight-track sleeper only, but the circular track repeats
     every lap: circular sleeper ``c = i mod n_bays`` stands for straight sleeper ``i`` only
@@ -722,7 +723,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         per circumferential wavenumber), ``"dense"`` the whole finite-element model;
         ``"auto"`` takes cyclic when the spacing is uniform.
     defects : sequence of WheelFlat, RailDip, RailJoint, VoidedSleeper
-        Local defects (:mod:`railvib_ros.defects`). Flats, dips and joints: their depth (dip
+        Local defects (:mod:`railvib_ros.track.defects`). Flats, dips and joints: their depth (dip
         positive) is subtracted from the unevenness under each wheel, evaluated exactly at
         every internal step; they need ``vehicle.contact == "hertz"`` (loss of contact).
         A voided sleeper (straight sleeper nearest ``x``): a nonlinear support solved with
@@ -759,7 +760,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         deflection not decayed to 1e-3 of its peak half a circumference from the train centre),
         a step too coarse for the mode cut-off (``dt * mode_cutoff > 1``) or for the output
         rate, an unknown vehicle name or kernel; for defects (see
-        :func:`railvib_ros.defects.check_defects`): a wheelset that does not exist, a flat
+        :func:`railvib_ros.track.defects.check_defects`): a wheelset that does not exist, a flat
         longer than the wheel circumference, a rail defect outside the straight track that
         every axle passes, a linear contact law, a voided sleeper (not modelled yet); a
         ``contact_fs`` that is not an integer multiple of ``fs``; a voided sleeper closer than

@@ -2,7 +2,7 @@
 
 A trackside monitor exists to find what is wrong with wheels and track; this module describes
 the defects it should find and, for each, when and where every wheel meets it (the ground
-truth of the detection). Pure numpy: the track model (:func:`railvib_ros.track.simulate`)
+truth of the detection). Pure numpy: the track model (:func:`railvib_ros.track.model.simulate`)
 adds the profiles below to the unevenness under each wheel, evaluated exactly at every
 internal step (not through the 5 mm unevenness profile grid).
 
@@ -31,7 +31,7 @@ Defects
     A sleeper of the straight track hanging ``gap`` above its ballast (nonlinear support:
     no ballast force until the gap closes). Described and validated here; the track model
     simulates it as a nonlinear support element, time-gated (see
-    :func:`railvib_ros.track.simulate`).
+    :func:`railvib_ros.track.model.simulate`).
 
 Every profile is a *depth* (material missing), dip positive; the track model subtracts it from
 its unevenness, whose positive sense is a bump.
@@ -80,7 +80,7 @@ JOINT_RAMP = 0.5  # m, length of each sagging rail end of a dipped joint (Jenkin
 #: A rail dip or joint must be met by the leading axle at least this long after the start and
 #: left by the last axle at least this long before the end of the run: the start transient
 #: (and the wheel picking up the profile) has died out, and the ring-down is recorded (track
-#: damping: ~0.1 s, see :mod:`railvib_ros.track`).
+#: damping: ~0.1 s, see :mod:`railvib_ros.track.model`).
 MARGIN_SECONDS = 0.1
 
 KINDS = ("wheel_flat", "rail_dip", "rail_joint", "voided_sleeper")

@@ -3,7 +3,7 @@
 The kernel integrates the complex (state-space) modal coordinates ``eta`` of the damped track,
 the wheelset displacements ``z`` and the contact forces ``F`` with the trapezoidal rule (Newmark
 average acceleration), solving the small wheel/rail contact problem implicitly at every step.
-The maths is written out in :mod:`railvib_ros.track`; here it is only executed.
+The maths is written out in :mod:`railvib_ros.track.model`; here it is only executed.
 
 One JIT policy, in one place: :func:`jitted`. The whole step loop, the contact-point search and
 the contact solve are one compiled function, because numba's compile time grows with the number
@@ -25,7 +25,7 @@ folded together. The 4 x 4 blocks of the one-step flexibility between the elemen
 wheels are cached the same way. The twin expands the bay-0 rows to the whole circle and does
 the plain matrix products, so it shares none of these sums.
 The sums by wavenumber pay from about two coaches on: ``simulate`` passes the whole shapes
-(one block) when the plain sums cost less (:func:`railvib_ros.track._bloch_sums_pay`).
+(one block) when the plain sums cost less (:func:`railvib_ros.track.model._bloch_sums_pay`).
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ def step_loop(rr, ri, hr, hi, out_r, out_i, in_r, in_i, grows, blk_start, x0, st
         Displacement shape (rail DOF -> complex modal coordinates, weights included). On a
         uniform circle (``blk_start`` with more than one entry) only the rows of bay 0: mode
         ``m`` of Bloch wavenumber ``p`` has the shape ``e^{2 pi i p b / N}`` times its bay-0
-        row at bay ``b`` (:func:`railvib_ros._track_fe.modal_cyclic`), and the kernel
+        row at bay ``b`` (:func:`railvib_ros.track.fe.modal_cyclic`), and the kernel
         evaluates the sums over the modes as sums over ``p`` of per-wavenumber local sums.
     in_r, in_i : (n_dof, n) or (period, n) float
         Input shape (force at a rail DOF -> complex modal rate); bay 0 rows as ``out``, with

@@ -10,7 +10,7 @@ Sign convention
 ``r(x) > 0`` is a **bump**: the running surface stands higher than its mean line by ``r``. With
 the project's downward-positive displacements the wheel/rail contact compression is
 ``delta = z_wheel - u_rail + r`` (a bump pushes the wheel up relative to the rail, i.e. it
-compresses the contact), see :mod:`railvib_ros.track`.
+compresses the contact), see :mod:`railvib_ros.track.model`.
 
 Default spectrum
 ----------------

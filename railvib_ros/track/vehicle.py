@@ -8,12 +8,12 @@ module holds that description, :class:`VehicleParams` with the paper's two vehic
 may pull) or ``F = C_H max(delta, 0)^{3/2}`` (Hertz, loss of contact), with ``C_H`` such that
 the linearisation at the static load is kH.
 
-It is separate from :mod:`railvib_ros.track` because it is a different body with its own
+It is separate from :mod:`railvib_ros.track.model` because it is a different body with its own
 parameters and presets, and knows nothing of the track: the track model reads it (axle
 positions, loads, Mw, the contact law) and executes the contact law in the time-stepping kernel
-(:mod:`railvib_ros._kernels`, integer law codes there). ``VehicleParams`` is re-exported by
-:mod:`railvib_ros.track`, whose public API (``from railvib_ros.track import TrackParams,
-VehicleParams, simulate``) is fixed by the issue.
+(:mod:`railvib_ros.track._kernels`, integer law codes there). ``VehicleParams`` is
+re-exported by :mod:`railvib_ros.track.model` (``from railvib_ros.track import TrackParams,
+VehicleParams, simulate``).
 
 Sign convention as in the track model: contact compression ``delta > 0``, forces positive
 downward (compression).
@@ -413,8 +413,9 @@ class VehicleParams:
     def static_compression(self, loads):
         """Contact compression under static wheel loads, by the inverse of the contact law.
 
-        Used for the initial state of :func:`railvib_ros.track.simulate`: each wheel starts on
-        its statically compressed contact spring, so the axle loads cause no start-up transient.
+        Used for the initial state of :func:`railvib_ros.track.model.simulate`: each wheel
+        starts on its statically compressed contact spring, so the axle loads cause no
+        start-up transient.
 
         Parameters
         ----------

@@ -1,12 +1,12 @@
 """Finite-element model and modal decomposition of the circular track (pure functions).
 
 Everything here depends on the track structure alone (no vehicle, speed or time step): it is
-computed once per run, before the time stepping of :func:`railvib_ros.track.simulate`, which
-composes it with the wheelsets. Kept apart from :mod:`railvib_ros.track` because it is a
+computed once per run, before the time stepping of :func:`railvib_ros.track.model.simulate`, which
+composes it with the wheelsets. Kept apart from :mod:`railvib_ros.track.model` because it is a
 self-contained piece of structural dynamics (matrices in, modes out) that one can check on its
 own (the cyclic and the dense route agree to rounding, see test_track.py), and because the
 simulation reads more clearly without 250 lines of assembly in between. The functions take a
-:class:`railvib_ros.track.TrackParams` and read its attributes only (this module does not
+:class:`railvib_ros.track.model.TrackParams` and read its attributes only (this module does not
 import the track module, which imports it), and return arrays; nothing is cached or mutated.
 
 Finite elements
@@ -38,8 +38,8 @@ Shape functions at the moving contact point
 The rail displacement under a wheel and the distribution of the contact force to the rail DOFs
 use the Hermite shape functions of the element under the moving contact point
 (:meth:`Mesh.contact_points`): this is what creates the sleeper-passing excitation at
-``speed / sleeper_spacing``. Their evaluation lives in :mod:`railvib_ros._kernels`, because the
-compiled step loop repeats it inline at every step (one compiled function, see there).
+``speed / sleeper_spacing``. Their evaluation lives in :mod:`railvib_ros.track._kernels`,
+because the compiled step loop repeats it inline at every step (one compiled function).
 
 Element-passing artefact
 ------------------------
@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from railvib_ros import _kernels
+from railvib_ros.track import _kernels
 
 __all__ = ["Mesh", "ModalModel", "element_matrices", "assemble", "track_modes", "state_modes",
            "modal_dense", "bay_matrices", "modal_cyclic", "modal_model", "sleeper_forces"]
@@ -124,8 +124,8 @@ class Mesh:
         The shape functions, evaluated where the wheel is, give the rail displacement under it
         and distribute its contact force to the rail DOFs; their variation as the wheel moves
         over sleepers and nodes is the parametric (sleeper-passing) excitation. The evaluation
-        is in :func:`railvib_ros._kernels.contact_points_numpy`, the same rule the compiled step
-        loop applies inline.
+        is in :func:`railvib_ros.track._kernels.contact_points_numpy`, the same rule the
+        compiled step loop applies inline.
 
         Parameters
         ----------
@@ -257,7 +257,7 @@ class ModalModel:
         Sleeper displacements ``Re(sleeper_out @ eta)``, m (velocities: ``lam`` times it).
     sleeper_in : (n_bays, n) complex
         ``d eta / dt`` contribution of a vertical force on each sleeper, like ``in_dof``
-        (for a nonlinear support element: :class:`railvib_ros.defects.VoidedSleeper`).
+        (for a nonlinear support element: :class:`railvib_ros.track.defects.VoidedSleeper`).
     blk_start : (N + 1,) int or None
         Uniform circle of N bays: the modes of Bloch wavenumber p are columns
         ``blk_start[p]`` to ``blk_start[p + 1] - 1`` (their shape at bay b is
