@@ -133,7 +133,7 @@ def main(argv=None):
     print(f"  plain loop   : {n_ref} items in {t_plain:.2f} s = {t_plain / n_ref:.3f} s/item "
           f"(CPU {c_plain / n_ref:.3f} s/item)")
     # the same items with the equivalent support recomputed per item (before its cache)
-    from railvib_ros import ground
+    from railvib_ros.ground import layered as ground
     cached = ground.cached_equivalent_support
     ground.cached_equivalent_support = _uncached(ground)
     try:

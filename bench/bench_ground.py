@@ -31,8 +31,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import integrate, special  # noqa: E402
 
-from railvib_ros import _ground_kernels as K  # noqa: E402
-from railvib_ros.ground import Layer, LayeredGround, MobilityTable  # noqa: E402
+from railvib_ros.ground import _kernels as K  # noqa: E402
+from railvib_ros.ground.layered import Layer, LayeredGround, MobilityTable  # noqa: E402
 from railvib_ros.io import cache  # noqa: E402
 
 SOFT = LayeredGround([Layer(3.0, 240.0, 120.0, 1800.0, 0.1),

@@ -86,7 +86,7 @@ def main(argv=None):
     print(f"    {n_t} samples x {n_s} sleepers ({rec.forces.nbytes / 2 ** 20:.0f} MB), "
           f"{u.size} distinct distances")
     if args.before:
-        from railvib_ros import _ground_kernels as _k
+        from railvib_ros.ground import _kernels as _k
         g = chain.ground
 
         def one_piece():

@@ -17,7 +17,7 @@ vertex uses the channel's tangent: an approximation there), c = ``das.coupling``
 be a whole number m of channel spacings, so the gauge ends are one grid of n_ch + m "taps"
 the channel spacing apart. v is the horizontal ground velocity: the sleeper forces are
 vertical, and the ground model gives the horizontal response to a vertical load (its
-radial component, :meth:`railvib_ros.ground.LayeredGround.mobility` "r"), projected on x
+radial component, :meth:`railvib_ros.ground.layered.LayeredGround.mobility` "r"), projected on x
 and y (:func:`railvib_ros.coupling.direct_sleeper_mobility`); the vertical component does
 not enter an axial strain.
 

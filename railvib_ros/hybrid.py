@@ -205,7 +205,7 @@ class Chain:
     def table(self):
         """Return the ground mobility table (computed or read from the cache on first use)."""
         if self._table is None:
-            from railvib_ros.ground import MobilityTable
+            from railvib_ros.ground.layered import MobilityTable
             t0 = _time.perf_counter()
             self._progress(0.0, "ground mobility table")
             g = self.scenario.ground

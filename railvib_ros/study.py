@@ -252,7 +252,7 @@ def _bands_of(x, fs, bands, t_avg, window="tukey", flat=0.6):
 def _v_ground(fig_dir, lines):
     """Ground receptances: homogeneous half-space against Boussinesq; two grounds."""
     import math
-    from railvib_ros.ground import Layer, LayeredGround
+    from railvib_ros.ground.layered import Layer, LayeredGround
     hs = LayeredGround([Layer(math.inf, 700.0, 350.0, 2000.0, 0.01)])
     nu = (700.0 ** 2 - 2 * 350.0 ** 2) / (2 * (700.0 ** 2 - 350.0 ** 2))
     mu = 2000.0 * 350.0 ** 2 * (1 + 0.01j)

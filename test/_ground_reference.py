@@ -1,6 +1,6 @@
 """Independent reference for the layered-ground surface receptance (tests only).
 
-The production model (:mod:`railvib_ros.ground`) condenses Kausel–Roësset stiffness
+The production model (:mod:`railvib_ros.ground.layered`) condenses Kausel–Roësset stiffness
 matrices and integrates on a graded trapezoid grid with interpolated compliance.  This
 module computes the same quantity by different means, so that agreement between the two
 tests the physics and the numerics rather than one implementation against itself:

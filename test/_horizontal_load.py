@@ -1,8 +1,8 @@
 """Test oracle: surface response to a *horizontal* disc load (tests only, not in the package).
 
 Used to check reciprocity with the production radial response to a vertical load
-(:meth:`railvib_ros.ground.LayeredGround.receptance` with ``component="r"``).  It builds on
-the same Kausel–Roësset stiffness matrices (:func:`railvib_ros._ground_kernels.surface_stiffness`,
+(:meth:`railvib_ros.ground.layered.LayeredGround.receptance` with ``component="r"``).  It builds on
+the same Kausel–Roësset stiffness matrices (:func:`railvib_ros.ground._kernels.surface_stiffness`,
 P-SV) plus an SH stiffness written here, but takes a different route to the answer:
 
 * the P-SV surface problem is solved for a *horizontal* traction (``numpy.linalg.solve``
@@ -41,7 +41,7 @@ import math
 import numpy as np
 from scipy import special
 
-from railvib_ros import _ground_kernels as K
+from railvib_ros.ground import _kernels as K
 
 #: Sign of the physical horizontal amplitude relative to Kausel–Roësset's scaled dof.
 KR_HORIZONTAL_SIGN = -1.0

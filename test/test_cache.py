@@ -6,7 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
-from railvib_ros.ground import Layer, LayeredGround, MobilityTable
+from railvib_ros.ground.layered import Layer, LayeredGround, MobilityTable
 from railvib_ros.io import cache
 
 # the soft ground of test_ground_table (paper, Table 1): 3 m over a half-space

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from railvib_ros.config import ConfigError, load_scenario
-from railvib_ros.rayleigh import rayleigh_speed
+from railvib_ros.ground.rayleigh import rayleigh_speed
 
 BIN = Path(sys.executable).parent
 

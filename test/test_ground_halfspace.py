@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros import _ground_kernels as K
-from railvib_ros.ground import Layer, LayeredGround
+from railvib_ros.ground import _kernels as K
+from railvib_ros.ground.layered import Layer, LayeredGround
 
 CP, CS, RHO, ETA = 240.0, 120.0, 1800.0, 0.1      # cp = 2 cs: ν = 1/3 exactly
 NU = 1.0 / 3.0

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.ground import Layer, LayeredGround
+from railvib_ros.ground.layered import Layer, LayeredGround
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)
 TOP = {"soft": Layer(thickness=3.0, cp=240.0, cs=120.0, rho=1800.0, loss_factor=0.1),

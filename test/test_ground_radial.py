@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from railvib_ros.ground import Layer, LayeredGround, MobilityTable
+from railvib_ros.ground.layered import Layer, LayeredGround, MobilityTable
 
 
 def _load(name, file):
@@ -273,7 +273,7 @@ def test_radii_in_blocks_give_the_same_bits(monkeypatch):
 
     (Memory of a long unwrapped track: thousands of distances on a long-reach grid.)
     """
-    from railvib_ros import ground
+    from railvib_ros.ground import layered as ground
     g = _production(SOFT)
     f = np.array([2.0, 30.0, 120.0])
     r = np.array([0.0, 0.6, 10.0, 35.5, 80.0, 124.0, 3.3])

@@ -3,7 +3,7 @@
 The reference solves the P-SV surface problem by a global matrix method (all layer
 amplitudes in one linear system per wavenumber, no stiffness condensation) and
 integrates the Hankel transform by composite Gauss–Legendre quadrature with ĝ evaluated
-at every node; it shares no code with railvib_ros.ground or railvib_ros._ground_kernels.
+at every node; it shares no code with railvib_ros.ground.layered or railvib_ros.ground._kernels.
 It is validated here first (closed-form half-space, static limits, a half-space split by
 an interface, self-convergence), then compared with the production code.
 
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from railvib_ros.ground import Layer, LayeredGround
+from railvib_ros.ground.layered import Layer, LayeredGround
 
 
 def _load_reference():

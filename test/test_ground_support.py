@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from railvib_ros.ground import Layer, LayeredGround, equivalent_support
+from railvib_ros.ground.layered import Layer, LayeredGround, equivalent_support
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)
 SOFT = LayeredGround([Layer(3.0, 240.0, 120.0, 1800.0, 0.1), HALF_SPACE])

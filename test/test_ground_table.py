@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.ground import Layer, LayeredGround, MobilityTable
+from railvib_ros.ground.layered import Layer, LayeredGround, MobilityTable
 from railvib_ros.io import cache
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)

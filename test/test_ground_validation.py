@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.ground import (Layer, LayeredGround, MobilityTable, Quadrature,
-                                equivalent_support)
+from railvib_ros.ground.layered import (Layer, LayeredGround, MobilityTable, Quadrature,
+                                        equivalent_support)
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)
 TOP = dict(thickness=3.0, cp=240.0, cs=120.0, rho=1800.0, loss_factor=0.1)

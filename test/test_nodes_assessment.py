@@ -321,7 +321,7 @@ def test_trans_rayleigh_train_is_warned_in_every_result_and_on_diagnostics(ros_e
     """A train faster than the ground's Rayleigh speed: the warning rides on the results.
 
     Default ground (top layer cp 240, cs 120 m/s: c_R = 112 m/s by
-    :func:`railvib_ros.rayleigh.rayleigh_speed`, itself tested against the Poisson solid's
+    :func:`railvib_ros.ground.rayleigh.rayleigh_speed`, itself tested against the Poisson solid's
     closed form in test_cli_errors) and 120 m/s: every OctaveBands, VibrationMetrics and
     Assessment carries the scenario's warning, and the analyser's health on /diagnostics is
     WARN with it, while the run itself succeeds (a warning, not an error).
@@ -329,7 +329,7 @@ def test_trans_rayleigh_train_is_warned_in_every_result_and_on_diagnostics(ros_e
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from railvib_ros.config import load_scenario
     from railvib_ros.msg import Assessment, OctaveBands, VibrationMetrics
-    from railvib_ros.rayleigh import rayleigh_speed
+    from railvib_ros.ground.rayleigh import rayleigh_speed
 
     expected = list(load_scenario(None, {"simulation.speed": 120.0}).warnings)
     c_r = rayleigh_speed(240.0, 120.0)

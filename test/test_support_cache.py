@@ -1,6 +1,6 @@
 """The equivalent support is cached by a digest of exactly its inputs (memo and disk).
 
-The reference is :func:`railvib_ros.ground.equivalent_support` itself, called uncached on
+The reference is :func:`railvib_ros.ground.layered.equivalent_support` itself, called uncached on
 the same inputs: the cache must return its value bit for bit, and any changed input must
 be a miss (counted as a call of the uncached function). A coarse 11-point grid keeps
 each computation cheap; it is one of the keyed inputs like the others.
@@ -10,8 +10,8 @@ import math
 
 import pytest
 
-from railvib_ros import ground as gr
-from railvib_ros.ground import Layer, LayeredGround
+from railvib_ros.ground import layered as gr
+from railvib_ros.ground.layered import Layer, LayeredGround
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)
 SOFT = LayeredGround([Layer(3.0, 240.0, 120.0, 1800.0, 0.1), HALF_SPACE])

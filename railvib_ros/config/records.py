@@ -226,8 +226,8 @@ class Scenario:
 
     # ---- builders of the physics objects (imported lazily: config stays light)
     def layered_ground(self):
-        """Return the :class:`railvib_ros.ground.LayeredGround` of the scenario."""
-        from railvib_ros.ground import Layer, LayeredGround, Quadrature
+        """Return the :class:`railvib_ros.ground.layered.LayeredGround` of the scenario."""
+        from railvib_ros.ground.layered import Layer, LayeredGround, Quadrature
         g = self.ground
         n = len(g.thickness)
         layers = [Layer(thickness=(g.thickness[i] if i < n else math.inf), cp=g.cp[i],
@@ -245,7 +245,7 @@ class Scenario:
         b = self.ballast
         if b.equivalent_stiffness > 0 and b.equivalent_damping > 0:
             return b.equivalent_stiffness, b.equivalent_damping
-        from railvib_ros.ground import cached_equivalent_support
+        from railvib_ros.ground.layered import cached_equivalent_support
         # keyed by the ground, kb, cb, band and load diameter: once per distinct ground
         keq, ceq = cached_equivalent_support(
             kb=b.stiffness, cb=b.damping, ground=ground or self.layered_ground(),
@@ -318,10 +318,10 @@ class Scenario:
         """Return the warnings about the scenario (texts), e.g. a trans-Rayleigh speed.
 
         The train is faster than the ground's Rayleigh wave speed when it outruns the
-        slowest layer's (:func:`railvib_ros.rayleigh.rayleigh_speed`): the equivalent
+        slowest layer's (:func:`railvib_ros.ground.rayleigh.rayleigh_speed`): the equivalent
         support and the model's assumptions do not hold there.
         """
-        from railvib_ros.rayleigh import rayleigh_speed
+        from railvib_ros.ground.rayleigh import rayleigh_speed
         g = self.ground
         c_r = min(rayleigh_speed(cp, cs) for cp, cs in zip(g.cp, g.cs))
         out = []

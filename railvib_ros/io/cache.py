@@ -1,6 +1,6 @@
 """On-disk cache of precomputed arrays (ground mobility tables), keyed by a digest.
 
-The physics never opens files: :class:`railvib_ros.ground.MobilityTable` hands this
+The physics never opens files: :class:`railvib_ros.ground.layered.MobilityTable` hands this
 module a digest of everything that determines the table and a function that computes
 it; this module decides whether to read or to compute and write.
 

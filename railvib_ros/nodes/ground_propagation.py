@@ -153,7 +153,8 @@ class _GroundModel:
     def _cached_responses(self, geo):
         # keyed by every input of Chain.impulse_responses and the code that computes it
         import inspect
-        from railvib_ros import coupling, ground, hybrid
+        from railvib_ros import coupling, hybrid
+        from railvib_ros.ground import layered as ground
         from railvib_ros.io import cache
         scn = self.chain.scenario
         # the whole source of the modules that compute h: any change there recomputes it

@@ -1,7 +1,7 @@
 """Vectorised kernels of the layered-ground model (private; inputs are trusted).
 
 Everything here works on plain float/complex arrays; validation happens once in
-:mod:`railvib_ros.ground`.  Time convention e^{+iωt}: hysteretic damping enters as
+:mod:`railvib_ros.ground.layered`.  Time convention e^{+iωt}: hysteretic damping enters as
 complex moduli G(1+iη), λ(1+iη).
 
 Direct stiffness matrices after Kausel & Roësset (1981) for the P-SV problem,

@@ -83,10 +83,13 @@ import math
 
 import numpy as np
 
-from railvib_ros import _ground_kernels as _k
+from railvib_ros.ground import _kernels as _k
 
 #: Version of the numerical algorithm; part of every digest (bump on any change that
 #: alters results).
+__all__ = ["ALGORITHM_VERSION", "Layer", "Quadrature", "COMPONENTS", "LayeredGround",
+           "MobilityTable", "equivalent_support", "cached_equivalent_support"]
+
 ALGORITHM_VERSION = "ground-kr81-2"
 
 
