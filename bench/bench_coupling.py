@@ -45,8 +45,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="toy size for CI")
     args = ap.parse_args(argv)
-    from railvib_ros import coupling as cp
-    from railvib_ros.hybrid import Chain, load
+    from railvib_ros.chain import coupling as cp
+    from railvib_ros.chain.hybrid import Chain, load
 
     scn = load(None if args.quick else "soft_passenger_16_receivers")
     chain = Chain(scn)
@@ -100,7 +100,7 @@ def main(argv=None):
 
 def _bench_streaming(chain, rec, block_length):
     """Time the live block convolution per block; return True if equal to the offline one."""
-    from railvib_ros import coupling as cp
+    from railvib_ros.chain import coupling as cp
     from railvib_ros import stream
     h = chain.impulse_responses(rec)[0]
     starts = range(0, rec.forces.shape[0], block_length)

@@ -2,11 +2,11 @@
 
 Times, in one run (CPU seconds of this process, and wall):
 
-* ``scaling``: :class:`railvib_ros.line_array.LineConvolver` (offline, time blocks of
+* ``scaling``: :class:`railvib_ros.chain.line_array.LineConvolver` (offline, time blocks of
   ``das.OFFLINE_BLOCK`` impulse lengths, single precision as the fibre's) for 16 … 4000
   channels at 1 m along the default track (300 sleepers at 0.6 m, 4 s impulse responses
   at 1 kHz), CPU s per s of data;
-  the ``reference``, :func:`railvib_ros.coupling.convolve_blocks` with the full
+  the ``reference``, :func:`railvib_ros.chain.coupling.convolve_blocks` with the full
   (taps × sleepers × channels) responses (today's path), timed at 16 channels in the same
   run (equal to 1e-6 of the peak), its cost ∝ channels × sleepers extrapolated to the
   others;
@@ -14,13 +14,13 @@ Times, in one run (CPU seconds of this process, and wall):
   complex transform, 2.5 N log2 N per real one, plus the products) over the rate this
   machine's scipy FFT reaches on the same transform sizes in the same run: the time the
   method cannot go below, against the measured;
-* ``offline``: :func:`railvib_ros.das.predict_das` of the default scenario (the passenger
+* ``offline``: :func:`railvib_ros.chain.das.predict_das` of the default scenario (the passenger
   train at 25 m/s) with the default fibre (1 km at y = 3 m, 1 m channels, 10 m gauge:
   991 channels, 1 kHz, ``ground.table_max_distance`` 620 m), warm ground cache (a first
   untimed call fills it), split into the track model (force record), the kernel (read from
   the cache) and the convolution; the real-time factor = record seconds / wall; target ≥ 10;
 * ``live``: per 100-sample block (``stream.block_length``, real-time budget 100 ms) the
-  :class:`railvib_ros.line_array.LineBlockConvolver` of ground_propagation for 100
+  :class:`railvib_ros.chain.line_array.LineBlockConvolver` of ground_propagation for 100
   geophones on a line (2 m apart, y = 10 m; both streams, process_pair) and for the
   1000-channel fibre, partitioned (the live path) against the former overlap-add
   (``partitioned=False``) on the same blocks, and
@@ -79,8 +79,8 @@ def _fft_rate(conv):
 
 def scaling(channels, seconds):
     """Print the scaling curve; return True if the fast path equals the direct sum."""
-    from railvib_ros import coupling, line_array
-    from railvib_ros.das import OFFLINE_BLOCK
+    from railvib_ros.chain import coupling, line_array
+    from railvib_ros.chain.das import OFFLINE_BLOCK
     xs = _sleepers()
     rng = np.random.default_rng(1)
     n_t = int(seconds * FS)
@@ -126,7 +126,7 @@ def scaling(channels, seconds):
 
 def offline():
     """Print the 1000-channel offline figures; return True if ≥ 10× real time."""
-    from railvib_ros import das, hybrid
+    from railvib_ros.chain import das, hybrid
     scn = hybrid.load(None, {"das.enabled": True, "ground.table_max_distance": 620.0})
     t0 = time.perf_counter()
     das.predict_das(scn)                                  # fills the ground cache
@@ -194,7 +194,8 @@ def live(n_blocks):
     p95 ≤ 200 ms; the geophones' (both streams) likewise. The former overlap-add path
     (``partitioned=False``) is timed on the same blocks in the same run.
     """
-    from railvib_ros import line_array, stream
+    from railvib_ros import stream
+    from railvib_ros.chain import line_array
     xs = _sleepers()
     rng = np.random.default_rng(2)
     print(f"live: blocks of 100 samples at {FS:g} Hz (budget 100 ms), {n_blocks} blocks, "
@@ -244,7 +245,7 @@ def graph(domain_id):
     import yaml
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import bench_graph
-    from railvib_ros import hybrid, line_array
+    from railvib_ros.chain import hybrid, line_array
     from railvib_ros.config import builtin_path
     n = 100
     rec = {"names": [f"g{j:03d}" for j in range(n)],
@@ -306,7 +307,7 @@ def graph_das(domain_id):
     import yaml
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import bench_graph
-    from railvib_ros import das, hybrid
+    from railvib_ros.chain import das, hybrid
     from railvib_ros.config import builtin_path
     from railvib_ros.msg import DasStrainRate, GeophoneArray
     from railvib_ros.nodes._probe import Listener

@@ -81,7 +81,7 @@ def _types():
 
 def bench_one_pass(env, runs):
     """Figure 1: start-up to the last OctaveBands of one pass-by at factor 0."""
-    from railvib_ros import coupling, hybrid
+    from railvib_ros.chain import coupling, hybrid
     from railvib_ros.config import load_scenario
     GeophoneArray, OctaveBands, SleeperForces = _types()
     scn = load_scenario(None)

@@ -33,7 +33,7 @@ import numpy as np
 
 def _cold(quick):
     """Time predict() in a fresh process with an empty cache; return seconds."""
-    code = ("import time; t0 = time.perf_counter(); from railvib_ros.hybrid import predict; "
+    code = ("import time; t0 = time.perf_counter(); from railvib_ros.chain.hybrid import predict; "
             "p = predict(None); print(time.perf_counter() - t0); "
             "print(p.timings.get('mobility', 0.0))")
     with tempfile.TemporaryDirectory() as d:
@@ -51,9 +51,9 @@ def main(argv=None):
     ap.add_argument("--no-table4", action="store_true")
     ap.add_argument("--no-train", action="store_true")
     args = ap.parse_args(argv)
-    from railvib_ros import coupling as cp
-    from railvib_ros.hybrid import Chain, load, predict
-    from railvib_ros import study
+    from railvib_ros.chain import coupling as cp
+    from railvib_ros.chain.hybrid import Chain, load, predict
+    from railvib_ros.chain import study
 
     predict(None, velocity=False)                               # fill the cache, JIT
     repeat = 1 if args.quick else 3
@@ -113,7 +113,7 @@ def main(argv=None):
 
 def _train(quick, warm_ref):
     """Warm predict() of the emu8 train (quick: one coach); print time and ratio."""
-    from railvib_ros.hybrid import predict
+    from railvib_ros.chain.hybrid import predict
     cfg, over = ("soft_passenger", {"vehicle.consist": ["coach"]}) if quick else ("soft_emu8",
                                                                                   None)
     pred = predict(cfg, over)                                   # fill the ground cache

@@ -63,7 +63,8 @@ def main(argv=None):
         os.environ["RAILVIB_CACHE_DIR"] = cold
     import numpy as np
 
-    from railvib_ros import coupling, hybrid, site, traffic
+    from railvib_ros import site, traffic
+    from railvib_ros.chain import coupling, hybrid
     from railvib_ros.cli import parse_overrides
     from railvib_ros.config import load_scenario
     scn = load_scenario(CONFIG, parse_overrides(args.set) or None)

@@ -351,7 +351,7 @@ def _draws(spec):
 def geometry_key(scenario):
     """Digest of what the ground response of a scenario depends on.
 
-    The exact-distance sleeper mobilities (:meth:`railvib_ros.hybrid.Chain._grid_mobility`,
+    The exact-distance sleeper mobilities (:meth:`railvib_ros.chain.hybrid.Chain._grid_mobility`,
     the expensive shared state) depend on the ground, the sleepers of the unwrapped track
     (``track.n_bays``, ``track.sleeper_spacing``, ``track.bay_lengths``,
     ``simulation.laps``), the load points, the receivers and the sample rate; not on the
@@ -408,11 +408,11 @@ def warm_geometry(values):
     """Compute (or read) the cached ground response of a scenario's geometry; return s.
 
     Runs the track model of the first excitation (for the sleeper positions) and
-    :meth:`railvib_ros.hybrid.Chain._mobilities`, which stores the exact-distance sleeper
+    :meth:`railvib_ros.chain.hybrid.Chain._mobilities`, which stores the exact-distance sleeper
     mobilities in the on-disk cache (:mod:`railvib_ros.io.cache`), so that every item of
     that geometry reads them instead of computing them.
     """
-    from railvib_ros.hybrid import Chain
+    from railvib_ros.chain.hybrid import Chain
     t0 = time.perf_counter()
     scn = _scenario(values)
     chain = Chain(scn)
@@ -494,7 +494,8 @@ def run_item(values, velocity=True):
         assessed), ``events`` (list of :data:`EVENT_COLUMNS` rows) and
         ``velocity`` (dict excitation → (n_t, n_rec) m/s, downward positive).
     """
-    from railvib_ros import hybrid, metrics
+    from railvib_ros import metrics
+    from railvib_ros.chain import hybrid
     from railvib_ros.util import parallel as _parallel
     from railvib_ros.io.results import BANDS_COLUMNS
     t0, c0 = time.perf_counter(), time.process_time()

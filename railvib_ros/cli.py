@@ -13,7 +13,7 @@ velocity also assessment.csv and the one-page assessment.md (DIN 4150-2/-3, FTA,
 and PNG plots (if matplotlib, the ``plot`` extra, is installed; otherwise a note says so).
 With ``das.enabled: true`` also das.h5 (DASDAE, the ``das`` extra: dascore), das_config.yaml
 and das_waterfall.png: the fibre's strain rate for the ``stream.excitation`` pass-by
-(:func:`railvib_ros.das.predict_das`).
+(:func:`railvib_ros.chain.das.predict_das`).
 
 Ctrl-C (SIGINT) stops it with one line and status 130, nothing written; SIGINT is reset
 to that behaviour when inherited ignored (a background job, :mod:`railvib_ros.util.signals`).
@@ -124,17 +124,17 @@ def main(argv=None):
     try:
         # imported here (~1 s: scipy), where Ctrl-C is the one-line stop
         from railvib_ros.config import ConfigError
-        from railvib_ros.hybrid import predict
+        from railvib_ros.chain.hybrid import predict
         from railvib_ros.io.results import write_prediction
     except KeyboardInterrupt:
         return _interrupted()
     try:
         overrides = parse_overrides(args.set)
         bar = ProgressBar(enabled=not args.quiet)
-        from railvib_ros.hybrid import load
+        from railvib_ros.chain.hybrid import load
         scn = load(args.config, overrides)
         if scn.values["das.enabled"]:
-            from railvib_ros.das import require_dascore
+            from railvib_ros.chain.das import require_dascore
             require_dascore()
         pred = predict(scn, velocity=not args.no_velocity, progress=bar)
     except (ConfigError, ValueError, ImportError) as exc:
@@ -149,7 +149,7 @@ def main(argv=None):
         print(f"railvib_predict: note: {out['plot_note']}", file=sys.stderr)
     das_note = ""
     if pred.scenario.values["das.enabled"]:
-        from railvib_ros import das
+        from railvib_ros.chain import das
         bar(0.99, "DAS fibre")
         try:
             paths = das.write_das(das.predict_das(pred.scenario), args.out,

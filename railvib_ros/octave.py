@@ -1,7 +1,7 @@
 """One-third octave bands (IEC 61260-1, base 10) and band levels of velocity spectra.
 
 Every band level in railvib_ros passes through :func:`band_levels`: the spectral path of
-the hybrid model (S_vv from the force spectra, :mod:`railvib_ros.coupling`) and the
+the hybrid model (S_vv from the force spectra, :mod:`railvib_ros.chain.coupling`) and the
 record path of the analyser (:func:`record_band_levels`, a periodogram of a velocity
 record) are thin specialisations of it.
 
@@ -205,7 +205,7 @@ class BandLevels:
     record_time : float
         s, length of the analysed velocity record whose band energy the levels hold: on the
         spectral path the response to the (windowed) forces, force record plus the ground's
-        response length (:func:`railvib_ros.hybrid.spectral_length` samples), the same
+        response length (:func:`railvib_ros.chain.hybrid.spectral_length` samples), the same
         record the analyser receives on ``geophones/analysis`` (``OctaveBands.record_time``);
         on the record path the record given. Not the force record (``ForceRecord.record_time``).
     window : str
@@ -240,7 +240,7 @@ def record_band_levels(v, fs, bands, averaging_time, window="tukey", flat_fracti
     """Return band levels of a velocity record (what the analyser node does).
 
     The record is windowed, transformed and reduced to a one-sided PSD by
-    :func:`railvib_ros.coupling.record_psd`, then passed to :func:`band_levels`, the same
+    :func:`railvib_ros.chain.coupling.record_psd`, then passed to :func:`band_levels`, the same
     core as the spectral path. No window-power correction is applied (the paper's
     choice: the passage is a transient, not a stationary signal).
 
@@ -262,7 +262,7 @@ def record_band_levels(v, fs, bands, averaging_time, window="tukey", flat_fracti
     BandLevels
         ``levels`` (n_b, n_rec) dB re 1e-9 m/s (n_rec = 1 for a 1-D record).
     """
-    from railvib_ros.coupling import record_psd
+    from railvib_ros.chain.coupling import record_psd
 
     v = np.asarray(v, dtype=float)
     if v.ndim == 1:

@@ -6,7 +6,7 @@ trains), and records it through each receiver's instrument (:mod:`railvib_ros.in
 sensor, self-noise, faults, digitiser. ``railvib_site`` writes the result in seismology formats
 (:mod:`railvib_ros.io.seismo`, ObsPy, the ``seismo`` extra).
 
-Per train (the offline chain, :mod:`railvib_ros.hybrid`): the scenario with the train's
+Per train (the offline chain, :mod:`railvib_ros.chain.hybrid`): the scenario with the train's
 overrides gives the sleeper forces of the ``stream.excitation`` (default total) pass-by;
 they are tapered in and out over :data:`RAMP_SECONDS` (cos², the train approaching and
 leaving: an unwindowed record starts with a step of the static loads), zero-padded by
@@ -305,7 +305,8 @@ def train_forces(scenario, train, shared):
     :data:`RAMP_SECONDS` (cos²: the train approaching and leaving; an unwindowed record
     starts with a step of the static loads). ``record``: the :class:`hybrid.ForceRecord`.
     """
-    from railvib_ros import hybrid, traffic
+    from railvib_ros import traffic
+    from railvib_ros.chain import hybrid
     scn = traffic.train_scenario(scenario, train, shared)
     rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
     n_t = rec.forces.shape[0]
@@ -329,7 +330,7 @@ def train_velocity(base, scenario, train, shared):
     ``base``: the site's :class:`hybrid.Chain` (impulse responses); ``shared``: overrides
     common to all trains (the equivalent support).
     """
-    from railvib_ros import coupling, hybrid
+    from railvib_ros.chain import coupling, hybrid
     tapered, rec, _ = train_forces(scenario, train, shared)
     h, _ = base.impulse_responses(rec)
     n_t = rec.forces.shape[0]
@@ -421,7 +422,8 @@ class SiteWorld:
 
     def __init__(self, scenario, duration, progress=None):
         """Build the channels, the traffic, the chain and the noise sources."""
-        from railvib_ros import hybrid, traffic
+        from railvib_ros import traffic
+        from railvib_ros.chain import hybrid
         scn = hybrid.load(scenario)
         if not (np.isfinite(duration) and duration > 0):
             raise ValueError(f"duration = {duration} s must be finite and > 0")
@@ -727,7 +729,7 @@ def compute_train_in_worker(values, duration, k, das=False):
     ``values``: the scenario's parameters (``Scenario.values``, picklable). The stream (its
     chain and impulse responses) is built once per process and scenario. ``das``: return
     ``(part, (j0, ε̇))``, the train's fibre strain rate too
-    (:meth:`railvib_ros.das.SiteDas.train_part`).
+    (:meth:`railvib_ros.chain.das.SiteDas.train_part`).
     """
     from railvib_ros.config import scenario_from_parameters
     scn = scenario_from_parameters(dict(values))
@@ -739,7 +741,7 @@ def compute_train_in_worker(values, duration, k, das=False):
     part = world.compute_train(k)
     if not das:
         return part
-    from railvib_ros import das as das_mod
+    from railvib_ros.chain import das as das_mod
     fibre = _WORKER_STREAMS.get((key, "das"))
     if fibre is None:
         fibre = _WORKER_STREAMS[(key, "das")] = das_mod.SiteDas(world, record=False)
@@ -752,7 +754,7 @@ def run_site(scenario, duration, progress=None):
     Parameters
     ----------
     scenario : Scenario, path, name, mapping or None
-        See :func:`railvib_ros.hybrid.load`.
+        See :func:`railvib_ros.chain.hybrid.load`.
     duration : float, s
         > 0.
     progress : callable(fraction, message) or None
@@ -815,7 +817,7 @@ def main(argv=None):
         seismo.check_site_memory(scn, args.duration)
         site_das = None
         if scn.values["das.enabled"]:
-            from railvib_ros import das
+            from railvib_ros.chain import das
             das.require_dascore()
             site_das = das.SiteDas(SiteWorld(scn, args.duration))    # checked before work
 

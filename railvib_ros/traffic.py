@@ -3,7 +3,7 @@
 A train is a set of scenario overrides (:meth:`Train.overrides`): the vehicle preset's
 fields or a whole consist (``vehicle.consist``), the speed, the unevenness seed and an
 optional wheel flat (``defects.wheel_flat.*`` on the leading wheelset, Hertzian contact).
-The pass-by itself is computed by the offline chain (:mod:`railvib_ros.hybrid`) with the
+The pass-by itself is computed by the offline chain (:mod:`railvib_ros.chain.hybrid`) with the
 scenario changed by those overrides.
 
 Two sources, both from the scenario (``traffic.*``, parallel arrays because ROS parameters
@@ -132,13 +132,13 @@ def record_seconds(scenario, speed, train=None, support=None):
     """Length of one pass-by record at ``speed`` (m/s) plus the response tail, s.
 
     The track model runs ``simulation.laps`` laps of the circular track; the response
-    outlasts the forces by :data:`railvib_ros.hybrid.IMPULSE_SECONDS`. With ``train``
+    outlasts the forces by :data:`railvib_ros.chain.hybrid.IMPULSE_SECONDS`. With ``train``
     (a :class:`Train`), the circle and the laps are those its vehicle needs (a long
     consist enlarges the circle: :meth:`railvib_ros.config.Scenario.track_params`, whose
     circle depends on the support: ``support`` = (keq, ceq), default the scenario's; the
     laps: :func:`site_laps`).
     """
-    from railvib_ros.hybrid import IMPULSE_SECONDS
+    from railvib_ros.chain.hybrid import IMPULSE_SECONDS
     v = scenario.values
     if train is not None:
         keq, ceq = support or scenario.equivalent_support()

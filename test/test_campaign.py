@@ -154,7 +154,8 @@ def test_twelve_items_on_two_workers_equal_predict(done2, spec):
         for name, value in it.labels:
             assert row[name] == value
     bands = pd.read_parquet(out / "bands.parquet")
-    from railvib_ros import assessment, hybrid
+    from railvib_ros import assessment
+    from railvib_ros.chain import hybrid
     from railvib_ros.io.results import BANDS_COLUMNS
     assert list(bands.columns) == ["digest", *BANDS_COLUMNS]
     rng = np.random.default_rng()
@@ -362,7 +363,7 @@ def test_a_defect_axis_gives_its_impacts_as_ground_truth(client2, base_file, tmp
     successive events are 2πR/v apart (kinematics); the flat's depth L²/(16R) grows with
     its length, and the peak contact force with it; the rows equal ``predict``'s events.
     """
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     from railvib_ros.config import load_scenario
     base = tmp_path / "flat.yaml"
     base.write_text(load_scenario(base_file, FLAT).to_yaml(), encoding="utf-8")

@@ -197,7 +197,7 @@ def test_config_spectrum_selects_the_unevenness():
 def test_prediction_refuses_a_train_whose_track_outruns_the_ground_reach():
     # emu8 with the default 100 m ground reach: its sized straight track (987 sleepers,
     # 592 m) puts load points ~300 m from the receivers; refused before any track work.
-    from railvib_ros.hybrid import Chain
+    from railvib_ros.chain.hybrid import Chain
     scn = load_scenario("soft_emu8", {"ground.table_max_distance": 100.0,
                                       "ballast.equivalent_stiffness": 7.88e7,
                                       "ballast.equivalent_damping": 1.16e5})

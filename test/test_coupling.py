@@ -1,4 +1,4 @@
-"""Tests of railvib_ros.coupling on synthetic inputs with known answers.
+"""Tests of railvib_ros.chain.coupling on synthetic inputs with known answers.
 
 The ground is replaced by a closed-form, causal transfer mobility (a pure delay r/c, a
 geometric and material decay, and a single-degree-of-freedom resonance), so that every
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import fft as sfft
 
-from railvib_ros import coupling as cp
+from railvib_ros.chain import coupling as cp
 from railvib_ros.octave import band_levels, third_octave_bands
 
 FS = 1000.0

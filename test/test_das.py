@@ -1,4 +1,4 @@
-"""DAS (railvib_ros.das): gauge-averaged strain rate, the fibre's ground path, das.h5.
+"""DAS (railvib_ros.chain.das): gauge-averaged strain rate, the fibre's ground path, das.h5.
 
 References: the closed form of a plane wave's gauge-averaged strain rate (derived below,
 not from the code), the direct sum over the sleepers at every tap (today's path) for the
@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from railvib_ros import das
+from railvib_ros.chain import das
 from railvib_ros.config import ConfigError
-from railvib_ros.hybrid import load
+from railvib_ros.chain.hybrid import load
 
 # a cheap ground: 50 Hz table on the paper's soft ground, a short fibre
 SMALL = {"das.enabled": True, "das.fibre_x": [-40.0, 40.0], "das.fibre_y": [3.0, 3.0],
@@ -89,7 +89,7 @@ def test_disabled_das_is_not_checked():
 
 def test_noise_has_the_stated_density_and_is_cut_independent():
     scn = load(None, dict(SMALL, **{"das.noise_floor": 1e-8}))
-    from railvib_ros.hybrid import Chain
+    from railvib_ros.chain.hybrid import Chain
     m = das.DasModel(Chain(scn))
     n = 40000
     x = m.noise(0, n)
@@ -100,7 +100,7 @@ def test_noise_has_the_stated_density_and_is_cut_independent():
 
 def test_fibre_fast_path_equals_direct_sum_at_every_tap():
     """The fibre's line path against the direct sum over the sleepers at each of its taps."""
-    from railvib_ros.hybrid import Chain
+    from railvib_ros.chain.hybrid import Chain
     scn = load(None, dict(SMALL, **{"das.fibre_x": [-20.0, 20.0]}))     # 41 taps
     chain = Chain(scn)
     fast = das.DasModel(chain)
@@ -215,7 +215,7 @@ def test_site_das_bad_budget_is_one_line_before_work(tmp_path):
 @pytest.mark.parametrize("rate", [1000.0, 250.0])
 def test_stream_in_blocks_equals_the_whole_record(rate):
     """The live DasStream block by block = DasModel.record of the whole record, with noise."""
-    from railvib_ros.hybrid import Chain
+    from railvib_ros.chain.hybrid import Chain
     scn = load(None, dict(SMALL, **{"das.sample_rate": rate, "das.noise_floor": 1e-8}))
     model = das.DasModel(Chain(scn))
     n_s = (scn.laps + 1) * scn.track["n_bays"]
@@ -272,7 +272,7 @@ def test_live_das_blocks_equal_the_offline_record(ros_env, tmp_path):
     comes as a mono8 image of the fibre's channel groups.
     """
     import yaml
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     from railvib_ros.config import builtin_path
     from railvib_ros.msg import DasStrainRate, PassBy
     from railvib_ros.nodes._probe import Listener

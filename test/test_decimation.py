@@ -1,11 +1,11 @@
-"""Anti-alias decimation of force records (railvib_ros.decimation), against scipy.signal."""
+"""Anti-alias decimation of force records (railvib_ros.chain.decimation), against scipy.signal."""
 
 import numpy as np
 import pytest
 from scipy import signal
 
-from railvib_ros.decimation import (PASS_FRACTION, STOP_ATTENUATION_DB, anti_alias_filter,
-                                    decimate)
+from railvib_ros.chain.decimation import (PASS_FRACTION, STOP_ATTENUATION_DB,
+                                          anti_alias_filter, decimate)
 
 
 @pytest.mark.parametrize("q", [2, 5, 20])

@@ -1,4 +1,4 @@
-"""Tests of the offline hybrid chain (railvib_ros.hybrid, cli, io.results) on the paper's case.
+"""Tests of the offline hybrid chain (railvib_ros.chain.hybrid, cli, io.results), the paper's case.
 
 References: the paper (Triepaischajonsak & Thompson 2015, §8 and Table 4; physics.md §4),
 linearity (axle load), Parseval and the independent time-domain path (FFT convolution of
@@ -11,9 +11,9 @@ import json
 import numpy as np
 import pytest
 
-from railvib_ros import coupling as cp
-from railvib_ros import hybrid
-from railvib_ros.hybrid import Chain, load, predict, sleeper_passing_difference
+from railvib_ros.chain import coupling as cp
+from railvib_ros.chain import hybrid
+from railvib_ros.chain.hybrid import Chain, load, predict, sleeper_passing_difference
 from railvib_ros.octave import V_REF, band_levels
 
 
@@ -264,7 +264,7 @@ def test_study_table4_quick_keeps_the_papers_finding(tmp_path):
     import subprocess
     import sys
     import time
-    from railvib_ros import study
+    from railvib_ros.chain import study
     out = tmp_path / "t4.md"
     assert study.main(["table4", "--quick", "--out", str(out), "--quiet"]) == 0
     text = out.read_text()
@@ -275,7 +275,7 @@ def test_study_table4_quick_keeps_the_papers_finding(tmp_path):
     assert min(ours) >= 14.0
     np.testing.assert_allclose(paper, study.PAPER_TABLE4[0])
     assert "2 cases" in text
-    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.study", "table4", "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.chain.study", "table4", "--out",
                              str(tmp_path / "t4b.md"), "--quiet"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=dict(os.environ),
                             preexec_fn=_sigint_ignored)     # it resets SIGINT itself
@@ -401,7 +401,7 @@ def test_bands_record_time_is_the_analysed_record_as_in_octave_bands():
     exactly that record on geophones/analysis (hybrid.spectral_length samples) and states its
     length as OctaveBands.record_time (test_nodes checks n_fft / fs there).
     """
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     pred = hybrid.predict(None, excitations=("smooth",), velocity=False)
     bl = pred.bands["smooth"]
     n_t = pred.time.size

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros import coupling as cp
-from railvib_ros.hybrid import predict
+from railvib_ros.chain import coupling as cp
+from railvib_ros.chain.hybrid import predict
 
 RECEIVERS = {"receivers.names": ["geophone_00m", "geophone_08m", "geophone_m08m"],
              "receivers.x": [0.0, 0.0, 0.0], "receivers.y": [0.0, 8.0, -8.0],
@@ -51,7 +51,7 @@ def test_receiver_below_the_surface_and_unknown_component_are_rejected():
 
 def test_receivers_components_config_is_validated():
     from railvib_ros.config import ConfigError
-    from railvib_ros.hybrid import load
+    from railvib_ros.chain.hybrid import load
     assert load(None).receivers.components == ("z",)
     assert load(None, {"receivers.components": ["x", "y", "z"]}).receivers.components == (
         "x", "y", "z")

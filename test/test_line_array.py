@@ -1,4 +1,4 @@
-"""The line fast path (railvib_ros.line_array) against the direct sum over the sleepers.
+"""The line fast path (railvib_ros.chain.line_array) against the direct sum over the sleepers.
 
 The reference is today's path, independent of the fast one: the effective sleeper
 mobility of every (sleeper, receiver) pair (coupling.direct_sleeper_mobility), its impulse
@@ -10,7 +10,7 @@ vertical and horizontal components, a line longer than the track, several time b
 import numpy as np
 import pytest
 
-from railvib_ros import coupling, line_array
+from railvib_ros.chain import coupling, line_array
 
 FS, N_TAPS, LEAD, TAPER = 200.0, 256, 16, (60.0, 90.0)
 
@@ -83,7 +83,7 @@ def test_geometry_detection():
 
 def test_chain_line_kernel_equals_the_chain_direct_sum_on_the_real_ground():
     """Chain.line_impulse (fast) against Chain.impulse_responses (today's path), same ground."""
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     n = 6
     scn = hybrid.load(None, {
         "receivers.names": [f"r{i}" for i in range(n)],
@@ -182,7 +182,8 @@ def test_partitioned_blocks_with_a_random_kernel_equal_the_direct_sum(d_r, block
 def test_ground_propagation_streams_a_line_array_by_the_fast_path():
     """The node's model: the line convolver streamed in blocks = the direct sparse one."""
     pytest.importorskip("rclpy", reason="ROS 2 (the [ros] extra) is not installed")
-    from railvib_ros import hybrid, stream
+    from railvib_ros import stream
+    from railvib_ros.chain import hybrid
     from railvib_ros.nodes.ground_propagation import _GroundModel
     n = 5
     scn = hybrid.load(None, {

@@ -139,7 +139,8 @@ def test_streamed_bands_equal_offline_bands(ros_env):
     (hybrid.Chain.band_levels: forces → S_vv = |Σ Y_i F̃_i|²/T → bands) of the same
     pass-by's forces (same seed) within 0.1 dB.
     """
-    from railvib_ros import coupling, hybrid, octave, stream
+    from railvib_ros import octave, stream
+    from railvib_ros.chain import coupling, hybrid
     from railvib_ros.config import load_scenario
 
     lis = Listener(_topics("pass_by", "sleeper_forces", "geophones/velocity",
@@ -584,7 +585,7 @@ def test_three_component_geophones_equal_offline(ros_env, tmp_path):
     (mirror symmetry of the track) to rounding.
     """
     import yaml
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     from railvib_ros.config import builtin_path, load_scenario
     doc = yaml.safe_load(Path(builtin_path("soft_passenger")).read_text())
     # two receivers (centre line and 8 m) keep a cold start's ground evaluation short

@@ -90,7 +90,8 @@ def _run_graph(ros_env, args, n_receivers, timeout, namespace="", n_messages=Non
 
 def test_graph_assessment_matches_offline_and_alarms_on_diagnostics(ros_env):
     from diagnostic_msgs.msg import DiagnosticStatus
-    from railvib_ros import assessment, hybrid
+    from railvib_ros import assessment
+    from railvib_ros.chain import hybrid
     from railvib_ros.config import load_scenario
 
     lis = _run_graph(ros_env, ["--passes", "1", "--real-time-factor", "0"], 4, 180.0)
@@ -250,7 +251,8 @@ def test_three_component_assessment_is_the_max_over_components_as_offline(ros_en
     component; the PPV comes with that component's frequency.
     """
     import yaml
-    from railvib_ros import assessment, hybrid
+    from railvib_ros import assessment
+    from railvib_ros.chain import hybrid
     from railvib_ros.config import builtin_path, load_scenario
 
     doc = yaml.safe_load(Path(builtin_path("soft_passenger")).read_text())

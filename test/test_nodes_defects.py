@@ -29,7 +29,7 @@ def _ns(t):
 
 
 def test_wheel_flat_pass_by_streams_its_impacts(ros_env):
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     from railvib_ros.config import builtin_path, load_scenario
     from railvib_ros.msg import TrackEvent
     h = _load_graph_helpers()

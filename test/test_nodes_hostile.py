@@ -84,7 +84,7 @@ def test_stop_at_any_moment_of_the_start_up_is_clean(ros_env, sig, target):
 
 def _offline_levels(pass_by):
     """Offline band levels (n_bands, n_rec) of a pass-by: its PassBy.config_yaml, same seed."""
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     scn = T.load_scenario_from_text(pass_by.config_yaml)
     chain = hybrid.Chain(scn)
     return chain.band_levels(chain.force_record(pass_by.excitation)).levels
@@ -321,7 +321,7 @@ def test_no_message_before_its_stamp_at_factor_1_and_analysis_stamps_on_the_grid
     record runs on past the forces: the whole response). The analysis-stream stamps are
     integer nanoseconds on the sample grid: start - lead + k · block, exactly.
     """
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     lis = T.Listener(T._topics("pass_by", "geophones/analysis", "octave_bands", "metrics"))
     try:
         g = T.Graph(ros_env, "--passes", "1", "--real-time-factor", "1")

@@ -5,7 +5,7 @@ import pytest
 
 from railvib_ros.octave import (V_REF, band_levels, band_mean_squares, record_band_levels,
                                 third_octave_bands)
-from railvib_ros.coupling import record_psd
+from railvib_ros.chain.coupling import record_psd
 
 # IEC 61260-1:2014 Table E.1, nominal mid-band frequencies from 1 Hz to 250 Hz.
 IEC_NOMINAL_1_250 = [1, 1.25, 1.6, 2, 2.5, 3.15, 4, 5, 6.3, 8, 10, 12.5, 16, 20, 25, 31.5,

@@ -23,7 +23,7 @@ SCRIPTS = {
     'railvib_echo': 'railvib_ros.nodes.echo:main',
     'railvib_record': 'railvib_ros.nodes.record:main',
     'railvib_predict': 'railvib_ros.cli:main',
-    'railvib_study': 'railvib_ros.study:main',
+    'railvib_study': 'railvib_ros.chain.study:main',
     'railvib_foxglove': 'railvib_ros.nodes.foxglove:main',
     'railvib_campaign': 'railvib_ros.campaign_cli:main',
     'railvib_site': 'railvib_ros.site:main',  # issue 10

@@ -112,7 +112,8 @@ def test_impact_rows_are_the_flat_trains_predicted_events_shifted(demo):
     apart, 2πR/v (R the coach's 0.46 m wheel radius: the passenger preset's), and the impacts
     lie inside their train's row.
     """
-    from railvib_ros import hybrid, traffic
+    from railvib_ros import traffic
+    from railvib_ros.chain import hybrid
     scn = load_scenario(CONFIG / "site_demo.yaml")
     flat = [t for t in traffic.trains(scn, DURATION) if t.flat_length > 0]
     assert len(flat) == 1

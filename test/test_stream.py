@@ -194,7 +194,7 @@ def test_summary_gives_the_reason_of_an_incomplete_pass_by():
 def test_sparse_block_convolver_equals_offline_convolution():
     # forces that move along the sleepers like a train (zero elsewhere), fed in blocks of
     # irregular size, against coupling.convolve of the whole record: only rounding differs
-    from railvib_ros.coupling import BlockConvolver, convolve
+    from railvib_ros.chain.coupling import BlockConvolver, convolve
     rng = np.random.default_rng(3)
     n_t, n_s, n_rec, n_taps = 700, 40, 3, 150
     forces = np.zeros((n_t, n_s))
@@ -315,7 +315,7 @@ def test_windowed_blocks_through_a_twin_convolver_give_the_padded_analysis_recor
     # re-blocked to the analysis record (lead 0: the raw output), zero input after the
     # last block until the record is full = convolve() of the windowed forces padded by
     # the lead before and to n_fft after (test_hybrid's construction, PSD = S_vv)
-    from railvib_ros.coupling import convolve, window
+    from railvib_ros.chain.coupling import convolve, window
     rng = np.random.default_rng(3)
     n_t, n_s, n_rec, n_taps, lead, bl = 530, 6, 3, 80, 20, 64
     forces = rng.standard_normal((n_t, n_s))

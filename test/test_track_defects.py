@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from railvib_ros.decimation import decimate
+from railvib_ros.chain.decimation import decimate
 from railvib_ros.track.defects import RailDip, RailJoint, VoidedSleeper, WheelFlat
 from railvib_ros.track.model import TrackParams, VehicleParams, simulate
 

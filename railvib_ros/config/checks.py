@@ -145,7 +145,7 @@ def _cross_check(v):
     _check_defects(v)
     _cross_check_site(v)
     _cross_check_trigger(v)
-    from railvib_ros.das import check_das
+    from railvib_ros.chain.das import check_das
     check_das(v)
 
 

@@ -1,6 +1,6 @@
 """Files of a prediction: bands.csv, velocity NPZ, PNG plots and the configuration copy.
 
-All file writing of the offline chain lives here; :mod:`railvib_ros.hybrid` returns
+All file writing of the offline chain lives here; :mod:`railvib_ros.chain.hybrid` returns
 arrays only. Every file carries the averaging time of the band levels, the configuration
 digest and the package version (written after the computation succeeded).
 """

@@ -40,7 +40,8 @@ class SiteTraffic:
 
     def __init__(self, node, scenario, stop, publishers):
         """Build the traffic and the shared support; wait for the site clock."""
-        from railvib_ros import hybrid, traffic
+        from railvib_ros import traffic
+        from railvib_ros.chain import hybrid
         self.node, self.scenario, self.stop = node, scenario, stop
         self.pub_pass, self.pub_forces, self.pub_events = publishers
         v = scenario.values

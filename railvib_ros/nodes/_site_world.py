@@ -8,7 +8,7 @@ receiver and component, z up) published on ``geophones/velocity`` in blocks of
 
 The trains' responses are computed ahead of the clock, inside this node (a worker process,
 ``LOOKAHEAD`` s ahead): the hysteretic ground's response keeps an acausal part
-(:data:`railvib_ros.hybrid.IMPULSE_LEAD_SECONDS`), so the velocity at t needs the forces
+(:data:`railvib_ros.chain.hybrid.IMPULSE_LEAD_SECONDS`), so the velocity at t needs the forces
 up to t + 0.25 s, and no topic may deliver a block before its time — vehicle_track streams
 the same trains' forces on ``sleeper_forces`` when they act, for observers and recorders.
 Both world nodes take the trains from the same ``traffic.*`` (deterministic: seeds per
@@ -28,7 +28,7 @@ the last block has ``last = true`` and the node ends.
 GeophoneArray of this stream: ``pass_by_id`` 0, ``sequence`` the block number from site
 time 0 (block k starts at model sample k·block_length), ``window`` "", ``complete`` true.
 
-With ``das.enabled: true`` the fibre too (:class:`railvib_ros.das.SiteDas`, the samples of
+With ``das.enabled: true`` the fibre too (:class:`railvib_ros.chain.das.SiteDas`, the samples of
 ``railvib_site``'s das.h5): each train's strain rate computed in the worker with its
 velocity, summed on the site's timeline with the interrogator noise, and published on
 ``das/strain_rate`` after each velocity block (the output samples up to that block's last
@@ -118,7 +118,7 @@ class SiteGround:
     def _start_das(self, node):
         """Make the fibre (checked before any work), its timeline and publishers."""
         from sensor_msgs.msg import Image
-        from railvib_ros import das
+        from railvib_ros.chain import das
         from railvib_ros.msg import DasStrainRate
         self.das = das.SiteDas(self.world, record=False)
         m = self.das.model

@@ -13,8 +13,8 @@ pass-by arrived on a stream not yet finished, or no block came for ``_STALE`` s)
   stream's order x, y, z), the one-third octave band levels of the analysis record with no further
   window (:func:`railvib_ros.octave.record_band_levels`, rectangular; averaging time of
   ``analysis.averaging``, the passage time by default; record time = the analysis record,
-  :func:`railvib_ros.hybrid.spectral_length` samples): equal to the offline spectral path
-  :meth:`railvib_ros.hybrid.Chain.band_levels` (forces → S_vv → bands) of the same forces.
+  :func:`railvib_ros.chain.hybrid.spectral_length` samples): equal to the offline spectral path
+  :meth:`railvib_ros.chain.hybrid.Chain.band_levels` (forces → S_vv → bands) of the same forces.
   ``window``/``window_flat_fraction`` state the window on the forces. With
   ``analysis.running_interval`` = N > 0 also interim levels (``running = true``) of the
   analysis record so far every N s of it (averaging time = record time = the time so far);
@@ -102,7 +102,7 @@ class Analyser(Node):
             self.sensors = SensorsInput(self)
             return
         # imported here (~0.8 s: scipy.signal), where a stop signal is a clean stop
-        from railvib_ros import hybrid
+        from railvib_ros.chain import hybrid
         self._hybrid = hybrid
         a = self.scenario.analysis
         self.bands = octave.third_octave_bands(a.band_min, a.band_max)
@@ -333,7 +333,7 @@ class Analyser(Node):
 
         Its periodogram is the offline S_vv; the band energy over the averaging time with
         the record time of the record (:func:`railvib_ros.octave.record_band_levels`,
-        rectangular): the levels of :meth:`railvib_ros.hybrid.Chain.band_levels`.
+        rectangular): the levels of :meth:`railvib_ros.chain.hybrid.Chain.band_levels`.
         """
         asm = cur["a"]
         ainfo, info = asm.info, cur["v"].info

@@ -21,19 +21,19 @@ PassBy.window): the response to the forces multiplied by the pass-by's analysis 
 second convolver of the same responses, continued with zero force after the last block
 until the whole response is out. That record (:func:`railvib_ros.stream.analysis_info`)
 starts ``lead`` samples before the first force sample and is
-:func:`railvib_ros.hybrid.spectral_length` samples long: the one whose periodogram is the
-offline S_vv of :meth:`railvib_ros.hybrid.Chain.band_levels`. Its blocks have the pass-by's
+:func:`railvib_ros.chain.hybrid.spectral_length` samples long: the one whose periodogram is the
+offline S_vv of :meth:`railvib_ros.chain.hybrid.Chain.band_levels`. Its blocks have the pass-by's
 block length, numbered from 0, stamped at their own start (``start - lead`` for block 0);
 block k needs only force blocks 0 … k, so it has no lead latency. The blocks of lost force
 blocks (k < n_blocks) are not published, in either stream.
 
 The velocity is the causal, streaming FFT convolution of the forces with the impulse
 responses of the layered-ground transfer mobilities (those of the offline chain,
-:meth:`railvib_ros.hybrid.Chain.impulse_responses`), block by block with
+:meth:`railvib_ros.chain.hybrid.Chain.impulse_responses`), block by block with
 :class:`railvib_ros.stream.SparseBlockConvolver`: equal to the offline
-:func:`railvib_ros.coupling.convolve` of the whole record. Receivers on a line parallel
+:func:`railvib_ros.chain.coupling.convolve` of the whole record. Receivers on a line parallel
 to the uniform straight track (a geophone array) take the line fast path instead
-(:class:`railvib_ros.line_array.LineBlockConvolver`: a convolution in time and x, O(N log N)
+(:class:`railvib_ros.chain.line_array.LineBlockConvolver`: a convolution in time and x, O(N log N)
 in receivers; the same result, test_line_array). The mobility table and the
 impulse responses are computed (or read from the on-disk cache, ``io/cache.py``) at
 start-up, before the node subscribes to ``sleeper_forces``, so no block arrives before it
@@ -43,7 +43,7 @@ is ready; it subscribes only once the analyser of its namespace listens to
 the void.
 
 The responses keep the acausal part of the hysteretic ground response, ``lead`` =
-:data:`railvib_ros.hybrid.IMPULSE_LEAD_SECONDS` before t = 0 (so does the offline chain):
+:data:`railvib_ros.chain.hybrid.IMPULSE_LEAD_SECONDS` before t = 0 (so does the offline chain):
 the velocity at time t needs the forces up to t + lead. The node re-blocks its output
 (:class:`railvib_ros.stream.LeadAligner`) so that velocity block k covers exactly the
 samples of force block k, and after the last force block it flushes the remaining
@@ -53,7 +53,7 @@ t + lead are in (latency: the lead plus a block); the flushed response after the
 force block and the analysis stream are held until the clock reaches their last samples
 (:class:`~railvib_ros.nodes._ros.StampGate`): no block is published before it happened.
 
-With ``das.enabled: true`` it also streams the DAS fibre (:mod:`railvib_ros.das`,
+With ``das.enabled: true`` it also streams the DAS fibre (:mod:`railvib_ros.chain.das`,
 docs/das.md): ``das/strain_rate`` (railvib_ros/DasStrainRate, reliable, depth 1000), per
 force block the strain-rate samples it completes (the convolution's lead, and the
 decimation filter's half length, later), the channels' positions in every block, numbered
@@ -93,7 +93,7 @@ _HOLD = 10.0           # s a block may wait for its PassBy (beyond a 3 s DDS hea
 class _Geometry:
     """The parts of a force record that determine the impulse responses.
 
-    Stands in for a :class:`railvib_ros.hybrid.ForceRecord` (``forces`` only has the shape
+    Stands in for a :class:`railvib_ros.chain.hybrid.ForceRecord` (``forces`` only has the shape
     of a record, it is never read).
     """
 
@@ -107,14 +107,14 @@ class _Geometry:
 class _GroundModel:
     """Mobility table and impulse responses of the scenario, as the offline chain has them.
 
-    :class:`railvib_ros.hybrid.Chain` builds the table (from the disk cache when present)
+    :class:`railvib_ros.chain.hybrid.Chain` builds the table (from the disk cache when present)
     and the impulse responses, so the streamed velocity is the offline one. The responses
     for the uniform straight track the scenario describes are computed at start-up; another
     sleeper layout in the stream gets its own (logged) when its first block arrives.
     """
 
     def __init__(self, scenario):
-        from railvib_ros.hybrid import Chain
+        from railvib_ros.chain.hybrid import Chain
         self.chain = Chain(scenario)
         self.table_from_cache = bool(getattr(self.chain.table, "from_cache", False))
         self._h = {}
@@ -153,7 +153,7 @@ class _GroundModel:
     def _cached_responses(self, geo):
         # keyed by every input of Chain.impulse_responses and the code that computes it
         import inspect
-        from railvib_ros import coupling, hybrid
+        from railvib_ros.chain import coupling, hybrid
         from railvib_ros.ground import layered as ground
         from railvib_ros.io import cache
         scn = self.chain.scenario
@@ -177,7 +177,7 @@ class _GroundModel:
         """Return a block convolver in zero state for a pass-by.
 
         :class:`railvib_ros.stream.SparseBlockConvolver` (the result of
-        :class:`railvib_ros.coupling.BlockConvolver`, skipping the sleepers without force);
+        :class:`railvib_ros.chain.coupling.BlockConvolver`, skipping the sleepers without force);
         one per layout is kept and reset, so the responses are transformed once.
         """
         fast = self._line_convolver(sleeper_x, load_offsets, fs, block_length)
@@ -196,13 +196,13 @@ class _GroundModel:
         """Return the line fast path's convolver, or None where it does not apply.
 
         Receivers on a line parallel to the track (uniform spacing, one y, z = 0) over the
-        uniform straight track (:mod:`railvib_ros.line_array`): O(N log N) in receivers
+        uniform straight track (:mod:`railvib_ros.chain.line_array`): O(N log N) in receivers
         instead of receivers × sleepers, where it costs less than the direct sum over the
-        loaded sleepers (:func:`~railvib_ros.line_array.cheaper_than_direct`) or the direct
+        loaded sleepers (:func:`~railvib_ros.chain.line_array.cheaper_than_direct`) or the direct
         responses would take more than :data:`_DIRECT_BYTES` (``always``: regardless); one
         per layout, kept like the direct one.
         """
-        from railvib_ros import line_array
+        from railvib_ros.chain import line_array
         scn = self.chain.scenario
         if np.any(np.asarray(scn.receivers.z, dtype=float) != 0.0):
             return None
@@ -220,7 +220,7 @@ class _GroundModel:
             # the direct responses' transforms: 16 B × frequencies × sleepers × channels
             # (100 geophones: 1 GB, and as much again for h), the line kernel's ~1/30 of it
             from scipy.fft import next_fast_len
-            from railvib_ros.hybrid import IMPULSE_SECONDS
+            from railvib_ros.chain.hybrid import IMPULSE_SECONDS
             n_taps = int(round(IMPULSE_SECONDS * fs))
             n_fft = next_fast_len(int(block_length) + n_taps - 1, real=True)
             direct_bytes = 16.0 * (n_fft // 2 + 1) * np.size(sleeper_x) * line.n * n_c
@@ -308,7 +308,7 @@ class GroundPropagation(Node):
 
     def _start_das(self):
         """Make the fibre's model (das.enabled), its kernel for the layout, its publishers."""
-        from railvib_ros import das
+        from railvib_ros.chain import das
         from railvib_ros.msg import DasStrainRate
         from sensor_msgs.msg import Image
         t0 = time.monotonic()
@@ -473,7 +473,7 @@ class GroundPropagation(Node):
                 intake.drop("dropped_layout", f"pass-by {pid}: {exc}")
                 intake.skipping = pid
                 return
-            from railvib_ros.hybrid import spectral_length
+            from railvib_ros.chain.hybrid import spectral_length
             lead = self.model.lead(info.sample_rate)
             ainfo = stream.analysis_info(info, spectral_length(info.n_samples,
                                                                info.sample_rate), lead)
@@ -489,7 +489,7 @@ class GroundPropagation(Node):
                 "aaligner": stream.LeadAligner(0, ainfo.n_samples, info.block_length, n_rec)}
             self.counters.inc("pass_bys")
             if self.das is not None:
-                from railvib_ros import das
+                from railvib_ros.chain import das
                 try:
                     cur["das"] = das.DasStream(self.das, read(msg.sleeper_x),
                                                read(msg.load_offsets), info.block_length)

@@ -14,7 +14,7 @@ Publishes
   pass-by, header stamp = simulated time of the first sample;
   ``/clock`` (rosgraph_msgs/Clock) if ``stream.publish_clock``;
   ``events`` (railvib_ros/TrackEvent, reliable, transient local, depth 1000): one per defect
-  impact of the pass-by (the ground truth of :attr:`railvib_ros.hybrid.ForceRecord.events`,
+  impact of the pass-by (the ground truth of :attr:`railvib_ros.chain.hybrid.ForceRecord.events`,
   stamped with the simulated time of the impact), all published with the PassBy (whose
   ``defects`` lists the defects), before the first block: they are known once the
   vehicle/track model has run, which it does in the worker like any pass-by, so a defect
@@ -30,7 +30,7 @@ Timing: the simulated clock starts at the wall-clock time of start-up (or at
 roll-over) and runs at ``stream.real_time_factor`` (1.0 from the wall clock: the stamps are
 wall-clock times, as from a live installation). A block is published when the simulated
 time reaches its last sample, never before (the ground response keeps an acausal part of
-:data:`railvib_ros.hybrid.IMPULSE_LEAD_SECONDS`, 0.25 s, so ground_propagation's velocity
+:data:`railvib_ros.chain.hybrid.IMPULSE_LEAD_SECONDS`, 0.25 s, so ground_propagation's velocity
 of time t goes out once the forces up to t + 0.25 s are in). Pass-bys follow
 each other after ``stream.pass_interval`` s of simulated time (or later, if computing the
 next one took longer). With real-time factor 0 the stream runs as
@@ -195,7 +195,7 @@ class VehicleTrack(Node):
 
         Returns the worker; its result is (i, seed, scenario, ForceRecord, compute time s).
         """
-        from railvib_ros.hybrid import force_record
+        from railvib_ros.chain.hybrid import force_record
         seed = stream.pass_seed(self.scenario.unevenness_seed, i)
         scn = self.scenario.with_overrides({"unevenness.seed": seed})
 

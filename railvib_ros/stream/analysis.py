@@ -10,14 +10,14 @@ class BlockWindow:
     """A record's analysis window applied block by block at the blocks' sample offsets.
 
     ``apply(block, start)`` returns ``block * w[start:start + n]`` (per channel), with
-    ``w`` = :func:`railvib_ros.coupling.window` (``name``, ``n_samples``,
+    ``w`` = :func:`railvib_ros.chain.coupling.window` (``name``, ``n_samples``,
     ``flat_fraction``): the blocks of a record windowed one by one equal the windowed
     record.
     """
 
     def __init__(self, name, n_samples, flat_fraction=0.0):
         """Build the window of a record of ``n_samples``."""
-        from railvib_ros.coupling import window
+        from railvib_ros.chain.coupling import window
         self.name = str(name)
         self.flat_fraction = float(flat_fraction) if self.name == "tukey" else 0.0
         self.w = window(self.name, int(n_samples), float(flat_fraction))
@@ -36,7 +36,7 @@ def analysis_info(info, n_samples, lead):
     """Return the :class:`PassByInfo` of the analysis stream of pass-by ``info``.
 
     The whole response to the windowed forces, ``n_samples`` long (the spectral DFT
-    length, :func:`railvib_ros.hybrid.spectral_length`), starting ``lead`` samples before
+    length, :func:`railvib_ros.chain.hybrid.spectral_length`), starting ``lead`` samples before
     the first force sample; same id, block length, sample rate and window.
     """
     import dataclasses

@@ -8,8 +8,8 @@ from railvib_ros.stream.blocks import block_size, n_blocks
 class SparseBlockConvolver:
     """Causal block convolution v[n] = Σ_i Σ_m h[m, i] F_i[n − m] for sparse force blocks.
 
-    Same result as :class:`railvib_ros.coupling.BlockConvolver` (and so as
-    :func:`railvib_ros.coupling.convolve` of the whole record), made fast enough for the
+    Same result as :class:`railvib_ros.chain.coupling.BlockConvolver` (and so as
+    :func:`railvib_ros.chain.coupling.convolve` of the whole record), made fast enough for the
     live stream: the responses are transformed once for one FFT size (blocks of up to
     ``block_length`` samples), stored per sleeper, and a block only touches the sleepers
     whose force in it is not all zero. On the unwrapped track only the ``n_bays`` sleepers
@@ -18,7 +18,7 @@ class SparseBlockConvolver:
     Parameters
     ----------
     h : (n_taps, n_s, n_rec) m/(s·N) per sample
-        From :func:`railvib_ros.coupling.impulse_responses`.
+        From :func:`railvib_ros.chain.coupling.impulse_responses`.
     block_length : int
         Largest block that :meth:`process` will be given, samples.
     """
@@ -120,11 +120,11 @@ class LeadAligner:
     """Re-blocks a streamed convolution output that runs ``lead`` samples late.
 
     Impulse responses stored with ``lead`` samples before t = 0 (the acausal part of a
-    hysteretically damped response, :func:`railvib_ros.coupling.impulse_responses`) make a
+    hysteretically damped response, :func:`railvib_ros.chain.coupling.impulse_responses`) make a
     causal block convolver emit sample n of the velocity only with input sample
     n + ``lead``. Pushing the convolver output here drops the first ``lead`` samples and
     hands back the velocity in the blocks of the input (same numbering, same sizes), so
-    the stream equals :func:`railvib_ros.coupling.convolve` with that ``lead``. After the
+    the stream equals :func:`railvib_ros.chain.coupling.convolve` with that ``lead``. After the
     last input block, feed ``remaining`` zero samples through the convolver to get the
     rest.
 

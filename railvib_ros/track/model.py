@@ -110,7 +110,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from railvib_ros import decimation
+from railvib_ros.chain import decimation
 from railvib_ros.track import _kernels
 from railvib_ros.track import defects as _defects
 from railvib_ros.util.checks import check_range
@@ -383,7 +383,7 @@ class TrackResult:
     sleeper_forces : (n_t, n_bays) N
         Force on the ground under each circular-track sleeper, ``keq u + ceq du/dt``,
         compression > 0. With ``contact_fs > fs``: computed at ``contact_fs`` and decimated
-        to ``fs`` by :func:`railvib_ros.decimation.decimate` (anti-alias FIR).
+        to ``fs`` by :func:`railvib_ros.chain.decimation.decimate` (anti-alias FIR).
     contact_forces : (n_c, n_axles) N
         Wheel/rail contact force of each wheelset, compression > 0, at ``contact_fs``
         (``n_c = n_t`` when ``contact_fs == fs``).
@@ -740,7 +740,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         integer multiple ``q`` of ``fs``; default ``fs``. The internal step divides
         ``1 / contact_fs``. The track runs in chunks; the sleeper forces are formed at
         ``contact_fs`` and decimated to ``fs`` with the anti-alias FIR of
-        :mod:`railvib_ros.decimation` (pass-band 0.4 fs, >= 80 dB from fs/2).
+        :mod:`railvib_ros.chain.decimation` (pass-band 0.4 fs, >= 80 dB from fs/2).
 
         Why two rates: an impact (a flat, a joint) needs the contact resolved at 20 kHz
         (its peak converges to < 2 % there), while the ground model and the stream need the

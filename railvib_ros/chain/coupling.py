@@ -20,7 +20,7 @@ Conventions
   length and c_k = 2 except c_0 = 1 (and c_{N/2} = 1 for even N), so Σ_k S(f_k)·Δf
   (Δf = 1/T) is the mean square over the record (Parseval). Band levels (dB re 1e-9 m/s)
   are formed by :func:`railvib_ros.octave.band_levels`.
-* Ground mobilities: the chain (:mod:`railvib_ros.hybrid`) evaluates the ground model at
+* Ground mobilities: the chain (:mod:`railvib_ros.chain.hybrid`) evaluates the ground model at
   the exact load-point distances (:func:`direct_sleeper_mobility`) on the impulse grid and
   reaches the DFT bins through the transform of the impulse responses
   (:func:`transfer_from_impulse`): a *linear* interpolation in frequency with weights

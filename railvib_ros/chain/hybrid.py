@@ -5,7 +5,7 @@ loads ("smooth": quasi-static + sleeper passing), rough track without axle loads
 ("unevenness"), rough track with axle loads ("total"); for each it unwraps the circular
 track forces onto the straight track (§7.1), windows them (Hann for smooth, Tukey 60 % flat
 for unevenness and total, §7.2, from ``analysis.*``), forms S_vv = |Σ_i Y_i F̃_i|²/T at every
-receiver (:mod:`railvib_ros.coupling`) and reduces it to band levels
+receiver (:mod:`railvib_ros.chain.coupling`) and reduces it to band levels
 (:func:`railvib_ros.octave.band_levels`).
 
 Ground response (one for spectrum and time series)
@@ -30,7 +30,7 @@ vehicle (``analysis.averaging: passage``: ``TrackResult.passage_time``, train le
 speed) or by the record length (``record``); every result states it.
 
 Velocity time series: v(t) = Σ_i (h_i ∗ F_i)(t) with the *unwindowed* forces (what a
-geophone records; :func:`railvib_ros.coupling.convolve`), same length as the force record
+geophone records; :func:`railvib_ros.chain.coupling.convolve`), same length as the force record
 (the response after the last force sample is not kept), aligned in time, positive downward
 (the nodes flip to z-up). The energy at the ends of the period of h, where its aliasing
 lands, is reported (``Prediction.impulse_losses``, ~1e-7). Streaming (nodes) with the same
@@ -58,7 +58,7 @@ from typing import Callable, Dict, Mapping, Optional
 import numpy as np
 
 from railvib_ros import __version__
-from railvib_ros import coupling
+from railvib_ros.chain import coupling
 from railvib_ros.util import parallel as _parallel
 from railvib_ros.octave import BandLevels, band_levels, third_octave_bands
 
@@ -406,15 +406,15 @@ class Chain:
     def line_impulse(self, fs, sleeper_x, load_offsets, line, components=("z",)):
         """Return ``(h_K, geometry)`` of the line fast path, or None if the line does not fit.
 
-        :mod:`railvib_ros.line_array`: the kernel of every lag of ``line`` (a
-        :class:`~railvib_ros.line_array.Line` parallel to the track) against the uniform
+        :mod:`railvib_ros.chain.line_array`: the kernel of every lag of ``line`` (a
+        :class:`~railvib_ros.chain.line_array.Line` parallel to the track) against the uniform
         ``sleeper_x``, the exact-distance ground mobility on the impulse grid (cached on disk,
         keyed by the ground, the grid and the geometry), made impulse responses as
         :meth:`impulse_responses` makes them (same taper and lead): h_K (n_taps, n_lags,
-        n_c) for :class:`~railvib_ros.line_array.LineConvolver`. Components in the core's
+        n_c) for :class:`~railvib_ros.chain.line_array.LineConvolver`. Components in the core's
         frame (z downward positive; x, y the radial response's projections).
         """
-        from railvib_ros import line_array
+        from railvib_ros.chain import line_array
         from railvib_ros.io import cache
         geo = line_array.line_geometry(line, sleeper_x)
         if geo is None:
@@ -503,7 +503,7 @@ class Chain:
         fs/n_taps (0.25 Hz at 1 kHz), h[m] the response at (m − lead)/fs with lead =
         :meth:`impulse_lead` (IMPULSE_LEAD_SECONDS); Y tapered (cos²) to zero over
         :meth:`taper`. ``losses``: energy at the ends of the period, see
-        :func:`railvib_ros.coupling.impulse_from_mobility`. Only ``rec.fs``,
+        :func:`railvib_ros.chain.coupling.impulse_from_mobility`. Only ``rec.fs``,
         ``rec.sleeper_x`` and ``rec.load_offsets`` are used.
         """
         self._mobilities(rec, False, True)

@@ -18,12 +18,12 @@ be a whole number m of channel spacings, so the gauge ends are one grid of n_ch 
 the channel spacing apart. v is the horizontal ground velocity: the sleeper forces are
 vertical, and the ground model gives the horizontal response to a vertical load (its
 radial component, :meth:`railvib_ros.ground.layered.LayeredGround.mobility` "r"), projected on x
-and y (:func:`railvib_ros.coupling.direct_sleeper_mobility`); the vertical component does
+and y (:func:`railvib_ros.chain.coupling.direct_sleeper_mobility`); the vertical component does
 not enter an axial strain.
 
 A straight fibre parallel to the track (one y, increasing x) with the channel spacing in a
 small-integer ratio to the sleeper spacing takes the line fast path
-(:mod:`railvib_ros.line_array`: O(N log N) in channels; its kernel products in single
+(:mod:`railvib_ros.chain.line_array`: O(N log N) in channels; its kernel products in single
 precision, within ~1e-7 of the peak, as the float32 output is); any other fibre the direct sum
 (memory n_taps × n_sleepers × n_taps-points: a few hundred channels). The interrogator's
 noise is white strain-rate noise of density ``das.noise_floor`` (1/s/√Hz, one-sided),
@@ -109,8 +109,8 @@ class Fibre:
 
     @property
     def line(self):
-        """The taps as a :class:`railvib_ros.line_array.Line` if the fibre is straight along +x."""
-        from railvib_ros import line_array
+        """The taps as a :class:`~railvib_ros.chain.line_array.Line` if straight along +x."""
+        from railvib_ros.chain import line_array
         if np.ptp(self.y) == 0.0 and np.all(np.diff(self.x) > 0):
             return line_array.Line(self.x[0], self.spacing, self.tap_s.size, self.y[0])
         return None
@@ -129,18 +129,18 @@ class Fibre:
 
 
 def _n_taps(v):
-    from railvib_ros.hybrid import IMPULSE_SECONDS
+    from railvib_ros.chain.hybrid import IMPULSE_SECONDS
     return int(round(IMPULSE_SECONDS * v["simulation.sample_rate"]))
 
 
 def memory_bytes(fibre, sleeper_x, fs, table_max_frequency):
     """Return (bytes, path) of the DAS response computation for these sleepers.
 
-    Fast path: the kernel transforms (:func:`railvib_ros.line_array.kernel_bytes`) and its
+    Fast path: the kernel transforms (:func:`railvib_ros.chain.line_array.kernel_bytes`) and its
     mobilities; direct: the impulse responses and mobilities of x and y at every tap.
     """
-    from railvib_ros import line_array
-    from railvib_ros.hybrid import IMPULSE_SECONDS
+    from railvib_ros.chain import line_array
+    from railvib_ros.chain.hybrid import IMPULSE_SECONDS
     n_taps = int(round(IMPULSE_SECONDS * fs))
     n_fe = int(table_max_frequency * n_taps / fs)
     line = fibre.line
@@ -211,7 +211,7 @@ class DasModel:
 
     Parameters
     ----------
-    chain : railvib_ros.hybrid.Chain
+    chain : railvib_ros.chain.hybrid.Chain
         The scenario's chain (ground, taper, lead).
     """
 
@@ -244,12 +244,12 @@ class DasModel:
         """Return ``(path, h, geometry)`` of the fibre's taps for a sleeper layout (kept: 2).
 
         ``"line"``: the fast path's kernel h (n_taps, n_lags, 1), x only (the fibre runs
-        along x), and its :class:`~railvib_ros.line_array.LineGeometry`; ``"direct"``: h
+        along x), and its :class:`~railvib_ros.chain.line_array.LineGeometry`; ``"direct"``: h
         (n_taps, n_s, 2·n_pts), columns x of every tap then y of every tap, geometry None.
         Checks the reach for this layout first (ConfigError).
         """
         import time
-        from railvib_ros import coupling
+        from railvib_ros.chain import coupling
         key = (np.round(np.asarray(sleeper_x, dtype=float), 9).tobytes(),
                np.asarray(load_offsets, dtype=float).tobytes())
         if key in self._kernels:
@@ -263,7 +263,7 @@ class DasModel:
         if got is not None:
             out = ("line", got[0], got[1])
         else:
-            from railvib_ros.hybrid import IMPULSE_SECONDS
+            from railvib_ros.chain.hybrid import IMPULSE_SECONDS
             fs = self.fs_model
             n_taps = int(round(IMPULSE_SECONDS * fs))
             f = coupling.impulse_grid(fs, n_taps)
@@ -308,7 +308,7 @@ class DasModel:
 
     def _responses(self, sleeper_x, load_offsets):
         """Return a function forces (n_t, n_s) → ε̇ (n_t, n_ch) 1/s, noise-free."""
-        from railvib_ros import coupling, line_array
+        from railvib_ros.chain import coupling, line_array
         path, h, geo = self.kernels(sleeper_x, load_offsets)
         if self._respond is not None and self._respond[0] is h:
             return self._respond[1]                  # the kernel's transform, once
@@ -389,7 +389,8 @@ class DasStream:
 
     def __init__(self, model, sleeper_x, load_offsets, block_length):
         """Make the block convolver of the layout (the fast path where it applies)."""
-        from railvib_ros import line_array, stream
+        from railvib_ros import stream
+        from railvib_ros.chain import line_array
         self.model = m = model
         self.path, h, geo = m.kernels(sleeper_x, load_offsets)
         kept = m._block_conv
@@ -533,7 +534,7 @@ def predict_das(scenario, chain=None):
     strain rate at ``das.sample_rate`` with the interrogator noise, time 0 at
     ``site.start_time``.
     """
-    from railvib_ros import hybrid
+    from railvib_ros.chain import hybrid
     scn = hybrid.load(scenario)
     chain = chain or hybrid.Chain(scn)
     rec = chain.force_record(scn.stream.excitation)
@@ -591,7 +592,8 @@ class SiteDas:
         ``IMPULSE_SECONDS``: the whole tail) through the fibre's kernel, decimated at the
         absolute sample phase of its start on the site's timeline; no noise.
         """
-        from railvib_ros import hybrid, site
+        from railvib_ros import site
+        from railvib_ros.chain import hybrid
         w, m = self.world, self.model
         tr = w.trains[k]
         tapered, rec, _ = site.train_forces(w.scenario, tr, w.shared)

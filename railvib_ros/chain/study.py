@@ -81,7 +81,7 @@ def _scenario(case):
 
 def _build_table(case):
     """Build (or read from the cache) the ground table of a case; return its time, s."""
-    from railvib_ros.hybrid import Chain
+    from railvib_ros.chain.hybrid import Chain
     t0 = time.perf_counter()
     Chain(_scenario(case)).table
     return time.perf_counter() - t0
@@ -89,7 +89,7 @@ def _build_table(case):
 
 def run_case(case):
     """Run one Table 4 case: returns a dict with the differences (4,) dB and metadata."""
-    from railvib_ros.hybrid import predict, sleeper_passing_difference
+    from railvib_ros.chain.hybrid import predict, sleeper_passing_difference
     t0 = time.perf_counter()
     scn = _scenario(case)
     pred = predict(scn, excitations=["smooth", "total"], velocity=False)
@@ -243,7 +243,7 @@ def _fig(fig_dir, name, curves, title, xlabel, ylabel, **kw):
 
 
 def _bands_of(x, fs, bands, t_avg, window="tukey", flat=0.6):
-    from railvib_ros.coupling import record_psd
+    from railvib_ros.chain.coupling import record_psd
     from railvib_ros.octave import band_mean_squares
     f, s = record_psd(x, fs, window, flat)
     return band_mean_squares(f, s, bands, t_avg, x.shape[0] / fs)
@@ -342,7 +342,7 @@ def _v_track(fig_dir, lines, chain):
     fs = scn.sample_rate
     fc = res.contact_forces[last, 0] - np.mean(res.contact_forces[last, 0])
     f_sp = scn.speed / tr.mean_spacing
-    fr, sf = __import__("railvib_ros.coupling", fromlist=["x"]).record_psd(fc, fs, "hann")
+    fr, sf = __import__("railvib_ros.chain.coupling", fromlist=["x"]).record_psd(fc, fs, "hann")
     k = (fr > 20) & (fr < 80)
     f_peak = fr[k][np.argmax(sf[k])]
     lines += [
@@ -354,7 +354,7 @@ def _v_track(fig_dir, lines, chain):
     un = simulate(tr, veh, speed=scn.speed, laps=scn.laps, unevenness=scn.unevenness(),
                   static_loads=False, fs=fs)
     fcu, rough = un.contact_forces[:, 0], un.roughness[:, 0]
-    from railvib_ros import coupling as cp
+    from railvib_ros.chain import coupling as cp
     fr, sfc = cp.record_psd(fcu, fs, "tukey", 0.6)
     _, srr = cp.record_psd(rough, fs, "tukey", 0.6)
     w = 2 * np.pi * np.maximum(fr, 1e-6)
@@ -427,7 +427,7 @@ def _v_ground_bands(fig_dir, lines, preds):
 
 def _direct_transfer(chain, rec, f, ground=None):
     """Effective sleeper mobilities with the ground model at every bin f and exact distance."""
-    from railvib_ros import coupling as cp
+    from railvib_ros.chain import coupling as cp
     g = chain.ground if ground is None else ground
     d = chain.scenario.ground.load_diameter
     y = np.zeros((f.size, len(chain.scenario.receivers), rec.sleeper_x.size), dtype=complex)
@@ -441,7 +441,7 @@ def _v_coupling(fig_dir, lines, chain, quick=False):
     """Spectral path against direct evaluation, time series against S_vv, windows."""
     import dataclasses
 
-    from railvib_ros import coupling as cp
+    from railvib_ros.chain import coupling as cp
     from railvib_ros.octave import band_levels, third_octave_bands
     lines += [
         "## 5. Coupling checks (soft ground, 25 m/s)",
@@ -622,7 +622,7 @@ def _run_bench(name, argv):
     import contextlib
     import importlib.util
     import io
-    path = Path(__file__).resolve().parents[1] / "bench" / f"{name}.py"
+    path = Path(__file__).resolve().parents[2] / "bench" / f"{name}.py"
     if not path.exists():
         return None, f"(bench/{name}.py not found: run from the source tree)"
     spec = importlib.util.spec_from_file_location(name, path)
@@ -654,7 +654,7 @@ def _v_speed(lines, quick):
 def validation_report(fig_dir, doc_dir, quick=False, workers=2, progress=None):
     """Compute the checks, draw the figures and return docs/validation.md text."""
     from railvib_ros import __version__
-    from railvib_ros.hybrid import Chain, predict
+    from railvib_ros.chain.hybrid import Chain, predict
     prog = progress or (lambda f, m: None)
     fig_dir = Path(fig_dir)
     fig_dir.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,7 @@
 On the straight track the sleepers are at x_i = s0 + i·d_s, all with the same load points
 (y = ``load_offsets``). For receivers on a line y = y0 at x_j = x0 + j·d_r, the effective
 sleeper mobility from sleeper i to receiver j
-(:func:`railvib_ros.coupling.direct_sleeper_mobility`, any component) depends only on
+(:func:`railvib_ros.chain.coupling.direct_sleeper_mobility`, any component) depends only on
 x_j − x_i. When d_r/d_s = p/q (small integers) both grids lie on the fine grid
 g = d_s/q = d_r/p, x_j − x_i = (x0 − s0) + m·g with the lag m = j·p − i·q, and the
 velocity
@@ -13,9 +13,9 @@ velocity
 is a two-dimensional convolution (time × fine grid) of the forces, placed on every q-th
 node of the fine grid, with one kernel h_K of n_lags = (n_rec − 1)·p + (n_s − 1)·q + 1
 lags: O(N log N) in receivers and sleepers by FFT over x (:class:`LineConvolver`) instead of
-the n_rec × n_s products of :func:`railvib_ros.coupling.convolve`. Nothing is approximated:
+the n_rec × n_s products of :func:`railvib_ros.chain.coupling.convolve`. Nothing is approximated:
 the same mobility function, the same impulse-response construction
-(:func:`railvib_ros.coupling.impulse_from_mobility`), and a circular x-transform of length
+(:func:`railvib_ros.chain.coupling.impulse_from_mobility`), and a circular x-transform of length
 L ≥ n_lags, which holds every lag without wrap-round (test_line_array checks it against
 the direct sum).
 
@@ -30,7 +30,7 @@ from fractions import Fraction
 import numpy as np
 from scipy import fft as sfft
 
-from railvib_ros import coupling
+from railvib_ros.chain import coupling
 
 __all__ = ["Line", "find_line", "uniform_grid", "ratio", "LineGeometry", "line_geometry",
            "kernel_mobility", "LineConvolver", "LineBlockConvolver", "kernel_bytes",
@@ -154,10 +154,10 @@ def line_geometry(line, sleeper_x, max_denominator=MAX_DENOMINATOR):
 def kernel_mobility(mobility, geometry, load_offsets, n_f, component="z"):
     """Return the effective sleeper mobility of every lag, (n_f, 1, n_lags) m/(s·N).
 
-    :func:`railvib_ros.coupling.direct_sleeper_mobility` (same ``mobility`` callable, same
+    :func:`railvib_ros.chain.coupling.direct_sleeper_mobility` (same ``mobility`` callable, same
     component conventions) for one receiver at (x0, y) and pseudo-sleepers at
     ``geometry.kernel_sleeper_x``: the mobility of lag m is that of every sleeper-receiver
-    pair with j·p − i·q = m. Pass it to :func:`railvib_ros.coupling.impulse_from_mobility`
+    pair with j·p − i·q = m. Pass it to :func:`railvib_ros.chain.coupling.impulse_from_mobility`
     for h_K (n_taps, n_lags, 1).
     """
     line = geometry.line
@@ -203,7 +203,7 @@ def cheaper_than_direct(geometry, n_c, n_active, n_taps, block):
 class LineConvolver:
     """v[n, j] = Σ_i Σ_τ h_K[τ, j·p − i·q − m_min] F_i[n + lead − τ] by FFT in time and x.
 
-    Equal to :func:`railvib_ros.coupling.convolve` (``forces``, h, ``lead``) for the h
+    Equal to :func:`railvib_ros.chain.coupling.convolve` (``forces``, h, ``lead``) for the h
     whose column (i, j) is h_K's lag j·p − i·q (to rounding), in O(n_t·L log L) with
     L ≈ n_lags instead of O(n_t·n_s·n_rec): overlap-add in time over blocks of ``block``
     samples (FFT size N ≥ block + n_taps − 1), one x-transform of length L per frequency.
@@ -212,7 +212,7 @@ class LineConvolver:
     ----------
     h : (n_taps, n_lags) or (n_taps, n_lags, n_c) m/(s·N) per sample
         The kernel impulse responses (:func:`kernel_mobility` →
-        :func:`railvib_ros.coupling.impulse_from_mobility`), one per component.
+        :func:`railvib_ros.chain.coupling.impulse_from_mobility`), one per component.
     geometry : LineGeometry
     block : int or None
         Samples per time block (default max(n_taps, 2048)). Memory: the kernel transform,

@@ -1,0 +1,78 @@
+"""The chain: the hybrid model's coupling of the track's forces to the ground's mobilities.
+
+``coupling``: impulse responses of the sleeper-to-receiver mobilities and their convolution
+with the sleeper forces (time domain, blocks, the paper's spectral path); ``hybrid``: the
+offline chain (``Chain``, ``predict``: a scenario to band levels, velocities and
+metrics); ``decimation``: the anti-alias stage; ``line_array``: the fast path for
+receivers on a line parallel to the track (a convolution along x); ``das``: the fibre's
+strain rate (DAS); ``study``: the paper's studies (tables and figures).
+"""
+
+from railvib_ros.util.lazy import exports
+
+__all__, __getattr__, __dir__ = exports(__name__, {
+    "ForceRecord": "hybrid",
+    "Prediction": "hybrid",
+    "Chain": "hybrid",
+    "force_record": "hybrid",
+    "predict": "hybrid",
+    "sleeper_passing_difference": "hybrid",
+    "load": "hybrid",
+    "WINDOWS": "coupling",
+    "window": "coupling",
+    "record_freqs": "coupling",
+    "spectrum": "coupling",
+    "one_sided_psd": "coupling",
+    "record_psd": "coupling",
+    "sleeper_mobility": "coupling",
+    "sleeper_mobilities": "coupling",
+    "spectral_response": "coupling",
+    "taper_weights": "coupling",
+    "impulse_grid": "coupling",
+    "impulse_responses": "coupling",
+    "impulse_from_mobility": "coupling",
+    "direct_sleeper_mobility": "coupling",
+    "transfer_from_impulse": "coupling",
+    "convolve": "coupling",
+    "convolve_blocks": "coupling",
+    "BlockConvolver": "coupling",
+    "COMPONENTS": "coupling",
+    "PASS_FRACTION": "decimation",
+    "STOP_ATTENUATION_DB": "decimation",
+    "anti_alias_filter": "decimation",
+    "decimate": "decimation",
+    "Line": "line_array",
+    "find_line": "line_array",
+    "uniform_grid": "line_array",
+    "ratio": "line_array",
+    "LineGeometry": "line_array",
+    "line_geometry": "line_array",
+    "kernel_mobility": "line_array",
+    "LineConvolver": "line_array",
+    "LineBlockConvolver": "line_array",
+    "kernel_bytes": "line_array",
+    "cheaper_than_direct": "line_array",
+    "MAX_DENOMINATOR": "line_array",
+    "Fibre": "das",
+    "DasModel": "das",
+    "check_das": "das",
+    "NOISE_CHUNK": "das",
+    "das_patch": "das",
+    "write_das": "das",
+    "waterfall_png": "das",
+    "predict_das": "das",
+    "require_dascore": "das",
+    "memory_bytes": "das",
+    "SiteDas": "das",
+    "DasStream": "das",
+    "Waterfall": "das",
+    "CASES": "study",
+    "PAPER_TABLE4": "study",
+    "DISTANCES": "study",
+    "run_case": "study",
+    "table4": "study",
+    "table4_markdown": "study",
+    "track_receptance": "study",
+    "validation_report": "study",
+    "main": "study",
+})
