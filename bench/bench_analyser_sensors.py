@@ -82,7 +82,7 @@ def truth_in_passband(truth, fs, start, end):
 
 
 def _levels(v, fs, bands, t_rec):
-    from railvib_ros import octave
+    from railvib_ros.analysis import octave
     return octave.record_band_levels(v, fs, bands, t_rec, window="rectangular").levels[:, 0]
 
 
@@ -128,7 +128,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="toy size for CI (80 s, 2 trains)")
     ap.add_argument("--duration", type=float, default=600.0, help="site duration, s")
     args = ap.parse_args(argv)
-    from railvib_ros import octave, site
+    from railvib_ros import site
+    from railvib_ros.analysis import octave
     from railvib_ros.config import load_scenario
     from railvib_ros.stream import monitor as mon
     scn = load_scenario(CONFIG, QUICK if args.quick else None)

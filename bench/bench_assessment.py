@@ -2,10 +2,11 @@
 
 Times, in one run, on the same seeded record (rail-like noise, 4-100 Hz, with pass-by bursts):
 
-* ``assess``: :func:`railvib_ros.assessment.assess` (KB_F, KB_Fmax, KB_FTi/KB_FTm, PPV,
+* ``assess``: :func:`railvib_ros.analysis.assessment.assess` (KB_F, KB_Fmax, KB_FTi/KB_FTm, PPV,
   dominant frequency by zero crossing and FFT, DIN 4150-3 line, VdB, Wb VDV and a_w) with the
   Wb weighting by the exact frequency-domain route (the analyser's) and by the IIR route;
-* ``evaluate``: :func:`railvib_ros.assessment.evaluate`, all of that by the exact route with
+* ``evaluate``: :func:`railvib_ros.analysis.assessment.evaluate`, all of that by the exact route
+  with
   the verdicts and alarm levels (what the analyser and ``railvib_predict`` call; the issue's
   target: <= 1 s of one core for 16 receivers x 10 min at 1 kHz);
 * ``reference``: the same quantities by the single public functions, one receiver at a time
@@ -21,7 +22,7 @@ Times, in one run, on the same seeded record (rail-like noise, 4-100 Hz, with pa
 ``--live``: the analyser in the graph at real-time factor 1.0 with 16 receivers
 (config/soft_passenger_16_receivers.yaml, 4 pass-bys): its CPU time (``/proc/<pid>/stat``)
 between consecutive pass-by results over the wall time between them (target < 5 % of one
-core), with the cost of :func:`railvib_ros.assessment.evaluate` on one such pass-by timed
+core), with the cost of :func:`railvib_ros.analysis.assessment.evaluate` on one such pass-by timed
 here as the reference (the assessment's share of it).
 """
 
@@ -90,7 +91,7 @@ def _cpu_seconds(pid):
 
 def live(passes=4):
     """Analyser CPU at real-time factor 1.0 with 16 receivers; return 0 if < 5 % of a core."""
-    from railvib_ros import assessment as a
+    from railvib_ros.analysis import assessment as a
     from railvib_ros.config import load_scenario
     repo = Path(__file__).resolve().parents[1]
     cfg = repo / "config" / "soft_passenger_16_receivers.yaml"
@@ -143,7 +144,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.live:
         return live()
-    from railvib_ros import assessment as a
+    from railvib_ros.analysis import assessment as a
 
     fs = 1000.0
     n_rec, seconds = (2, 60.0) if args.quick else (16, 600.0)

@@ -268,7 +268,7 @@ def _analyser(bands_msgs, rec, epoch_ns):
     The band error against the ground truth (GT) and against the truth limited to the
     correction's pass band (bench_analyser_sensors.truth_in_passband: the target).
     """
-    from railvib_ros import octave
+    from railvib_ros.analysis import octave
     from railvib_ros.stream import monitor as mon
     passband = _sibling("bench_analyser_sensors").truth_in_passband
     fs = rec.fs

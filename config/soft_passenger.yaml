@@ -77,7 +77,7 @@
       pass_interval: 1.0           # s of simulated time between pass-bys
       publish_clock: false
       drop_block: -1               # fault injection for tests only
-    assessment:                    # to the standards (railvib_ros.assessment), alarms
+    assessment:                    # to the standards (railvib_ros.analysis.assessment), alarms
       kb_range: building           # DIN 45669-1 band limitation 1-80 Hz (rail: 4-315 Hz)
       area_category: 4             # DIN 4150-2 Table 1: residential
       period: day                  # day 06-22 h | night 22-06 h

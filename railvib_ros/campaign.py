@@ -55,7 +55,7 @@ times s, positions m along the straight track; ``contact_lost``: the force fell 
 ASSESSMENT_FIELDS = ("kb_fmax", "kb_fti_max", "kb_ftm", "kb_ftr", "ppv", "dominant_frequency",
                      "dominant_frequency_fft", "din4150_3_line", "din4150_3_ok", "vdb",
                      "vdv_b", "a_w_rms", "fta_ok", "level")
-"""Per-receiver assessment metrics of an item (:func:`railvib_ros.assessment.evaluate`).
+"""Per-receiver assessment metrics of an item (:func:`railvib_ros.analysis.assessment.evaluate`).
 
 items.parquet has a column ``assessment.<field>.<receiver>`` for each: KB_Fmax, the
 largest KB_FTi, KB_FTm, KB_FTr (NaN if not rated) dimensionless (velocity in units of
@@ -448,7 +448,7 @@ def _assessment(v, fs, spec):
     Empty if the record cannot be assessed (too short, or ``fs`` below a weighting's
     band): the metrics are then absent, not invented.
     """
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     try:
         ev = assessment.evaluate(v, fs, spec)
     except ValueError:
@@ -487,14 +487,14 @@ def run_item(values, velocity=True):
         ``bands`` (dict of the bands.csv columns, one array each), ``excitation`` (the
         one of ``overall_db`` and metrics: ``stream.excitation`` if computed, else the
         last), ``overall_db`` (n_rec,) dB re 1e-9 m/s (energy sum of its bands),
-        ``metrics`` (dict of :data:`railvib_ros.metrics.Metrics` fields, (n_rec,) each,
+        ``metrics`` (dict of :data:`railvib_ros.analysis.metrics.Metrics` fields, (n_rec,) each,
         from its velocity record), ``assessment`` (dict of :data:`ASSESSMENT_FIELDS`,
-        (n_rec,) each, of :func:`railvib_ros.assessment.evaluate` of that record with the
+        (n_rec,) each, of :func:`railvib_ros.analysis.assessment.evaluate` of that record with the
         scenario's ``assessment.*`` settings; empty without velocity or if it cannot be
         assessed), ``events`` (list of :data:`EVENT_COLUMNS` rows) and
         ``velocity`` (dict excitation → (n_t, n_rec) m/s, downward positive).
     """
-    from railvib_ros import metrics
+    from railvib_ros.analysis import metrics
     from railvib_ros.chain import hybrid
     from railvib_ros.util import parallel as _parallel
     from railvib_ros.io.results import BANDS_COLUMNS
@@ -753,8 +753,9 @@ def write_tables(out_dir, spec, items, failures=None):
     return counts
 
 
-#: unit of each items.parquet column by its first dotted part (metrics: railvib_ros.metrics;
-#: assessment fields: :data:`ASSESSMENT_FIELDS`); parameters take the schema's unit
+#: unit of each items.parquet column by its first dotted part (metrics:
+#: railvib_ros.analysis.metrics; assessment fields: :data:`ASSESSMENT_FIELDS`); parameters
+#: take the schema's unit
 _COLUMN_UNITS = {
     "seconds": "s", "cpu_seconds": "s", "overall_db": "dB re 1e-9 m/s",
     "peak_particle_velocity": "m/s", "rms_velocity": "m/s", "max_running_rms": "m/s",

@@ -8,7 +8,7 @@ samples numbered from 0 by the station) and returns its device records:
   station's stream, N = interval·fs): per channel the peak particle velocity (PPV, max
   |v|) with its zero-crossing frequency (:func:`zero_crossing_frequency`, the half period
   between the zero crossings around the peak), the KB_F maximum (DIN 4150-2, the filters of
-  :mod:`railvib_ros.assessment` run continuously across the intervals) and per receiver
+  :mod:`railvib_ros.analysis.assessment` run continuously across the intervals) and per receiver
   the resultant PPV (max over t of |(v_x, v_y, v_z)| of its channels).
 * :class:`TransientRecord`: a triggered record of every channel (counts and velocity)
   with ``pre``/``post`` seconds, at most ``max_length``. The trigger
@@ -137,15 +137,15 @@ def interval_values(v, valid, fs):
 class KbfStream:
     """KB_F(t) (DIN 4150-2) of a continuous stream, block by block, from rest.
 
-    The filters of :func:`railvib_ros.assessment.kb_f` (``method="iir"``: the KB
+    The filters of :func:`railvib_ros.analysis.assessment.kb_f` (``method="iir"``: the KB
     weighting's sections, then the F time weighting) with their states carried from one
-    block to the next: the stream cut anywhere gives :func:`~railvib_ros.assessment.kb_f` of
-    the whole (test).
+    block to the next: the stream cut anywhere gives :func:`~railvib_ros.analysis.assessment.kb_f`
+    of the whole (test).
     """
 
     def __init__(self, fs, n_ch, kb_range="building"):
         from scipy import signal
-        from railvib_ros import assessment as asm
+        from railvib_ros.analysis import assessment as asm
         self.fs = float(fs)
         name = "KB" if kb_range == "building" else "KB_rail"
         self.sos = asm.weighting_sos(name, self.fs, "velocity")

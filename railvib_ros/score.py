@@ -2,7 +2,7 @@
 
 Truth: a ``railvib_site`` output directory, its ``events.csv`` rows (``kind, start, end,
 station``, ISO 8601 UTC; :mod:`railvib_ros.io.seismo`: trains, impacts, clipping, injected
-faults), its ``truth.csv`` rows (:mod:`railvib_ros.exceedance`: the facts ``kb_fmax``,
+faults), its ``truth.csv`` rows (:mod:`railvib_ros.analysis.exceedance`: the facts ``kb_fmax``,
 ``ppv``, ``vdb`` with values, ``exceedance`` where an alarm level is reached) and the site's
 extent (the first and last sample of ``truth.mseed``). Detections: a CSV with the columns
 ``kind, station, start, end`` and optionally ``value`` (ISO 8601 times, UTC; a time without
@@ -135,7 +135,8 @@ def read_truth(truth_dir):
     return labels, extent
 
 
-#: truth.csv's columns read as facts of a kind with a value (:mod:`railvib_ros.exceedance`)
+#: truth.csv's columns read as facts of a kind with a value
+#: (:mod:`railvib_ros.analysis.exceedance`)
 ASSESSED = {"kb_fmax": "kb_fmax", "ppv": "ppv_m_s", "vdb": "vdb"}
 
 

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from railvib_ros import assessment as a
-from railvib_ros import metrics
+from railvib_ros.analysis import assessment as a
+from railvib_ros.analysis import metrics
 
 FS = 1000.0  # Hz
 

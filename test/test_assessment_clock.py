@@ -14,7 +14,7 @@ import types
 import numpy as np
 import pytest
 
-from railvib_ros import assessment as a
+from railvib_ros.analysis import assessment as a
 from railvib_ros.config import ConfigError, load_scenario
 
 UTC = datetime.timezone.utc

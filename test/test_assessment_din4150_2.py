@@ -24,7 +24,7 @@ import datetime
 import numpy as np
 import pytest
 
-from railvib_ros import assessment as a
+from railvib_ros.analysis import assessment as a
 
 UTC = datetime.timezone.utc
 

@@ -154,7 +154,7 @@ def test_twelve_items_on_two_workers_equal_predict(done2, spec):
         for name, value in it.labels:
             assert row[name] == value
     bands = pd.read_parquet(out / "bands.parquet")
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     from railvib_ros.chain import hybrid
     from railvib_ros.io.results import BANDS_COLUMNS
     assert list(bands.columns) == ["digest", *BANDS_COLUMNS]

@@ -12,7 +12,7 @@ import pytest
 from scipy import fft as sfft
 
 from railvib_ros.chain import coupling as cp
-from railvib_ros.octave import band_levels, third_octave_bands
+from railvib_ros.analysis.octave import band_levels, third_octave_bands
 
 FS = 1000.0
 OFFSETS = np.array([-0.9, -0.3, 0.3, 0.9])

@@ -1,7 +1,7 @@
 """The device records (railvib_ros/monitor.py): intervals, transients, alarms, SOH.
 
 Oracles: closed forms (a sine's peak and half period, a step's trigger times, a hysteresis
-sequence worked by hand), :func:`railvib_ros.assessment.kb_f` of the whole record, and the
+sequence worked by hand), :func:`railvib_ros.analysis.assessment.kb_f` of the whole record, and the
 transducer's datasheet parameters for the self-test (the fit only sees the digitised step
 response).
 """
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros import assessment as asm
+from railvib_ros.analysis import assessment as asm
 from railvib_ros import instruments as ins
 from railvib_ros import monitor as m
 

@@ -334,7 +334,7 @@ def test_site_output_killed_while_rewriting_keeps_the_old_set(tmp_path, monkeypa
     record = type("R", (), {"events": lambda self: []})()
     monkeypatch.setattr(seismo, "_write_data",
                         lambda rec, path, tmp: _Writes("new data").write(path))
-    from railvib_ros import exceedance
+    from railvib_ros.analysis import exceedance
     monkeypatch.setattr(exceedance, "train_assessments", lambda rec: [])
     monkeypatch.setattr(seismo, "truth_stream", lambda rec: _Writes("new truth"))
     monkeypatch.setattr(seismo, "inventory", lambda rec: _Killed())

@@ -14,7 +14,7 @@ import pytest
 from railvib_ros.chain import coupling as cp
 from railvib_ros.chain import hybrid
 from railvib_ros.chain.hybrid import Chain, load, predict, sleeper_passing_difference
-from railvib_ros.octave import V_REF, band_levels
+from railvib_ros.analysis.octave import V_REF, band_levels
 
 
 @pytest.fixture(scope="module")
@@ -299,7 +299,7 @@ def test_window_on_velocity_vs_forces_is_small_where_unevenness_dominates(chain)
     bl = chain.band_levels(rec)
     h, _ = chain.impulse_responses(rec)
     v = cp.convolve(rec.forces, h, chain.impulse_lead(rec.fs))
-    from railvib_ros.octave import record_band_levels
+    from railvib_ros.analysis.octave import record_band_levels
     lv = record_band_levels(v, rec.fs, bl.bands, bl.averaging_time, bl.window,
                             bl.flat_fraction)
     diff = lv.levels - bl.levels
@@ -315,7 +315,7 @@ def test_window_the_forces_not_the_velocity_record_for_bands_off_the_track(chain
     # issue 14 measured up to 60 dB at 8-32 m; asserted: > 20 dB in some band there.
     # The response to the windowed forces, whole (padded to the spectral length), has the
     # spectral path's levels: within 0.1 dB (the analyser's tolerance, test_nodes).
-    from railvib_ros.octave import record_band_levels
+    from railvib_ros.analysis.octave import record_band_levels
     rec = chain.force_record("smooth")
     bl = chain.band_levels(rec)
     h, _ = chain.impulse_responses(rec)
@@ -350,7 +350,7 @@ def test_quasi_static_field_off_the_track_equals_direct_ground_evaluation(chain)
     # old table path) put these bands 25-50 dB too high; the exact-distance mobilities with
     # time-limited interpolation in frequency are within 0.07 dB (docs/validation.md).
     # Tolerance 0.3 dB in every band (the issue asks 0.5 dB where the level is > 0 dB).
-    from railvib_ros.octave import third_octave_bands
+    from railvib_ros.analysis.octave import third_octave_bands
     bd = third_octave_bands(1.0, 63.0)
     for exc in ("smooth", "total"):
         rec = chain.force_record(exc)

@@ -134,7 +134,7 @@ def test_assessment_csv_per_component_and_max_of_a_prediction(preds, tmp_path):
     # railvib_predict's files: with components x, y, z, assessment.csv has rows per
     # component (each the single-channel evaluate of that component's velocity) and a max
     # row; the vertical-only run's rows equal the z rows of the three-component run
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     from railvib_ros.io import results
     z, xyz = preds
     out_z = results.write_prediction(z, tmp_path / "z", plots=False)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from railvib_ros import metrics
+from railvib_ros.analysis import metrics
 
 
 FS = 1000.0  # Hz

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from railvib_ros import instruments as ins
-from railvib_ros import octave
+from railvib_ros.analysis import octave
 from railvib_ros.stream import monitor as mon
 from railvib_ros.stream import trigger as trg
 

@@ -139,7 +139,8 @@ def test_streamed_bands_equal_offline_bands(ros_env):
     (hybrid.Chain.band_levels: forces → S_vv = |Σ Y_i F̃_i|²/T → bands) of the same
     pass-by's forces (same seed) within 0.1 dB.
     """
-    from railvib_ros import octave, stream
+    from railvib_ros import stream
+    from railvib_ros.analysis import octave
     from railvib_ros.chain import coupling, hybrid
     from railvib_ros.config import load_scenario
 
@@ -243,7 +244,7 @@ def test_streamed_bands_equal_offline_bands(ros_env):
     print(f"analyser vs S_vv path: max |difference| {max(diffs):.2e} dB")
     got = {m.receiver: m for m in _final_bands(lis, 0)}
     # metrics of the same record
-    from railvib_ros import metrics
+    from railvib_ros.analysis import metrics
     mt = metrics.vibration_metrics(v_off, rec.fs, averaging_time=rec.passage_time)
     met = {m.receiver: m for m in lis.msgs["metrics"] if m.pass_by_id == 0}
     for j, name in enumerate(names):

@@ -2,7 +2,7 @@
 
 One pass-by of the default scenario (residential area, day; receivers at 0, 8, 16, 32 m) at
 real-time factor 0: the analyser's Assessment messages must equal
-:func:`railvib_ros.assessment.evaluate` of the offline chain's velocity of the same forces
+:func:`railvib_ros.analysis.assessment.evaluate` of the offline chain's velocity of the same forces
 (the streamed velocity equals it to 1e-6 rms, test_nodes), and /diagnostics must carry one
 status per receiver with the same level plus the node's health.
 """
@@ -90,7 +90,7 @@ def _run_graph(ros_env, args, n_receivers, timeout, namespace="", n_messages=Non
 
 def test_graph_assessment_matches_offline_and_alarms_on_diagnostics(ros_env):
     from diagnostic_msgs.msg import DiagnosticStatus
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     from railvib_ros.chain import hybrid
     from railvib_ros.config import load_scenario
 
@@ -245,13 +245,13 @@ def test_lost_block_warns_on_node_health_and_night_limits_apply(ros_env):
 def test_three_component_assessment_is_the_max_over_components_as_offline(ros_env, tmp_path):
     """receivers.components = [x, y, z]: the Assessment and /diagnostics on all components.
 
-    The published values equal :func:`railvib_ros.assessment.evaluate_components` of the
+    The published values equal :func:`railvib_ros.analysis.assessment.evaluate_components` of the
     offline chain's three components of the same forces (streamed velocity within 1e-6 rms,
     test_nodes), and the per-component KB_Fmax equal the single-channel evaluation of each
     component; the PPV comes with that component's frequency.
     """
     import yaml
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     from railvib_ros.chain import hybrid
     from railvib_ros.config import builtin_path, load_scenario
 

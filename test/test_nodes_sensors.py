@@ -78,7 +78,8 @@ def test_analyser_finds_every_train_at_every_station(ros_env, tmp_path):
     (the instruments node finished) is WARN on /diagnostics, named.
     """
     from diagnostic_msgs.msg import DiagnosticArray
-    from railvib_ros import octave, site
+    from railvib_ros import site
+    from railvib_ros.analysis import octave
     from railvib_ros.config import load_scenario
     from railvib_ros.msg import Assessment, OctaveBands, SensorInfo, VibrationMetrics
     scn = load_scenario(CONFIG / "site_demo.yaml", TWO_TRAINS)

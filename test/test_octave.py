@@ -1,10 +1,10 @@
-"""Tests of the IEC 61260-1 one-third octave bands and band levels (railvib_ros.octave)."""
+"""Tests of the IEC 61260-1 one-third octave bands and band levels (analysis.octave)."""
 
 import numpy as np
 import pytest
 
-from railvib_ros.octave import (V_REF, band_levels, band_mean_squares, record_band_levels,
-                                third_octave_bands)
+from railvib_ros.analysis.octave import (V_REF, band_levels, band_mean_squares,
+                                         record_band_levels, third_octave_bands)
 from railvib_ros.chain.coupling import record_psd
 
 # IEC 61260-1:2014 Table E.1, nominal mid-band frequencies from 1 Hz to 250 Hz.

@@ -13,7 +13,7 @@ import math
 import pytest
 
 from railvib_ros import cli, config
-from railvib_ros.octave import third_octave_bands
+from railvib_ros.analysis.octave import third_octave_bands
 
 pytestmark = pytest.mark.slow
 

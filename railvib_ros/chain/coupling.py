@@ -19,7 +19,7 @@ Conventions
 * PSDs are one-sided, (m/s)²/Hz: S(f_k) = c_k |ṽ(f_k)|² / T with T = N·Δt the record
   length and c_k = 2 except c_0 = 1 (and c_{N/2} = 1 for even N), so Σ_k S(f_k)·Δf
   (Δf = 1/T) is the mean square over the record (Parseval). Band levels (dB re 1e-9 m/s)
-  are formed by :func:`railvib_ros.octave.band_levels`.
+  are formed by :func:`railvib_ros.analysis.octave.band_levels`.
 * Ground mobilities: the chain (:mod:`railvib_ros.chain.hybrid`) evaluates the ground model at
   the exact load-point distances (:func:`direct_sleeper_mobility`) on the impulse grid and
   reaches the DFT bins through the transform of the impulse responses
@@ -369,7 +369,7 @@ def spectral_response(forces, fs, transfer, window="hann", flat_fraction=0.6, n_
     S_vv : (n_f, n_rec) (m/s)²/Hz
         One-sided; the single-segment rank-one form of Yᴴ S_FF Y (no matrix formed).
         Σ S_vv·Δf·T is the energy of the response (pass T = n_fft/fs as the record time
-        of :func:`railvib_ros.octave.band_levels`).
+        of :func:`railvib_ros.analysis.octave.band_levels`).
     """
     forces = np.asarray(forces, dtype=float)
     transfer = np.asarray(transfer)

@@ -6,7 +6,7 @@ loads ("smooth": quasi-static + sleeper passing), rough track without axle loads
 track forces onto the straight track (§7.1), windows them (Hann for smooth, Tukey 60 % flat
 for unevenness and total, §7.2, from ``analysis.*``), forms S_vv = |Σ_i Y_i F̃_i|²/T at every
 receiver (:mod:`railvib_ros.chain.coupling`) and reduces it to band levels
-(:func:`railvib_ros.octave.band_levels`).
+(:func:`railvib_ros.analysis.octave.band_levels`).
 
 Ground response (one for spectrum and time series)
 --------------------------------------------------
@@ -60,7 +60,7 @@ import numpy as np
 from railvib_ros import __version__
 from railvib_ros.chain import coupling
 from railvib_ros.util import parallel as _parallel
-from railvib_ros.octave import BandLevels, band_levels, third_octave_bands
+from railvib_ros.analysis.octave import BandLevels, band_levels, third_octave_bands
 
 __all__ = ["ForceRecord", "Prediction", "Chain", "force_record", "predict",
            "sleeper_passing_difference", "load"]
@@ -621,7 +621,7 @@ class Prediction:
 
         Averaging time: that of the band levels (passage time or record length).
         """
-        from railvib_ros.metrics import vibration_metrics
+        from railvib_ros.analysis.metrics import vibration_metrics
         if component not in self.components:
             raise ValueError(f"component = {component!r} was not computed: components are "
                              f"{self.components} (receivers.components)")

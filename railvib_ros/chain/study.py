@@ -244,7 +244,7 @@ def _fig(fig_dir, name, curves, title, xlabel, ylabel, **kw):
 
 def _bands_of(x, fs, bands, t_avg, window="tukey", flat=0.6):
     from railvib_ros.chain.coupling import record_psd
-    from railvib_ros.octave import band_mean_squares
+    from railvib_ros.analysis.octave import band_mean_squares
     f, s = record_psd(x, fs, window, flat)
     return band_mean_squares(f, s, bands, t_avg, x.shape[0] / fs)
 
@@ -337,7 +337,7 @@ def _v_track(fig_dir, lines, chain):
              "Position of the leading wheel relative to the point, m", "Deflection, mm"),
         "",
     ]
-    from railvib_ros.octave import third_octave_bands
+    from railvib_ros.analysis.octave import third_octave_bands
     b = third_octave_bands(1.0, 250.0)
     fs = scn.sample_rate
     fc = res.contact_forces[last, 0] - np.mean(res.contact_forces[last, 0])
@@ -362,7 +362,7 @@ def _v_track(fig_dir, lines, chain):
         + 1.0 / veh.contact_stiffness
     s_model = srr / np.abs(alpha) ** 2
     t_rec = fcu.size / fs
-    from railvib_ros.octave import band_mean_squares
+    from railvib_ros.analysis.octave import band_mean_squares
     lf = 10 * np.log10(band_mean_squares(fr, sfc, b, t_rec, t_rec))
     lm = 10 * np.log10(band_mean_squares(fr, s_model, b, t_rec, t_rec))
     sel = (b.nominal >= 10) & (b.nominal <= 100)
@@ -442,7 +442,7 @@ def _v_coupling(fig_dir, lines, chain, quick=False):
     import dataclasses
 
     from railvib_ros.chain import coupling as cp
-    from railvib_ros.octave import band_levels, third_octave_bands
+    from railvib_ros.analysis.octave import band_levels, third_octave_bands
     lines += [
         "## 5. Coupling checks (soft ground, 25 m/s)",
         "",

@@ -123,7 +123,7 @@ class StreamSpec:
 
 @dataclasses.dataclass(frozen=True)
 class AssessmentSpec:
-    """Assessment and alarm settings (``assessment.*``; :mod:`railvib_ros.assessment`)."""
+    """Assessment and alarm settings (``assessment.*``; :mod:`railvib_ros.analysis.assessment`)."""
 
     kb_range: str
     area_category: int

@@ -375,7 +375,7 @@ PARAMETERS: Tuple[Param, ...] = (
     _p("stream.drop_block", "int", -1, "",
        "fault injection for tests: skip publishing this block sequence number (-1 = off)",
        _in_range(-1, 10 ** 9), "-1 or a block number", False),
-    # --- assessment to the standards and alarms (railvib_ros.assessment, issue 11)
+    # --- assessment to the standards and alarms (railvib_ros.analysis.assessment, issue 11)
     _p("assessment.kb_range", "string", "building", "",
        "DIN 45669-1 band limitation of KB: building (1-80 Hz) or rail (4-315 Hz)",
        _one_of(("building", "rail")), "building | rail"),

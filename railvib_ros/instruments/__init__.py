@@ -18,7 +18,7 @@ one frequency that the product of the stages reproduces (:class:`Response`). Sta
 
 Conventions: SI units; e^{+iωt}, s = iω = 2πif; velocity positive upward (REP 103 z) at the
 instruments, so the hybrid model's downward-positive velocity is negated before the sensor.
-Levels in dB re 1e-9 m/s (one-third octave bands, :mod:`railvib_ros.octave`).
+Levels in dB re 1e-9 m/s (one-third octave bands, :mod:`railvib_ros.analysis.octave`).
 
 Discrete-time realisation: the sensor's analogue response is applied at the model's sample
 rate as the bilinear transform of its poles and zeros (``scipy.signal.bilinear_zpk``, then

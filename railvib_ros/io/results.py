@@ -194,7 +194,7 @@ ASSESSMENT_COLUMNS = (
 """Columns of assessment.csv (DIN 4150-2 KB, DIN 4150-3 PPV, FTA VdB, BS 6472-1 Wb VDV).
 
 ``component``: x, y or z (that component alone), or ``max`` (over the components, the row
-the verdicts on the receiver are; :func:`railvib_ros.assessment.evaluate_components`);
+the verdicts on the receiver are; :func:`railvib_ros.analysis.assessment.evaluate_components`);
 ``kb_fmax_component``, ``ppv_component``: the component the row's KB_Fmax and PPV (with its
 dominant frequencies and line) come from."""
 
@@ -202,19 +202,19 @@ _LEVEL_NAMES = ("OK", "WARN", "ERROR")
 
 
 def evaluate_prediction(pred):
-    """Return {excitation: :data:`railvib_ros.assessment.Evaluation`} of the vertical."""
-    from railvib_ros import assessment
+    """Return {excitation: :data:`railvib_ros.analysis.assessment.Evaluation`} of the vertical."""
+    from railvib_ros.analysis import assessment
     spec = pred.scenario.assessment
     return {exc: assessment.evaluate(v, pred.fs, spec) for exc, v in pred.velocity.items()}
 
 
 def evaluate_prediction_components(pred):
-    """Return {excitation: :data:`railvib_ros.assessment.ComponentEvaluation`}.
+    """Return {excitation: :data:`railvib_ros.analysis.assessment.ComponentEvaluation`}.
 
     Of every component of ``pred.components`` (``pred.velocity3``); with the vertical only,
     the same numbers as :func:`evaluate_prediction`.
     """
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     spec = pred.scenario.assessment
     comps = tuple(getattr(pred, "components", ("z",)))
     v3 = pred.velocity3 if comps != ("z",) else {e: v[:, :, None]
@@ -288,7 +288,7 @@ def _plot_assessment(pred, out_dir, evaluations):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
 
     spec = pred.scenario.assessment
     rec = pred.receivers
@@ -354,7 +354,7 @@ def write_assessment_report(pred, out_dir, evaluations, plots=True):
     component; VDV with the weighting of each component's direction (Wb vertical, Wd
     horizontal, BS 6472-1).
     """
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     out_dir = Path(out_dir)
     spec = pred.scenario.assessment
     png = _plot_assessment(pred, out_dir, evaluations) if plots and have_matplotlib() \

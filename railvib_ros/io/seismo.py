@@ -20,7 +20,7 @@ Files (:func:`write_site`):
   vertical up, the Z channel; 0 = horizontal) and the full response; the three channels of
   a triaxial sensor in one station;
 * ``truth.csv``: per train and receiver the standards' assessment of the ground truth
-  (:mod:`railvib_ros.exceedance`: KB_Fmax, PPV and its frequency, VdB, the alarm level);
+  (:mod:`railvib_ros.analysis.exceedance`: KB_Fmax, PPV and its frequency, VdB, the alarm level);
 * ``events.csv``: the ground truth, a row per fact and channel, columns
   :data:`EVENT_COLUMNS` (the first six as before: old readers keep working):
 
@@ -474,7 +474,7 @@ def write_site(record, out_dir):
             w.writeheader()
             for row in record.events():
                 w.writerow(row)
-        from railvib_ros.exceedance import TRUTH_COLUMNS, train_assessments
+        from railvib_ros.analysis.exceedance import TRUTH_COLUMNS, train_assessments
         with open(new[4], "w", newline="", encoding="utf-8") as f:
             w = csv.DictWriter(f, fieldnames=list(TRUTH_COLUMNS))
             w.writeheader()

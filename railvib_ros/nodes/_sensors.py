@@ -14,7 +14,7 @@ counts (``analyser.trigger.*``) and the instrument correction of each event's re
 Per event and per receiver and component of the station: ``octave_bands`` (the record's
 one-third octave bands, rectangular, averaging time = record time), ``metrics`` and
 ``assessment`` (per receiver, maximum over components; the running values KB_FTm, KB_FTr,
-VDV of the period from the station's events, :class:`railvib_ros.assessment.SiteTakte`),
+VDV of the period from the station's events, :class:`railvib_ros.analysis.assessment.SiteTakte`),
 ``pass_by_id`` = the station's event number, with ``station``, ``event_start``,
 ``event_end`` (site clock: the station's SensorInfo stamp + sample / rate) and
 ``truth_pass_by_ids``; ``complete = false`` (``incomplete_reason`` "gap") when a sample of
@@ -32,7 +32,8 @@ import time
 
 import numpy as np
 
-from railvib_ros import octave, stream
+from railvib_ros import stream
+from railvib_ros.analysis import octave
 from railvib_ros.msg import (Assessment, OctaveBands, PassBy, SensorInfo, SensorRaw,
                              VibrationMetrics)
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, _qos, diagnostic_status, fill,
@@ -53,7 +54,7 @@ class SensorsInput:
     def __init__(self, node):
         """Create the publishers, subscriptions and the diagnostics timer."""
         from diagnostic_msgs.msg import DiagnosticArray
-        from railvib_ros import assessment
+        from railvib_ros.analysis import assessment
         self.node = node
         self._assessment = assessment
         self._diag_array = DiagnosticArray

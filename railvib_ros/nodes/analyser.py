@@ -11,7 +11,7 @@ pass-by arrived on a stream not yet finished, or no block came for ``_STALE`` s)
 * ``octave_bands`` (railvib_ros/OctaveBands, transient local, depth 100): one message per
   receiver and component (``receivers.components``, ``OctaveBands.component``, in the
   stream's order x, y, z), the one-third octave band levels of the analysis record with no further
-  window (:func:`railvib_ros.octave.record_band_levels`, rectangular; averaging time of
+  window (:func:`railvib_ros.analysis.octave.record_band_levels`, rectangular; averaging time of
   ``analysis.averaging``, the passage time by default; record time = the analysis record,
   :func:`railvib_ros.chain.hybrid.spectral_length` samples): equal to the offline spectral path
   :meth:`railvib_ros.chain.hybrid.Chain.band_levels` (forces → S_vv → bands) of the same forces.
@@ -21,13 +21,13 @@ pass-by arrived on a stream not yet finished, or no block came for ``_STALE`` s)
 * ``metrics`` (railvib_ros/VibrationMetrics, one per receiver and component), from the
   sensor stream: PPV, rms over the
   passage time, maximum 1 s running rms and its level, VDV
-  (:func:`railvib_ros.metrics.vibration_metrics`);
+  (:func:`railvib_ros.analysis.metrics.vibration_metrics`);
 * ``assessment`` (railvib_ros/Assessment, transient local, depth 100), from the sensor
   stream: per receiver the standards' quantities and verdicts
-  (:func:`railvib_ros.assessment.evaluate` with the ``assessment.*`` parameters: KB_Fmax,
+  (:func:`railvib_ros.analysis.assessment.evaluate` with the ``assessment.*`` parameters: KB_Fmax,
   KB_FTi of the Takte covered, KB_FTm/KB_FTr, PPV and its dominant frequency against the
   DIN 4150-3 line, VdB, VDV_b) and the running values of the current assessment period
-  (:class:`railvib_ros.assessment.SiteTakte`: VDV_b by the fourth-power sum, KB_FTm and
+  (:class:`railvib_ros.analysis.assessment.SiteTakte`: VDV_b by the fourth-power sum, KB_FTm and
   KB_FTr over its Takte). Takte run on the site clock, the stamps (30 s boundaries at
   multiples of 30 s since the epoch; a Takt two pass-bys share is one), and the running
   values roll over at 06:00 and 22:00 local time, UTC + ``assessment.utc_offset`` h;
@@ -35,7 +35,7 @@ pass-by arrived on a stream not yet finished, or no block came for ``_STALE`` s)
   starts in. For the horizontal components VDV and a_w are Wd-weighted (BS 6472-1), the
   vertical Wb; KB is the same for every direction (DIN 4150-2). With three-component
   receivers the maximum over components
-  (:func:`railvib_ros.assessment.evaluate_components`), with KB_Fmax and PPV per component
+  (:func:`railvib_ros.analysis.assessment.evaluate_components`), with KB_Fmax and PPV per component
   and the components the maxima come from;
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, every second and after each pass-by):
   one status per receiver, on the maximum over components (OK / WARN / ERROR by the
@@ -77,7 +77,8 @@ from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, PublisherWatch,
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
-from railvib_ros import metrics, octave, stream
+from railvib_ros import stream
+from railvib_ros.analysis import metrics, octave
 from railvib_ros.nodes._sensors import assessment_fields
 from railvib_ros.msg import Assessment, GeophoneArray, OctaveBands, PassBy, VibrationMetrics
 
@@ -332,7 +333,7 @@ class Analyser(Node):
         """Bands of the analysis record (the response to the windowed forces), no window.
 
         Its periodogram is the offline S_vv; the band energy over the averaging time with
-        the record time of the record (:func:`railvib_ros.octave.record_band_levels`,
+        the record time of the record (:func:`railvib_ros.analysis.octave.record_band_levels`,
         rectangular): the levels of :meth:`railvib_ros.chain.hybrid.Chain.band_levels`.
         """
         asm = cur["a"]
@@ -439,7 +440,7 @@ class Analyser(Node):
         from diagnostic_msgs.msg import DiagnosticArray
         # imported here, as hybrid is (scipy.signal): a stop signal during a module-level
         # import would be a traceback, here it is a clean stop
-        from railvib_ros import assessment
+        from railvib_ros.analysis import assessment
         self._assessment = assessment
         self._diag_types = (DiagnosticArray,)
         self.pub_assessment = self.create_publisher(Assessment, "assessment",

@@ -292,8 +292,8 @@ class EventResults:
     """The analyser's results of an event.
 
     ``levels`` (n_b, n_ch) dB (-999 no energy), ``bands``, ``averaging_time`` (s, the
-    record's length), ``metrics`` (:func:`railvib_ros.metrics.vibration_metrics` of the
-    n_ch), ``evaluation`` (:func:`railvib_ros.assessment.evaluate_components` of the
+    record's length), ``metrics`` (:func:`railvib_ros.analysis.metrics.vibration_metrics` of the
+    n_ch), ``evaluation`` (:func:`railvib_ros.analysis.assessment.evaluate_components` of the
     ``receivers``, components ``components``) and the record's ``takt_numbers`` on the
     site clock.
     """
@@ -316,7 +316,7 @@ def event_results(ev, bands, spec, components):
     channels are the components ``components`` in that order (receiver-major, as
     ``SensorRaw``); t0 = the record's start on the site clock.
     """
-    from railvib_ros import assessment, metrics, octave
+    from railvib_ros.analysis import assessment, metrics, octave
     v = ev.velocity
     t_rec = v.shape[0] / ev.fs
     bl = octave.record_band_levels(v, ev.fs, bands, t_rec, window="rectangular")

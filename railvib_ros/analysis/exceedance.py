@@ -1,7 +1,7 @@
 """Exceedance truth of a site: the standards' assessment of each train's true ground motion.
 
-Per train and receiver, :func:`railvib_ros.assessment.evaluate` (or
-:func:`~railvib_ros.assessment.evaluate_components` for a triaxial receiver: the maximum
+Per train and receiver, :func:`railvib_ros.analysis.assessment.evaluate` (or
+:func:`~railvib_ros.analysis.assessment.evaluate_components` for a triaxial receiver: the maximum
 over components) of the ground-truth velocity (``SiteRecord.truth``: the trains and the site
 noise before any transducer, m/s) over the train's window: from its first force sample to
 its last plus :data:`TAIL_SECONDS`, within the record, judged with the scenario's
@@ -37,7 +37,7 @@ def train_assessments(record):
     ``record``: a :class:`railvib_ros.site.SiteRecord`. Trains whose window holds fewer
     than 3 samples of the record (it ends before them) are left out.
     """
-    from railvib_ros import assessment
+    from railvib_ros.analysis import assessment
     from railvib_ros.site import iso_time
     spec = record.scenario.assessment
     fs = record.fs

@@ -1192,7 +1192,8 @@ def vdb(v, fs, window=1.0):
     """FTA vibration velocity level: max of the 1 s running rms, dB re 1 µin/s, per column.
 
     L_v = 20 log10(v_rms / 2.54e-8 m/s) (FTA 2018 manual Section 5, 1 s rms); the running
-    rms is :func:`railvib_ros.metrics.running_rms` (rectangular, causal). -inf for silence.
+    rms is :func:`railvib_ros.analysis.metrics.running_rms` (rectangular, causal).
+    -inf for silence.
     """
     a = _record(v)
     r = _max_running_rms_cf(_cf(a), _positive("fs", fs), _positive("window", window))

@@ -11,8 +11,9 @@ in m/s, sampled at ``fs`` Hz, time along axis 0, and return one value per receiv
   the ``window`` seconds ending at n, zeros assumed before the record starts.
 * :func:`vibration_dose_value` -- unweighted VDV of the acceleration, (∫ a⁴ dt)^¼ in
   m s^-1.75, with a = dv/dt exact in the band (spectral derivative,
-  :func:`railvib_ros.assessment.acceleration`; central differences read 8.7 % low at 0 m on the
-  default case). Weighted quantities (KB, Wb VDV, ...) are in :mod:`railvib_ros.assessment`.
+  :func:`railvib_ros.analysis.assessment.acceleration`; central differences read 8.7 % low
+  at 0 m on the default case). Weighted quantities (KB, Wb VDV, ...) are in
+  :mod:`railvib_ros.analysis.assessment`.
 * :func:`velocity_level` -- 20 lg(v / 1e-9 m/s), dB.
 """
 
@@ -21,6 +22,10 @@ from collections import namedtuple
 import numpy as np
 
 #: Velocity reference for levels, m/s (architecture contract).
+__all__ = ["V_REF", "peak_particle_velocity", "rms_velocity", "running_rms",
+           "max_running_rms", "vibration_dose_value", "velocity_level",
+           "vibration_metrics", "Metrics"]
+
 V_REF = 1e-9
 
 Metrics = namedtuple(
@@ -99,11 +104,11 @@ def vibration_dose_value(v, fs):
     """Unweighted vibration dose value (∫ a⁴ dt)^¼ of the acceleration a = dv/dt, m s^-1.75.
 
     The acceleration is the spectral derivative of the record
-    (:func:`railvib_ros.assessment.acceleration`), exact for every frequency below fs/2;
+    (:func:`railvib_ros.analysis.assessment.acceleration`), exact for every frequency below fs/2;
     the second-order central differences used before kept sin(ωΔt)/(ωΔt) of the amplitude,
     0.90 at 125 Hz and 0.64 at 250 Hz at 1 kHz.
     """
-    from railvib_ros import assessment    # assessment imports this module
+    from railvib_ros.analysis import assessment  # assessment imports this module
     a = _record(v)
     fs = _positive("fs", fs)
     if a.shape[0] < 3:
