@@ -1,6 +1,6 @@
 """Benchmark of the analyser's sensors input on site_demo: detection and band error.
 
-Computes ``config/site_demo.yaml`` for ``--duration`` s offline (:func:`railvib_ros.site
+Computes ``config/site_demo.yaml`` for ``--duration`` s offline (:func:`railvib_ros.site.world
 .run_site`: the counts the recorders deliver and the ground truth before the transducers),
 feeds each station's counts to :class:`railvib_ros.stream.monitor.StationMonitor` in
 blocks of ``stream.block_length`` (what the analyser node does with ``sensors/raw``) and
@@ -128,7 +128,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="toy size for CI (80 s, 2 trains)")
     ap.add_argument("--duration", type=float, default=600.0, help="site duration, s")
     args = ap.parse_args(argv)
-    from railvib_ros import site
+    from railvib_ros.site import world as site
     from railvib_ros.analysis import octave
     from railvib_ros.config import load_scenario
     from railvib_ros.stream import monitor as mon

@@ -155,7 +155,7 @@ def main(argv=None):
         print("bench_hosts: needs root (network namespaces)", file=sys.stderr)
         return 2
     from railvib_ros.config import load_scenario
-    from railvib_ros.site import site_channels
+    from railvib_ros.site.world import site_channels
     duration = 12.0 if opts.quick else opts.duration
     scn = load_scenario(CONFIG / "site_demo.yaml", SHORT)
     payload = {}

@@ -12,7 +12,7 @@ rclpy node of the graph in this process, with the launch's key) and reports:
 * **delivery**: per station and channel the samples received on ``sensors/raw`` (valid
   flags) against the expected ``digitiser.sample_rate`` × duration, the sequence numbers
   and first samples without gap or repeat, and the counts equal, sample for sample, to
-  those of :func:`railvib_ros.site.run_site` of the same scenario (offline);
+  those of :func:`railvib_ros.site.world.run_site` of the same scenario (offline);
 * **latency** of each block: its receipt here minus the wall-clock time of its last
   sample (the site clock: stamp + (n − 1)/fs, mapped to wall time by ``site/clock``'s
   ``time_ref``), p50/p95/max; target p95 ≤ 200 ms;
@@ -373,7 +373,7 @@ def main(argv=None):
     from railvib_ros.msg import OctaveBands, SensorRaw
     from railvib_ros.nodes._probe import Listener
     from railvib_ros.nodes._ros import QOS
-    from railvib_ros.site import run_site
+    from railvib_ros.site.world import run_site
     from railvib_ros.stream import integrity
     from sensor_msgs.msg import TimeReference
     scn = load_scenario("site_demo", {**(QUICK if args.quick else {}),

@@ -58,7 +58,7 @@ def _mosquitto(d, port):
 def _offline_reference(scn, seconds):
     """CPU s of StationDevice and of StationRecorder over ``seconds`` of one station."""
     from railvib_ros.monitor import StationDevice
-    from railvib_ros.site import StationRecorder, site_channels, station_channels
+    from railvib_ros.site.world import StationRecorder, site_channels, station_channels
     ch = site_channels(scn)
     idx = station_channels(ch, ch[0].station)
     recd = StationRecorder(scn, ch, idx, scn.sample_rate)

@@ -4,7 +4,7 @@ Times, in one run (ground cache warm: a first, untimed site of one train fills i
 compiles the track kernel; then each whole train's first computation, which builds its
 geometry's exact-distance ground mobilities on a cold cache, is timed and reported apart):
 
-* ``site``: :func:`railvib_ros.site.run_site` of ``config/site_demo.yaml`` (4 channels,
+* ``site``: :func:`railvib_ros.site.world.run_site` of ``config/site_demo.yaml`` (4 channels,
   8 trains of which two whole trains, ``emu8`` and a locomotive with 10 freight wagons;
   quiet rural noise, 4.5 Hz geophones, 24 bit at 1 kHz) for ``--duration`` s, then
   :func:`railvib_ros.io.seismo.write_site` (miniSEED, StationXML, events); target ≥ 20×
@@ -47,7 +47,7 @@ def _live_worker(scn, duration, ks, world):
     except ImportError:      # no rclpy: no live world either
         print("  live worker: rclpy not installed, skipped")
         return
-    from railvib_ros.site import compute_train_in_worker
+    from railvib_ros.site.world import compute_train_in_worker
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
                              initializer=os.nice, initargs=(WORKER_NICE,)) as ex:
         for k in ks:
@@ -78,7 +78,7 @@ def main(argv=None):
 
     from railvib_ros.config import load_scenario
     from railvib_ros.chain.hybrid import predict
-    from railvib_ros.site import SiteWorld, run_site
+    from railvib_ros.site.world import SiteWorld, run_site
     duration = 60.0 if args.quick else args.duration
     # --quick: one single car, which needs only the default reach of the ground
     scn = load_scenario(CONFIG, {"ground.table_max_distance": 100.0} if args.quick else None)

@@ -2,7 +2,7 @@
 
 For one train of ``config/site_demo.yaml`` (``--vehicle``, ``--speed``; ``--set`` overrides
 the scenario, e.g. ``--set simulation.laps=4 --set ground.table_max_distance=494``) runs
-the stages of :func:`railvib_ros.site.train_velocity` one after the other and prints, per
+the stages of :func:`railvib_ros.site.world.train_velocity` one after the other and prints, per
 stage, its wall time and the peak of the memory numpy and Python hold during it
 (tracemalloc: every array; not the interpreter or library code), with the sizes that set
 it: sleepers, distinct load-point distances, the fine Bessel grid of the ground's reach.
@@ -11,7 +11,7 @@ Stages: the train's chain (support, circle sized for it, laps); the track model 
 track, unwrapped onto the straight one); the exact-distance ground mobilities (every
 sleeper-receiver distance; on a cold cache: ``RAILVIB_CACHE_DIR`` is a fresh temporary
 directory unless ``--warm``); the impulse responses; the block convolution (padded
-forces, as :func:`railvib_ros.site.train_velocity`). ``--before`` (a diagnostic) also
+forces, as :func:`railvib_ros.site.world.train_velocity`). ``--before`` (a diagnostic) also
 builds the fine-grid Bessel matrix of the mobilities in one piece, as each of the two
 frequency-range threads did before it was built in blocks of radii.
 
@@ -63,7 +63,7 @@ def main(argv=None):
         os.environ["RAILVIB_CACHE_DIR"] = cold
     import numpy as np
 
-    from railvib_ros import site, traffic
+    from railvib_ros.site import world as site, traffic
     from railvib_ros.chain import coupling, hybrid
     from railvib_ros.cli import parse_overrides
     from railvib_ros.config import load_scenario

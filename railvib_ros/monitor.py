@@ -670,7 +670,7 @@ class StationDevice:
 
     def __init__(self, scenario, channels, station):
         from railvib_ros import instruments as ins
-        from railvib_ros.site import station_channels
+        from railvib_ros.site.world import station_channels
         self.index = station_channels(channels, station)
         self.channels = tuple(channels[c] for c in self.index)
         self.station = station
@@ -711,7 +711,7 @@ class StationDevice:
 
 
 def site_device_records(record):
-    """Return ``{station: [records]}`` of a :class:`railvib_ros.site.SiteRecord`."""
+    """Return ``{station: [records]}`` of a :class:`railvib_ros.site.world.SiteRecord`."""
     d = record.digitised
     out = {}
     clock = np.asarray(d.clock_times, float) - np.asarray(d.true_times, float)

@@ -183,7 +183,7 @@ def test_site_writes_dasdae_and_a_train_later_is_the_same_record_later(tmp_path)
     dc = pytest.importorskip("dascore", reason="the [das] extra (dascore) is not installed")
     pytest.importorskip("obspy", reason="railvib_site needs the [seismo] extra (ObsPy)")
     out = tmp_path / "site"
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.site", "soft_passenger",
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.site.world", "soft_passenger",
                         "--duration", "8", "--out", str(out), "--quiet", *_sets(SITE)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
@@ -194,7 +194,7 @@ def test_site_writes_dasdae_and_a_train_later_is_the_same_record_later(tmp_path)
     t = patch.coords.get_array("time")
     assert t[0] == np.datetime64("2026-01-01T00:00:00", "ns")
     assert (t[1] - t[0]) == np.timedelta64(2_000_000, "ns")
-    from railvib_ros.site import SiteWorld
+    from railvib_ros.site.world import SiteWorld
     later = das.SiteDas(SiteWorld(load(None, dict(SITE, **{"traffic.times": [1.5]})), 8.0))
     b = np.asarray(later.patch().data, dtype=float)
     peak = np.max(np.abs(a))
@@ -203,7 +203,7 @@ def test_site_writes_dasdae_and_a_train_later_is_the_same_record_later(tmp_path)
 
 
 def test_site_das_bad_budget_is_one_line_before_work(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.site", "soft_passenger",
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.site.world", "soft_passenger",
                         "--duration", "600", "--out", str(tmp_path / "x"), "--quiet",
                         *_sets(dict(SITE, **{"das.memory_budget": 150.0}))],
                        capture_output=True, text=True, timeout=300)
@@ -342,7 +342,7 @@ def test_live_site_das_blocks_equal_railvib_site_record(ros_env, tmp_path):
     from railvib_ros.config import builtin_path, load_scenario
     from railvib_ros.msg import DasStrainRate
     from railvib_ros.nodes._probe import Listener
-    from railvib_ros.site import SiteWorld
+    from railvib_ros.site.world import SiteWorld
     from sensor_msgs.msg import Image
     # two cars: the first computed before the clock starts, the second in the worker
     over = {"site.duration": 30.0, "traffic.times": [4.0, 16.0],

@@ -179,7 +179,7 @@ def test_fit_of_a_noisy_damped_sine():
 
 
 def _channel(sensor):
-    from railvib_ros.site import SiteChannel
+    from railvib_ros.site.world import SiteChannel
     dig = ins.Digitiser(1000.0, 24, 2.5)
     return SiteChannel("g", "RV", "S01", "", "HHZ", 0.0, 0.0, sensor, dig,
                        dig.response(sensor, 1000.0))
@@ -194,7 +194,7 @@ def test_railvib_site_writes_the_device_records(tmp_path):
     """
     import csv
     obspy = pytest.importorskip("obspy")
-    from railvib_ros.site import main
+    from railvib_ros.site.world import main
     assert main(["site_demo", "--duration", "50", "--out", str(tmp_path), "--quiet",
                  "--set", "monitor.interval=10.0", "--set", "monitor.soh_interval=25.0"]) == 0
     rows = list(csv.DictReader(open(tmp_path / "intervals.csv")))
@@ -244,7 +244,7 @@ def test_self_test_on_demand_reports_in_a_cut_soh_record():
     periods' grid (multiples of monitor.soh_interval), not a period after the cut.
     """
     from railvib_ros.config import load_scenario
-    from railvib_ros.site import site_channels
+    from railvib_ros.site.world import site_channels
     scn = load_scenario("site_demo", {"monitor.soh_interval": 10.0})
     channels = site_channels(scn)
     dev = m.StationDevice(scn, channels, "S00")

@@ -2,7 +2,7 @@
 
 The installation (railvib_launch: the world, one instruments process per station) in this
 test run's ROS domain, a listening probe here; the
-reference is :func:`railvib_ros.site.run_site` of the same scenario (the offline files).
+reference is :func:`railvib_ros.site.world.run_site` of the same scenario (the offline files).
 """
 
 import datetime
@@ -74,7 +74,7 @@ def test_live_site_streams_the_offline_samples(ros_env, tmp_path):
     offline record does (:func:`_check_health`: a 0.6 V full scale clips the flat train at
     0 m, 0.71 V peak, not the freight, 0.52 V).
     """
-    from railvib_ros import site
+    from railvib_ros.site import world as site
     from railvib_ros.config import load_scenario
     from diagnostic_msgs.msg import DiagnosticArray
     from railvib_ros.msg import (GeophoneArray, PassBy, SensorFaults, SensorInfo, SensorRaw,
@@ -339,7 +339,7 @@ def test_record_mseed_writes_what_obspy_reads_as_the_offline_site(ros_env, tmp_p
     """
     obspy = pytest.importorskip("obspy")
     import time
-    from railvib_ros import site
+    from railvib_ros.site import world as site
     from railvib_ros.config import load_scenario
     scn = load_scenario(CONFIG / "site_faults.yaml", {
         "site.duration": 12.0, "traffic.times": [2.0],

@@ -3,7 +3,7 @@
 Oracles: hand-derived values, ObsPy's own ``classic_sta_lta``/``trigger_onset`` and
 ``Trace.remove_response`` (with an Inventory built from the same stages by
 :mod:`railvib_ros.io.seismo`), and the ground truth of a site computed by
-:func:`railvib_ros.site.run_site` (the velocity before the transducer).
+:func:`railvib_ros.site.world.run_site` (the velocity before the transducer).
 """
 
 from pathlib import Path
@@ -254,7 +254,7 @@ def test_overlapping_truth():
 @pytest.fixture(scope="module")
 def small_site():
     """site_demo with two trains (a passenger at 15 s, a freight at 50 s) in 80 s."""
-    from railvib_ros import site
+    from railvib_ros.site import world as site
     from railvib_ros.config import load_scenario
     scn = load_scenario(CONFIG / "site_demo.yaml", {
         "traffic.times": [15.0, 50.0], "traffic.vehicles": ["passenger", "freight"],

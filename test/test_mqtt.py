@@ -108,7 +108,7 @@ def site_records():
     """Return the device records of 60 s of site_demo (train at 40 s; 5 s intervals, 10 s SOH)."""
     from railvib_ros.config import load_scenario
     from railvib_ros.monitor import site_device_records
-    from railvib_ros.site import run_site
+    from railvib_ros.site.world import run_site
     scn = load_scenario("site_demo", {"monitor.interval": 5.0, "monitor.soh_interval": 10.0})
     rec = run_site(scn, 60.0)
     return rec, site_device_records(rec)

@@ -1,7 +1,7 @@
 """The analyser reading the sensors (``analyser.input: sensors``): live, against the truth.
 
 Real ``instruments`` and ``analyser`` processes in this test run's ROS domain, a listening
-probe here. The reference is the ground truth of :func:`railvib_ros.site.run_site` of the
+probe here. The reference is the ground truth of :func:`railvib_ros.site.world.run_site` of the
 same scenario (the velocity before the transducer), which the analyser never sees.
 """
 
@@ -78,7 +78,7 @@ def test_analyser_finds_every_train_at_every_station(ros_env, tmp_path):
     (the instruments node finished) is WARN on /diagnostics, named.
     """
     from diagnostic_msgs.msg import DiagnosticArray
-    from railvib_ros import site
+    from railvib_ros.site import world as site
     from railvib_ros.analysis import octave
     from railvib_ros.config import load_scenario
     from railvib_ros.msg import Assessment, OctaveBands, SensorInfo, VibrationMetrics

@@ -83,7 +83,7 @@ def test_railvib_predict_runs_every_shipped_config(name, tmp_path, capsys):
 
 @pytest.mark.parametrize("name", SITES)
 def test_railvib_site_runs_every_shipped_site_briefly(name, tmp_path, capsys):
-    from railvib_ros import site
+    from railvib_ros.site import world as site
     pytest.importorskip("obspy")
     scn = config.load_scenario(name)
     first = min(scn.values["traffic.times"] or [0.0])

@@ -21,7 +21,7 @@ obspy = pytest.importorskip("obspy")
 from obspy.signal.trigger import classic_sta_lta, trigger_onset  # noqa: E402
 
 from railvib_ros import instruments as ins  # noqa: E402
-from railvib_ros import site  # noqa: E402
+from railvib_ros.site import world as site  # noqa: E402
 from railvib_ros.config import (ConfigError, DIGITISER_RATES, FAULT_KINDS,  # noqa: E402
                                 INSTRUMENT_PRESETS, VEHICLE_PRESETS, load_scenario)
 
@@ -112,7 +112,7 @@ def test_impact_rows_are_the_flat_trains_predicted_events_shifted(demo):
     apart, 2πR/v (R the coach's 0.46 m wheel radius: the passenger preset's), and the impacts
     lie inside their train's row.
     """
-    from railvib_ros import traffic
+    from railvib_ros.site import traffic
     from railvib_ros.chain import hybrid
     scn = load_scenario(CONFIG / "site_demo.yaml")
     flat = [t for t in traffic.trains(scn, DURATION) if t.flat_length > 0]
@@ -342,7 +342,7 @@ def test_faults_site_is_the_demo_site_with_its_wheel_flat(faulty):
     train's impacts are in events.csv while faults act; they are the impacts its record
     gives (one flat revolution 2πR/v apart: 2π·0.46 m / 35 m/s, to the µs of the ISO text).
     """
-    from railvib_ros import traffic
+    from railvib_ros.site import traffic
     demo = load_scenario(CONFIG / "site_demo.yaml")
     assert traffic.trains(demo, DURATION) == faulty.trains
     flat = [k for k, tr in enumerate(faulty.trains) if tr.flat_length > 0]
@@ -830,7 +830,7 @@ def test_a_fault_naming_a_station_acts_on_every_channel_of_its_receivers():
 
 def test_overlapping_timetable_is_refused():
     """Two pass-bys overlapping in time are a ValueError naming both times."""
-    from railvib_ros import traffic
+    from railvib_ros.site import traffic
     scn = load_scenario(CONFIG / "site_demo.yaml", {"traffic.times": [10.0, 12.0],
                                                     "traffic.wheel_flats": [],
                                                     "traffic.vehicles": ["passenger"] * 2,
@@ -848,7 +848,7 @@ def test_a_consist_train_is_the_cars_coupled_and_sizes_its_record():
     of 0.6 m: span + 2 × 6.2 m decay length) for the laps that run at least the configured
     4 × 36 m (3 laps of 49.8 m; laps_for: 2), so laps·C/v = 7.47 s, not 7.2 s.
     """
-    from railvib_ros import traffic
+    from railvib_ros.site import traffic
     from railvib_ros.track.vehicle import VehicleParams
     scn = load_scenario(CONFIG / "site_demo.yaml")
     tr = traffic.Train(0.0, "locomotive+freight_wagon", 20.0, 1, 0.04)
@@ -878,7 +878,7 @@ def test_whole_trains_run_the_laps_of_the_configured_distance():
     farther than a passenger car's 67.2 m (4 laps of 36 m, unchanged); the farthest
     sleeper is (laps + 1) C / 2 away: 296.1 m and 385.2 m (4 laps would give 493.5 m).
     """
-    from railvib_ros import traffic
+    from railvib_ros.site import traffic
     scn = load_scenario(CONFIG / "site_demo.yaml")
     keq, ceq = scn.equivalent_support()
     shared = {"ballast.equivalent_stiffness": keq, "ballast.equivalent_damping": ceq}
@@ -929,7 +929,7 @@ def test_prepare_caches_the_geometries_the_trains_use():
 
 def test_generated_traffic_is_seeded_and_does_not_overlap():
     """The generator: same seed, same trains; mean headway close to the requested one."""
-    from railvib_ros import traffic
+    from railvib_ros.site import traffic
     scn = load_scenario(CONFIG / "site_demo.yaml", {
         "traffic.times": [],
         "traffic.wheel_flats": [], "traffic.vehicles": [], "traffic.speeds": [],

@@ -34,11 +34,11 @@ LEVEL_NAMES = ("OK", "WARN", "ERROR")
 def train_assessments(record):
     """Yield a ``truth.csv`` row (dict, :data:`TRUTH_COLUMNS`) per train and receiver.
 
-    ``record``: a :class:`railvib_ros.site.SiteRecord`. Trains whose window holds fewer
+    ``record``: a :class:`railvib_ros.site.world.SiteRecord`. Trains whose window holds fewer
     than 3 samples of the record (it ends before them) are left out.
     """
     from railvib_ros.analysis import assessment
-    from railvib_ros.site import iso_time
+    from railvib_ros.site.world import iso_time
     spec = record.scenario.assessment
     fs = record.fs
     import datetime as _dt

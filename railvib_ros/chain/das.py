@@ -550,13 +550,13 @@ class SiteDas:
     straight track (the reach) and the record's memory (``duration`` × ``das.sample_rate`` ×
     channels, float32, plus the kernels) against ``das.memory_budget``: a ConfigError (one
     line) before any work. :meth:`patch` then gives each train's strain rate (the forces of
-    :func:`railvib_ros.site.train_forces`, tapered as the site's are, zero-padded by
+    :func:`railvib_ros.site.world.train_forces`, tapered as the site's are, zero-padded by
     ``IMPULSE_SECONDS``: its whole tail) added at its place on the site's timeline
     (decimated at the absolute sample phase), plus the noise.
 
     Parameters
     ----------
-    world : railvib_ros.site.SiteWorld
+    world : railvib_ros.site.world.SiteWorld
         The site's world (scenario, trains, shared support, straight-track geometries).
     """
 
@@ -588,11 +588,11 @@ class SiteDas:
     def train_part(self, k):
         """Return ``(j0, ε̇ (n, n_ch) float32)`` 1/s: train ``k`` alone, from output sample j0.
 
-        Its forces (:func:`railvib_ros.site.train_forces`, zero-padded by
+        Its forces (:func:`railvib_ros.site.world.train_forces`, zero-padded by
         ``IMPULSE_SECONDS``: the whole tail) through the fibre's kernel, decimated at the
         absolute sample phase of its start on the site's timeline; no noise.
         """
-        from railvib_ros import site
+        from railvib_ros.site import world as site
         from railvib_ros.chain import hybrid
         w, m = self.world, self.model
         tr = w.trains[k]

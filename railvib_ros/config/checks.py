@@ -261,7 +261,7 @@ def _cross_check_trigger(v):
 
 
 def _cross_check_site(v):
-    """Instruments, digitiser, traffic and faults (railvib_ros.site)."""
+    """Instruments, digitiser, traffic and faults (railvib_ros.site.world)."""
     names = v["receivers.names"]
     for key in ("receivers.instrument", "site.stations"):
         if len(v[key]) not in ((0, 1, len(names)) if key == "receivers.instrument"

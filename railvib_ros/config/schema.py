@@ -457,7 +457,7 @@ PARAMETERS: Tuple[Param, ...] = (
        "rate of the contact forces when defects are present (impacts); the sleeper forces are "
        "decimated from it to simulation.sample_rate", _in_range(1000.0, 100000.0),
        "[1e3, 1e5], an integer multiple of simulation.sample_rate"),
-    # --- instruments and the continuous site (railvib_ros.instruments, railvib_ros.site)
+    # --- instruments and the continuous site (railvib_ros.instruments, railvib_ros.site.world)
     _p("receivers.instrument", "string[]", [], "",
        "sensor preset of each receiver ([] = ideal for all; one value = all receivers)",
        _one_of(INSTRUMENT_PRESETS), " | ".join(INSTRUMENT_PRESETS)),

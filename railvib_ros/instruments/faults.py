@@ -188,7 +188,7 @@ def clock_steps(faults, true_times, channel):
     """Return the clock jumps of ``channel`` at ``true_times`` (n,) s: add to its stamps.
 
     A ``clock_jump`` adds ``amplitude`` s to the clock's reading of every sample whose true
-    time is in its window. A recorder has one clock: :func:`railvib_ros.site.site_faults`
+    time is in its window. A recorder has one clock: :func:`railvib_ros.site.world.site_faults`
     schedules a jump on every channel of the station, and the digitiser's ``clock_times``
     are the clock without its jumps (the samples are taken at the same true times).
     """

@@ -115,7 +115,7 @@ def _obspy_response(resp, input_rate):
 
 
 def inventory(record):
-    """Return the ObsPy ``Inventory`` of a :class:`railvib_ros.site.SiteRecord`."""
+    """Return the ObsPy ``Inventory`` of a :class:`railvib_ros.site.world.SiteRecord`."""
     entries = [(ch.seed_id, ch.receiver,
                 f"receiver {ch.receiver}: x = {ch.x:g} m, y = {ch.y:g} m (track frame); "
                 f"component {ch.component}; sensor {ch.sensor!r}", ch.digitiser.sample_rate,

@@ -51,7 +51,7 @@ def site_epoch_ns(scenario, wall_ns):
 
 
 def pass_by_message(truth, epoch_ns):
-    """Return the PassBy of a :class:`railvib_ros.site.TrainTruth` on the site clock.
+    """Return the PassBy of a :class:`railvib_ros.site.world.TrainTruth` on the site clock.
 
     ``start_time`` is its first force sample, ``end_time`` the time after its last (as
     vehicle_track's pass-bys; events.csv's train row ends at the last sample);

@@ -2,9 +2,9 @@
 
 :class:`SiteTraffic` is what the vehicle_track node runs when the scenario is a site
 (:attr:`railvib_ros.config.Scenario.is_site`): the trains of ``traffic.*`` (timetable or
-generator, :func:`railvib_ros.traffic.trains`), each the vehicle/track model of the
+generator, :func:`railvib_ros.site.traffic.trains`), each the vehicle/track model of the
 scenario with the train's overrides and the site's equivalent support, its forces tapered
-in and out (:func:`railvib_ros.site.train_forces`, the forces the world's ground responds
+in and out (:func:`railvib_ros.site.world.train_forces`, the forces the world's ground responds
 to). On the site clock (``site/clock``, started by ground_propagation):
 
 * ``pass_by`` (PassBy, the ground truth: id = train number, consist, speed, seed, defects,
@@ -40,7 +40,7 @@ class SiteTraffic:
 
     def __init__(self, node, scenario, stop, publishers):
         """Build the traffic and the shared support; wait for the site clock."""
-        from railvib_ros import traffic
+        from railvib_ros.site import traffic
         from railvib_ros.chain import hybrid
         self.node, self.scenario, self.stop = node, scenario, stop
         self.pub_pass, self.pub_forces, self.pub_events = publishers
@@ -73,7 +73,7 @@ class SiteTraffic:
                                          sim_epoch=0.0) if self.rtf > 0 else None
 
     def _compute(self, k):
-        from railvib_ros.site import TrainTruth, train_forces
+        from railvib_ros.site.world import TrainTruth, train_forces
         tr = self.trains[k]
         forces, rec, scn = train_forces(self.scenario, tr, self.shared)
         n_t = forces.shape[0]

@@ -1,7 +1,7 @@
 """ground_propagation on a continuous site: the world's ground velocity, block after block.
 
 :class:`SiteGround` is what the ground_propagation node runs when the scenario is a site
-(:attr:`railvib_ros.config.Scenario.is_site`): :class:`railvib_ros.site.SiteWorld` (the
+(:attr:`railvib_ros.config.Scenario.is_site`): :class:`railvib_ros.site.world.SiteWorld` (the
 response to every train of ``traffic.*`` plus the site noise ``site.noise``, at every
 receiver and component, z up) published on ``geophones/velocity`` in blocks of
 ``stream.block_length`` model samples on the site clock, with no pause between trains.
@@ -16,7 +16,7 @@ train); ground_propagation checks every ``pass_by`` vehicle_track announces agai
 own train of that id and counts a mismatch (``announcements_mismatched``, logged).
 
 Timing: once the ground responses of every train geometry are cached
-(:meth:`railvib_ros.site.SiteWorld.prepare`: minutes each on a cold cache; a whole train
+(:meth:`railvib_ros.site.world.SiteWorld.prepare`: minutes each on a cold cache; a whole train
 has its own), the first train's response is ready and the devices listen (every
 station's ``instruments_<STATION>`` subscribed to ``geophones/velocity``, or
 ``START_SETTLE`` s after a first subscriber), the node starts
@@ -59,7 +59,7 @@ class SiteGround:
 
     def __init__(self, node, scenario, stop):
         """Build the world, compute its first train, create the publishers."""
-        from railvib_ros.site import SiteWorld
+        from railvib_ros.site.world import SiteWorld
         self.node, self.scenario, self.stop = node, scenario, stop
         v = scenario.values
         self.duration = v["site.duration"] or ENDLESS
@@ -317,7 +317,7 @@ class SiteGround:
             "different traffic.* parameters")
 
     def _submit(self, k):
-        from railvib_ros.site import compute_train_in_worker
+        from railvib_ros.site.world import compute_train_in_worker
         fut = self._pool().submit(compute_train_in_worker, dict(self.scenario.values),
                                   self.duration, k, self.das is not None)
         self._job = (k, fut)

@@ -6,7 +6,7 @@ One process per station (node ``instruments_<STATION>``; the site's stations and
 receivers are ``site.stations``, one code per receiver; a station may hold several). It
 subscribes ``site/clock`` and ``geophones/velocity`` (the world's continuous stream,
 ground_propagation), takes the channels of its receivers, and records them as its recorder
-does (:class:`railvib_ros.site.StationRecorder`: transducer, self-noise, digitiser, clock
+does (:class:`railvib_ros.site.world.StationRecorder`: transducer, self-noise, digitiser, clock
 error, this station's faults): the same samples as ``railvib_site`` writes for them.
 
 Publishes
@@ -74,7 +74,7 @@ class Instruments(Node):
         """Declare parameters, check the station, build its recorder and publishers."""
         super().__init__(f"instruments_{station}" if station else "instruments")
         from railvib_ros import instruments as ins
-        from railvib_ros.site import StationRecorder, site_channels, station_channels
+        from railvib_ros.site.world import StationRecorder, site_channels, station_channels
         self.stop = stop
         self.declare_parameter("station", station)
         self.scenario = declare_scenario(self)

@@ -637,7 +637,7 @@ def _ns(t):
 
 def site_stations(scenario):
     """Return the station codes of a site scenario (``site.stations``), sorted, unique."""
-    from railvib_ros.site import site_channels
+    from railvib_ros.site.world import site_channels
     return tuple(sorted({ch.station for ch in site_channels(scenario)}))
 
 

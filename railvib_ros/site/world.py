@@ -1,6 +1,6 @@
 """A continuous monitoring site offline: traffic, ground truth, instruments, recordings.
 
-:func:`run_site` places every train of the traffic (:mod:`railvib_ros.traffic`) on one
+:func:`run_site` places every train of the traffic (:mod:`railvib_ros.site.traffic`) on one
 continuous time axis, adds the site's background ground motion (never silence between
 trains), and records it through each receiver's instrument (:mod:`railvib_ros.instruments`):
 sensor, self-noise, faults, digitiser. ``railvib_site`` writes the result in seismology formats
@@ -305,7 +305,7 @@ def train_forces(scenario, train, shared):
     :data:`RAMP_SECONDS` (cos²: the train approaching and leaving; an unwindowed record
     starts with a step of the static loads). ``record``: the :class:`hybrid.ForceRecord`.
     """
-    from railvib_ros import traffic
+    from railvib_ros.site import traffic
     from railvib_ros.chain import hybrid
     scn = traffic.train_scenario(scenario, train, shared)
     rec = hybrid.Chain(scn).force_record(scn.stream.excitation)
@@ -422,7 +422,7 @@ class SiteWorld:
 
     def __init__(self, scenario, duration, progress=None):
         """Build the channels, the traffic, the chain and the noise sources."""
-        from railvib_ros import traffic
+        from railvib_ros.site import traffic
         from railvib_ros.chain import hybrid
         scn = hybrid.load(scenario)
         if not (np.isfinite(duration) and duration > 0):
@@ -503,7 +503,7 @@ class SiteWorld:
         of the scenario, so the samples are those computed in line (test). Memory: the
         working set of two trains at once (a whole train's: up to ~1.5 GB).
         """
-        from railvib_ros import traffic
+        from railvib_ros.site import traffic
         from railvib_ros.util import parallel as _parallel
         ks = [k for k in (range(len(self.trains)) if ks is None else ks)
               if k not in self.train_ends]
@@ -526,7 +526,7 @@ class SiteWorld:
     def train_truth(self, k):
         """Return the :class:`TrainTruth` of train ``k`` (computing the train if need be)."""
         self._train(k)
-        from railvib_ros import traffic
+        from railvib_ros.site import traffic
         tr = self.trains[k]
         n_t, labels, passage = self._train_meta[k]
         return TrainTruth(k, tr, traffic.train_scenario(self.scenario, tr, self.shared),
