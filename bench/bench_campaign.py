@@ -9,7 +9,7 @@ receivers at 0, 8, 16, 32 m), excitation ``total`` over two laps, speed and unev
 drawn at random (one geometry, so the ground response is read from the warm cache). In one
 run, on the same items:
 
-1. **plain loop**: :func:`railvib_ros.campaign.run_item` called in this process, the first
+1. **plain loop**: :func:`railvib_ros.campaign.items.run_item` called in this process, the first
    ``n_ref`` items (BLAS/OpenMP limited to one thread, as in a Dask worker) — the cost of an
    item without Dask;
 2. **1 worker**: the same ``n_ref`` items through ``railvib_campaign``'s driver (NPZ written
@@ -25,7 +25,7 @@ would reach (cores / CPU per item), which on a shared machine the wall clock can
 worker runs one item before its clock starts (imports, compiled kernels, cached ground
 response loaded: the steady state of a long campaign); the driver's geometry warm-up is not
 timed either. Each item runs on one core (``run_item``: no threads within an item), the
-workers with :data:`railvib_ros.campaign_cli.WORKER_CONFIG` (no Dask profiler, glibc's own
+workers with :data:`railvib_ros.campaign.runner.WORKER_CONFIG` (no Dask profiler, glibc's own
 heap trimming). Targets on this 2-core machine: W-worker throughput >= 1.7 x the 1-worker
 throughput, and >= 2 items/s. Results of 2 equal those of 1 bit for bit (checked). Exits 1
 only if an item failed or the results differ (timings depend on the machine's load).
@@ -39,7 +39,7 @@ import time
 
 
 def _spec(n):
-    from railvib_ros import campaign
+    from railvib_ros.campaign import items as campaign
     return campaign.load_spec({
         "base": "soft_passenger",
         "grid": {"analysis.excitations": [["total"]], "simulation.laps": [2]},
@@ -61,8 +61,8 @@ def _noop(x):
 def _start(n_workers, warm_values):
     from distributed import Client
 
-    from railvib_ros import campaign
-    from railvib_ros.campaign_cli import local_cluster
+    from railvib_ros.campaign import items as campaign
+    from railvib_ros.campaign.runner import local_cluster
     cluster = local_cluster(n_workers)
     client = Client(cluster)
     # steady state: imports, compiled kernels and the warm cache loaded in every worker
@@ -78,7 +78,7 @@ def _interleaved(n_workers, spec, items1, items_w, d1, dw, rounds):
     """
     import logging
 
-    from railvib_ros.campaign_cli import run_campaign
+    from railvib_ros.campaign.runner import run_campaign
     one = _start(1, items1[0].values)
     many = _start(n_workers, items1[0].values)
     t1 = tw = 0.0
@@ -115,7 +115,7 @@ def main(argv=None):
         os.environ[var] = "1"            # as Dask's nanny sets them for its workers
     import numpy as np                   # after: BLAS reads them when loaded
 
-    from railvib_ros import campaign
+    from railvib_ros.campaign import items as campaign
     n = 24 if opts.quick else opts.items
     n_ref = 8 if opts.quick else max(8, n // 5)
     spec = _spec(n)

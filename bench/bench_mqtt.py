@@ -10,7 +10,7 @@ reports:
   stations, the analyser) from the first record on (the interpreters' imports left out),
   from /proc; the bridge's share as a ratio; its resident memory;
 * the reference in the same run: the device records' own cost inside the recorders,
-  timed offline here (:class:`railvib_ros.monitor.StationDevice` over the same seconds of
+  timed offline here (:class:`railvib_ros.monitoring.device.StationDevice` over the same seconds of
   one station's counts) against the recorder itself (:class:`StationRecorder`);
 * the records received per kind, and the latency of the interval records (arrival at the
   subscriber − the wall time of the interval's end), p50/p95/max;
@@ -57,7 +57,7 @@ def _mosquitto(d, port):
 
 def _offline_reference(scn, seconds):
     """CPU s of StationDevice and of StationRecorder over ``seconds`` of one station."""
-    from railvib_ros.monitor import StationDevice
+    from railvib_ros.monitoring.device import StationDevice
     from railvib_ros.site.world import StationRecorder, site_channels, station_channels
     ch = site_channels(scn)
     idx = station_channels(ch, ch[0].station)

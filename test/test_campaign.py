@@ -19,8 +19,8 @@ import yaml
 pytest.importorskip("distributed")
 pd = pytest.importorskip("pandas")
 
-from railvib_ros import campaign  # noqa: E402
-from railvib_ros.campaign_cli import local_cluster, main, run_campaign  # noqa: E402
+from railvib_ros.campaign import items as campaign  # noqa: E402
+from railvib_ros.campaign.runner import local_cluster, main, run_campaign  # noqa: E402
 
 BASE = {
     "analysis.excitations": ["total"], "analysis.band_max": 63.0,
@@ -542,7 +542,7 @@ def test_distributed_sync_cancel_race_is_not_shown_other_errors_are():
     makes tornado log that traceback beside the CLI's one line.
     """
     import logging
-    from railvib_ros.campaign_cli import _DropSyncCancelRace
+    from railvib_ros.campaign.runner import _DropSyncCancelRace
 
     def record_of(filename, name):
         scope = {}

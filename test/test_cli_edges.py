@@ -110,7 +110,7 @@ def test_random_bytes_campaign_spec_is_one_line_and_status_2(env, tmp_path):
 def test_campaign_spec_numbers_are_yaml_1_2(tmp_path):
     # the README's spec: PyYAML (YAML 1.1) read 1.0e8 as the string '1.0e8'; ROS (YAML 1.2)
     # reads a float
-    from railvib_ros import campaign
+    from railvib_ros.campaign import items as campaign
     spec = tmp_path / "spec.yaml"
     spec.write_text("random:\n  n: 2\n  seed: 7\n"
                     "  track.pad_stiffness: {loguniform: [1.0e8, 4.0e8]}\n")

@@ -1,4 +1,4 @@
-"""The device records (railvib_ros/monitor.py): intervals, transients, alarms, SOH.
+"""The device records (railvib_ros/monitoring/device.py): intervals, transients, alarms, SOH.
 
 Oracles: closed forms (a sine's peak and half period, a step's trigger times, a hysteresis
 sequence worked by hand), :func:`railvib_ros.analysis.assessment.kb_f` of the whole record, and the
@@ -13,7 +13,7 @@ import pytest
 
 from railvib_ros.analysis import assessment as asm
 from railvib_ros import instruments as ins
-from railvib_ros import monitor as m
+from railvib_ros.monitoring import device as m
 
 FS = 1000.0
 

@@ -236,7 +236,7 @@ def _import_statements(block):
 def test_yaml_block(where, lang, block, tmp_path):
     # the one YAML block is the README's campaign spec: loaded and expanded as written
     # (PyYAML's YAML 1.1 read its 1.0e8 as a string, refused as a distribution parameter)
-    from railvib_ros import campaign
+    from railvib_ros.campaign import items as campaign
     assert "random:" in block or "grid:" in block, where
     f = tmp_path / "spec.yaml"
     f.write_text(block, encoding="utf-8")

@@ -218,7 +218,7 @@ def test_campaign_spec_of_1e9_items_is_refused_before_expanding(tmp_path, grid):
     f = tmp_path / "spec.yaml"
     f.write_text(grid + "\n", encoding="utf-8")
     r = _bounded(f"""
-        from railvib_ros import campaign
+        from railvib_ros.campaign import items as campaign
         try:
             campaign.load_spec({str(f)!r})
         except campaign.SpecError as exc:
@@ -377,7 +377,7 @@ def test_recover_on_random_bytes_says_not_an_mcap_and_changes_nothing(tmp_path):
 def test_local_cluster_dashboard_binds_the_loopback_only():
     """The LocalCluster's dashboard and scheduler listen on 127.0.0.1 (observed: 0.0.0.0)."""
     pytest.importorskip("distributed")
-    from railvib_ros import campaign_cli
+    from railvib_ros.campaign import runner as campaign_cli
     cluster = campaign_cli.local_cluster(1)
     try:
         http = cluster.scheduler.http_server

@@ -486,7 +486,7 @@ def test_campaign_over_hosts_equals_local_cluster_and_survives_a_lost_worker(
     pd = pytest.importorskip("pandas")
     import numpy as np
     import yaml
-    from railvib_ros import campaign
+    from railvib_ros.campaign import items as campaign
     from railvib_ros.config import load_scenario
     base = tmp_path / "cheap.yaml"
     base.write_text(load_scenario("soft_passenger", CAMPAIGN_BASE).to_yaml())

@@ -1,6 +1,6 @@
 """The device records over MQTT (railvib_ros/io/mqtt.py) against a real mosquitto broker.
 
-Oracles: the records railvib_ros.monitor computes for a site_demo record, received by an
+Oracles: the records railvib_ros.monitoring.device computes for a site_demo record, received by an
 independent Paho subscriber (every one, by key and content); the broker killed and
 restarted mid-run; an unreachable broker at start (the CLI's one line and status 2).
 """
@@ -107,7 +107,7 @@ class Subscriber:
 def site_records():
     """Return the device records of 60 s of site_demo (train at 40 s; 5 s intervals, 10 s SOH)."""
     from railvib_ros.config import load_scenario
-    from railvib_ros.monitor import site_device_records
+    from railvib_ros.monitoring.device import site_device_records
     from railvib_ros.site.world import run_site
     scn = load_scenario("site_demo", {"monitor.interval": 5.0, "monitor.soh_interval": 10.0})
     rec = run_site(scn, 60.0)

@@ -25,9 +25,9 @@ SCRIPTS = {
     'railvib_predict': 'railvib_ros.cli:main',
     'railvib_study': 'railvib_ros.chain.study:main',
     'railvib_foxglove': 'railvib_ros.nodes.foxglove:main',
-    'railvib_campaign': 'railvib_ros.campaign_cli:main',
+    'railvib_campaign': 'railvib_ros.campaign.runner:main',
     'railvib_site': 'railvib_ros.site.world:main',  # issue 10
-    'railvib_score': 'railvib_ros.score:main',  # issue 22
+    'railvib_score': 'railvib_ros.monitoring.score:main',  # issue 22
     'instruments': 'railvib_ros.nodes.instruments:main',  # issue 10
     'railvib_seedlink': 'railvib_ros.nodes.seedlink:main',  # issue 21
     'railvib_hosts': 'railvib_ros.nodes.hosts:main',  # issue 20

@@ -13,7 +13,7 @@ import pytest
 
 obspy = pytest.importorskip("obspy")
 
-from railvib_ros import score  # noqa: E402
+from railvib_ros.monitoring import score  # noqa: E402
 
 T0 = "2026-01-01T00:00:00"
 STATIONS = ("S00", "S01")
@@ -197,15 +197,17 @@ def test_timeline_picture_is_written_with_matplotlib(truth_dir, tmp_path):
 
 
 def test_module_runs_as_the_command(truth_dir, tmp_path):
-    """``python -m railvib_ros.score`` is railvib_score: the table, and status 2 on bad rows."""
+    """``python -m railvib_ros.monitoring.score`` is railvib_score; status 2 on bad rows."""
     import subprocess
     import sys
     dets = _detections(tmp_path / "d.csv", _truth_rows())
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.score", str(truth_dir), str(dets)],
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.monitoring.score", str(truth_dir),
+                        str(dets)],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "| train | 6 | 6 | 6 | 0 | 0 | 1 | 1 | 1 |" in r.stdout, r.stdout
     bad = _detections(tmp_path / "b.csv", [("tran", "S00", _iso(10), _iso(20))])
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.score", str(truth_dir), str(bad)],
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.monitoring.score", str(truth_dir),
+                        str(bad)],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -44,7 +44,7 @@ def test_the_scorer_finds_the_baseline_trigger_perfect_on_the_demo_site(demo, tm
     What test_classic_sta_lta_finds_every_train_and_nothing_between checks by hand with the
     same trigger; here through the scorer's matching, counted from events.csv.
     """
-    from railvib_ros import score
+    from railvib_ros.monitoring import score
     out = tmp_path / "score"
     assert score.main([str(demo), "--baseline", "--out", str(out)]) == 0
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
@@ -678,7 +678,7 @@ def test_truth_csv_is_the_assessment_of_truth_mseed(faulty_dir):
 
 def test_the_truth_itself_scores_one_on_the_faults_site(faulty_dir, tmp_path):
     """events.csv and truth.csv rows written back as detections: F1 = 1 on every kind."""
-    from railvib_ros import score
+    from railvib_ros.monitoring import score
     truth, _ = score.read_truth(faulty_dir)
     kinds = {x.kind for x in truth}
     assert set(FAULT_KINDS) | {"train", "impact", "kb_fmax", "ppv", "vdb"} <= kinds
@@ -701,7 +701,7 @@ def test_baselines_find_each_fault_they_are_built_for(faulty_dir, tmp_path):
     (the one under the dead channel's window). Precision is what it is (reported, not
     asserted: the baseline to beat).
     """
-    from railvib_ros import score
+    from railvib_ros.monitoring import score
     out = tmp_path / "score"
     assert score.main([str(faulty_dir), "--baseline", "--out", str(out)]) == 0
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
@@ -730,7 +730,7 @@ def test_wheel_flat_baseline_finds_the_flat_near_the_track_and_none_without_it(
     flat, alone on a 45 s site, gives no impact at all: what is found is the flat, not the
     train.
     """
-    from railvib_ros import score
+    from railvib_ros.monitoring import score
     from railvib_ros.io import seismo
     truth, _ = score.read_truth(faulty_dir)
     dets = score.baseline_wheel_flats(faulty_dir)

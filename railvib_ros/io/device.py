@@ -1,4 +1,4 @@
-"""The device records (:mod:`railvib_ros.monitor`) as JSON, CSV rows and miniSEED.
+"""The device records (:mod:`railvib_ros.monitoring.device`) as JSON, CSV rows and miniSEED.
 
 One dictionary per record, the JSON of ``railvib_mqtt`` (docs/monitor.md gives the
 schemas; units in the field names). Times are UTC, ISO 8601 with microseconds, of the
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from railvib_ros import monitor as m
+from railvib_ros.monitoring import device as m
 
 __all__ = ["utc", "record_json", "transient_file", "INTERVAL_COLUMNS", "SOH_COLUMNS",
            "ALARM_COLUMNS", "interval_rows", "soh_rows", "alarm_row", "write_device_records",

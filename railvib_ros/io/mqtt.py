@@ -141,7 +141,7 @@ class MqttBridge:
     # ------------------------------------------------------------------ records
     def publish(self, records):
         """Queue the JSON of each record on its station's connection (never blocks)."""
-        from railvib_ros import monitor as m
+        from railvib_ros.monitoring import device as m
         from railvib_ros.io.device import record_json
         kinds = {m.IntervalRecord: "interval", m.TransientRecord: "transient",
                  m.AlarmRecord: "alarm", m.SohRecord: "soh"}

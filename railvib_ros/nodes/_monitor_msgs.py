@@ -1,10 +1,10 @@
-"""The device records of :mod:`railvib_ros.monitor` as railvib_ros/Monitor* messages."""
+"""The device records of :mod:`railvib_ros.monitoring.device` as railvib_ros/Monitor* messages."""
 
 import array
 
 import numpy as np
 
-from railvib_ros import monitor as m
+from railvib_ros.monitoring import device as m
 from railvib_ros.nodes._ros import fill, stamp_from_ns
 
 TOPICS = {m.IntervalRecord: "monitor/interval", m.TransientRecord: "monitor/transient",

@@ -85,7 +85,7 @@ QOS = {
     "site/clock": _qos(1, transient_local=True),
     "das/strain_rate": _qos(1000),
     "das/waterfall": _qos(2),
-    # device records (railvib_ros.monitor), one writer per station
+    # device records (railvib_ros.monitoring.device), one writer per station
     "monitor/interval": _qos(100, transient_local=True),
     "monitor/transient": _qos(100, transient_local=True),
     "monitor/soh": _qos(100, transient_local=True),

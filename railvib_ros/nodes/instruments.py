@@ -33,7 +33,7 @@ Publishes
   ``monitor/interval``, ``monitor/transient``, ``monitor/soh``, ``monitor/alarm``
   (railvib_ros/MonitorInterval, MonitorTransient, MonitorSoh, MonitorAlarm; reliable,
   transient local, depth 100): the station's device records
-  (:class:`railvib_ros.monitor.DeviceMonitor` of its counts and sensors/velocity; the
+  (:class:`railvib_ros.monitoring.device.DeviceMonitor` of its counts and sensors/velocity; the
   records ``railvib_site`` writes to intervals.csv, transients/*.mseed, soh.csv and
   alarms.csv, and ``railvib_mqtt`` publishes); a std_msgs/String on ``monitor/self_test``
   naming the station (or '') runs the self-test on demand: an SOH record reports it;
@@ -140,8 +140,8 @@ class Instruments(Node):
         self.n_out = 0
         self.finished = False
         self._t_block = None         # monotonic time of the last world block
-        # the station's device records (railvib_ros.monitor): monitor/interval, transient, soh
-        from railvib_ros.monitor import StationDevice
+        # the station's device records (monitoring.device): monitor/interval, transient, soh
+        from railvib_ros.monitoring.device import StationDevice
         from railvib_ros.msg import MonitorAlarm, MonitorInterval, MonitorSoh, MonitorTransient
         self.station_device = StationDevice(scn, channels, station)
         self.device = self.station_device.monitor

@@ -50,7 +50,7 @@ class Feeder:
 
     def on_record(self, msg):
         """Publish one record; a malformed one is logged, counted and dropped."""
-        from railvib_ros import monitor as m
+        from railvib_ros.monitoring import device as m
         from railvib_ros.nodes._monitor_msgs import check_message, from_message
         why = check_message(msg)
         if why is not None:

@@ -830,7 +830,7 @@ def main(argv=None):
         if site_das is not None:
             paths += das.write_das(site_das.patch(progress), args.out, scenario=scn)
         from railvib_ros.io import device
-        from railvib_ros.monitor import site_device_records
+        from railvib_ros.monitoring.device import site_device_records
         paths += device.write_device_records(site_device_records(rec),
                                              str(scn.values["site.network"]),
                                              rec.start_time, args.out)

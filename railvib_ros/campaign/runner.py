@@ -5,13 +5,13 @@ Usage::
     railvib_campaign SPEC.yaml --out DIR [--scheduler tcp://host:8786] [--workers N]
                      [--retries R] [--quiet]
 
-SPEC is a campaign spec (:mod:`railvib_ros.campaign`). Without ``--scheduler`` a
+SPEC is a campaign spec (:mod:`railvib_ros.campaign.items`). Without ``--scheduler`` a
 ``LocalCluster`` of N worker processes (one thread each; default: the cores) runs the
 items; with it, any Dask scheduler does. The spec is parsed and every item resolved and
 validated before anything is started; a bad spec or an unreachable scheduler is one line
 on stderr and status 2.
 
-Each item is one call of :func:`railvib_ros.campaign.run_item` (``client.map``, keyed by
+Each item is one call of :func:`railvib_ros.campaign.items.run_item` (``client.map``, keyed by
 the item digest, ``retries`` for lost workers and failures); results stream back with
 ``as_completed`` and are written as they arrive (``DIR/items/<digest>.npz``). Items whose
 NPZ is already there are not submitted again, so rerunning the command resumes. Before
@@ -155,7 +155,7 @@ def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocit
     client : distributed.Client
     spec : CampaignSpec
     items : list of Item
-        From :func:`railvib_ros.campaign.expand`.
+        From :func:`railvib_ros.campaign.items.expand`.
     out_dir : path-like
     progress : callable(done, failed, final=False), optional
     retries : int
@@ -176,7 +176,7 @@ def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocit
         ground responses of the distinct geometries).
     """
     from distributed import as_completed
-    from railvib_ros import campaign
+    from railvib_ros.campaign import items as campaign
     out_dir = Path(out_dir)
     todo = [it for it in items if campaign.read_item(out_dir, it.digest) is None]
     stats = {"computed": 0, "skipped": len(items) - len(todo), "failures": {},
@@ -274,7 +274,7 @@ def _main(argv, interrupts):
     if args.scheduler is not None and args.workers is not None:
         return _fail("--workers applies to the LocalCluster only; the scheduler at "
                      f"{args.scheduler} has its own workers")
-    from railvib_ros import campaign
+    from railvib_ros.campaign import items as campaign
     from railvib_ros.config import ConfigError
     try:
         spec = campaign.load_spec(args.spec)

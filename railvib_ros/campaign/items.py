@@ -26,7 +26,7 @@ per-item function (parameter values in, arrays out) that the Dask workers call;
 records, or a miniSEED file of them when ObsPy is importable, plus everything the tables
 need), and :func:`write_tables` builds
 ``items.parquet``, ``bands.parquet`` and ``events.parquet`` from those files. Dask is only
-imported by :mod:`railvib_ros.campaign_cli`.
+imported by :mod:`railvib_ros.campaign.runner`.
 """
 
 import dataclasses
