@@ -65,7 +65,7 @@ def main(argv=None):
 
     from railvib_ros.site import world as site, traffic
     from railvib_ros.chain import coupling, hybrid
-    from railvib_ros.cli import parse_overrides
+    from railvib_ros.cli.predict import parse_overrides
     from railvib_ros.config import load_scenario
     scn = load_scenario(CONFIG, parse_overrides(args.set) or None)
     tr = traffic.Train(0.0, args.vehicle, args.speed, 1)

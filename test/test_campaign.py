@@ -20,7 +20,8 @@ pytest.importorskip("distributed")
 pd = pytest.importorskip("pandas")
 
 from railvib_ros.campaign import items as campaign  # noqa: E402
-from railvib_ros.campaign.runner import local_cluster, main, run_campaign  # noqa: E402
+from railvib_ros.campaign.runner import local_cluster, run_campaign  # noqa: E402
+from railvib_ros.cli.campaign import main  # noqa: E402
 
 BASE = {
     "analysis.excitations": ["total"], "analysis.band_max": 63.0,
@@ -542,7 +543,7 @@ def test_distributed_sync_cancel_race_is_not_shown_other_errors_are():
     makes tornado log that traceback beside the CLI's one line.
     """
     import logging
-    from railvib_ros.campaign.runner import _DropSyncCancelRace
+    from railvib_ros.campaign.runner import DropSyncCancelRace
 
     def record_of(filename, name):
         scope = {}
@@ -557,6 +558,6 @@ def test_distributed_sync_cancel_race_is_not_shown_other_errors_are():
     other_name = record_of(os.path.join("site-packages", "distributed", "utils.py"), "wait")
     plain = logging.LogRecord("tornado.application", logging.ERROR, "x.py", 1, "boom", None,
                               None)
-    keep = _DropSyncCancelRace().filter
+    keep = DropSyncCancelRace().filter
     assert not keep(race)
     assert keep(elsewhere) and keep(other_name) and keep(plain)

@@ -127,7 +127,7 @@ def test_campaign_spec_numbers_are_yaml_1_2(tmp_path):
     ("[1.0e8, 2e-3]", [1.0e8, 2e-3]), ("abc", "abc"), ("true", True),
 ])
 def test_values_are_read_with_yaml_1_2_numbers(text, value):
-    from railvib_ros.cli import parse_overrides
+    from railvib_ros.cli.predict import parse_overrides
     got = parse_overrides([f"x={text}"])["x"]
     assert got == value and type(got) is type(value)
 

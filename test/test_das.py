@@ -130,7 +130,7 @@ def test_predict_writes_dasdae_that_dascore_reads_and_processes(tmp_path):
         val = ("[" + ", ".join(repr(x) if not isinstance(x, str) else x for x in v) + "]"
                if isinstance(v, list) else ("true" if v is True else repr(v)))
         sets += ["--set", f"{k}={val}"]
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.cli", "soft_passenger", "--out",
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.cli.predict", "soft_passenger", "--out",
                         str(out), "--quiet", "--no-velocity", *sets],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
@@ -183,7 +183,7 @@ def test_site_writes_dasdae_and_a_train_later_is_the_same_record_later(tmp_path)
     dc = pytest.importorskip("dascore", reason="the [das] extra (dascore) is not installed")
     pytest.importorskip("obspy", reason="railvib_site needs the [seismo] extra (ObsPy)")
     out = tmp_path / "site"
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.site.world", "soft_passenger",
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.cli.site", "soft_passenger",
                         "--duration", "8", "--out", str(out), "--quiet", *_sets(SITE)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
@@ -203,7 +203,7 @@ def test_site_writes_dasdae_and_a_train_later_is_the_same_record_later(tmp_path)
 
 
 def test_site_das_bad_budget_is_one_line_before_work(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.site.world", "soft_passenger",
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.cli.site", "soft_passenger",
                         "--duration", "600", "--out", str(tmp_path / "x"), "--quiet",
                         *_sets(dict(SITE, **{"das.memory_budget": 150.0}))],
                        capture_output=True, text=True, timeout=300)

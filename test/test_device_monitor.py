@@ -194,7 +194,7 @@ def test_railvib_site_writes_the_device_records(tmp_path):
     """
     import csv
     obspy = pytest.importorskip("obspy")
-    from railvib_ros.site.world import main
+    from railvib_ros.cli.site import main
     assert main(["site_demo", "--duration", "50", "--out", str(tmp_path), "--quiet",
                  "--set", "monitor.interval=10.0", "--set", "monitor.soh_interval=25.0"]) == 0
     rows = list(csv.DictReader(open(tmp_path / "intervals.csv")))

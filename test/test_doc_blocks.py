@@ -115,7 +115,7 @@ def _options_declared(name, args):
 def _check_scenario(args, cwd):
     """Validate the scenario a launcher/site/predict line names, with its overrides."""
     from railvib_ros import config
-    from railvib_ros.cli import parse_overrides
+    from railvib_ros.cli.predict import parse_overrides
     from railvib_ros.nodes import launch
     name = None
     if "--params-file" in args:

@@ -164,7 +164,7 @@ def test_interpolated_table_matches_the_ground_model(chain):
 
 
 def test_cli_writes_bands_velocity_plots_and_config(tmp_path, chain, monkeypatch, capsys):
-    from railvib_ros import cli
+    from railvib_ros.cli import predict as cli
     from railvib_ros.io import results
     monkeypatch.setattr(hybrid, "Chain",
                         lambda scn, table=None, progress=None: Chain(scn, chain.table, progress))
@@ -197,7 +197,7 @@ def test_cli_writes_bands_velocity_plots_and_config(tmp_path, chain, monkeypatch
 
 
 def test_cli_reports_configuration_errors(tmp_path, capsys):
-    from railvib_ros import cli
+    from railvib_ros.cli import predict as cli
     rc = cli.main(["--out", str(tmp_path), "--set", "simulation.speed=-1.0", "--quiet"])
     assert rc == 2
     assert "simulation.speed" in capsys.readouterr().err
@@ -233,7 +233,7 @@ def test_cli_interrupted_exits_130_without_traceback_or_output(tmp_path, inherit
     import time
     env = dict(os.environ, RAILVIB_CACHE_DIR=str(tmp_path / "cache"))   # cold: ~6 s of work
     preexec = _sigint_ignored if inherited == "ignored" else _sigint_default
-    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.cli", "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.cli.predict", "--out",
                              str(tmp_path / "out"), "--quiet"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=preexec)
@@ -265,8 +265,9 @@ def test_study_table4_quick_keeps_the_papers_finding(tmp_path):
     import sys
     import time
     from railvib_ros.chain import study
+    from railvib_ros.cli import study as study_cli
     out = tmp_path / "t4.md"
-    assert study.main(["table4", "--quick", "--out", str(out), "--quiet"]) == 0
+    assert study_cli.main(["table4", "--quick", "--out", str(out), "--quiet"]) == 0
     text = out.read_text()
     rows = [line for line in text.splitlines() if line.startswith("| Soft ground")]
     assert len(rows) == 4                                    # table and per-case rows
@@ -275,7 +276,7 @@ def test_study_table4_quick_keeps_the_papers_finding(tmp_path):
     assert min(ours) >= 14.0
     np.testing.assert_allclose(paper, study.PAPER_TABLE4[0])
     assert "2 cases" in text
-    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.chain.study", "table4", "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "railvib_ros.cli.study", "table4", "--out",
                              str(tmp_path / "t4b.md"), "--quiet"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=dict(os.environ),
                             preexec_fn=_sigint_ignored)     # it resets SIGINT itself

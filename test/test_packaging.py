@@ -22,12 +22,12 @@ SCRIPTS = {
     'railvib_launch': 'railvib_ros.nodes.launch:main',
     'railvib_echo': 'railvib_ros.nodes.echo:main',
     'railvib_record': 'railvib_ros.nodes.record:main',
-    'railvib_predict': 'railvib_ros.cli:main',
-    'railvib_study': 'railvib_ros.chain.study:main',
+    'railvib_predict': 'railvib_ros.cli.predict:main',
+    'railvib_study': 'railvib_ros.cli.study:main',
     'railvib_foxglove': 'railvib_ros.nodes.foxglove:main',
-    'railvib_campaign': 'railvib_ros.campaign.runner:main',
-    'railvib_site': 'railvib_ros.site.world:main',  # issue 10
-    'railvib_score': 'railvib_ros.monitoring.score:main',  # issue 22
+    'railvib_campaign': 'railvib_ros.cli.campaign:main',
+    'railvib_site': 'railvib_ros.cli.site:main',
+    'railvib_score': 'railvib_ros.cli.score:main',
     'instruments': 'railvib_ros.nodes.instruments:main',  # issue 10
     'railvib_seedlink': 'railvib_ros.nodes.seedlink:main',  # issue 21
     'railvib_hosts': 'railvib_ros.nodes.hosts:main',  # issue 20

@@ -13,6 +13,7 @@ import pytest
 
 obspy = pytest.importorskip("obspy")
 
+from railvib_ros.cli import score as score_cli  # noqa: E402
 from railvib_ros.monitoring import score  # noqa: E402
 
 T0 = "2026-01-01T00:00:00"
@@ -63,7 +64,7 @@ def _read_scores(out):
 def test_the_truth_itself_scores_one_on_every_kind(truth_dir, tmp_path):
     dets = _detections(tmp_path / "d.csv", _truth_rows())
     out = tmp_path / "report"
-    assert score.main([str(truth_dir), str(dets), "--out", str(out)]) == 0
+    assert score_cli.main([str(truth_dir), str(dets), "--out", str(out)]) == 0
     s = _read_scores(out)
     assert sorted(s) == ["clipped", "impact", "train"]
     n = {k: sum(1 for f in FACTS if f[0] == k) * len(STATIONS) for k in s}
@@ -157,22 +158,22 @@ def test_values_are_scored_where_both_have_one(tmp_path, truth_dir):
 def test_bad_detections_are_one_line_naming_row_and_column(truth_dir, tmp_path, capsys,
                                                            header, row, where):
     dets = _detections(tmp_path / "d.csv", [row], header)
-    assert score.main([str(truth_dir), str(dets)]) == 2
+    assert score_cli.main([str(truth_dir), str(dets)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("railvib_score: error: ")
     assert where in err[0], err[0]
 
 
 def test_bad_command_lines_are_one_line(truth_dir, tmp_path, capsys):
-    assert score.main([str(tmp_path / "nowhere"), "--baseline"]) == 2
+    assert score_cli.main([str(tmp_path / "nowhere"), "--baseline"]) == 2
     assert "no events.csv" in capsys.readouterr().err
-    assert score.main([str(truth_dir)]) == 2
+    assert score_cli.main([str(truth_dir)]) == 2
     assert "give a DETECTIONS.csv or --baseline" in capsys.readouterr().err
-    assert score.main([str(truth_dir), str(tmp_path / "x.csv"), "--tolerance", "train"]) == 2
+    assert score_cli.main([str(truth_dir), str(tmp_path / "x.csv"), "--tolerance", "train"]) == 2
     assert "--tolerance 'train': must be KIND=SECONDS" in capsys.readouterr().err
     garbage = tmp_path / "g.csv"
     garbage.write_bytes(bytes(range(256)))
-    assert score.main([str(truth_dir), str(garbage)]) == 2
+    assert score_cli.main([str(truth_dir), str(garbage)]) == 2
     assert "is not UTF-8 text" in capsys.readouterr().err
 
 
@@ -181,8 +182,8 @@ def test_tolerance_option_widens_the_match(truth_dir, tmp_path):
     dets = _detections(tmp_path / "d.csv", [("impact", "S00", _iso(12.1), _iso(12.104))])
     for tol, tp in ((None, 0), ("impact=0.2", 1)):
         out = tmp_path / f"r{tp}"
-        assert score.main([str(truth_dir), str(dets), "--out", str(out)]
-                          + (["--tolerance", tol] if tol else [])) == 0
+        assert score_cli.main([str(truth_dir), str(dets), "--out", str(out)]
+                              + (["--tolerance", tol] if tol else [])) == 0
         assert int(_read_scores(out)["impact"]["tp"]) == tp
     assert math.isnan(float(_read_scores(out)["train"]["precision"]))   # no train detected
 
@@ -191,23 +192,23 @@ def test_timeline_picture_is_written_with_matplotlib(truth_dir, tmp_path):
     pytest.importorskip("matplotlib")
     out = tmp_path / "report"
     dets = _detections(tmp_path / "d.csv", _truth_rows()[:3])
-    assert score.main([str(truth_dir), str(dets), "--out", str(out)]) == 0
+    assert score_cli.main([str(truth_dir), str(dets), "--out", str(out)]) == 0
     png = Path(out / "timeline.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
 
 
 def test_module_runs_as_the_command(truth_dir, tmp_path):
-    """``python -m railvib_ros.monitoring.score`` is railvib_score; status 2 on bad rows."""
+    """``python -m railvib_ros.cli.score`` is railvib_score; status 2 on bad rows."""
     import subprocess
     import sys
     dets = _detections(tmp_path / "d.csv", _truth_rows())
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.monitoring.score", str(truth_dir),
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.cli.score", str(truth_dir),
                         str(dets)],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "| train | 6 | 6 | 6 | 0 | 0 | 1 | 1 | 1 |" in r.stdout, r.stdout
     bad = _detections(tmp_path / "b.csv", [("tran", "S00", _iso(10), _iso(20))])
-    r = subprocess.run([sys.executable, "-m", "railvib_ros.monitoring.score", str(truth_dir),
+    r = subprocess.run([sys.executable, "-m", "railvib_ros.cli.score", str(truth_dir),
                         str(bad)],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -12,7 +12,8 @@ import math
 
 import pytest
 
-from railvib_ros import cli, config
+from railvib_ros import config
+from railvib_ros.cli import predict as cli
 from railvib_ros.analysis.octave import third_octave_bands
 
 pytestmark = pytest.mark.slow
@@ -83,7 +84,7 @@ def test_railvib_predict_runs_every_shipped_config(name, tmp_path, capsys):
 
 @pytest.mark.parametrize("name", SITES)
 def test_railvib_site_runs_every_shipped_site_briefly(name, tmp_path, capsys):
-    from railvib_ros.site import world as site
+    from railvib_ros.cli import site
     pytest.importorskip("obspy")
     scn = config.load_scenario(name)
     first = min(scn.values["traffic.times"] or [0.0])

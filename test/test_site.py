@@ -21,6 +21,7 @@ obspy = pytest.importorskip("obspy")
 from obspy.signal.trigger import classic_sta_lta, trigger_onset  # noqa: E402
 
 from railvib_ros import instruments as ins  # noqa: E402
+from railvib_ros.cli import score as score_cli, site as site_cli  # noqa: E402
 from railvib_ros.site import world as site  # noqa: E402
 from railvib_ros.config import (ConfigError, DIGITISER_RATES, FAULT_KINDS,  # noqa: E402
                                 INSTRUMENT_PRESETS, VEHICLE_PRESETS, load_scenario)
@@ -33,8 +34,8 @@ DURATION = 600.0
 def demo(tmp_path_factory):
     """Write the 10-minute demo site with the console script's main(); return its directory."""
     out = tmp_path_factory.mktemp("site_demo")
-    assert site.main([str(CONFIG / "site_demo.yaml"), "--duration", str(DURATION),
-                      "--out", str(out), "--quiet"]) == 0
+    assert site_cli.main([str(CONFIG / "site_demo.yaml"), "--duration", str(DURATION),
+                          "--out", str(out), "--quiet"]) == 0
     return out
 
 
@@ -44,9 +45,8 @@ def test_the_scorer_finds_the_baseline_trigger_perfect_on_the_demo_site(demo, tm
     What test_classic_sta_lta_finds_every_train_and_nothing_between checks by hand with the
     same trigger; here through the scorer's matching, counted from events.csv.
     """
-    from railvib_ros.monitoring import score
     out = tmp_path / "score"
-    assert score.main([str(demo), "--baseline", "--out", str(out)]) == 0
+    assert score_cli.main([str(demo), "--baseline", "--out", str(out)]) == 0
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
     trains = {(r["station"], r["start"]) for r in csv.DictReader(open(demo / "events.csv"))
               if r["kind"] == "train"}
@@ -684,7 +684,7 @@ def test_the_truth_itself_scores_one_on_the_faults_site(faulty_dir, tmp_path):
     assert set(FAULT_KINDS) | {"train", "impact", "kb_fmax", "ppv", "vdb"} <= kinds
     dets = score.write_detections(tmp_path / "d.csv", truth)
     out = tmp_path / "score"
-    assert score.main([str(faulty_dir), str(dets), "--out", str(out)]) == 0
+    assert score_cli.main([str(faulty_dir), str(dets), "--out", str(out)]) == 0
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
     assert set(rows) == kinds
     for r in rows.values():
@@ -701,9 +701,8 @@ def test_baselines_find_each_fault_they_are_built_for(faulty_dir, tmp_path):
     (the one under the dead channel's window). Precision is what it is (reported, not
     asserted: the baseline to beat).
     """
-    from railvib_ros.monitoring import score
     out = tmp_path / "score"
-    assert score.main([str(faulty_dir), "--baseline", "--out", str(out)]) == 0
+    assert score_cli.main([str(faulty_dir), "--baseline", "--out", str(out)]) == 0
     rows = {r["kind"]: r for r in csv.DictReader(open(out / "score.csv"))}
     for kind in ("stuck", "dead", "spike", "hum", "polarity"):
         assert int(rows[kind]["n_truth"]) == 1 and int(rows[kind]["tp"]) == 1, kind
@@ -947,11 +946,11 @@ def test_generated_traffic_is_seeded_and_does_not_overlap():
 
 def test_railvib_site_bad_input_is_one_line_and_status_2(tmp_path, capsys):
     """A bad duration, an unknown parameter: status 2, the message names it, no files."""
-    assert site.main([str(CONFIG / "site_demo.yaml"), "--duration", "-5", "--out",
-                      str(tmp_path / "a"), "--quiet"]) == 2
+    assert site_cli.main([str(CONFIG / "site_demo.yaml"), "--duration", "-5", "--out",
+                          str(tmp_path / "a"), "--quiet"]) == 2
     assert "--duration = -5.0 s must be finite and > 0" in capsys.readouterr().err
-    assert site.main(["site_demo", "--duration", "10", "--out", str(tmp_path / "b"),
-                      "--set", "site.noize=quiet_rural", "--quiet"]) == 2
+    assert site_cli.main(["site_demo", "--duration", "10", "--out", str(tmp_path / "b"),
+                          "--set", "site.noize=quiet_rural", "--quiet"]) == 2
     assert "unknown parameter 'site.noize'" in capsys.readouterr().err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 

@@ -830,7 +830,7 @@ def init_or_exit(prog, ros_args, **kwargs):
     kwargs.setdefault("signal_handler_options", SignalHandlerOptions.NO)
     text = _init(rclpy.init, [prog, *ros_args], **kwargs)
     if text is not None:
-        from railvib_ros._cli import fail
+        from railvib_ros.cli._args import fail
         raise SystemExit(fail(prog, text))
 
 
@@ -873,7 +873,7 @@ def _own_options(node_class, args):
     prog = os.path.basename(args[0]) if args else "node"
     if prog in ("-c", ""):
         prog = getattr(node_class, "node_name", node_class.__name__)
-    from railvib_ros._cli import version_text
+    from railvib_ros.cli._args import version_text
     if "--version" in own:
         print(version_text(prog))
         return 0

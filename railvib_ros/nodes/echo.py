@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from railvib_ros._cli import ArgumentParser, split_ros_args
+from railvib_ros.cli._args import ArgumentParser, split_ros_args
 
 _SCALAR_TYPES = (bool, int, float, str)
 

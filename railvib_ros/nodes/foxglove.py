@@ -40,7 +40,7 @@ import sys
 import threading
 import time
 
-from railvib_ros._cli import ArgumentParser, split_ros_args
+from railvib_ros.cli._args import ArgumentParser, split_ros_args
 
 _DISCOVERY_PERIOD = 1.0   # s between topic discoveries (a timer)
 _SERVICE_PERIOD = 0.1     # s between applications of the clients' subscription requests

@@ -56,7 +56,7 @@ import time
 from pathlib import Path
 
 from railvib_ros.nodes import _netns
-from railvib_ros._cli import ArgumentParser, fail
+from railvib_ros.cli._args import ArgumentParser, fail
 
 PROG = "railvib_hosts"
 _GRACE = 3.0          # s after the world and the stations finished, for the monitor
@@ -255,7 +255,7 @@ def main(argv=None):
         return fail(PROG, f"--real-time-factor {factor:g}: timed faults (--link-down, "
                     "--kill) need a factor > 0 (site time = wall time x factor)")
     if opts.record:
-        from railvib_ros._cli import out_dir_error
+        from railvib_ros.cli._args import out_dir_error
         text = out_dir_error("--record", opts.record)
         if text:
             return fail(PROG, text)

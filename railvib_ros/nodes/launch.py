@@ -56,7 +56,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from railvib_ros._cli import ArgumentParser
+from railvib_ros.cli._args import ArgumentParser
 
 NODES = ("vehicle_track", "ground_propagation", "analyser")
 _STOP_GRACE = 10.0     # s for the nodes to exit after SIGINT before SIGKILL (their own

@@ -28,7 +28,7 @@ import signal
 import sys
 import time
 
-from railvib_ros._cli import ArgumentParser, split_ros_args
+from railvib_ros.cli._args import ArgumentParser, split_ros_args
 
 _SPIN = 0.05
 

@@ -37,7 +37,7 @@ import sys
 import time
 from datetime import datetime
 
-from railvib_ros._cli import ArgumentParser, split_ros_args
+from railvib_ros.cli._args import ArgumentParser, split_ros_args
 
 DEFAULT_TOPICS = ("pass_by", "sleeper_forces", "geophones/velocity", "geophones/analysis",
                   "octave_bands", "metrics", "geophones/levels")

@@ -28,7 +28,7 @@ import signal
 import sys
 import time
 
-from railvib_ros._cli import ArgumentParser, split_ros_args
+from railvib_ros.cli._args import ArgumentParser, split_ros_args
 
 _SPIN = 0.05            # s per executor slice (the stop flag, the flush timer)
 _SEED_ID = re.compile(r"^[A-Z0-9]{1,2}\.[A-Z0-9]{1,5}\.[A-Z0-9]{0,2}\.[A-Z0-9]{3}$")

@@ -36,7 +36,6 @@ of channel c from ``[site.seed, c, 0]``, its self-noise ``[site.seed, c, 1]``, t
 from __future__ import annotations
 
 import datetime as _dt
-import sys
 import threading
 import time as _time
 from dataclasses import dataclass
@@ -49,7 +48,7 @@ from railvib_ros import instruments as ins
 __all__ = ["SiteChannel", "SiteRecord", "SiteBlock", "SiteStream", "site_channels",
            "site_faults", "orientation", "triaxial_frames", "run_site", "compute_train_in_worker",
            "SiteWorld", "StationRecorder", "station_channels",
-           "train_velocity", "train_forces", "iso_time", "main", "RAMP_SECONDS", "TrainTruth"]
+           "train_velocity", "train_forces", "iso_time", "RAMP_SECONDS", "TrainTruth"]
 
 RAMP_SECONDS = 1.0
 """cos² taper of each end of a train's force record, s (arrival and departure)."""
@@ -780,78 +779,3 @@ def run_site(scenario, duration, progress=None):
     return SiteRecord(st.scenario, float(duration), st.fs, blocks[0].truth, d, valid,
                       st.channels, st.trains, ends, st.faults,
                       st.scenario.values["site.start_time"], timings, events)
-
-
-def main(argv=None):
-    """``railvib_site CONFIG --duration 600 --out DIR``: a continuous site as miniSEED."""
-    from railvib_ros._cli import ArgumentParser
-    ap = ArgumentParser(
-        prog="railvib_site",
-        description="Compute a continuous monitoring site offline (traffic, site noise, "
-                    "instruments) and write DIR/data.mseed, DIR/stations.xml, "
-                    "DIR/truth.mseed, DIR/events.csv and the device records DIR/intervals.csv, "
-                    "DIR/soh.csv, DIR/alarms.csv, DIR/transients/*.mseed (needs the [seismo] "
-                    "extra, ObsPy); "
-                    "with das.enabled: true also DIR/das.h5 (DASDAE, the [das] extra), "
-                    "das_waterfall.png and das_config.yaml.")
-    ap.add_argument("config", nargs="?", default=None,
-                    help="scenario YAML or built-in name (default: site_demo)")
-    ap.add_argument("--duration", type=float, default=600.0, help="site duration, s")
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="override a parameter (YAML value), e.g. site.noise=busy_urban")
-    ap.add_argument("--quiet", action="store_true", help="no progress lines")
-    args = ap.parse_args(argv)
-    from railvib_ros.config import load_scenario
-    try:
-        from railvib_ros.io import seismo
-        seismo.require_obspy()
-        from railvib_ros._cli import out_dir_error
-        from railvib_ros.cli import parse_overrides
-        overrides = parse_overrides(args.set)        # YAML 1.2 numbers; one-line errors
-        if out_dir_error("--out", args.out):
-            raise ValueError(out_dir_error("--out", args.out))
-        scn = load_scenario(args.config or "site_demo", overrides or None)
-        if not (np.isfinite(args.duration) and args.duration > 0):
-            raise ValueError(f"--duration = {args.duration} s must be finite and > 0")
-        seismo.check_site_memory(scn, args.duration)
-        site_das = None
-        if scn.values["das.enabled"]:
-            from railvib_ros.chain import das
-            das.require_dascore()
-            site_das = das.SiteDas(SiteWorld(scn, args.duration))    # checked before work
-
-        def progress(frac, msg):
-            if not args.quiet:
-                print(f"[{100 * frac:5.1f} %] {msg}", file=sys.stderr, flush=True)
-        t0 = _time.perf_counter()
-        rec = run_site(scn, args.duration, progress)
-        paths = seismo.write_site(rec, args.out)
-        if site_das is not None:
-            paths += das.write_das(site_das.patch(progress), args.out, scenario=scn)
-        from railvib_ros.io import device
-        from railvib_ros.monitoring.device import site_device_records
-        paths += device.write_device_records(site_device_records(rec),
-                                             str(scn.values["site.network"]),
-                                             rec.start_time, args.out)
-        wall = _time.perf_counter() - t0
-    except KeyboardInterrupt:
-        print("railvib_site: interrupted", file=sys.stderr)
-        return 130
-    except (ValueError, ImportError) as exc:
-        print(f"railvib_site: error: {exc}", file=sys.stderr)
-        return 2
-    if not args.quiet:
-        for p in paths:
-            print(p)
-        print(f"{len(rec.trains)} trains, {len(rec.channels)} channels, {args.duration:g} s "
-              f"in {wall:.1f} s ({args.duration / wall:.0f}x real time)", file=sys.stderr)
-    return 0
-
-
-def _entry():  # pragma: no cover - console script
-    sys.exit(main())
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -23,7 +23,7 @@ import os
 import sys
 import time
 
-from railvib_ros._cli import ArgumentParser, out_dir_error
+from railvib_ros.cli._args import ArgumentParser, out_dir_error
 
 __all__ = ["main", "ProgressBar", "parse_overrides"]
 
