@@ -45,5 +45,6 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "baseline": "score",
     "BASELINE_KINDS": "score",
     "write_detections": "score",
+    "SCORE_COLUMNS": "score",
     "main": "score",
 })

@@ -33,7 +33,7 @@ import numpy as np
 __all__ = ["TOLERANCES", "DEFAULT_TOLERANCE", "Label", "KindScore", "ScoreError",
            "read_truth", "read_detections", "match", "score", "write_report",
            "baseline_trains", "baseline_wheel_flats", "timetable", "baseline_health",
-           "baseline", "BASELINE_KINDS", "write_detections"]
+           "baseline", "BASELINE_KINDS", "write_detections", "SCORE_COLUMNS"]
 
 #: s each side of a truth interval within which a detection may still overlap it
 TOLERANCES = {"train": 2.0, "impact": 0.05, "clipped": 0.1, "spike": 0.01, "stuck": 0.1,
@@ -299,6 +299,8 @@ def score(truth, detections, tolerances=None):
 
 _FIELDS = ("kind", "n_truth", "n_detected", "tp", "fp", "fn", "precision", "recall", "f1",
            "onset_median", "onset_p95", "value_median", "value_p95")
+#: the columns of score.csv (onset errors in s)
+SCORE_COLUMNS = tuple(c + ("_s" if c.startswith("onset") else "") for c in _FIELDS)
 _HEAD = ("kind", "truth", "detected", "TP", "FP", "missed", "precision", "recall", "F1",
          "onset median (s)", "onset p95 |err| (s)", "value median", "value p95 |err|")
 
@@ -330,7 +332,7 @@ def write_report(out_dir, scores, matches, extent=None):
     paths = [out / "score.csv", out / "score.md", out / "matches.csv"]
     with open(paths[0], "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow([c + ("_s" if c.startswith("onset") else "") for c in _FIELDS])
+        w.writerow(SCORE_COLUMNS)
         for s in scores:
             w.writerow([getattr(s, c) for c in _FIELDS])
     paths[1].write_text(markdown(scores) + "\n", encoding="utf-8")
