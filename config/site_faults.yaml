@@ -1,4 +1,4 @@
-# A continuous monitoring site (railvib_site, issue 10): the paper's soft ground and track,
+# A continuous monitoring site (railvib_site): the paper's soft ground and track,
 # four receivers at 0, 8, 16 and 32 m with 4.5 Hz geophones on 24-bit digitisers at 1000 Hz,
 # the quiet rural background noise, and the timetable of config/site_demo.yaml: eight trains
 # in ten minutes (the passenger and freight presets, a locomotive, a coach, a freight wagon,

@@ -2,7 +2,7 @@
 
 Independent references: the surface-wave dispersion code ``disba`` (Thomson–Haskell /
 Dunkin, elastic, units km, km/s, g/cm³) and the findings of Triepaischajonsak & Thompson
-(2015) §3 as restated in docs/physics.md §4.
+(2015) §3 (docs/model.md, Validation).
 """
 
 import math

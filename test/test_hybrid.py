@@ -1,8 +1,8 @@
 """Tests of the offline hybrid chain (railvib_ros.chain.hybrid, cli, io.results), the paper's case.
 
-References: the paper (Triepaischajonsak & Thompson 2015, §8 and Table 4; physics.md §4),
-linearity (axle load), Parseval and the independent time-domain path (FFT convolution of
-the impulse responses) against the spectral path.
+References: the paper (Triepaischajonsak & Thompson 2015, §8 and Table 4; docs/model.md,
+Validation), linearity (axle load), Parseval and the independent time-domain path (FFT
+convolution of the impulse responses) against the spectral path.
 """
 
 import csv

@@ -301,7 +301,7 @@ PARAMETERS: Tuple[Param, ...] = (
        "velocity components of every receiver (track frame: x along, y left, z up in "
        "messages); [x, y, z] for three-component geophones", _one_of(RECEIVER_COMPONENTS),
        "subset of [x, y, z] in that order, with z"),
-    # --- analysis (sections 7.2, 3 of physics.md)
+    # --- analysis (the paper's §7.2 and §4.3)
     _p("analysis.excitations", "string[]", list(EXCITATIONS), "",
        "excitations computed by predict", _one_of(EXCITATIONS), "smooth|unevenness|total",
        False),
@@ -325,7 +325,7 @@ PARAMETERS: Tuple[Param, ...] = (
     _p("analysis.running_interval", "double", 0.0, "s",
        "interval of running (interim) band levels in the analyser; 0 = off",
        _nonneg, ">= 0", False),
-    # --- the analyser's input (issue 19): the ideal ground velocity or the sensors' data
+    # --- the analyser's input: the ideal ground velocity or the sensors' data
     _p("analyser.input", "string", "auto", "",
        "what the analyser assesses: ideal (geophones/velocity of the pass-bys), sensors "
        "(every station's sensors/raw, instrument-corrected, events found by the trigger) "
@@ -375,7 +375,7 @@ PARAMETERS: Tuple[Param, ...] = (
     _p("stream.drop_block", "int", -1, "",
        "fault injection for tests: skip publishing this block sequence number (-1 = off)",
        _in_range(-1, 10 ** 9), "-1 or a block number", False),
-    # --- assessment to the standards and alarms (railvib_ros.analysis.assessment, issue 11)
+    # --- assessment to the standards and alarms (railvib_ros.analysis.assessment)
     _p("assessment.kb_range", "string", "building", "",
        "DIN 45669-1 band limitation of KB: building (1-80 Hz) or rail (4-315 Hz)",
        _one_of(("building", "rail")), "building | rail"),
