@@ -367,6 +367,15 @@ def geometry_key(scenario):
 def expand(spec):
     """Resolve every item of a spec to a validated scenario; return ``(items, n_duplicates)``.
 
+    Examples
+    --------
+    >>> from railvib_ros.campaign.items import expand, load_spec
+    >>> spec = load_spec({"base": "soft_passenger",
+    ...                   "grid": {"simulation.speed": [20.0, 30.0]}})
+    >>> items, n_duplicates = expand(spec)
+    >>> [it.labels for it in items], n_duplicates
+    ([(('simulation.speed', 20.0),), (('simulation.speed', 30.0),)], 0)
+
     Raises :class:`railvib_ros.config.ConfigError` (naming the item's labels) if an item's
     parameter values are invalid: before any work.
     """

@@ -104,6 +104,16 @@ def load_scenario(source: ScenarioSource = None, overrides: Optional[Mapping] = 
     ------
     ConfigError
         Naming the parameter, its value and the valid range.
+
+    Examples
+    --------
+    >>> from railvib_ros.config import load_scenario
+    >>> load_scenario("soft_passenger", {"simulation.speed": 30.0}).values["simulation.speed"]
+    30.0
+    >>> load_scenario(None, {"simulation.speed": -1.0})
+    Traceback (most recent call last):
+        ...
+    railvib_ros.config.schema.ConfigError: simulation.speed = -1.0 m/s: must be in (0, 160]
     """
     if source is None:
         source = builtin_path("soft_passenger")

@@ -20,6 +20,14 @@ def rayleigh_speed(cp, cs):
     x³ − 8x² + (24 − 16κ²)x − 16(1 − κ²) = 0 with κ = cs/cp (Achenbach, *Wave
     Propagation in Elastic Solids*, 1973, §5.11). Requires 0 < cs < cp (the configuration
     also keeps Poisson's ratio in (-1, 0.5)).
+
+    Examples
+    --------
+    Poisson's ratio 1/4 (cp = √3 cs): c_R = √(2 − 2/√3) cs = 0.9194 cs.
+
+    >>> from railvib_ros.ground import rayleigh_speed
+    >>> round(rayleigh_speed(cp=3 ** 0.5 * 100.0, cs=100.0), 2)
+    91.94
     """
     cp, cs = float(cp), float(cs)
     if not (cs > 0.0 and cp > cs):

@@ -297,7 +297,21 @@ SENSOR_PRESETS = {
 
 
 def sensor_preset(name):
-    """Return a new sensor from :data:`SENSOR_PRESETS` by name (ValueError if unknown)."""
+    """Return a new sensor from :data:`SENSOR_PRESETS` by name (ValueError if unknown).
+
+    Examples
+    --------
+    A geophone's velocity response, V/(m/s): S/(2ζ) at its natural frequency, S well above.
+
+    >>> import numpy as np
+    >>> from railvib_ros.instruments import sensor_preset
+    >>> g = sensor_preset("geophone_4.5hz")
+    >>> h = g.response(np.array([4.5, 200.0]))
+    >>> bool(np.isclose(abs(h[0]), g.effective_sensitivity / (2 * g.effective_damping)))
+    True
+    >>> round(float(abs(h[1]) / g.effective_sensitivity), 3)
+    1.0
+    """
     if name not in SENSOR_PRESETS:
         raise ValueError(f"instrument = {name!r} is not a known preset; valid: "
                          f"{', '.join(sorted(SENSOR_PRESETS))}")

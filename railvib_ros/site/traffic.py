@@ -154,6 +154,13 @@ def record_seconds(scenario, speed, train=None, support=None):
 def trains(scenario, duration) -> Tuple[Train, ...]:
     """Return the trains of a scenario whose pass-by starts within ``duration`` s.
 
+    Examples
+    --------
+    >>> from railvib_ros.config import load_scenario
+    >>> from railvib_ros.site.traffic import trains
+    >>> trains(load_scenario("site_demo"), 100.0)
+    (Train(time=40.0, vehicle='passenger', speed=25.0, seed=1, flat_length=0.0),)
+
     Raises
     ------
     ValueError
