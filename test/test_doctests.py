@@ -12,6 +12,8 @@ MODULES = [
     "railvib_ros.instruments.transducers",
     "railvib_ros.site.traffic",
     "railvib_ros.campaign.items",
+    "railvib_ros.monitoring.score",
+    "railvib_ros.monitoring.device",
 ]
 
 

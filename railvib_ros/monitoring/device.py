@@ -97,6 +97,15 @@ def zero_crossing_frequency(x, fs, i):
     samples of opposite sign) are half a period apart: f = 1/(2·(t₂ − t₁)) (the DIN 4150-3
     / DIN 45669 practice for the frequency of a PPV). 0.0 when ``x`` does not cross zero on
     both sides of ``i``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from railvib_ros.monitoring.device import zero_crossing_frequency
+    >>> fs = 1000.0
+    >>> x = np.sin(2 * np.pi * 12.5 * (np.arange(400) + 0.3) / fs)   # 12.5 Hz
+    >>> round(zero_crossing_frequency(x, fs, 100), 6)                  # its 2nd crest
+    12.5
     """
     x = np.asarray(x, dtype=float)
     i = int(i)

@@ -275,7 +275,19 @@ def _ratio(a, b):
 
 
 def score(truth, detections, tolerances=None):
-    """Return a :class:`KindScore` per kind of the truth or the detections, sorted by kind."""
+    """Return a :class:`KindScore` per kind of the truth or the detections, sorted by kind.
+
+    Examples
+    --------
+    Two trains in the truth; one found 0.5 s late, one missed, one false detection:
+
+    >>> from railvib_ros.monitoring.score import Label, score
+    >>> truth = [Label("train", "S00", 100.0, 130.0), Label("train", "S00", 400.0, 420.0)]
+    >>> found = [Label("train", "S00", 100.5, 129.0), Label("train", "S00", 250.0, 260.0)]
+    >>> s, = score(truth, found)
+    >>> (s.tp, s.fp, s.fn, s.precision, s.recall, s.onset_median)
+    (1, 1, 1, 0.5, 0.5, 0.5)
+    """
     out = []
     for kind, (pairs, false, missed) in match(truth, detections, tolerances).items():
         tp, fp, fn = len(pairs), len(false), len(missed)
