@@ -3,8 +3,10 @@
 A vehicle (``vehicle``: masses, suspensions, consists) runs over a ballasted track on a
 circle of bays (``fe``: finite elements of rails, pads, sleepers and support, and their
 damped modal model; ``_kernels``: the time-stepping loop, numba with a numpy twin),
-excited by rail unevenness (``unevenness``) and wheel/track defects (``defects``);
-``model`` runs it (``simulate``) and returns the forces under every sleeper.
+excited by rail unevenness (``unevenness``) and wheel/track defects (``defects``). The
+track's parameters are in ``params``, the straight track the circle stands for in
+``layout``; ``model`` runs it (``simulate``) and returns a ``result`` with the forces under
+every sleeper.
 """
 
 from railvib_ros.util.lazy import exports
@@ -44,11 +46,12 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "DEFAULT_WHEEL_RADIUS": "defects",
     "JOINT_RAMP": "defects",
     "MARGIN_SECONDS": "defects",
-    "TrackParams": "model",
-    "TrackResult": "model",
+    "TrackParams": "params",
+    "DEFAULT_PAD_ROTATIONAL_STIFFNESS": "params",
+    "boef_deflection": "params",
+    "straight_sleeper_x": "layout",
+    "laps_for": "layout",
+    "TrackResult": "result",
     "simulate": "model",
     "excitation_arguments": "model",
-    "boef_deflection": "model",
-    "laps_for": "model",
-    "straight_sleeper_x": "model",
 })

@@ -2,18 +2,25 @@
 
 Layout
 ------
-This module is the time-domain simulation and its inputs and outputs: :class:`TrackParams`,
-:func:`simulate` with its input validation, :class:`TrackResult` (``unwrap``,
-``rail_displacement``, ``passage_time``), :func:`excitation_arguments` and the closed-form
-:func:`boef_deflection`. It composes three lower layers, none of which imports it:
+This module is the time-domain simulation: :func:`simulate` (input validation, initial state,
+time stepping) and :func:`excitation_arguments`. It composes lower layers, none of which
+imports it:
 
+* :mod:`railvib_ros.track.params`: :class:`TrackParams` and :func:`boef_deflection`;
+* :mod:`railvib_ros.track.result`: :class:`TrackResult`, what a run returns (``unwrap``,
+  ``rail_displacement``, ``passage_time``);
+* :mod:`railvib_ros.track.layout`: the straight track the circle stands for
+  (:func:`straight_sleeper_x`, :func:`laps_for`);
 * :mod:`railvib_ros.track.vehicle`: :class:`VehicleParams` (the wheelsets, their presets and the
-  contact-law constants), re-exported here because the public API fixed by the issue is
-  ``from railvib_ros.track.model import TrackParams, VehicleParams, simulate``;
+  contact-law constants);
 * :mod:`railvib_ros.track.fe`: finite-element assembly of the circular track, its modes
   (per Bloch wavenumber on a uniform circle, or from the whole model), the damped first-order
-  modal model and the shape functions at the contact point; ``track_modes`` is re-exported;
+  modal model and the shape functions at the contact point;
 * :mod:`railvib_ros.track._kernels`: the compiled time-stepping loop (with its numpy twin).
+
+The inputs and output of a run (``TrackParams``, ``VehicleParams``, ``TrackResult``,
+``boef_deflection``, ``laps_for``, ``straight_sleeper_x``, ``track_modes``) are re-exported
+here, so that a caller imports a run and what it needs from one module.
 
 Model
 -----
@@ -67,38 +74,22 @@ loads (the sleeper-force sum stays within 0.15 % of the axle loads from the firs
 what remains, the small dynamic part of the moving-load response and the wheels picking up
 the profile, dies out within ~0.1 s (track damping), a fraction of one lap.
 
-Pad rotational stiffness
-------------------------
-Not given in the paper (it says only that it is included). Default ``kp a^2 / 12`` =
-3.94e5 N m/rad: the rotational stiffness of a uniform elastic pad of vertical stiffness kp =
-2.1e8 N/m spread over a length a = 0.15 m along the rail (about the rail-foot width of a UIC60
-rail, i.e. the size of a pad under a flat-bottom rail). Against zero it lowers the static
-deflection peak by 0.3 % (0.632 instead of 0.634 mm).
-
 Whole trains
 ------------
 A train (:meth:`VehicleParams.consist`) runs like the paper's vehicle on a circle sized for it
-(:meth:`TrackParams.sized_for`: the static deflection of the outer axles has decayed to 1e-3
-of its peak half a circumference from the train centre, i.e. before the circle closes on the
-train's tail; :func:`simulate` refuses a shorter circle and names the bays needed), for
-:func:`laps_for` laps or more (one circumference of straight track passed by every axle).
+(:meth:`TrackParams.sized_for`), for :func:`laps_for` laps or more (one circumference of
+straight track passed by every axle).
 
-Performance
------------
-4-lap passenger run (147 modes, 23 040 steps of 0.25 ms, 5.76 s simulated), one core, measured
-by bench/bench_track.py on a shared 2-core machine (load 4-5): 0.08-0.12 s once compiled
-(50-70 x real time), 21-44 x faster than the numpy twin of the step loop; a fresh process
-takes 1.1-2.5 s with the numba cache.
-On a uniform circle the step loop can evaluate the modal sums by Bloch wavenumber
-(:mod:`railvib_ros.track._kernels`): per step O(period n_modes + n_wheels n_bays) instead of
-O(4 n_wheels n_modes) over the whole shape matrices. This pays from about two coaches on, so
-:func:`simulate` takes it where the cost model of ``_bloch_sums_pay`` says it does: the 4-lap
-passenger run is 1.3-1.7 x faster on the plain sums, the 8-car train ``emu8`` (32 axles, 329
-bays, 806 modes, 2 laps at 40 m/s, 39 480 steps) 1.75 x faster on the Bloch sums, 3.2-3.5 s
-wall (bench, load 2-3.7 on 2 cores; the kernel 59 us per step). The ground forces of a
-uniform circle come from one inverse FFT over the wavenumbers per sample
-(:func:`railvib_ros.track.fe.sleeper_forces`). Compilation with an empty numba cache takes
-about 20 s CPU.
+Cost
+----
+A time step costs O(4 n_wheels n_modes) with the modal sums over the whole shape matrices.
+On a uniform circle the step loop can evaluate them by Bloch wavenumber
+(:mod:`railvib_ros.track._kernels`): O(period n_modes + n_wheels n_bays) per step. That pays
+from about two coaches on, so :func:`simulate` takes it where the cost model of
+``_bloch_sums_pay`` says it does. The ground forces of a uniform circle come from one inverse
+FFT over the wavenumbers per sample (:func:`railvib_ros.track.fe.sleeper_forces`).
+bench/bench_track.py times both routes and the numpy twin against the compiled kernel;
+docs/design.md keeps the figures measured.
 """
 
 from __future__ import annotations
@@ -106,7 +97,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -114,220 +105,22 @@ from railvib_ros.chain import decimation
 from railvib_ros.track import _kernels
 from railvib_ros.track import defects as _defects
 from railvib_ros.util.checks import check_range
-from railvib_ros.track.fe import Mesh, modal_model, track_modes
+from railvib_ros.track.fe import modal_model, track_modes
 from railvib_ros.track.fe import sleeper_forces as _ground_forces
+from railvib_ros.track.layout import laps_for, straight_sleeper_x
+from railvib_ros.track.params import _DECAY_TOL, TrackParams, boef_deflection
+from railvib_ros.track.result import TrackResult
 from railvib_ros.track.unevenness import Unevenness
 from railvib_ros.track.vehicle import VehicleParams
 
 __all__ = ["TrackParams", "VehicleParams", "TrackResult", "simulate", "excitation_arguments",
            "boef_deflection", "track_modes", "laps_for", "straight_sleeper_x"]
 
-# Pad rotational stiffness: not given in the paper. A uniform elastic pad of vertical stiffness
-# kp spread over a length a along the rail has rotational stiffness kp a^2 / 12 about its centre
-# (integral of (kp/a) x^2 dx over -a/2..a/2). With a = 0.15 m (rail-foot / pad length along the
-# rail of a UIC60 baseplate-less fastening) and kp = 2.1e8 N/m for both rails:
-_PAD_LENGTH = 0.15  # m
-DEFAULT_PAD_ROTATIONAL_STIFFNESS = 2.1e8 * _PAD_LENGTH ** 2 / 12.0  # = 3.94e5 N m/rad
-
-# Decay criterion for the circle length: the static BOEF deflection envelope sqrt(2) e^{-beta d}
-# must have fallen below this fraction of its peak at the window edge (30 bays from the centre
-# for 60 bays) beyond the outer axles.
-_DECAY_TOL = 1e-3
-
 # Default largest internal time step, s (convergence: test_track_convergence.py).
 _DT_MAX = 2.5e-4
 
 # Largest dt * mode_cutoff accepted (see simulate).
 _MAX_STEP_CUTOFF = 1.0
-
-
-@dataclass(frozen=True)
-class TrackParams:
-    """Ballasted track on an equivalent support (Table 2 of the paper; both rails together).
-
-    Parameters
-    ----------
-    bending_stiffness : float, N m^2
-        EI of both rails together (Table 2: 1.26e7).
-    rail_mass : float, kg/m
-        Mass per length of both rails (Table 2: 120).
-    pad_stiffness : float, N/m
-        Rail pad vertical stiffness per sleeper, both rails (Table 2: 2.1e8).
-    pad_damping : float, N s/m
-        Rail pad viscous damping per sleeper (Table 2: 1.84e4).
-    pad_rotational_stiffness : float, N m/rad
-        Pad stiffness against rail rotation about the transverse axis, per sleeper. Not in the
-        paper (which says it is included but not its value); default ``kp a^2 / 12`` = 3.94e5
-        for a uniform pad of length a = 0.15 m along the rail. Its effect on the results is
-        small (-0.3 % on the static deflection peak against zero).
-    sleeper_mass : float, kg
-        Per sleeper (Table 2: 294).
-    sleeper_spacing : float, m
-        Uniform bay length (Table 2: 0.6); ignored when ``bay_lengths`` is given.
-    n_bays : int
-        Sleepers (bays) on the circle (paper: 60).
-    elements_per_bay : int
-        Beam elements per bay (paper: 4).
-    ballast_stiffness : float, N/m
-        Equivalent ballast + ground support keq per sleeper to a rigid base (Table 2, soft
-        ground: 7.88e7; the project computes it with ``ground.equivalent_support``).
-    ballast_damping : float, N s/m
-        Equivalent ceq per sleeper (Table 2, soft ground: 1.16e5).
-    mode_cutoff : float, Hz
-        Highest undamped track natural frequency kept (paper: 3 kHz). ``math.inf`` keeps all.
-    bay_lengths : tuple of float or None, m
-        Optional non-uniform bay lengths (``n_bays`` values); default uniform spacing.
-    """
-
-    bending_stiffness: float = 1.26e7
-    rail_mass: float = 120.0
-    pad_stiffness: float = 2.1e8
-    pad_damping: float = 1.84e4
-    pad_rotational_stiffness: float = DEFAULT_PAD_ROTATIONAL_STIFFNESS
-    sleeper_mass: float = 294.0
-    sleeper_spacing: float = 0.6
-    n_bays: int = 60
-    elements_per_bay: int = 4
-    ballast_stiffness: float = 7.88e7
-    ballast_damping: float = 1.16e5
-    mode_cutoff: float = 3000.0
-    bay_lengths: tuple | None = None
-
-    def __post_init__(self):
-        inf = math.inf
-        check_range("bending_stiffness", self.bending_stiffness, 0.0, inf, "N m^2", hi_open=True)
-        check_range("rail_mass", self.rail_mass, 0.0, inf, "kg/m", hi_open=True)
-        check_range("pad_stiffness", self.pad_stiffness, 0.0, inf, "N/m", hi_open=True)
-        check_range("pad_damping", self.pad_damping, 0.0, inf, "N s/m", lo_open=False,
-                    hi_open=True)
-        check_range("pad_rotational_stiffness", self.pad_rotational_stiffness, 0.0, inf,
-                    "N m/rad", lo_open=False, hi_open=True)
-        check_range("sleeper_mass", self.sleeper_mass, 0.0, inf, "kg", hi_open=True)
-        check_range("sleeper_spacing", self.sleeper_spacing, 0.0, 10.0, "m")
-        check_range("ballast_stiffness", self.ballast_stiffness, 0.0, inf, "N/m", hi_open=True)
-        check_range("ballast_damping", self.ballast_damping, 0.0, inf, "N s/m", lo_open=False,
-                    hi_open=True)
-        try:
-            fc = float(self.mode_cutoff)
-        except (TypeError, ValueError):
-            fc = math.nan
-        if not fc > 0.0:  # also rejects nan
-            raise ValueError(f"mode_cutoff = {self.mode_cutoff!r} Hz must be in (0, inf]")
-        for name in ("n_bays", "elements_per_bay"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v:
-                raise ValueError(f"{name} = {v!r} must be an integer")
-        if not 3 <= self.n_bays <= 100000:
-            raise ValueError(f"n_bays = {self.n_bays} must be in [3, 100000]")
-        if not 1 <= self.elements_per_bay <= 64:
-            raise ValueError(f"elements_per_bay = {self.elements_per_bay} must be in [1, 64]")
-        object.__setattr__(self, "n_bays", int(self.n_bays))
-        object.__setattr__(self, "elements_per_bay", int(self.elements_per_bay))
-        if self.bay_lengths is not None:
-            bl = np.asarray(self.bay_lengths, dtype=float).ravel()
-            if bl.size != self.n_bays:
-                raise ValueError(
-                    f"bay_lengths has {bl.size} values, must have n_bays = {self.n_bays}")
-            if not np.all(np.isfinite(bl)) or np.any(bl <= 0.0) or np.any(bl > 10.0):
-                raise ValueError(f"bay_lengths = {bl.tolist()} m must all be in (0, 10] m")
-            object.__setattr__(self, "bay_lengths", tuple(bl.tolist()))
-
-    @property
-    def bays(self):
-        """(n_bays,) bay lengths, m."""
-        if self.bay_lengths is None:
-            return np.full(self.n_bays, float(self.sleeper_spacing))
-        return np.asarray(self.bay_lengths, dtype=float)
-
-    @property
-    def circumference(self):
-        """Length of the circular track, m."""
-        return float(np.sum(self.bays))
-
-    @property
-    def sleeper_positions(self):
-        """(n_bays,) sleeper positions on the circle, m (sleeper 0 at x = 0)."""
-        return np.concatenate([[0.0], np.cumsum(self.bays)[:-1]])
-
-    @property
-    def mean_spacing(self):
-        """Mean sleeper spacing, m."""
-        return self.circumference / self.n_bays
-
-    def decay_length(self, tol=_DECAY_TOL):
-        """Distance beyond an axle at which the static deflection envelope falls to ``tol``, m.
-
-        The static BOEF deflection under a point load has the envelope ``sqrt(2) e^{-beta d}``
-        of its peak (:func:`boef_deflection`), so ``d = ln(sqrt(2) / tol) / beta`` (6.2 m for
-        the soft-ground track and tol = 1e-3).
-        """
-        beta = (self.foundation_modulus() / (4.0 * self.bending_stiffness)) ** 0.25
-        return math.log(math.sqrt(2.0) / tol) / beta
-
-    def sized_for(self, vehicle, tol=_DECAY_TOL):
-        """Smallest number of bays of this track's spacing whose circle holds ``vehicle``.
-
-        Criterion (the one :func:`simulate` enforces): half a circumference from the middle
-        of the axle span, i.e. at the edge of the unwrapping window and where the circle
-        closes on the train's own tail, the static deflection envelope of the outer axles has
-        fallen below ``tol`` (1e-3) of its peak: ``C / 2 - span / 2 >= decay_length(tol)``,
-        ``n_bays = ceil((span + 2 decay_length) / mean_spacing)``, at least 3. For the
-        paper's 9.6 m vehicle on the soft ground 37 bays (the paper uses 60); for the 184.85 m
-        span of ``emu8`` 329.
-
-        Parameters
-        ----------
-        vehicle : VehicleParams
-        tol : float
-            Fraction of the peak deflection, in (0, 0.5).
-
-        Returns
-        -------
-        int
-        """
-        tol = check_range("tol", tol, 0.0, 0.5, "", hi_open=True)
-        need = vehicle.span + 2.0 * self.decay_length(tol)
-        return max(3, int(math.ceil(need / self.mean_spacing - 1e-9)))
-
-    def foundation_modulus(self):
-        """Return the static support per metre ``s = (kp in series with keq) / spacing``, N/m^2."""
-        kp, kb = self.pad_stiffness, self.ballast_stiffness
-        return kp * kb / (kp + kb) / self.mean_spacing
-
-
-def laps_for(vehicle, track):
-    """Smallest number of laps whose straight track has one circumference passed by every axle.
-
-    The train centre runs ``laps C`` along the straight track (``C`` the circumference),
-    from ``-laps C / 2`` to ``+laps C / 2``; a straight sleeper at ``X`` is passed by every
-    axle within the record iff ``|X| <= (laps C - span) / 2`` (the leading axle reaches it
-    after the start, the last axle leaves it before the end; see :meth:`TrackResult.unwrap`).
-    That section is at least one circumference (``n_bays`` sleepers) long iff
-    ``laps >= 1 + span / C``: 2 for the paper's vehicle (which uses 4) and for ``emu8`` on
-    its sized circle (329 bays).
-
-    Parameters
-    ----------
-    vehicle : VehicleParams
-    track : TrackParams
-
-    Returns
-    -------
-    int
-    """
-    return int(math.ceil(1.0 + vehicle.span / track.circumference - 1e-12))
-
-
-def straight_sleeper_x(track, laps):
-    """((laps + 1) n_bays,) sleeper positions of the unwrapped straight track, m, centred on 0.
-
-    Those of :meth:`TrackResult.unwrap` for ``laps`` laps round ``track``, known before
-    the track model runs (the ground responses of a geometry depend on them alone).
-    """
-    n_copies = int(round(laps)) + 1
-    raw = (np.arange(n_copies)[:, None] * track.circumference
-           + track.sleeper_positions[None, :]).ravel()
-    return raw - 0.5 * (raw[0] + raw[-1])
 
 
 def excitation_arguments(excitation, seed=1):
@@ -351,193 +144,6 @@ def excitation_arguments(excitation, seed=1):
     return {"static_loads": loads, "unevenness": Unevenness.default(seed) if rough else None}
 
 
-def boef_deflection(x, track, load=1.0):
-    """Return the static beam-on-elastic-foundation deflection under a point load at x = 0.
-
-    ``u = F0 beta / (2 s) e^{-beta|x|} (cos beta|x| + sin beta|x|)``,
-    ``beta = (s / 4 EI)^{1/4}``, ``s`` = :meth:`TrackParams.foundation_modulus`.
-
-    Parameters
-    ----------
-    x : array_like, m
-    track : TrackParams
-    load : float, N
-    """
-    s = track.foundation_modulus()
-    beta = (s / (4.0 * track.bending_stiffness)) ** 0.25
-    ax = np.abs(np.asarray(x, dtype=float))
-    return load * beta / (2.0 * s) * np.exp(-beta * ax) * (np.cos(beta * ax) + np.sin(beta * ax))
-
-
-# ---------------------------------------------------------------------------------------------
-# Results
-
-
-@dataclass(frozen=True)
-class TrackResult:
-    """Outcome of :func:`simulate` (all arrays sampled at ``fs``).
-
-    Attributes
-    ----------
-    time : (n_t,) s
-    sleeper_forces : (n_t, n_bays) N
-        Force on the ground under each circular-track sleeper, ``keq u + ceq du/dt``,
-        compression > 0. With ``contact_fs > fs``: computed at ``contact_fs`` and decimated
-        to ``fs`` by :func:`railvib_ros.chain.decimation.decimate` (anti-alias FIR).
-    contact_forces : (n_c, n_axles) N
-        Wheel/rail contact force of each wheelset, compression > 0, at ``contact_fs``
-        (``n_c = n_t`` when ``contact_fs == fs``).
-    roughness : (n_c, n_axles) m
-        Unevenness each wheel was rolling over (zero on a smooth track), defects included
-        (their depth subtracted), at ``contact_fs``.
-    wheel_x : (n_c, n_axles) m
-        Contact positions on the circle (in [0, circumference)), at ``contact_fs``.
-    track, vehicle : TrackParams, VehicleParams
-    speed : float, m/s
-    laps : float
-    fs : float, Hz
-    static_loads : bool
-    unevenness : Unevenness or None
-    dt : float, s
-        Internal time step.
-    n_modes : int
-        Undamped track modes kept.
-    defects : tuple
-        The :mod:`railvib_ros.track.defects` of the run.
-    contact_fs : float, Hz
-        Sample rate of the wheel quantities (an integer multiple of ``fs``).
-    """
-
-    time: np.ndarray
-    sleeper_forces: np.ndarray
-    contact_forces: np.ndarray
-    roughness: np.ndarray
-    wheel_x: np.ndarray
-    track: TrackParams
-    vehicle: VehicleParams
-    speed: float
-    laps: float
-    fs: float
-    static_loads: bool
-    unevenness: Unevenness | None
-    dt: float
-    n_modes: int
-    _eta_r: np.ndarray = field(repr=False)       # (n_t, n) complex modal state history, real
-    _eta_i: np.ndarray = field(repr=False)       # and imaginary parts
-    _out_dof: np.ndarray = field(repr=False)     # (n_dof_rail, n) complex
-    _mesh: Mesh = field(repr=False)
-    defects: tuple = ()
-    contact_fs: float | None = None
-
-    def __post_init__(self):
-        if self.contact_fs is None:
-            object.__setattr__(self, "contact_fs", float(self.fs))
-
-    @property
-    def contact_time(self):
-        """(n_c,) s, the sample times of the wheel quantities (``contact_fs``)."""
-        return np.arange(self.contact_forces.shape[0]) / self.contact_fs
-
-    def events(self):
-        """Return the defect impacts of the run (list of :class:`railvib_ros.track.defects.Event`).
-
-        One per wheel and pass over a rail defect, one per wheel revolution of a flat: the
-        kinematic time and straight-track position of the defect's centre at the contact,
-        with the peak and minimum contact force around it (at ``contact_fs``).
-        """
-        if not self.defects:
-            return []
-        v = self.vehicle
-        return _defects.impact_events(
-            self.defects, self.contact_time, self.contact_forces, v.axle_positions,
-            v.axle_loads if self.static_loads else 0.0, _wheel_radius(v), self.speed,
-            self.laps, self.track.circumference)
-
-    @property
-    def passage_time(self):
-        """Vehicle length / speed, s (the averaging time of the paper's band levels, §6.1)."""
-        return self.vehicle.length / self.speed
-
-    @property
-    def sleeper_x(self):
-        """(n_bays,) sleeper positions on the circle, m."""
-        return self.track.sleeper_positions
-
-    def rail_displacement(self, x):
-        """Rail displacement history at circle position ``x`` (wrapped), m, downward positive.
-
-        Parameters
-        ----------
-        x : float, m
-
-        Returns
-        -------
-        (n_t,) m
-            At ``fs``; with ``contact_fs > fs`` the modal state is point-sampled at ``fs``
-            (not anti-alias filtered like :attr:`sleeper_forces`).
-        """
-        mesh = self._mesh
-        dofs, n, _ = mesh.contact_points(np.array([float(x)]))
-        psi = n[0] @ self._out_dof[dofs[0]]  # (n,) complex
-        return self._eta_r @ psi.real - self._eta_i @ psi.imag
-
-    def train_centre(self):
-        """(n_t,) position of the middle of the axle span on the straight track, m."""
-        span_distance = self.laps * self.track.circumference
-        return -0.5 * span_distance + self.speed * self.time
-
-    def straight_sleeper_x(self):
-        """((laps_int + 1) n_bays,) straight-track sleeper positions, m, centred on 0."""
-        return straight_sleeper_x(self.track, self.laps)
-
-    def fully_passed(self):
-        """Half-length of the straight section passed by every axle, m: ``(laps C - span)/2``.
-
-        A straight sleeper at ``|X| <=`` this is passed exactly once by each axle during the
-        record (the train moves monotonically and every straight sleeper is its own copy);
-        sleepers beyond it see part of the train only. Negative: no such sleeper (too few
-        laps, see :func:`laps_for`).
-        """
-        return 0.5 * (self.laps * self.track.circumference - self.vehicle.span)
-
-    def unwrap(self):
-        """Map the circular-track sleeper forces onto a straight track (§7.1).
-
-        The train runs ``laps`` circumferences; the straight track has ``(laps + 1) n_bays``
-        sleepers (for 60 bays and 4 laps: 300, i.e. 30 before and 30 after the 240 traversed;
-        for ``emu8`` on 329 bays and 2 laps: 987).
-        At each instant the ``n_bays`` straight sleepers nearest the train (offset from the
-        middle of the axle span in [-C/2, C/2), C the circumference) carry the forces of the
-        circular-track sleepers at the same offset; all others carry zero. Straight sleeper
-        ``i`` corresponds to circular sleeper ``i mod n_bays``. The same holds for any train:
-        the circle holds the whole train (:meth:`TrackParams.sized_for`), the window follows
-        its centre, and the sleepers within :meth:`fully_passed` of the middle are passed
-        once by every axle (:func:`laps_for` gives the laps for one circumference of them).
-
-        Returns
-        -------
-        forces : (n_t, (laps + 1) n_bays) N, compression > 0
-        sleeper_x : ((laps + 1) n_bays,) m
-            Track frame: along the direction of travel, origin at the middle of the straight
-            section (``(i - (n - 1)/2) spacing`` for uniform spacing).
-        """
-        nb = self.track.n_bays
-        circ = self.track.circumference
-        xs = self.straight_sleeper_x()
-        n_s = xs.size
-        xc = self.train_centre()  # (n_t,)
-        # straight position of copy 0 of each circular sleeper; copies are circ apart
-        base = xs[:nb]
-        offset = np.mod(base[None, :] - xc[:, None] + 0.5 * circ, circ) - 0.5 * circ
-        copy = np.rint((xc[:, None] + offset - base[None, :]) / circ).astype(int)
-        idx = copy * nb + np.arange(nb)[None, :]
-        inside = (idx >= 0) & (idx < n_s)
-        forces = np.zeros((self.time.size, n_s))
-        rows = np.broadcast_to(np.arange(self.time.size)[:, None], idx.shape)
-        forces[rows[inside], idx[inside]] = self.sleeper_forces[inside]
-        return forces, xs
-
-
 # ---------------------------------------------------------------------------------------------
 # Simulation
 
@@ -557,7 +163,7 @@ def _slow_first_call(loop):
     _FIRST_CALL.append(True)
     from railvib_ros.util.notice import slow_step
     return slow_step("preparing the vehicle/track kernel (numba compiles it once per "
-                     "installation, ~15 s, and loads it from its cache afterwards)")
+                     "installation and loads it from its cache afterwards)")
 
 
 def _default_dt(fs, speed, unevenness, defects=(), radius=_defects.DEFAULT_WHEEL_RADIUS,
@@ -650,9 +256,7 @@ def _void_arrays(defects, track, model, gain, t_step, speed, laps):
                 "gains": (np.zeros((n_rail, 0)), np.zeros((0, n_rail)), np.zeros((0, n_rail)),
                           np.zeros((0, 0)), np.zeros((0, 0)))}
     nb, circ = track.n_bays, track.circumference
-    n_copies = laps + 1
-    raw = (np.arange(n_copies)[:, None] * circ + track.sleeper_positions[None, :]).ravel()
-    xs = raw - 0.5 * (raw[0] + raw[-1])          # straight sleepers, as TrackResult.unwrap
+    xs = straight_sleeper_x(track, laps)
     idx = np.array([int(np.argmin(np.abs(xs - d.x))) for d in voids])
     centre = -0.5 * laps * circ + speed * t_step  # TrackResult.train_centre at every step
     off = xs[idx][None, :] - centre[:, None]
@@ -756,17 +360,98 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     Raises
     ------
     ValueError
-        Before any work, for a non-positive speed, a circle too short for the train (static
+        Before any work (:func:`_checked_inputs`), naming the parameter, its value and the
+        valid range: a non-positive speed, a circle too short for the train (static
         deflection not decayed to 1e-3 of its peak half a circumference from the train centre),
         a step too coarse for the mode cut-off (``dt * mode_cutoff > 1``) or for the output
-        rate, an unknown vehicle name or kernel; for defects (see
-        :func:`railvib_ros.track.defects.check_defects`): a wheelset that does not exist, a flat
-        longer than the wheel circumference, a rail defect outside the straight track that
-        every axle passes, a linear contact law, a voided sleeper (not modelled yet); a
-        ``contact_fs`` that is not an integer multiple of ``fs``; a voided sleeper closer than
-        half a circumference to either end of the train centre's run.
+        rate, an unknown vehicle name or kernel, a ``contact_fs`` that is not an integer
+        multiple of ``fs``; for defects (see :func:`railvib_ros.track.defects.check_defects`):
+        a wheelset that does not exist, a flat longer than the wheel circumference, a rail
+        defect outside the straight track that every axle passes, a flat, dip or joint with a
+        linear contact law, a voided sleeper closer than half a circumference to either end of
+        the train centre's run.
+
+    Examples
+    --------
+    The paper's vehicle once round a 40-bay circle (the numpy twin of the kernel: no
+    compilation):
+
+    >>> from railvib_ros.track import TrackParams, simulate
+    >>> res = simulate(TrackParams(n_bays=40), "passenger", laps=1, fs=500.0, kernel="numpy")
+    >>> res.sleeper_forces.shape              # (samples, sleepers of the circle)
+    (480, 40)
+    >>> # the ground carries the four 108.3 kN axle loads from the first sample
+    >>> print(f"{res.sleeper_forces[0].sum() / (4 * 108.3e3):.4f}")
+    1.0000
     """
-    # ---- validation, all before any work
+    inp = _checked_inputs(track, vehicle, speed, laps, unevenness, static_loads, fs, dt,
+                          kernel, modes, defects, contact_fs)
+    try:
+        model = _cached_modal_model(inp.track, inp.modes)
+    except TypeError:            # a track with an unhashable field (e.g. a list): uncached
+        model = modal_model(inp.track, inp.modes)
+    exc = _excitation(inp)
+    wheels = _wheels(inp)
+    state = _initial_state(inp, model, exc, wheels)
+    eta_r, eta_i, contact, rough, sleeper = _run(inp, model, exc, wheels, state)
+    return TrackResult(
+        time=np.arange(inp.n_out) / inp.fs, sleeper_forces=sleeper, contact_forces=contact,
+        roughness=rough, wheel_x=np.mod(exc.wheel_x, inp.track.circumference),
+        track=inp.track, vehicle=inp.vehicle, speed=inp.speed, laps=inp.laps, fs=inp.fs,
+        static_loads=bool(inp.static_loads), unevenness=inp.unevenness, dt=inp.dt,
+        n_modes=model.n_modes, _eta_r=eta_r, _eta_i=eta_i, _out_dof=model.out_dof,
+        _mesh=model.mesh, defects=inp.defects, contact_fs=inp.fs_c)
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    """The arguments of :func:`simulate`, checked and normalised, and the step they imply."""
+
+    track: TrackParams
+    vehicle: VehicleParams
+    speed: float
+    laps: int
+    unevenness: Unevenness | None
+    static_loads: bool
+    fs: float
+    q_fs: int               # contact_fs / fs
+    dt: float
+    n_sub: int              # internal steps per sample of the wheel quantities
+    kernel: str
+    modes: str
+    defects: tuple
+    radius: np.ndarray      # (n_axles,) wheel radii, m
+
+    @property
+    def fs_c(self):
+        """Rate of the wheel quantities and of the kernel's outputs, Hz."""
+        return self.fs * self.q_fs
+
+    @property
+    def n_out(self):
+        """Samples at ``fs``."""
+        return int(round(self.laps * self.track.circumference / self.speed * self.fs))
+
+    @property
+    def n_c(self):
+        """Samples of the wheel quantities (at ``contact_fs``)."""
+        return (self.n_out - 1) * self.q_fs + 1
+
+    @property
+    def n_steps(self):
+        """Internal time steps."""
+        return (self.n_c - 1) * self.n_sub
+
+
+def _checked_inputs(track, vehicle, speed, laps, unevenness, static_loads, fs, dt, kernel,
+                    modes, defects, contact_fs):
+    """Check every argument of :func:`simulate` before any work; return them as :class:`_Inputs`.
+
+    Raises
+    ------
+    ValueError
+        As listed by :func:`simulate`, naming the parameter, its value and the valid range.
+    """
     if isinstance(vehicle, str):
         vehicle = VehicleParams.from_name(vehicle)
     if not isinstance(track, TrackParams):
@@ -800,7 +485,7 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         if q_fs < 1 or abs(q_fs * fs - contact_fs) > 1e-9 * contact_fs:
             raise ValueError(f"contact_fs = {contact_fs:g} Hz must be an integer multiple of "
                              f"fs = {fs:g} Hz")
-    fs_c = fs * q_fs  # rate of the wheel quantities and of the kernel's outputs
+    fs_c = fs * q_fs
     radius = _wheel_radius(vehicle)
     defects = _defects.check_defects(defects, vehicle.n_axles, radius, vehicle.span, speed,
                                      laps, circ)
@@ -839,14 +524,125 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
         raise ValueError(
             f"dt = {dt:.3g} s is too coarse for mode_cutoff = {track.mode_cutoff} Hz: "
             f"dt * mode_cutoff must be <= {_MAX_STEP_CUTOFF}")
+    return _Inputs(track=track, vehicle=vehicle, speed=speed, laps=laps,
+                   unevenness=unevenness, static_loads=static_loads, fs=fs, q_fs=q_fs, dt=dt,
+                   n_sub=n_sub, kernel=kernel, modes=modes, defects=defects, radius=radius)
 
-    # ---- track modes, diagonalised damped first-order system
-    try:
-        model = _cached_modal_model(track, modes)
-    except TypeError:            # a track with an unhashable field (e.g. a list): uncached
-        model = modal_model(track, modes)
-    lam, out_dof, in_dof, mesh = model.lam, model.out_dof, model.in_dof, model.mesh
-    sleeper_map = model.sleeper_map
+
+@dataclass(frozen=True)
+class _Excitation:
+    """Where the wheels are and what they roll over, at every internal step."""
+
+    t_step: np.ndarray      # (n_steps + 1,) s
+    x0: np.ndarray          # (n_axles,) contact positions at t = 0 on the circle (unwrapped), m
+    wheel_x: np.ndarray     # (n_c, n_axles) contact positions at contact_fs (unwrapped), m
+    rough: np.ndarray       # (n_steps + 1, n_axles) unevenness less defect depths, m
+    rough_rate0: np.ndarray  # (n_axles,) rate of the unevenness under each wheel at t = 0, m/s
+
+
+def _excitation(inp):
+    """Wheel positions and the profile under each wheel (no repetition between laps)."""
+    speed, circ = inp.speed, inp.track.circumference
+    t_step = np.arange(inp.n_steps + 1) * inp.dt
+    a_pos = np.asarray(inp.vehicle.axle_positions)
+    # The train centre (middle of the axle span) runs from -laps C/2 to +laps C/2 on the
+    # straight track, and straight sleeper i is circle sleeper i mod n_bays (see
+    # TrackResult.unwrap): circle position = straight position - x of straight sleeper 0.
+    centre0 = -0.5 * inp.laps * circ - straight_sleeper_x(inp.track, inp.laps)[0]
+    x0 = centre0 + 0.5 * inp.vehicle.span - a_pos
+    wheel_x = x0[None, :] + speed * (np.arange(inp.n_c) / inp.fs_c)[:, None]
+    if inp.unevenness is not None:
+        dist = (a_pos[-1] - a_pos)[None, :] + speed * t_step[:, None]  # profile coordinate
+        px, pr = inp.unevenness.profile(float(dist.max()) + 0.01, dx=0.005)
+        rough = np.interp(dist, px, pr)
+        rough_rate0 = speed * np.interp(dist[0], px, np.gradient(pr, px))
+    else:
+        rough = np.zeros((inp.n_steps + 1, a_pos.size))
+        rough_rate0 = np.zeros(a_pos.size)
+    if inp.defects:  # exact at every step; depth is dip positive, unevenness bump positive
+        rough = rough - _defects.wheel_depths(inp.defects, t_step, a_pos, inp.radius, speed,
+                                              inp.laps, circ)
+    return _Excitation(t_step=t_step, x0=x0, wheel_x=wheel_x,
+                       rough=np.ascontiguousarray(rough), rough_rate0=rough_rate0)
+
+
+@dataclass(frozen=True)
+class _Wheels:
+    """Per-wheelset constants of the kernel."""
+
+    loads: np.ndarray       # (n_axles,) static axle loads applied, N (zeros without them)
+    mass: np.ndarray        # (n_axles,) kg
+    kh: np.ndarray          # (n_axles,) linearised contact stiffness, N/m
+    ch: np.ndarray          # (n_axles,) Hertz constant, N/m^1.5
+    law: int                # _kernels.HERTZ or _kernels.LINEAR
+
+
+def _wheels(inp):
+    """Return the :class:`_Wheels` of the run."""
+    v = inp.vehicle
+    n = len(v.axle_positions)
+    return _Wheels(
+        loads=np.asarray(v.axle_loads) if inp.static_loads else np.zeros(n),
+        mass=np.asarray(v.wheelset_masses, dtype=float),
+        kh=np.asarray(v.contact_stiffnesses, dtype=float),
+        ch=np.asarray(v.hertz_constants, dtype=float),
+        law=int(_kernels.HERTZ if v.contact == "hertz" else _kernels.LINEAR))
+
+
+@dataclass(frozen=True)
+class _State:
+    """State of the time stepping; the kernel updates these arrays in place."""
+
+    eta_r: np.ndarray       # (n_modes,) complex modal coordinates, real and imaginary parts
+    eta_i: np.ndarray
+    b_r: np.ndarray         # (n_modes,) modal input of the contact forces
+    b_i: np.ndarray
+    z: np.ndarray           # (n_axles,) wheelset displacements, m
+    zd: np.ndarray          # (n_axles,) and velocities, m/s
+    force: np.ndarray       # (n_axles,) contact forces, N
+
+    def arrays(self):
+        """The state in the kernel's argument order."""
+        return self.eta_r, self.eta_i, self.b_r, self.b_i, self.z, self.zd, self.force
+
+
+def _initial_state(inp, model, exc, wheels):
+    """Return the quasi-static moving state at t = 0 (module docstring, Initial state)."""
+    out_dof = model.out_dof
+    loads = wheels.loads
+    dofs0, shp0, dshp0 = model.mesh.contact_points(exc.x0)
+    n_rail = out_dof.shape[0]
+    f0 = np.zeros(n_rail)   # static axle loads on the rail DOFs (Hermite consistent loads)
+    fd0 = np.zeros(n_rail)  # their rate as the train moves, speed * dN/dx * P
+    np.add.at(f0, dofs0, shp0 * loads[:, None])
+    np.add.at(fd0, dofs0, inp.speed * dshp0 * loads[:, None])
+    eta = f0 @ model.init_d + fd0 @ model.init_v
+    b0 = f0 @ model.in_dof
+    w0 = np.real(np.einsum("ja,jan,n->j", shp0, out_dof[dofs0], eta))
+    # rail velocity under the wheel (contact point moving): Re(N psi eta' + v N' psi eta)
+    eta_rate = model.lam * eta + b0
+    wd0 = np.real(np.einsum("ja,jan,n->j", shp0, out_dof[dofs0], eta_rate)
+                  + inp.speed * np.einsum("ja,jan,n->j", dshp0, out_dof[dofs0], eta))
+    # wheels on their statically compressed contact springs: no start-up transient from P
+    z = w0 + inp.vehicle.static_compression(loads) - exc.rough[0]
+    zd = wd0 - exc.rough_rate0
+    c = np.ascontiguousarray
+    return _State(eta_r=c(eta.real), eta_i=c(eta.imag), b_r=c(b0.real), b_i=c(b0.imag),
+                  z=z, zd=zd, force=loads.copy())
+
+
+def _step_operators(model, dt, n_wheels):
+    """Trapezoidal operators of the modes and the shapes the kernel sums over.
+
+    Returns
+    -------
+    gain : (n_modes,) complex
+        One-step input gain ``h`` of each mode.
+    arrays : tuple
+        The kernel's first ten arguments (amplification, gain, output and input shapes,
+        one-step flexibility rows, wavenumber blocks).
+    """
+    lam, out_dof, in_dof = model.lam, model.out_dof, model.in_dof
     den = 1.0 - 0.5 * dt * lam
     amp = (1.0 + 0.5 * dt * lam) / den  # trapezoidal amplification
     gain = 0.5 * dt / den
@@ -855,137 +651,85 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
     period = model.period
     g_rows = (out_dof[:period] * gain).real @ in_dof.T.real - (
         out_dof[:period] * gain).imag @ in_dof.T.imag
-
-    # ---- kinematics: wheel positions on the circle at every step
-    n_out = int(round(laps * circ / speed * fs))
-    n_c = (n_out - 1) * q_fs + 1        # samples of the wheel quantities
-    n_steps = (n_c - 1) * n_sub
-    t_step = np.arange(n_steps + 1) * dt
-    a_pos = np.asarray(vehicle.axle_positions)
-    # Start so that the train centre (middle of the axle span) runs from -laps C/2 to +laps C/2
-    # on the straight track, and straight sleeper i is circle sleeper i mod n_bays (see
-    # TrackResult.unwrap): circle position = straight position - x of straight sleeper 0.
-    n_copies = laps + 1
-    raw = (np.arange(n_copies)[:, None] * circ + track.sleeper_positions[None, :]).ravel()
-    x0_straight = raw[0] - 0.5 * (raw[0] + raw[-1])
-    centre0 = -0.5 * laps * circ - x0_straight
-    lead0 = centre0 + 0.5 * vehicle.span
-    x0 = lead0 - a_pos                      # contact positions at t = 0 (unwrapped), m
-    dofs0, shp0, dshp0 = mesh.contact_points(x0)
-    wheel_x = x0[None, :] + speed * (np.arange(n_c) / fs_c)[:, None]  # at contact_fs
-
-    # ---- unevenness along the distance each wheel rolls (no repetition between laps)
-    if unevenness is not None:
-        dist = (a_pos[-1] - a_pos)[None, :] + speed * t_step[:, None]  # profile coordinate
-        px, pr = unevenness.profile(float(dist.max()) + 0.01, dx=0.005)
-        rough = np.interp(dist, px, pr)
-        slope0 = np.gradient(pr, px)
-        rough_rate0 = speed * np.interp(dist[0], px, slope0)
-    else:
-        rough = np.zeros((n_steps + 1, a_pos.size))
-        rough_rate0 = np.zeros(a_pos.size)
-    if defects:  # exact at every step; depth is dip positive, unevenness bump positive
-        rough = rough - _defects.wheel_depths(defects, t_step, a_pos, radius, speed, laps,
-                                              circ)
-    rough = np.ascontiguousarray(rough)
-
-    # ---- initial quasi-static moving state
-    loads = np.asarray(vehicle.axle_loads) if static_loads else np.zeros(a_pos.size)
-    n_rail = out_dof.shape[0]
-    f0 = np.zeros(n_rail)   # static axle loads on the rail DOFs (Hermite consistent loads)
-    fd0 = np.zeros(n_rail)  # their rate as the train moves, speed * dN/dx * P
-    np.add.at(f0, dofs0, shp0 * loads[:, None])
-    np.add.at(fd0, dofs0, speed * dshp0 * loads[:, None])
-    eta = f0 @ model.init_d + fd0 @ model.init_v
-    b0 = f0 @ in_dof
-    w0 = np.real(np.einsum("ja,jan,n->j", shp0, out_dof[dofs0], eta))
-    # rail velocity under the wheel (contact point moving): Re(N psi eta' + v N' psi eta)
-    eta_rate = model.lam * eta + b0
-    wd0 = np.real(np.einsum("ja,jan,n->j", shp0, out_dof[dofs0], eta_rate)
-                  + speed * np.einsum("ja,jan,n->j", dshp0, out_dof[dofs0], eta))
-    kh = np.asarray(vehicle.contact_stiffnesses, dtype=float)
-    ch = np.asarray(vehicle.hertz_constants, dtype=float)
-    mass = np.asarray(vehicle.wheelset_masses, dtype=float)
-    law = _kernels.HERTZ if vehicle.contact == "hertz" else _kernels.LINEAR
-    # wheels on their statically compressed contact springs: no start-up transient from P
-    z = w0 + vehicle.static_compression(loads) - rough[0]
-    zd = wd0 - rough_rate0
-    force = loads.copy()
-
     n_waves = 0 if model.blk_start is None else model.blk_start.size - 1
-    if n_waves and _bloch_sums_pay(a_pos.size, lam.size, model.blk_start, period):
+    if n_waves and _bloch_sums_pay(n_wheels, lam.size, model.blk_start, period):
         # uniform circle: the kernel sums by Bloch wavenumber from the bay-0 shapes
         shp_out, shp_in, blk_start = out_dof[:period], in_dof[:period], model.blk_start
     else:  # whole shapes (for a cyclic model: its Bloch waves over the whole circle)
         shp_out, shp_in = out_dof, in_dof
         blk_start = np.array([0, lam.size], dtype=np.int64)
-    args = [np.ascontiguousarray(v) for v in (
+    arrays = tuple(np.ascontiguousarray(v) for v in (
         amp.real, amp.imag, gain.real, gain.imag, shp_out.real, shp_out.imag, shp_in.real,
-        shp_in.imag, g_rows)] + [np.ascontiguousarray(blk_start, dtype=np.int64)]
-    state = [np.ascontiguousarray(eta.real), np.ascontiguousarray(eta.imag),
-             np.ascontiguousarray(b0.real), np.ascontiguousarray(b0.imag), z, zd, force]
-    use_numba = kernel == "numba" or (kernel == "auto" and _kernels.HAVE_NUMBA)
+        shp_in.imag, g_rows)) + (np.ascontiguousarray(blk_start, dtype=np.int64),)
+    return gain, arrays
+
+
+def _advance(loop, inp, mesh, operators, wheels, state, void, vforce, x_start, rough, gate,
+             eta_r_out, eta_i_out, f_out, r_out, v_out):
+    """Run the kernel over the ``rough.shape[0] - 1`` steps from ``x_start``; fill the outputs."""
+    with _slow_first_call(loop):
+        loop(*operators, x_start, float(inp.speed * inp.dt), mesh.node_x, mesh.elem_len,
+             float(mesh.circumference), rough, wheels.loads, wheels.mass, wheels.kh, wheels.ch,
+             wheels.law, float(inp.dt), int(inp.n_sub), *state.arrays(), eta_r_out,
+             eta_i_out, f_out, r_out, gate, void["gap"], *void["shapes"], *void["gains"],
+             float(inp.track.ballast_stiffness), float(inp.track.ballast_damping), vforce,
+             v_out)
+
+
+def _run(inp, model, exc, wheels, state):
+    """Step the run from ``state``; return the outputs of :class:`TrackResult`.
+
+    Returns
+    -------
+    eta_r, eta_i : (n_out, n_modes)
+        Modal state at ``fs`` (point-sampled).
+    contact_forces, roughness : (n_c, n_axles)
+        At ``contact_fs``.
+    sleeper_forces : (n_out, n_bays) N
+        At ``fs`` (with ``contact_fs > fs``: formed at ``contact_fs`` and decimated).
+    """
+    use_numba = inp.kernel == "numba" or (inp.kernel == "auto" and _kernels.HAVE_NUMBA)
     loop = _kernels.step_loop if use_numba else _kernels.step_loop_numpy
-
-    void = _void_arrays(defects, track, model, gain, t_step, speed, laps)
+    gain, operators = _step_operators(model, inp.dt, len(inp.vehicle.axle_positions))
+    void = _void_arrays(inp.defects, inp.track, model, gain, exc.t_step, inp.speed, inp.laps)
     vforce = np.zeros(void["gap"].size)
-
-    def run(x_start, rough_part, eta_r_out, eta_i_out, f_out, r_out, gate_part, v_out):
-        with _slow_first_call(loop):
-            _loop(x_start, rough_part, eta_r_out, eta_i_out, f_out, r_out, gate_part, v_out)
-
-    def _loop(x_start, rough_part, eta_r_out, eta_i_out, f_out, r_out, gate_part, v_out):
-        loop(*args, x_start, float(speed * dt), mesh.node_x, mesh.elem_len,
-             float(mesh.circumference), rough_part, loads, mass, kh, ch, int(law), float(dt),
-             int(n_sub), *state, eta_r_out, eta_i_out, f_out, r_out, gate_part, void["gap"],
-             *void["shapes"], *void["gains"], float(track.ballast_stiffness),
-             float(track.ballast_damping), vforce, v_out)
-
-    force_out = np.empty((n_c, a_pos.size))
-    rough_out = np.empty((n_c, a_pos.size))
+    n_out, n_c, q_fs, n_sub, n_modes = inp.n_out, inp.n_c, inp.q_fs, inp.n_sub, model.lam.size
+    n_w = exc.x0.size
+    force_out = np.empty((n_c, n_w))
+    rough_out = np.empty((n_c, n_w))
     vforce_out = np.zeros((n_c, vforce.size))
-    force_out[0], rough_out[0] = force, rough[0]
+    force_out[0], rough_out[0] = state.force, exc.rough[0]
+    eta_out_r = np.empty((n_out, n_modes))
+    eta_out_i = np.empty((n_out, n_modes))
+    eta_out_r[0], eta_out_i[0] = state.eta_r, state.eta_i
     if q_fs == 1:
-        eta_out_r = np.empty((n_out, lam.size))
-        eta_out_i = np.empty((n_out, lam.size))
-        eta_out_r[0], eta_out_i[0] = eta.real, eta.imag
-        run(np.ascontiguousarray(x0), rough, eta_out_r, eta_out_i, force_out, rough_out,
-            void["gate"], vforce_out)
+        _advance(loop, inp, model.mesh, operators, wheels, state, void, vforce,
+                 np.ascontiguousarray(exc.x0), exc.rough, void["gate"], eta_out_r, eta_out_i,
+                 force_out, rough_out, vforce_out)
         sleeper_forces = _ground_forces(model, eta_out_r, eta_out_i)
         # the voided sleepers' actual ballast force: the linear one less the correction
         np.subtract.at(sleeper_forces, (slice(None), void["sleeper"]), vforce_out)
-    else:
-        # chunks of whole output intervals: the modal state at contact_fs lives one chunk
-        # at a time (~8 MB), the sleeper forces at contact_fs are kept and decimated
-        eta_out_r = np.empty((n_out, lam.size))
-        eta_out_i = np.empty((n_out, lam.size))
-        eta_out_r[0], eta_out_i[0] = eta.real, eta.imag
-        f_fine = np.empty((n_c, sleeper_map.shape[0]))
-        f_fine[0] = _ground_forces(model, eta.real[None], eta.imag[None])[0]
-        chunk = max(1, (2 ** 19 // lam.size) // q_fs) * q_fs  # contact samples per chunk
-        c0 = 0
-        while c0 < n_c - 1:
-            c1 = min(c0 + chunk, n_c - 1)
-            s0 = c0 * n_sub
-            er = np.empty((c1 - c0 + 1, lam.size))
-            ei = np.empty_like(er)
-            er[0], ei[0] = state[0], state[1]
-            run(np.ascontiguousarray(x0 + s0 * speed * dt),
-                np.ascontiguousarray(rough[s0:c1 * n_sub + 1]), er, ei,
-                force_out[c0:c1 + 1], rough_out[c0:c1 + 1],
-                np.ascontiguousarray(void["gate"][s0:c1 * n_sub + 1]),
-                vforce_out[c0:c1 + 1])
-            f_fine[c0 + 1:c1 + 1] = _ground_forces(model, er[1:], ei[1:])
-            k = np.arange(-(-(c0 + 1) // q_fs) * q_fs, c1 + 1, q_fs)  # output samples here
-            eta_out_r[k // q_fs], eta_out_i[k // q_fs] = er[k - c0], ei[k - c0]
-            c0 = c1
-        np.subtract.at(f_fine, (slice(None), void["sleeper"]), vforce_out)
-        sleeper_forces = decimation.decimate(f_fine, q_fs, axis=0)
-
-    time = np.arange(n_out) / fs
-    return TrackResult(
-        time=time, sleeper_forces=sleeper_forces, contact_forces=force_out,
-        roughness=rough_out, wheel_x=np.mod(wheel_x, circ), track=track,
-        vehicle=vehicle, speed=speed, laps=laps, fs=fs, static_loads=bool(static_loads),
-        unevenness=unevenness, dt=dt, n_modes=model.n_modes, _eta_r=eta_out_r,
-        _eta_i=eta_out_i, _out_dof=out_dof, _mesh=mesh, defects=defects, contact_fs=fs_c)
+        return eta_out_r, eta_out_i, force_out, rough_out, sleeper_forces
+    # chunks of whole output intervals: the modal state at contact_fs lives one chunk at a
+    # time (~8 MB), the sleeper forces at contact_fs are kept and decimated
+    f_fine = np.empty((n_c, model.sleeper_map.shape[0]))
+    f_fine[0] = _ground_forces(model, state.eta_r[None], state.eta_i[None])[0]
+    chunk = max(1, (2 ** 19 // n_modes) // q_fs) * q_fs  # contact samples per chunk
+    c0 = 0
+    while c0 < n_c - 1:
+        c1 = min(c0 + chunk, n_c - 1)
+        s0 = c0 * n_sub
+        er = np.empty((c1 - c0 + 1, n_modes))
+        ei = np.empty_like(er)
+        er[0], ei[0] = state.eta_r, state.eta_i
+        _advance(loop, inp, model.mesh, operators, wheels, state, void, vforce,
+                 np.ascontiguousarray(exc.x0 + s0 * inp.speed * inp.dt),
+                 np.ascontiguousarray(exc.rough[s0:c1 * n_sub + 1]),
+                 np.ascontiguousarray(void["gate"][s0:c1 * n_sub + 1]), er, ei,
+                 force_out[c0:c1 + 1], rough_out[c0:c1 + 1], vforce_out[c0:c1 + 1])
+        f_fine[c0 + 1:c1 + 1] = _ground_forces(model, er[1:], ei[1:])
+        k = np.arange(-(-(c0 + 1) // q_fs) * q_fs, c1 + 1, q_fs)  # output samples here
+        eta_out_r[k // q_fs], eta_out_i[k // q_fs] = er[k - c0], ei[k - c0]
+        c0 = c1
+    np.subtract.at(f_fine, (slice(None), void["sleeper"]), vforce_out)
+    return eta_out_r, eta_out_i, force_out, rough_out, decimation.decimate(f_fine, q_fs, axis=0)
