@@ -177,8 +177,9 @@ def check_das(v, sleeper_x=None, what="the configured"):
                           f"simulation.sample_rate = {v['simulation.sample_rate']!r} Hz "
                           "divided by a whole number")
     if sleeper_x is None:
-        n_s = (v["simulation.laps"] + 1) * v["track.n_bays"]
-        sleeper_x = (np.arange(n_s) - (n_s - 1) / 2.0) * v["track.sleeper_spacing"]
+        from railvib_ros.track import TrackParams, straight_sleeper_x
+        uniform = TrackParams(n_bays=v["track.n_bays"], sleeper_spacing=v["track.sleeper_spacing"])
+        sleeper_x = straight_sleeper_x(uniform, v["simulation.laps"])
     sx = np.asarray(sleeper_x, dtype=float)
     rmax = v["ground.table_max_distance"]
     offsets = np.asarray(v["ballast.load_offsets"], dtype=float)

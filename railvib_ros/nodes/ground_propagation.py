@@ -122,8 +122,8 @@ class _GroundModel:
         self.h_from_cache = False
         self.n_layouts = 0
         if not scenario.track["bay_lengths"]:
-            n = (scenario.laps + 1) * scenario.track["n_bays"]
-            xs = (np.arange(n) - (n - 1) / 2.0) * scenario.track["sleeper_spacing"]
+            from railvib_ros.track.layout import straight_sleeper_x
+            xs = straight_sleeper_x(self.chain.track, self.chain.laps)
             self.convolver(xs, scenario.ballast.load_offsets, scenario.sample_rate,
                            scenario.stream.block_length)
 
@@ -315,8 +315,8 @@ class GroundPropagation(Node):
         m = self.das = das.DasModel(self.model.chain)
         scn = self.scenario
         if not scn.track["bay_lengths"]:
-            n = (scn.laps + 1) * scn.track["n_bays"]
-            xs = (np.arange(n) - (n - 1) / 2.0) * scn.track["sleeper_spacing"]
+            from railvib_ros.track.layout import straight_sleeper_x
+            xs = straight_sleeper_x(m.chain.track, m.chain.laps)
             das.DasStream(m, xs, scn.ballast.load_offsets, scn.stream.block_length)
         f = m.fibre
         self._das_channels = (fill(f.channel_s), fill(f.channel_xy[:, 0]),
