@@ -106,6 +106,15 @@ class WheelFlat:
     start : float, m
         Tread distance of the flat's leading edge from the contact point at t = 0 (>= 0).
     shape : {"rounded", "new"}
+
+    Examples
+    --------
+    >>> from railvib_ros.track import WheelFlat
+    >>> flat = WheelFlat(wheelset=0, length=0.05)     # a 50 mm rounded flat
+    >>> print(f"{flat.depth_for(0.46) * 1e3:.3f} mm deep")   # L^2 / (16 R), R = 0.46 m
+    0.340 mm deep
+    >>> flat.label()
+    'wheel_flat[ws 0, 50 mm rounded]'
     """
 
     wheelset: int
@@ -212,6 +221,13 @@ class RailDip:
         Dip length, in (0, 10] m.
     depth : float, m
         Dip depth at the centre, in (0, 0.05] m.
+
+    Examples
+    --------
+    >>> from railvib_ros.track import RailDip
+    >>> dip = RailDip(x=0.0, length=1.0, depth=1e-3)
+    >>> dip.profile([-0.5, 0.0, 0.25]) * 1e3     # mm: edge, centre, half-way
+    array([0. , 1. , 0.5])
     """
 
     x: float
@@ -256,6 +272,16 @@ class RailJoint:
         Opening between the rail ends, in (0, 0.05] m.
     dip_angle : float, rad
         Total dip angle 2 alpha of the sagging rail ends, in (0, 0.1] rad.
+
+    Examples
+    --------
+    At the joint: the V, ``(dip_angle / 2) ramp`` = 2.5 mm, plus the chord over the gap,
+    ``gap^2 / (8 R)`` = 0.017 mm for R = 0.46 m:
+
+    >>> from railvib_ros.track import RailJoint
+    >>> joint = RailJoint(x=4.0, gap=0.008, dip_angle=0.01)
+    >>> print(f"{joint.profile([4.0], radius=0.46)[0] * 1e3:.4f} mm")
+    2.5174 mm
     """
 
     x: float
@@ -303,6 +329,16 @@ class VoidedSleeper:
         Position of the sleeper, track frame (the nearest straight-track sleeper).
     gap : float, m
         Void between sleeper and ballast, in (0, 0.02] m.
+
+    Examples
+    --------
+    >>> from railvib_ros.track import VoidedSleeper
+    >>> VoidedSleeper(x=0.6, gap=1e-3).label()
+    'voided_sleeper[x 0.6 m, gap 1 mm]'
+    >>> VoidedSleeper(x=0.6, gap=0.05)
+    Traceback (most recent call last):
+    ...
+    ValueError: voided_sleeper.gap = 0.05 m must be in (0.0, 0.02]
     """
 
     x: float

@@ -373,14 +373,15 @@ def simulate(track, vehicle, speed=25.0, laps=4, unevenness=None, static_loads=T
 
     Examples
     --------
-    The paper's vehicle once round a 40-bay circle (the numpy twin of the kernel: no
-    compilation):
+    The paper's vehicle at 50 m/s once round a 40-bay circle (the numpy twin of the kernel:
+    no compilation):
 
     >>> from railvib_ros.track import TrackParams, simulate
-    >>> res = simulate(TrackParams(n_bays=40), "passenger", laps=1, fs=500.0, kernel="numpy")
+    >>> res = simulate(TrackParams(n_bays=40), "passenger", speed=50.0, laps=1, fs=500.0,
+    ...                kernel="numpy")
     >>> res.sleeper_forces.shape              # (samples, sleepers of the circle)
-    (480, 40)
-    >>> # the ground carries the four 108.3 kN axle loads from the first sample
+    (240, 40)
+    >>> # the ground carries the four 108.3 kN axle loads from the first sample on
     >>> print(f"{res.sleeper_forces[0].sum() / (4 * 108.3e3):.4f}")
     1.0000
     """
@@ -602,7 +603,7 @@ class _State:
     force: np.ndarray       # (n_axles,) contact forces, N
 
     def arrays(self):
-        """The state in the kernel's argument order."""
+        """Return the state in the kernel's argument order."""
         return self.eta_r, self.eta_i, self.b_r, self.b_i, self.z, self.zd, self.force
 
 

@@ -143,6 +143,18 @@ class Unevenness:
         ``max_sines_per_band``). Same seed, same profile.
     max_sines_per_band : int
         Upper limit on the number of sines per band (>= 1).
+
+    Examples
+    --------
+    A profile over its own length holds exactly the mean square of the spectrum (Parseval):
+
+    >>> import numpy as np
+    >>> from railvib_ros.track import Unevenness
+    >>> rough = Unevenness.default(seed=1)        # 4 + 20 lg(lambda / 0.1 m) dB re 1 um
+    >>> x, r = rough.profile(100.0)               # every 5 mm
+    >>> total = np.sqrt(np.sum(rough.rms_m() ** 2))
+    >>> print(f"{np.sqrt(np.mean(r ** 2)) * 1e3:.4f} mm rms; spectrum {total * 1e3:.4f} mm")
+    0.8250 mm rms; spectrum 0.8250 mm
     """
 
     wavelengths_m: tuple = field(default_factory=lambda: tuple(DEFAULT_WAVELENGTHS))

@@ -87,6 +87,16 @@ class VehicleParams:
         ``C_H`` of each wheelset. ``None`` (default): one value for all axles, from kH at the
         mean axle load (:meth:`hertz_constant`). Set per axle by :meth:`consist`, which keeps
         each car's own constant (see there).
+
+    Examples
+    --------
+    >>> from railvib_ros.track import VehicleParams
+    >>> coach = VehicleParams.passenger()     # the paper's vehicle: 4 axles of 108.3 kN
+    >>> coach.n_axles, coach.span, coach.length
+    (4, 9.6, 23.0)
+    >>> train = VehicleParams.consist("emu8")     # 8 cars, leading car first
+    >>> train.n_axles, round(train.span, 2)
+    (32, 184.85)
     """
 
     name: str

@@ -1,0 +1,33 @@
+"""The Examples sections of the public entry points run and print what they show (doctest).
+
+One module per line in ``MODULES``; each listed module must hold at least one example.
+"""
+
+import doctest
+import importlib
+
+import pytest
+
+MODULES = [
+    "railvib_ros.track.params",
+    "railvib_ros.track.layout",
+    "railvib_ros.track.model",
+    "railvib_ros.track.vehicle",
+    "railvib_ros.track.unevenness",
+    "railvib_ros.track.defects",
+]
+
+FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_examples_run(name):
+    module = importlib.import_module(name)
+    tests = [t for t in doctest.DocTestFinder().find(module) if t.examples]
+    assert tests, f"{name} has no Examples"
+    report = []
+    runner = doctest.DocTestRunner(optionflags=FLAGS)
+    for test in tests:
+        runner.run(test, out=report.append)
+    result = runner.summarize(verbose=False)
+    assert result.failed == 0, "".join(report)
