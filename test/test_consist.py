@@ -2,7 +2,7 @@
 
 References: the paper's vehicle geometry (Table 3: 0 / 2.6 / 7.0 / 9.6 m from two adjacent
 23 m coaches; §8.2: 0 / 1.8 / 6.0 / 7.8 m), the static beam-on-elastic-foundation envelope
-(physics.md §3) and bookkeeping (unwrapping moves forces; every axle passes every sleeper of
+(Hetényi 1946) and bookkeeping (unwrapping moves forces; every axle passes every sleeper of
 the fully passed section once).
 """
 

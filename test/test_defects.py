@@ -19,7 +19,7 @@ R = 0.46  # m
 def test_rounded_flat_profile_closed_form():
     L = 0.05
     flat = WheelFlat(0, L, start=0.1)
-    d = L ** 2 / (16 * R)  # Newton & Clark (1979) / the default depth
+    d = L ** 2 / (16 * R)  # default depth, Newton & Clark (1979)
     assert flat.depth_for(R) == pytest.approx(d, rel=1e-15)
     circ = 2 * math.pi * R
     # centre of the flat, and the same point one and three revolutions later
@@ -39,7 +39,7 @@ def test_new_flat_is_the_chord_of_the_wheel_circle():
     flat = WheelFlat(1, L, shape="new")
     d0 = R - math.sqrt(R ** 2 - L ** 2 / 4)  # sagitta of the chord
     assert flat.depth_for(R) == pytest.approx(d0, rel=1e-14)
-    assert d0 == pytest.approx(L ** 2 / (8 * R), rel=2e-3)  # the L^2/(8R)
+    assert d0 == pytest.approx(L ** 2 / (8 * R), rel=2e-3)  # the shallow-chord L^2/(8R)
     # independent construction: intersect rays from the wheel centre with the chord AB
     half = math.asin(L / (2 * R))
     a = np.array([R * math.sin(-half), -R * math.cos(half)])

@@ -1,6 +1,6 @@
 """Vehicle/track time-domain model: checks against closed forms and independent variants.
 
-Reference values come from the beam-on-elastic-foundation formula (physics.md §3), from
+Reference values come from the beam-on-elastic-foundation formula (Hetényi 1946), from
 statics (the ground carries the axle loads), from kinematics (sleeper-passing at v / spacing)
 and from bookkeeping (unwrapping moves forces, it does not make them).
 """
@@ -12,6 +12,7 @@ import pytest
 
 from railvib_ros.track import _kernels
 from railvib_ros.track import model as track_mod
+from railvib_ros.track.layout import straight_sleeper_x
 from railvib_ros.track.model import (TrackParams, VehicleParams, boef_deflection,
                                      excitation_arguments, simulate)
 from railvib_ros.track.unevenness import Unevenness, default_levels
@@ -54,7 +55,7 @@ def test_rail_deflection_matches_beam_on_elastic_foundation(smooth, x0):
         d = np.mod(lead - a - x0 + 0.5 * circ, circ) - 0.5 * circ
         ref += boef_deflection(d, SOFT, p)
     peak = ref.max()
-    assert peak == pytest.approx(0.64e-3, rel=0.02)  # physics.md: soft ground peak ~0.64 mm
+    assert peak == pytest.approx(0.64e-3, rel=0.02)  # the paper's ~0.65 mm peak (soft ground)
     assert np.max(np.abs(u - ref)) < 0.03 * peak
 
 
@@ -187,10 +188,30 @@ def test_unwrap_generalises_to_other_lap_counts():
     assert res.passage_time == pytest.approx(23.0 / 30.0)
 
 
+@pytest.mark.parametrize("laps", [1, 2, 4])
+def test_straight_sleeper_layout_is_the_centred_uniform_row(laps):
+    # Uniform spacing: (i - (n - 1) / 2) spacing for n = (laps + 1) n_bays sleepers.
+    track = TrackParams(n_bays=7, sleeper_spacing=0.55)
+    n = (laps + 1) * 7
+    np.testing.assert_allclose(straight_sleeper_x(track, laps),
+                               (np.arange(n) - (n - 1) / 2) * 0.55, rtol=0, atol=1e-12)
+
+
+def test_straight_sleeper_layout_of_uneven_bays_repeats_the_circle():
+    # Bays 0.5, 0.7, 0.6 m: every lap copies the circle one circumference (1.8 m) on, and the
+    # row is symmetric about 0 (first and last sleeper at -+ (laps C + 1.2 m) / 2).
+    track = TrackParams(n_bays=3, bay_lengths=(0.5, 0.7, 0.6))
+    xs = straight_sleeper_x(track, 2)
+    np.testing.assert_allclose(np.diff(xs), [0.5, 0.7, 0.6, 0.5, 0.7, 0.6, 0.5, 0.7],
+                               rtol=0, atol=1e-12)
+    assert xs[0] == pytest.approx(-(2 * 1.8 + 1.2) / 2, abs=1e-12)
+    assert xs[-1] == pytest.approx(-xs[0], abs=1e-12)
+
+
 def test_default_step_follows_the_mode_cutoff_without_defects():
     # The wheel-flat scenario keeps modes to 6 kHz for its impacts; its unevenness-only run
     # has no defect (so no impact rate): the default step must still resolve those modes
-    # (issue 24 item 2: it fell back to 0.25 ms and simulate refused its own choice).
+    # (falling back to 0.25 ms, simulate would refuse its own choice).
     # Converged: halving the chosen step moves the sleeper forces by < 1 % rms.
     track = TrackParams(ballast_stiffness=7.88e7, ballast_damping=1.16e5, mode_cutoff=6000.0)
     rough = Unevenness.default()
@@ -210,8 +231,10 @@ def no_work(monkeypatch):
     """Make any track computation fail loudly: errors must come before any work."""
     def boom(*args, **kwargs):
         raise AssertionError("the modal model was built before the input was validated")
-    # simulate builds the track's modal model first thing once the input is accepted.
+    # simulate builds (or fetches) the track's modal model first thing once the input is
+    # accepted; the cache is replaced too, since an earlier test may have filled it.
     monkeypatch.setattr(track_mod, "modal_model", boom)
+    monkeypatch.setattr(track_mod, "_cached_modal_model", boom)
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -135,7 +135,7 @@ def test_impulse_balance_over_one_revolution():
 
 
 def test_impact_peak_converges_in_step_and_mode_cutoff():
-    # Issue 9: halving the internal step and doubling the mode cut-off each change the peak
+    # Halving the internal step and doubling the mode cut-off each change the peak
     # impact force by < 2 %. At 30 m/s the wheel leaves the rail and lands (the sharpest
     # impact of the speed range). Converged from a 6 kHz cut-off (the paper's 3 kHz is 3 %
     # off: config/soft_passenger_wheel_flat.yaml sets 6 kHz).

@@ -35,7 +35,7 @@ def test_default_spectrum_reproduced_in_every_band_over_its_length():
 
 def test_default_level_at_sleeper_passing_wavelength_is_20_db():
     # Stated stand-in 4 + 20 lg(lambda / 0.1 m) at the exact 0.631 m band centre: 4 + 16 = 20
-    # (physics.md: ~20 dB at 0.63 m, 54 dB at 31.5 m).
+    # (railvib_ros.track.unevenness: 20.0 dB at 0.63 m, 54 dB at 31.5 m).
     rough = Unevenness.default()
     i = int(np.argmin(np.abs(np.asarray(rough.wavelengths_m) - 0.63)))
     assert rough.levels_db_re_1um[i] == pytest.approx(20.0, abs=1e-9)
@@ -93,7 +93,7 @@ def test_bad_tables_are_rejected_with_the_parameter_named():
 
 
 def test_paper_default_lies_about_1_db_below_the_iso_3095_limit_with_its_slope():
-    # physics.md: ~1 dB below the ISO 3095:2013 limit over 0.1-0.4 m, same slope. The limit
+    # As documented: ~1 dB below the ISO 3095:2013 limit over 0.1-0.4 m, same slope. The limit
     # (printed table) minus the stand-in at the shared band centres 0.1 ... 0.4 m.
     lam, lev = zip(*ISO_3095_LIMIT)
     lam, lev = np.array(lam), np.array(lev)
