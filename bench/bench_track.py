@@ -10,8 +10,8 @@ Times, on one core (BLAS limited to one thread):
   cache (compilation included).
 
 * the summation route (section "routes"): the same 4-lap run with the kernel forced onto its
-  sums by Bloch wavenumber (the route every uniform circle took before ``_bloch_sums_pay``
-  chose by cost; the 4-axle run regressed from 0.08 to 0.26 s on it), ratio and equality;
+  sums by Bloch wavenumber (the route ``_bloch_sums_pay`` does not take for it), ratio and
+  equality;
 * a whole train (section "train"): the 8-car multiple unit ``emu8`` (32 axles, 190 m) at
   40 m/s on its sized circle (329 bays, 806 modes to 3 kHz, dt = 0.25 ms, 2 laps: 9.9 s
   simulated), smooth and rough, warm, with the ratio to the 4-axle run above timed in the

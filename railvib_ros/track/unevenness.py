@@ -24,8 +24,7 @@ rail-roughness limit (:data:`ISO_3095_LIMIT`: 4.9 dB at 0.1 m, 17.1 dB at 0.4 m;
 and 16.0 dB) with the limit's slope (20.3 dB/decade there), as the paper says its rails were
 smoother than that limit. The paper's finding that unevenness dominates the sleeper-passing
 effect in the ground response (Table 4, 14-29 dB) depends on the level at 0.63 m: each dB less
-unevenness there takes one dB off that margin. An earlier stand-in, ``15 + 20 lg(lambda /
-0.1 m)``, lay 10-11 dB above the limit and put Table 4 11 dB above the paper on average.
+unevenness there takes one dB off that margin.
 
 Named spectra (:meth:`Unevenness.named`, config ``unevenness.spectrum``)
 -----------------------------------------------------------------------
