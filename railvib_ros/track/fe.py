@@ -6,8 +6,8 @@ composes it with the wheelsets. Kept apart from :mod:`railvib_ros.track.model` b
 self-contained piece of structural dynamics (matrices in, modes out) that one can check on its
 own (the cyclic and the dense route agree to rounding, see test_track.py), and because the
 simulation reads more clearly without 250 lines of assembly in between. The functions take a
-:class:`railvib_ros.track.model.TrackParams` and read its attributes only (this module does not
-import the track module, which imports it), and return arrays; nothing is cached or mutated.
+:class:`railvib_ros.track.params.TrackParams` and read its attributes only (this module does
+not import the track model, which imports it), and return arrays; nothing is cached or mutated.
 
 Finite elements
 ---------------

@@ -6,7 +6,7 @@ travel, origin at the middle of the straight section, straight sleeper ``i`` sta
 circle sleeper ``i mod n_bays``. The train centre (middle of the axle span) runs from
 ``-laps C / 2`` to ``+laps C / 2`` (``C`` the circumference). Both functions here depend on
 the track's geometry and the laps alone, so the ground side can lay out its load points
-before the track model runs (:meth:`railvib_ros.track.model.TrackResult.unwrap` returns the
+before the track model runs (:meth:`railvib_ros.track.result.TrackResult.unwrap` returns the
 same positions).
 """
 
@@ -54,7 +54,7 @@ def laps_for(vehicle, track):
 
     A straight sleeper at ``X`` is passed by every axle within the record iff
     ``|X| <= (laps C - span) / 2`` (the leading axle reaches it after the start, the last axle
-    leaves it before the end; see :meth:`railvib_ros.track.model.TrackResult.unwrap`). That
+    leaves it before the end; see :meth:`railvib_ros.track.result.TrackResult.unwrap`). That
     section is at least one circumference (``n_bays`` sleepers) long iff
     ``laps >= 1 + span / C``: 2 for the paper's vehicle (which uses 4) and for ``emu8`` on
     its sized circle (329 bays).
