@@ -372,7 +372,7 @@ def check_defects(defects, n_axles, radius, span, speed, laps, circumference):
 
     Parameters
     ----------
-    defects : sequence of WheelFlat, RailDip, RailJoint
+    defects : sequence of WheelFlat, RailDip, RailJoint, VoidedSleeper
     n_axles : int
     radius : float or (n_axles,) m
         Wheel radius (per wheelset).
