@@ -24,8 +24,7 @@ rail-roughness limit (:data:`ISO_3095_LIMIT`: 4.9 dB at 0.1 m, 17.1 dB at 0.4 m;
 and 16.0 dB) with the limit's slope (20.3 dB/decade there), as the paper says its rails were
 smoother than that limit. The paper's finding that unevenness dominates the sleeper-passing
 effect in the ground response (Table 4, 14-29 dB) depends on the level at 0.63 m: each dB less
-unevenness there takes one dB off that margin. An earlier stand-in, ``15 + 20 lg(lambda /
-0.1 m)``, lay 10-11 dB above the limit and put Table 4 11 dB above the paper on average.
+unevenness there takes one dB off that margin.
 
 Named spectra (:meth:`Unevenness.named`, config ``unevenness.spectrum``)
 -----------------------------------------------------------------------
@@ -143,6 +142,18 @@ class Unevenness:
         ``max_sines_per_band``). Same seed, same profile.
     max_sines_per_band : int
         Upper limit on the number of sines per band (>= 1).
+
+    Examples
+    --------
+    A profile over its own length holds exactly the mean square of the spectrum (Parseval):
+
+    >>> import numpy as np
+    >>> from railvib_ros.track import Unevenness
+    >>> rough = Unevenness.default(seed=1)        # 4 + 20 lg(lambda / 0.1 m) dB re 1 um
+    >>> x, r = rough.profile(100.0)               # every 5 mm
+    >>> total = np.sqrt(np.sum(rough.rms_m() ** 2))
+    >>> print(f"{np.sqrt(np.mean(r ** 2)) * 1e3:.4f} mm rms; spectrum {total * 1e3:.4f} mm")
+    0.8250 mm rms; spectrum 0.8250 mm
     """
 
     wavelengths_m: tuple = field(default_factory=lambda: tuple(DEFAULT_WAVELENGTHS))
