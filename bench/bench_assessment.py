@@ -91,7 +91,7 @@ def _cpu_seconds(pid):
 
 def live(passes=4):
     """Analyser CPU at real-time factor 1.0 with 16 receivers; return 0 if < 5 % of a core."""
-    from railvib_ros.analysis import assessment as a
+    from railvib_ros import analysis as a
     from railvib_ros.config import load_scenario
     repo = Path(__file__).resolve().parents[1]
     cfg = repo / "config" / "soft_passenger_16_receivers.yaml"
@@ -144,7 +144,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.live:
         return live()
-    from railvib_ros.analysis import assessment as a
+    from railvib_ros import analysis as a
 
     fs = 1000.0
     n_rec, seconds = (2, 60.0) if args.quick else (16, 600.0)

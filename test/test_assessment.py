@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from railvib_ros.analysis import assessment as a
+from railvib_ros import analysis as a  # the public names of all the standards
 from railvib_ros.analysis import metrics
 
 FS = 1000.0  # Hz

@@ -14,7 +14,7 @@ import types
 import numpy as np
 import pytest
 
-from railvib_ros.analysis import assessment as a
+from railvib_ros import analysis as a  # the public names of all the standards
 from railvib_ros.config import ConfigError, load_scenario
 
 UTC = datetime.timezone.utc

@@ -24,7 +24,7 @@ import datetime
 import numpy as np
 import pytest
 
-from railvib_ros.analysis import assessment as a
+from railvib_ros import analysis as a  # the public names of all the standards
 
 UTC = datetime.timezone.utc
 

@@ -15,14 +15,14 @@ tests/vibration/immission/test_vibration_meter.py):
 
 The sine comes up over 1 s (a calibration exciter's onset; a step would leave the band
 limitation's switch-on transient in the max-hold), the indications are read after 3 s more.
-The meter's route is :func:`railvib_ros.analysis.assessment.kb_f` (the IIR filter, pre-warped
+The meter's route is :func:`railvib_ros.analysis.din4150_2.kb_f` (the IIR filter, pre-warped
 bilinear) at 8192 Hz, where 315 Hz is far below Nyquist.
 """
 
 import numpy as np
 import pytest
 
-from railvib_ros.analysis import assessment as a
+from railvib_ros import analysis as a  # the public names of all the standards
 
 FS = 8192.0
 RAMP = 1.0           # s, raised-cosine onset

@@ -8,9 +8,9 @@ typed from the transcription of those tables in jmrplens/phonometry
 column); the same source gives the Table 4 transition frequencies and the Table 5 magnitude
 tolerances used for the digital route.
 
-* The analogue response (:func:`railvib_ros.analysis.assessment.weighting_response`) must equal the
+* The analogue response (:func:`railvib_ros.analysis.weighting.weighting_response`) must equal the
   printed factor to the printed rounding: half a unit of the fourth significant figure.
-* The digital filter a meter runs (:func:`railvib_ros.analysis.assessment.weighting_sos`, the IIR
+* The digital filter a meter runs (:func:`railvib_ros.analysis.weighting.weighting_sos`, the IIR
   route of the analyser) must stay inside Table 5's tolerances around the design goal:
   +12 % / -11 % between ft2 and ft3, +26 % / -21 % between ft1 and ft2 and between ft3 and
   ft4, +26 % / -100 % outside, at the rates the analyser runs (1 and 2 kHz).
@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from railvib_ros.analysis import assessment as a
+from railvib_ros import analysis as a  # the public names of all the standards
 
 N_BANDS = np.arange(-10, 27)                      # band numbers of Tables B.1-B.9
 #: ISO 8041-1:2017 Annex B design-goal factors, bands n = -10 .. 26 in order.

@@ -1,7 +1,7 @@
 """The device records (railvib_ros/monitoring/device.py): intervals, transients, alarms, SOH.
 
 Oracles: closed forms (a sine's peak and half period, a step's trigger times, a hysteresis
-sequence worked by hand), :func:`railvib_ros.analysis.assessment.kb_f` of the whole record, and the
+sequence worked by hand), :func:`railvib_ros.analysis.din4150_2.kb_f` of the whole record, and the
 transducer's datasheet parameters for the self-test (the fit only sees the digitised step
 response).
 """
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.analysis import assessment as asm
+from railvib_ros.analysis.din4150_2 import kb_f
 from railvib_ros import instruments as ins
 from railvib_ros.monitoring import device as m
 
@@ -40,7 +40,7 @@ def test_sine_ppv_and_zero_crossing_frequency():
 def test_kbf_stream_is_kb_f_of_the_whole_record_cut_anywhere():
     rng = np.random.default_rng(3)
     v = rng.normal(0, 1e-3, (7000, 2))
-    whole = asm.kb_f(v, FS)
+    whole = kb_f(v, FS)
     k = m.KbfStream(FS, 2)
     cuts = [0, 1, 77, 1000, 1001, 4567, 7000]
     parts = np.concatenate([k.feed(v[a:b]) for a, b in zip(cuts[:-1], cuts[1:])])

@@ -38,6 +38,7 @@ def train_assessments(record):
     than 3 samples of the record (it ends before them) are left out.
     """
     from railvib_ros.analysis import assessment
+    from railvib_ros.analysis.bs6472 import component_weighting
     from railvib_ros.site.world import iso_time
     spec = record.scenario.assessment
     fs = record.fs
@@ -59,8 +60,7 @@ def train_assessments(record):
             v = record.truth[a:b, cols]
             if len(cols) == 1:
                 ev = assessment.evaluate(v, fs, spec, t0=t0,
-                                         weighting=assessment.component_weighting(
-                                             ch.component))
+                                         weighting=component_weighting(ch.component))
             else:
                 comps = [record.channels[c].component for c in cols]
                 ev = assessment.evaluate_components(v[:, None, :], fs, spec, comps,

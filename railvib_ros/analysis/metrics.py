@@ -11,9 +11,9 @@ in m/s, sampled at ``fs`` Hz, time along axis 0, and return one value per receiv
   the ``window`` seconds ending at n, zeros assumed before the record starts.
 * :func:`vibration_dose_value` -- unweighted VDV of the acceleration, (∫ a⁴ dt)^¼ in
   m s^-1.75, with a = dv/dt exact in the band (spectral derivative,
-  :func:`railvib_ros.analysis.assessment.acceleration`; central differences read 8.7 % low
+  :func:`railvib_ros.analysis.weighting.acceleration`; central differences read 8.7 % low
   at 0 m on the default case). Weighted quantities (KB, Wb VDV, ...) are in
-  :mod:`railvib_ros.analysis.assessment`.
+  :mod:`railvib_ros.analysis.din4150_2` and :mod:`railvib_ros.analysis.bs6472`.
 * :func:`velocity_level` -- 20 lg(v / 1e-9 m/s), dB.
 """
 
@@ -104,16 +104,16 @@ def vibration_dose_value(v, fs):
     """Unweighted vibration dose value (∫ a⁴ dt)^¼ of the acceleration a = dv/dt, m s^-1.75.
 
     The acceleration is the spectral derivative of the record
-    (:func:`railvib_ros.analysis.assessment.acceleration`), exact for every frequency below fs/2;
-    the second-order central differences used before kept sin(ωΔt)/(ωΔt) of the amplitude,
+    (:func:`railvib_ros.analysis.weighting.acceleration`), exact for every frequency below fs/2;
+    second-order central differences keep sin(ωΔt)/(ωΔt) of the amplitude,
     0.90 at 125 Hz and 0.64 at 250 Hz at 1 kHz.
     """
-    from railvib_ros.analysis import assessment  # assessment imports this module
+    from railvib_ros.analysis.bs6472 import vdv  # scipy.signal on first use only
     a = _record(v)
     fs = _positive("fs", fs)
     if a.shape[0] < 3:
         raise ValueError(f"v needs at least 3 samples for the acceleration, got {a.shape[0]}")
-    return assessment.vdv(a, fs, weighting=None, input="velocity")
+    return vdv(a, fs, weighting=None, input="velocity")
 
 
 def velocity_level(v_rms):

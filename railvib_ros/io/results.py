@@ -288,7 +288,7 @@ def _plot_assessment(pred, out_dir, evaluations):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from railvib_ros.analysis import assessment
+    from railvib_ros.analysis import assessment, din4150_2, din4150_3
 
     spec = pred.scenario.assessment
     rec = pred.receivers
@@ -301,7 +301,7 @@ def _plot_assessment(pred, out_dir, evaluations):
     markers = {"x": "s", "y": "^", "z": "o"}
     for i, (comp, v, ev) in enumerate(parts):
         ax1 = fig.add_subplot(grid[i, 0])
-        kbf = assessment.kb_f(v, pred.fs, spec.kb_range)
+        kbf = din4150_2.kb_f(v, pred.fs, spec.kb_range)
         for j, name in enumerate(rec.names):
             ax1.plot(pred.time, kbf[:, j], lw=0.8, label=f"{name} ({abs(rec.y[j]):g} m)")
         for val, lab, ls in ((ev.a_u, "A_u", "--"), (ev.a_o, "A_o", "-"),
@@ -326,7 +326,7 @@ def _plot_assessment(pred, out_dir, evaluations):
                      label=f"{name} {comp}")
     f = np.logspace(0, np.log10(200.0), 200)
     for bc, ls in ((1, "-"), (2, "--"), (3, ":")):
-        ax2.plot(f, assessment.din4150_3_guideline(f, bc), "k", ls=ls, lw=0.9,
+        ax2.plot(f, din4150_3.din4150_3_guideline(f, bc), "k", ls=ls, lw=0.9,
                  label=f"DIN 4150-3 line {bc}")
     ax2.set_xscale("log")
     ax2.set_yscale("log")
@@ -354,7 +354,7 @@ def write_assessment_report(pred, out_dir, evaluations, plots=True):
     component; VDV with the weighting of each component's direction (Wb vertical, Wd
     horizontal, BS 6472-1).
     """
-    from railvib_ros.analysis import assessment
+    from railvib_ros.analysis import assessment, bs6472
     out_dir = Path(out_dir)
     spec = pred.scenario.assessment
     png = _plot_assessment(pred, out_dir, evaluations) if plots and have_matplotlib() \
@@ -376,7 +376,7 @@ def write_assessment_report(pred, out_dir, evaluations, plots=True):
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for exc, comp, ev, _, _ in _assessment_rows(evaluations):
         r = ev.assessment
-        w = "max" if comp == "max" else assessment.component_weighting(comp)
+        w = "max" if comp == "max" else bs6472.component_weighting(comp)
         for j, name in enumerate(rec.names):
             kbftr = "-" if np.isnan(ev.kb_ftr[j]) else f"{ev.kb_ftr[j]:.3g}"
             lines.append(

@@ -137,21 +137,22 @@ def interval_values(v, valid, fs):
 class KbfStream:
     """KB_F(t) (DIN 4150-2) of a continuous stream, block by block, from rest.
 
-    The filters of :func:`railvib_ros.analysis.assessment.kb_f` (``method="iir"``: the KB
+    The filters of :func:`railvib_ros.analysis.din4150_2.kb_f` (``method="iir"``: the KB
     weighting's sections, then the F time weighting) with their states carried from one
-    block to the next: the stream cut anywhere gives :func:`~railvib_ros.analysis.assessment.kb_f`
+    block to the next: the stream cut anywhere gives :func:`~railvib_ros.analysis.din4150_2.kb_f`
     of the whole (test).
     """
 
     def __init__(self, fs, n_ch, kb_range="building"):
         from scipy import signal
-        from railvib_ros.analysis import assessment as asm
+        from railvib_ros.analysis.din4150_2 import TAU_F, V0_KB
+        from railvib_ros.analysis.weighting import weighting_sos
         self.fs = float(fs)
         name = "KB" if kb_range == "building" else "KB_rail"
-        self.sos = asm.weighting_sos(name, self.fs, "velocity")
+        self.sos = weighting_sos(name, self.fs, "velocity")
         self.zi = np.zeros((self.sos.shape[0], 2, n_ch))
-        self.alpha = math.exp(-1.0 / (asm.TAU_F * self.fs))
-        self.gain = (1.0 - self.alpha) / (asm.V0_KB * asm.V0_KB)
+        self.alpha = math.exp(-1.0 / (TAU_F * self.fs))
+        self.gain = (1.0 - self.alpha) / (V0_KB * V0_KB)
         self.zf = np.zeros((1, n_ch))
         self._signal = signal
 

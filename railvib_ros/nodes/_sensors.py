@@ -54,7 +54,7 @@ class SensorsInput:
     def __init__(self, node):
         """Create the publishers, subscriptions and the diagnostics timer."""
         from diagnostic_msgs.msg import DiagnosticArray
-        from railvib_ros.analysis import assessment
+        from railvib_ros import analysis as assessment  # the public names of all standards
         self.node = node
         self._assessment = assessment
         self._diag_array = DiagnosticArray

@@ -440,7 +440,7 @@ class Analyser(Node):
         from diagnostic_msgs.msg import DiagnosticArray
         # imported here, as hybrid is (scipy.signal): a stop signal during a module-level
         # import would be a traceback, here it is a clean stop
-        from railvib_ros.analysis import assessment
+        from railvib_ros import analysis as assessment  # the public names of all standards
         self._assessment = assessment
         self._diag_types = (DiagnosticArray,)
         self.pub_assessment = self.create_publisher(Assessment, "assessment",

@@ -317,6 +317,7 @@ def event_results(ev, bands, spec, components):
     ``SensorRaw``); t0 = the record's start on the site clock.
     """
     from railvib_ros.analysis import assessment, metrics, octave
+    from railvib_ros.analysis.din4150_2 import takt_numbers
     v = ev.velocity
     t_rec = v.shape[0] / ev.fs
     bl = octave.record_band_levels(v, ev.fs, bands, t_rec, window="rectangular")
@@ -327,7 +328,7 @@ def event_results(ev, bands, spec, components):
     v3 = v.reshape(v.shape[0], -1, n_c)
     t0 = ev.start_ns * 1e-9
     ce = assessment.evaluate_components(v3, ev.fs, spec, tuple(components), t0=t0)
-    numbers = assessment.takt_numbers(v3.shape[0], ev.fs, t0)
+    numbers = takt_numbers(v3.shape[0], ev.fs, t0)
     return EventResults(levels, bands, t_rec, mt, receivers, tuple(components), ce, numbers)
 
 
