@@ -187,6 +187,66 @@ def test_din4150_2_guide_values_and_verdict():
     v = a.din4150_2_verdict(0.5, 0.08, 4, "day")
     assert (v.met, v.rule) == (False, "KB_FTr>A_r")
     assert a.din4150_2_verdict(0.5, 0.06, 4, "day").met
+    assert {a.din4150_2_verdict(x, 0.06, 4, "day").status for x in (0.1, 0.5, 3.5)} == {a.RATED}
+    # A_u < KB_Fmax <= A_o decides on KB_FTr: without it the verdict cannot be given, which
+    # is a NotRatable (a ValueError), not some other error
+    with pytest.raises(a.NotRatable):
+        a.din4150_2_verdict(0.5, None, 4, "day")
+    assert issubclass(a.NotRatable, ValueError)
+    with pytest.raises(ValueError) as bad:
+        a.din4150_2_verdict(0.5, None, 9, "day")
+    assert not isinstance(bad.value, a.NotRatable)
+
+
+def _sine_10hz(seconds=8.0):
+    # 1.5 mm/s at 10 Hz: KB_Fmax = |H_KB(10)|·1.5/√2 times the F ripple = 0.95 (the closed
+    # form is tested in test_evaluate_components_kb_is_the_max_of_the_single_channel_kb):
+    # between A_u = 0.15 and A_o = 3 (residential, day), where KB_FTr decides
+    t = np.arange(int(seconds * FS)) / FS
+    return 1.5e-3 * np.sin(2 * np.pi * 10 * t)[:, None]
+
+
+@pytest.mark.parametrize("trains, status, met, causes", [
+    # every case also above the FTA criterion (category 2, frequent: 72 VdB): the 1 s rms of
+    # the sine, 1.5/√2 mm/s, is 92.4 VdB re 1 µin/s
+    (0, "not_rated", None, ("kb_fmax_over_alarm", "vdb_over_fta")),
+    # one Takt of KB_FTi = KB_Fmax per train: KB_FTr = 0.95·sqrt(n·30 s / 16 h): 0.022 <=
+    # A_r = 0.07 for one train, 0.69 > A_r for 1000
+    (1, "rated", True, ("kb_fmax_over_alarm", "vdb_over_fta")),
+    (1000, "rated", False, ("kb_fmax_over_alarm", "kb_ftr_over_a_r", "vdb_over_fta")),
+])
+def test_din4150_2_status_of_evaluate(trains, status, met, causes):
+    import dataclasses
+    from railvib_ros.config import load_scenario
+    spec = dataclasses.replace(load_scenario(None).assessment, trains_per_period=trains)
+    ev = a.evaluate(_sine_10hz(), FS, spec)
+    assert 0.15 < ev.assessment.kb_fmax[0] <= 3.0
+    assert ev.assessment.vdb[0] == pytest.approx(20 * np.log10(1.5e-3 / np.sqrt(2) / 2.54e-8),
+                                                 abs=0.01)     # whole periods in 1 s
+    assert ev.din4150_2_status == [status]
+    assert ev.din4150_2_met == [met]
+    assert (ev.din4150_2_reason[0] != "") == (status == a.NOT_RATED)
+    if status == a.RATED:
+        want = ev.assessment.kb_ftm[0] * np.sqrt(trains * 30.0 / 57600.0)
+        assert ev.kb_ftr[0] == pytest.approx(want, rel=1e-12)
+    else:
+        assert np.isnan(ev.kb_ftr[0])
+    assert ev.causes == [causes]
+    assert ev.level[0] == max(a.ALARM_CAUSES[c] for c in causes) == a.WARN
+
+
+def test_evaluate_not_ratable_records_and_bad_input():
+    # too short, or sampled below a weighting's band: valid records that cannot be rated
+    # (NotRatable, which a campaign turns into absent metrics); NaN is bad input
+    from railvib_ros.config import load_scenario
+    spec = load_scenario(None).assessment
+    with pytest.raises(a.NotRatable, match="at least 3"):
+        a.evaluate(np.zeros((2, 1)), FS, spec)
+    with pytest.raises(a.NotRatable, match="too low for weighting 'KB'"):
+        a.evaluate(np.zeros((100, 1)), 150.0, spec)      # KB low-pass corner 100 Hz
+    with pytest.raises(ValueError) as bad:
+        a.evaluate(np.full((100, 1), np.nan), FS, spec)
+    assert not isinstance(bad.value, a.NotRatable)
 
 
 def test_din4150_3_lines():
@@ -512,7 +572,10 @@ def test_evaluate_components_flags_a_smaller_component_above_its_lower_line():
     assert not ce.per_component["z"].assessment.din4150_3_ok[0]
     assert not ce.max.assessment.din4150_3_ok[0]
     assert ce.max.level[0] == a.ERROR
-    assert "(z)" in ce.max.message[0]
+    assert ce.over_line_components == [("z",)]
+    assert ce.max.causes[0][0] == "ppv_over_din4150_3_line"
+    assert "ppv_over_din4150_3_line" not in ce.per_component["x"].causes[0]
+    assert "ppv_over_din4150_3_line" in ce.per_component["z"].causes[0]
 
 
 def test_evaluate_components_kb_is_the_max_of_the_single_channel_kb():
@@ -542,7 +605,7 @@ def test_evaluate_components_kb_is_the_max_of_the_single_channel_kb():
     levels = np.max([ce.per_component[c].level for c in "xyz"], axis=0)
     np.testing.assert_array_equal(ce.max.level, levels)
     assert all(lv >= a.WARN for lv in ce.max.level)
-    assert all(m.startswith("KB_Fmax 0.954 > 0.15") for m in ce.max.message)
+    assert all(c[0] == "kb_fmax_over_alarm" for c in ce.max.causes)
 
 
 def test_evaluate_components_with_one_component_is_evaluate():

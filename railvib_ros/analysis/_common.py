@@ -7,7 +7,20 @@ and the valid range.
 
 import numpy as np
 
-__all__ = ["check_threshold"]
+__all__ = ["check_threshold", "RATED", "NOT_RATED", "NotRatable"]
+
+#: Status of a standard's verdict: rated, or not rated (the inputs, valid, do not suffice for
+#: one; the verdict's ``reason`` says why).
+RATED, NOT_RATED = "rated", "not_rated"
+
+
+class NotRatable(ValueError):
+    """Valid inputs that do not suffice for a standard's verdict: it is then not rated.
+
+    A ValueError, so that the caller of one verdict function sees it as an input it must
+    complete; the functions that rate several standards at once catch this type only and
+    record :data:`NOT_RATED` with the reason.
+    """
 
 
 def _positive(name, value):

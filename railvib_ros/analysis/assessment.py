@@ -12,17 +12,18 @@ from collections import namedtuple
 
 import numpy as np
 
-from railvib_ros.analysis._common import _cf, _finite_time, _method, _record, check_threshold
+from railvib_ros.analysis._common import (
+    NOT_RATED, NotRatable, _cf, _finite_time, _method, _record, check_threshold)
 from railvib_ros.analysis.bs6472 import component_weighting
 from railvib_ros.analysis.din4150_2 import (
-    TAKT, Exposure, _kb_f_cf, _kb_range, _takt_max_cf, assessment_period, clock_takt_maxima,
-    din4150_2_verdict, guide_values, kb_ftm, kb_ftr)
+    TAKT, Din4150_2Verdict, Exposure, _kb_f_cf, _kb_range, _takt_max_cf, assessment_period,
+    clock_takt_maxima, din4150_2_verdict, guide_values, kb_ftm, kb_ftr)
 from railvib_ros.analysis.din4150_3 import _dominant_cf, _peak_index, din4150_3_guideline
 from railvib_ros.analysis.fta import V_REF_FTA, _max_running_rms_cf, fta_verdict
 from railvib_ros.analysis.weighting import _check_fs, _weighted_cf
 
 __all__ = [
-    "Assessment", "assess", "OK", "WARN", "ERROR", "Evaluation", "evaluate",
+    "Assessment", "assess", "OK", "WARN", "ERROR", "ALARM_CAUSES", "Evaluation", "evaluate",
     "judged_period", "ComponentEvaluation", "evaluate_components",
 ]
 
@@ -39,6 +40,13 @@ zero-crossing frequency; din4150_3_ok : bool; vdb : dB re 1 µin/s; vdv_b : m s^
 of the exact acceleration); a_w_rms : m/s² (Wb); a_u : DIN 4150-2 A_u of the period;
 kb_fmax_over_a_u : bool.
 """
+
+
+def _vdv_weighting(weighting):
+    if weighting not in ("Wb", "Wd"):
+        raise ValueError(f"weighting = {weighting!r} must be 'Wb' (vertical) or 'Wd' "
+                         "(horizontal)")
+    return weighting
 
 
 def assess(v, fs, range="building", area_category=4, period="day", building_class=2,
@@ -59,10 +67,7 @@ def assess(v, fs, range="building", area_category=4, period="day", building_clas
     record's end. Returns an :data:`Assessment`.
     """
     a = _record(v, min_samples=3)
-    if weighting not in ("Wb", "Wd"):
-        raise ValueError(f"weighting = {weighting!r} must be 'Wb' (vertical) or 'Wd' "
-                         "(horizontal)")
-    fs = _check_fs(_check_fs(fs, _kb_range(range)), weighting)
+    fs = _check_fs(_check_fs(fs, _kb_range(range)), _vdv_weighting(weighting))
     g = guide_values(area_category, period, source)
     x = _cf(a)
     kbf = _kb_f_cf(x, fs, range, "iir")
@@ -96,17 +101,35 @@ def assess(v, fs, range="building", area_category=4, period="day", building_clas
 #: Alarm levels, as diagnostic_msgs/DiagnosticStatus numbers them.
 OK, WARN, ERROR = 0, 1, 2
 
+#: Why an alarm fires, with the level it raises, in the order the message names them: PPV
+#: above alarm_ppv_fraction × the DIN 4150-3 line; KB_Fmax above A_o; KB_Fmax above
+#: alarm_kb_fmax (A_u if 0); at night a KB_FTi above alarm_kb_fti_night; KB_FTr above A_r;
+#: the VdB above the FTA criterion.
+ALARM_CAUSES = {
+    "ppv_over_din4150_3_line": ERROR,
+    "kb_fmax_over_a_o": ERROR,
+    "kb_fmax_over_alarm": WARN,
+    "kb_fti_over_night_alarm": WARN,
+    "kb_ftr_over_a_r": WARN,
+    "vdb_over_fta": WARN,
+}
+
 Evaluation = namedtuple("Evaluation", (
     "assessment", "a_u", "a_o", "a_r", "kb_ftr", "din4150_2_met", "din4150_2_rule",
-    "fta_limit", "fta_ok", "level", "message",
+    "fta_limit", "fta_ok", "level", "message", "din4150_2_status", "din4150_2_reason",
+    "causes",
 ))
 Evaluation.__doc__ = """An :data:`Assessment` with the standards' verdicts and alarm levels.
 
 a_u, a_o, a_r : DIN 4150-2 guide values of the area category and period; kb_ftr : (n_ch,)
 KB_FTr of ``trains_per_period`` such pass-bys (NaN if not rated); din4150_2_met : list of
-True / False / None (None: A_u < KB_Fmax <= A_o and KB_FTr not rated); din4150_2_rule :
-list of str; fta_limit : VdB; fta_ok : (n_ch,) bool; level : (n_ch,) int, OK / WARN /
-ERROR; message : list of str, why (empty for OK).
+True / False / None (None: not rated); din4150_2_rule : list of str (the rule that decided,
+:data:`~railvib_ros.analysis.din4150_2.Din4150_2Verdict`); fta_limit : VdB; fta_ok :
+(n_ch,) bool; level : (n_ch,) int, OK / WARN / ERROR; message : list of str, why, for
+people (empty for OK); din4150_2_status : list of str, ``"rated"`` or ``"not_rated"``
+(A_u < KB_Fmax <= A_o and no KB_FTr: ``trains_per_period`` 0); din4150_2_reason : list of
+str, why not rated ("" if rated); causes : list of tuple of str, the :data:`ALARM_CAUSES`
+that fired, in the message's order (empty for OK).
 """
 
 
@@ -137,9 +160,24 @@ def evaluate(v, fs, spec, t0=None, weighting="Wb"):
 
     Alarm levels per column: ERROR if PPV > alarm_ppv_fraction × the DIN 4150-3 line or
     KB_Fmax > A_o; WARN if KB_Fmax > alarm_kb_fmax (0: A_u), at night a KB_FTi >
-    alarm_kb_fti_night, KB_FTr > A_r, or the VdB above the FTA criterion; OK otherwise.
+    alarm_kb_fti_night, KB_FTr > A_r, or the VdB above the FTA criterion; OK otherwise
+    (:data:`ALARM_CAUSES`, the field ``causes``).
+
+    Raises
+    ------
+    NotRatable
+        The record is valid but cannot be rated: fewer than 3 samples, or ``fs`` not above
+        twice the low-pass corner of the KB range's or ``weighting``'s band.
+    ValueError
+        Bad input: a record not (n_t,) or (n_t, n_ch) or not finite, a setting of ``spec``
+        out of its range.
     """
-    a = _record(v, min_samples=3)
+    a = _record(v, min_samples=0)
+    if a.shape[0] < 3:
+        raise NotRatable(f"v must hold at least 3 sample(s) along axis 0, got n_t = "
+                         f"{a.shape[0]}")
+    for name in (_kb_range(spec.kb_range), _vdv_weighting(weighting)):
+        _check_fs(fs, name, error=NotRatable)
     if a.ndim == 1:
         a = a[:, None]
     period = judged_period(spec, t0)
@@ -159,7 +197,7 @@ def _judge(res, spec, period):
     n_ch = res.kb_fmax.shape[0]
     n_takte = res.kb_fti.shape[0]
     kbftr = np.full(n_ch, np.nan)
-    met, rules, levels, messages = [], [], np.zeros(n_ch, int), []
+    verdicts, levels, messages, causes = [], np.zeros(n_ch, int), [], []
     for j in range(n_ch):
         if spec.trains_per_period > 0:
             kbftr[j] = kb_ftr([Exposure(res.kb_ftm[j],
@@ -168,36 +206,40 @@ def _judge(res, spec, period):
         try:
             d = din4150_2_verdict(res.kb_fmax[j], None if np.isnan(kbftr[j]) else kbftr[j],
                                   spec.area_category, period, spec.source)
-            met.append(d.met)
-            rules.append(d.rule)
-        except ValueError:
-            met.append(None)
-            rules.append("A_u<KB_Fmax<=A_o, KB_FTr not rated")
-        why_err, why_warn = [], []
+        except NotRatable as e:
+            d = Din4150_2Verdict(None, "A_u<KB_Fmax<=A_o, KB_FTr not rated", *g, NOT_RATED,
+                                 f"{e}: trains_per_period = {spec.trains_per_period} gives "
+                                 "no KB_FTr")
+        verdicts.append(d)
+        why = []                    # (cause, text), in the order of ALARM_CAUSES
         if res.ppv[j] > ppv_fraction * res.din4150_3_line[j]:
-            why_err.append(f"PPV {res.ppv[j] * 1e3:.3g} mm/s > {ppv_fraction:g} x DIN 4150-3 "
-                           f"line {res.din4150_3_line[j] * 1e3:.3g} mm/s")
+            why.append(("ppv_over_din4150_3_line",
+                        f"PPV {res.ppv[j] * 1e3:.3g} mm/s > {ppv_fraction:g} x DIN 4150-3 "
+                        f"line {res.din4150_3_line[j] * 1e3:.3g} mm/s"))
         if res.kb_fmax[j] > g.a_o:
-            why_err.append(f"KB_Fmax {res.kb_fmax[j]:.3g} > A_o {g.a_o:g}")
+            why.append(("kb_fmax_over_a_o", f"KB_Fmax {res.kb_fmax[j]:.3g} > A_o {g.a_o:g}"))
         elif res.kb_fmax[j] > warn_kb:
-            why_warn.append(f"KB_Fmax {res.kb_fmax[j]:.3g} > {warn_kb:g}")
+            why.append(("kb_fmax_over_alarm", f"KB_Fmax {res.kb_fmax[j]:.3g} > {warn_kb:g}"))
         fti_max = float(np.max(res.kb_fti[:, j]))
         if period == "night" and fti_max > warn_fti:
-            why_warn.append(f"KB_FTi {fti_max:.3g} > {warn_fti:g} at night")
-        if met[-1] is False and rules[-1] == "KB_FTr>A_r":
-            why_warn.append(f"KB_FTr {kbftr[j]:.3g} > A_r {g.a_r:g}")
+            why.append(("kb_fti_over_night_alarm",
+                        f"KB_FTi {fti_max:.3g} > {warn_fti:g} at night"))
+        if d.met is False and d.rule == "KB_FTr>A_r":
+            why.append(("kb_ftr_over_a_r", f"KB_FTr {kbftr[j]:.3g} > A_r {g.a_r:g}"))
         if not fta_ok[j]:
-            why_warn.append(f"{res.vdb[j]:.1f} VdB > FTA {fta_limit:g} VdB")
-        levels[j] = ERROR if why_err else (WARN if why_warn else OK)
-        messages.append("; ".join(why_err + why_warn))
-    return Evaluation(res, g.a_u, g.a_o, g.a_r, kbftr, met, rules, fta_limit, fta_ok,
-                      levels, messages)
+            why.append(("vdb_over_fta", f"{res.vdb[j]:.1f} VdB > FTA {fta_limit:g} VdB"))
+        levels[j] = max((ALARM_CAUSES[c] for c, _ in why), default=OK)
+        messages.append("; ".join(text for _, text in why))
+        causes.append(tuple(c for c, _ in why))
+    return Evaluation(res, g.a_u, g.a_o, g.a_r, kbftr, [d.met for d in verdicts],
+                      [d.rule for d in verdicts], fta_limit, fta_ok, levels, messages,
+                      [d.status for d in verdicts], [d.reason for d in verdicts], causes)
 
 
 # ------------------------------------------------------------------- over components
 ComponentEvaluation = namedtuple("ComponentEvaluation", (
     "components", "per_component", "max", "kb_fmax_components", "kb_fmax_component",
-    "ppv_components", "ppv_component",
+    "ppv_components", "ppv_component", "over_line_components",
 ))
 ComponentEvaluation.__doc__ = """Evaluations of a multi-component record, per receiver.
 
@@ -205,7 +247,8 @@ components : tuple of str; per_component : dict component → :data:`Evaluation`
 component's (n_rec,) channels; max : :data:`Evaluation` over components (see
 :func:`evaluate_components`); kb_fmax_components, ppv_components : (n_rec, n_c) KB_Fmax and
 PPV (m/s) per component; kb_fmax_component, ppv_component : list of str, the component of
-each receiver's maximum.
+each receiver's maximum; over_line_components : list of tuple of str, per receiver the
+components whose PPV is above alarm_ppv_fraction × their own DIN 4150-3 line.
 """
 
 
@@ -236,23 +279,32 @@ def _max_over_components(per, comps):
         a_u=rs[0].a_u, kb_fmax_over_a_u=kbfmax > rs[0].a_u), k
 
 
-def _flag_components_over_their_line(ev, per, comps, spec):
+def _over_line(per, comps, spec):
+    """Per receiver, the components whose PPV is above the alarm fraction of their line."""
+    fraction = check_threshold("alarm_ppv_fraction", spec.alarm_ppv_fraction)
+    n_rec = per[comps[0]].level.shape[0]
+    return [tuple(c for c in comps
+                  if per[c].assessment.ppv[j] > fraction * per[c].assessment.din4150_3_line[j])
+            for j in range(n_rec)]
+
+
+def _flag_components_over_their_line(ev, per, over, spec):
     """Raise to ERROR a receiver with any component above its own DIN 4150-3 line.
 
     :func:`_judge` compares the largest PPV with the line at its own frequency; a smaller
     component at a lower frequency (lower line) may exceed its line while that one does not.
+    ``over``: :func:`_over_line`.
     """
     fraction = check_threshold("alarm_ppv_fraction", spec.alarm_ppv_fraction)
+    cause = "ppv_over_din4150_3_line"
     for j in range(ev.level.shape[0]):
-        over = [c for c in comps
-                if per[c].assessment.ppv[j] > fraction * per[c].assessment.din4150_3_line[j]]
-        flagged = "DIN 4150-3" in ev.message[j]
-        if over and not flagged:
-            r = per[over[0]].assessment
-            why = (f"PPV {r.ppv[j] * 1e3:.3g} mm/s ({over[0]}) > {fraction:g} x DIN 4150-3 "
+        if over[j] and cause not in ev.causes[j]:
+            r = per[over[j][0]].assessment
+            why = (f"PPV {r.ppv[j] * 1e3:.3g} mm/s ({over[j][0]}) > {fraction:g} x DIN 4150-3 "
                    f"line {r.din4150_3_line[j] * 1e3:.3g} mm/s")
             ev.level[j] = ERROR
             ev.message[j] = "; ".join(m for m in (why, ev.message[j]) if m)
+            ev.causes[j] = (cause,) + ev.causes[j]
 
 
 def evaluate_components(v3, fs, spec, components=("x", "y", "z"), t0=None):
@@ -302,13 +354,14 @@ def evaluate_components(v3, fs, spec, components=("x", "y", "z"), t0=None):
                          f"{comps}, got shape {a.shape}")
     per = {c: evaluate(a[:, :, i], fs, spec, t0, weighting=component_weighting(c))
            for i, c in enumerate(comps)}
+    over = _over_line(per, comps, spec)
     if len(comps) == 1:
         ev, k = per[comps[0]], np.zeros(a.shape[1], int)
     else:
         res, k = _max_over_components(per, comps)
         ev = _judge(res, spec, judged_period(spec, t0))
-        _flag_components_over_their_line(ev, per, comps, spec)
+        _flag_components_over_their_line(ev, per, over, spec)
     kbc = np.stack([per[c].assessment.kb_fmax for c in comps], axis=-1)
     ppc = np.stack([per[c].assessment.ppv for c in comps], axis=-1)
     return ComponentEvaluation(comps, per, ev, kbc, [comps[i] for i in np.argmax(kbc, -1)],
-                               ppc, [comps[i] for i in k])
+                               ppc, [comps[i] for i in k], over)

@@ -20,7 +20,7 @@ import numpy as np
 from scipy import signal
 
 from railvib_ros.analysis._common import (
-    _back, _cf, _finite_time, _method, _positive, _record, check_threshold)
+    RATED, NotRatable, _back, _cf, _finite_time, _method, _positive, _record, check_threshold)
 from railvib_ros.analysis.weighting import KB_RANGES, _check_fs, _weighted_cf, weighted
 
 __all__ = [
@@ -521,25 +521,39 @@ def guide_values(area_category, period="day", source="rail"):
     return GuideValues(a_u, a_o, a_r)
 
 
-Din4150_2Verdict = namedtuple("Din4150_2Verdict", "met rule a_u a_o a_r")
+Din4150_2Verdict = namedtuple("Din4150_2Verdict", "met rule a_u a_o a_r status reason")
+Din4150_2Verdict.__doc__ = """The DIN 4150-2 6.2 verdict on one channel.
+
+met : True / False (None if not rated); rule : str, the rule that decided ("KB_Fmax<=A_u",
+"KB_Fmax>A_o", "KB_FTr<=A_r", "KB_FTr>A_r"; or why not rated); a_u, a_o, a_r : the guide
+values applied; status : :data:`~railvib_ros.analysis.RATED` or
+:data:`~railvib_ros.analysis.NOT_RATED`; reason : str, why not rated ("" if rated).
+"""
 
 
 def din4150_2_verdict(kb_fmax_, kb_ftr_=None, area_category=4, period="day", source="rail"):
     """Return the DIN 4150-2 6.2 verdict: whether the requirements are met.
 
     KB_Fmax ≤ A_u: met (rule "KB_Fmax<=A_u"); KB_Fmax > A_o: not met ("KB_Fmax>A_o");
-    otherwise met if KB_FTr ≤ A_r ("KB_FTr<=A_r" / "KB_FTr>A_r"; KB_FTr must then be given).
-    Scalars in; a :data:`Din4150_2Verdict` (met: bool, rule: str, the guide values) out.
+    otherwise met if KB_FTr ≤ A_r ("KB_FTr<=A_r" / "KB_FTr>A_r"). Scalars in; a rated
+    :data:`Din4150_2Verdict` out.
+
+    Raises
+    ------
+    NotRatable
+        A_u < KB_Fmax <= A_o and ``kb_ftr_`` is None: the verdict needs KB_FTr.
+    ValueError
+        A guide-value argument out of range, or KB_Fmax not finite.
     """
     g = guide_values(area_category, period, source)
     x = float(kb_fmax_)
     if not np.isfinite(x):
         raise ValueError(f"kb_fmax = {kb_fmax_!r} must be finite")
     if x <= g.a_u:
-        return Din4150_2Verdict(True, "KB_Fmax<=A_u", *g)
+        return Din4150_2Verdict(True, "KB_Fmax<=A_u", *g, RATED, "")
     if x > g.a_o:
-        return Din4150_2Verdict(False, "KB_Fmax>A_o", *g)
+        return Din4150_2Verdict(False, "KB_Fmax>A_o", *g, RATED, "")
     if kb_ftr_ is None:
-        raise ValueError("kb_ftr is needed when A_u < KB_Fmax <= A_o")
+        raise NotRatable("kb_ftr is needed when A_u < KB_Fmax <= A_o")
     ok = float(kb_ftr_) <= g.a_r
-    return Din4150_2Verdict(ok, "KB_FTr<=A_r" if ok else "KB_FTr>A_r", *g)
+    return Din4150_2Verdict(ok, "KB_FTr<=A_r" if ok else "KB_FTr>A_r", *g, RATED, "")

@@ -179,12 +179,13 @@ def weighting_response(name, f, input=None):
     return h if h.ndim else h[()]
 
 
-def _check_fs(fs, name):
+def _check_fs(fs, name, error=ValueError):
+    """``fs`` as a float above twice weighting ``name``'s low-pass corner; ``error`` if not."""
     fs = _positive("fs", fs)
     _, f_upper = _factors(name)
     if not fs > 2.0 * f_upper:
-        raise ValueError(f"fs = {fs:g} Hz is too low for weighting {name!r}: it must be "
-                         f"> 2·{f_upper:g} Hz = {2 * f_upper:g} Hz (its low-pass corner)")
+        raise error(f"fs = {fs:g} Hz is too low for weighting {name!r}: it must be "
+                    f"> 2·{f_upper:g} Hz = {2 * f_upper:g} Hz (its low-pass corner)")
     return fs
 
 

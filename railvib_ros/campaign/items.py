@@ -448,10 +448,10 @@ def _assessment(v, fs, spec):
     Empty if the record cannot be assessed (too short, or ``fs`` below a weighting's
     band): the metrics are then absent, not invented.
     """
-    from railvib_ros.analysis import assessment
+    from railvib_ros.analysis import NotRatable, assessment
     try:
         ev = assessment.evaluate(v, fs, spec)
-    except ValueError:
+    except NotRatable:
         return {}
     r = ev.assessment
     cols = {"kb_fmax": r.kb_fmax, "kb_fti_max": np.max(r.kb_fti, axis=0),
