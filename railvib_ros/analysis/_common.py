@@ -60,6 +60,16 @@ def check_threshold(name, value, lo=0.0, hi=np.inf):
     """Return ``value`` as a float in (lo, hi); ValueError naming ``name`` otherwise.
 
     For the thresholds of verdicts and alarms (a string or None is not a number).
+
+    Examples
+    --------
+    >>> from railvib_ros.analysis import check_threshold
+    >>> check_threshold("alarm_ppv_fraction", "0.5")
+    0.5
+    >>> check_threshold("alarm_ppv_fraction", None)
+    Traceback (most recent call last):
+    ...
+    ValueError: alarm_ppv_fraction = None must be a number in (0, inf)
     """
     if isinstance(value, bool):
         raise ValueError(f"{name} = {value!r} must be a number in ({lo:g}, {hi:g})")

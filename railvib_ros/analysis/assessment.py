@@ -65,6 +65,19 @@ def assess(v, fs, range="building", area_category=4, period="day", building_clas
     into the filter; ``"fft"``: exact analogue response). The DIN 4150-3 line is taken at the
     zero-crossing frequency, or at the FFT one where the peak's half-wave is cut by the
     record's end. Returns an :data:`Assessment`.
+
+    Examples
+    --------
+    1 mm/s at 16 Hz: PPV 1 mm/s, the DIN 4150-3 line 2 at 16 Hz, 5 + 10·6/40 = 6.5 mm/s.
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import assess
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> r = assess(v, 1000.0)
+    >>> round(float(r.ppv) * 1e3, 3), round(float(r.din4150_3_line) * 1e3, 3)
+    (1.0, 6.5)
+    >>> round(float(r.kb_fmax), 3), bool(r.din4150_3_ok)
+    (0.68, True)
     """
     a = _record(v, min_samples=3)
     fs = _check_fs(_check_fs(fs, _kb_range(range)), _vdv_weighting(weighting))
@@ -139,6 +152,16 @@ def judged_period(spec, t0=None):
     ``spec.period`` itself, or for ``"clock"`` the period of the record's first sample,
     ``t0`` on the site clock (:func:`assessment_period` with ``spec.utc_offset``, hours, 0
     if absent); a record without a time (``t0`` None, offline) is judged by day.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from railvib_ros.analysis import judged_period
+    >>> clock = SimpleNamespace(period="clock", utc_offset=1.0)
+    >>> judged_period(clock, 4.5 * 3600.0), judged_period(clock, 5.5 * 3600.0)
+    ('night', 'day')
+    >>> judged_period(clock), judged_period(SimpleNamespace(period="night"))
+    ('day', 'night')
     """
     if spec.period != "clock":
         return spec.period
@@ -171,6 +194,23 @@ def evaluate(v, fs, spec, t0=None, weighting="Wb"):
     ValueError
         Bad input: a record not (n_t,) or (n_t, n_ch) or not finite, a setting of ``spec``
         out of its range.
+
+    Examples
+    --------
+    With the default settings (residential, day, no KB_FTr): 1 mm/s at 16 Hz is within the
+    DIN 4150-3 line, but KB_Fmax 0.68 > A_u and 88.9 VdB > 72 VdB: WARN, DIN 4150-2 not
+    rated.
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import WARN, evaluate
+    >>> from railvib_ros.config import load_scenario
+    >>> spec = load_scenario(None).assessment
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> ev = evaluate(v[:, None], 1000.0, spec)
+    >>> ev.level.tolist() == [WARN], ev.causes, ev.din4150_2_status
+    (True, [('kb_fmax_over_alarm', 'vdb_over_fta')], ['not_rated'])
+    >>> ev.message
+    ['KB_Fmax 0.68 > 0.15; 88.9 VdB > FTA 72 VdB']
     """
     a = _record(v, min_samples=0)
     if a.shape[0] < 3:
@@ -343,6 +383,19 @@ def evaluate_components(v3, fs, spec, components=("x", "y", "z"), t0=None):
         With one component, ``max`` is that component's :data:`Evaluation` itself.
     t0 : float, optional
         Site-clock time of the first sample, s (:func:`evaluate`).
+
+    Examples
+    --------
+    Two receivers of three components; the largest PPV is the z component's:
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import evaluate_components
+    >>> from railvib_ros.config import load_scenario
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> v3 = np.stack([0.5 * v, 0.2 * v, v], axis=-1)[:, None, :].repeat(2, axis=1)
+    >>> ce = evaluate_components(v3, 1000.0, load_scenario(None).assessment)
+    >>> ce.ppv_component, ce.over_line_components
+    (['z', 'z'], [(), ()])
     """
     comps = tuple(components)
     if (not comps or len(set(comps)) != len(comps)

@@ -18,6 +18,16 @@ def weighted_rms(x, fs, weighting="Wb", input="acceleration", method="fft",
     """Frequency-weighted rms acceleration a_w, m/s² (ISO 2631-1:1997 6.1, eq. (1)).
 
     sqrt(∫ a_w² dt / T) with T = ``averaging_time`` (default the record length), per column.
+
+    Examples
+    --------
+    A 16 Hz sine of 1 mm/s: a_w = |W_b(16 Hz)|·ω·1 mm/s/√2, 0.0576 m/s².
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import weighted_rms
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> round(float(weighted_rms(v, 1000.0, "Wb", "velocity")), 4)
+    0.0575
     """
     aw = weighted(x, fs, weighting, input, method)
     t = aw.shape[0] / fs if averaging_time is None else _positive("averaging_time",
@@ -32,6 +42,17 @@ def vdv(acc, fs, weighting="Wb", input="acceleration", method="fft"):
 
     ``weighting=None`` gives the unweighted VDV of the acceleration (with ``input="velocity"``
     of the exact derivative, :func:`acceleration`). ``method``: see :func:`weighted`.
+
+    Examples
+    --------
+    A steady sine of weighted amplitude Â over T: VDV = Â (3T/8)^¼; 8 s of 1 mm/s at 16 Hz
+    (Â = |W_b(16 Hz)|·ω·1 mm/s): 0.107 m s^-1.75.
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import vdv
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> round(float(vdv(v, 1000.0, "Wb", "velocity")), 3)
+    0.107
     """
     if weighting is None:
         a = acceleration(acc, fs) if input == "velocity" else _record(acc, "acc")
@@ -44,7 +65,14 @@ def vdv(acc, fs, weighting="Wb", input="acceleration", method="fft"):
 
 
 def vdv_total(vdvs, axis=0):
-    """VDV of consecutive periods combined: (Σ VDV_i⁴)^¼ (ISO 2631-1:1997 6.3.2, eq. (11))."""
+    """VDV of consecutive periods combined: (Σ VDV_i⁴)^¼ (ISO 2631-1:1997 6.3.2, eq. (11)).
+
+    Examples
+    --------
+    >>> from railvib_ros.analysis import vdv_total
+    >>> round(float(vdv_total([0.1, 0.1])), 4)
+    0.1189
+    """
     a = np.asarray(vdvs, dtype=float)
     if not np.all(np.isfinite(a)) or np.any(a < 0):
         raise ValueError("vdvs must be finite and >= 0")
@@ -64,5 +92,11 @@ def component_weighting(component):
     horizontal (x- and y-axis) vibration. ISO 2631-1:1997 weights x and y with Wd as well
     (z there with Wk, for health and comfort). The names are the axes of the stream,
     "x" along the track, "y" across it, "z" vertical.
+
+    Examples
+    --------
+    >>> from railvib_ros.analysis import component_weighting
+    >>> [component_weighting(c) for c in "xyz"]
+    ['Wd', 'Wd', 'Wb']
     """
     return "Wb" if component == "z" else "Wd"

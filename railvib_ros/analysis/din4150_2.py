@@ -53,6 +53,16 @@ def kb(v, fs, range="building", method="iir"):
 
     ``range``: ``"building"`` (band limitation 1-80 Hz) or ``"rail"`` (4-315 Hz).
     Dimensionless, same shape as ``v`` (m/s).
+
+    Examples
+    --------
+    A steady 16 Hz sine of 1 mm/s: KB's amplitude is |H_KB(16 Hz)| = 0.943.
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import kb
+    >>> t = np.arange(8000) / 1000.0
+    >>> round(float(kb(1e-3 * np.sin(2 * np.pi * 16 * t), 1000.0)[4000:].max()), 3)
+    0.943
     """
     return weighted(v, fs, _kb_range(range), "velocity", method) / V0_KB
 
@@ -74,6 +84,18 @@ def kb_f(v, fs, range="building", method="iir"):
     DIN 4150-2:1999 3.5.1 (gleitender Effektivwert, time weighting "F" of DIN 45669-1).
     Dimensionless, same shape as ``v`` (m/s). For a steady sine of KB amplitude Â the mean of
     KB_F² is Â²/2 and KB_F ripples at 2f: max KB_F = (Â/√2)·sqrt(1 + 1/sqrt(1 + (4π f τ)²)).
+
+    Examples
+    --------
+    Per column; KB_F is linear in the velocity:
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import kb_f
+    >>> t = np.arange(8000) / 1000.0
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * t)
+    >>> kbf = kb_f(np.column_stack([v, 2 * v]), 1000.0)
+    >>> kbf.shape, round(float(kbf[:, 1].max() / kbf[:, 0].max()), 6)
+    ((8000, 2), 2.0)
     """
     a = _record(v)
     return _back(_kb_f_cf(_cf(a), _check_fs(fs, _kb_range(range)), range, method), a.ndim)
@@ -90,7 +112,18 @@ def _kb_f_cf(x, fs, range, method):
 
 
 def kb_fmax(v, fs, range="building", method="iir"):
-    """KB_Fmax: maximum of :func:`kb_f` over the record, per column (DIN 4150-2 3.5.2)."""
+    """KB_Fmax: maximum of :func:`kb_f` over the record, per column (DIN 4150-2 3.5.2).
+
+    Examples
+    --------
+    1 mm/s at 16 Hz: (0.943/√2)·sqrt(1 + 1/sqrt(1 + (4π·16·0.125)²)) = 0.680.
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import kb_fmax
+    >>> t = np.arange(8000) / 1000.0
+    >>> round(float(kb_fmax(1e-3 * np.sin(2 * np.pi * 16 * t), 1000.0)), 3)
+    0.68
+    """
     return np.max(kb_f(v, fs, range, method), axis=0)
 
 
@@ -114,6 +147,17 @@ def takt_maxima(v, fs, takt=TAKT, range="building", method="iir", t0=None):
     the site clock (s, e.g. a ROS stamp): Takte on that clock, ``[k·takt, (k+1)·takt)``, the
     first and last possibly partial (:func:`clock_takt_maxima`). Returns (n_takt,) or
     (n_takt, n_ch).
+
+    Examples
+    --------
+    A 16 s record is one (partial) Takt from its first sample; on the site clock, starting
+    10 s before a Takt boundary, it touches two:
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import takt_maxima
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(16000) / 1000.0)
+    >>> takt_maxima(v, 1000.0).shape, takt_maxima(v, 1000.0, t0=1_700_000_030.0).shape
+    ((1,), (2,))
     """
     a = _record(v)
     fs = _check_fs(fs, _kb_range(range))
@@ -148,6 +192,14 @@ def clock_takt_maxima(kbf, fs, t0, takt=TAKT):
         The Takt numbers k the record touches, ascending, consecutive.
     maxima : (n_takt,) or (n_takt, n_ch) ndarray
         Max of KB_F over the samples of each Takt.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import clock_takt_maxima
+    >>> numbers, maxima = clock_takt_maxima(np.ones(16000), 1000.0, 1_700_000_030.0)
+    >>> numbers.tolist(), maxima.tolist()
+    ([56666667, 56666668], [1.0, 1.0])
     """
     a = _record(kbf, "kbf")
     fs, takt, t0 = _positive("fs", fs), _positive("takt", takt), _finite_time(t0)
@@ -171,6 +223,12 @@ def takt_numbers(n_t, fs, t0, takt=TAKT):
     """Site-clock Takt numbers (int64, ascending) that ``n_t`` samples from ``t0`` touch.
 
     As :func:`clock_takt_maxima` numbers them: Takt k is [k·takt, (k+1)·takt) s.
+
+    Examples
+    --------
+    >>> from railvib_ros.analysis import takt_numbers
+    >>> takt_numbers(16000, 1000.0, 1_700_000_030.0).tolist()
+    [56666667, 56666668]
     """
     k = _clock_takt_index(int(n_t), _positive("fs", fs), _finite_time(t0),
                           _positive("takt", takt))
@@ -194,6 +252,14 @@ def kb_ftm(kb_fti, axis=0, zero_below=KB_FTI_ZERO):
     DIN 4150-2:1999 section 3 / 6.4 (Taktmaximal-Effektivwert: the rms of the Takt maxima).
     Takt maxima below ``zero_below`` count as zero (0.1, :data:`KB_FTI_ZERO`; pass 0 to
     keep them all). N counts all Takte.
+
+    Examples
+    --------
+    sqrt((0.3² + 0 + 0.4²)/3): the 0.05 Takt is below 0.1 and counts as zero.
+
+    >>> from railvib_ros.analysis import kb_ftm
+    >>> round(float(kb_ftm([0.3, 0.05, 0.4])), 4)
+    0.2887
     """
     a = np.asarray(kb_fti, dtype=float)
     if a.size == 0 or a.shape[axis] == 0:
@@ -221,6 +287,15 @@ def exposure(kb_fti, takt=TAKT, count=1, rest_period=False):
     yumpu.com/de/document/view/5225566), give its KB_FTm and its exposure time; ``count``
     such trains expose T_e = (Takte per train) × 30 s × count (T_e is the exposure time,
     "Einwirkzeit", hlnug.de, see :func:`kb_ftr`).
+
+    Examples
+    --------
+    Ten trains of two Takte each: KB_FTm of the two, T_e = 10·2·30 s.
+
+    >>> from railvib_ros.analysis import exposure
+    >>> e = exposure([0.3, 0.4], count=10)
+    >>> round(e.kb_ftm, 4), e.exposure_time
+    (0.3536, 600.0)
     """
     a = np.asarray(kb_fti, dtype=float).ravel()
     count = _positive("count", count)
@@ -264,6 +339,12 @@ def assessment_period(t, utc_offset=0.0):
     ``t``: s since the epoch (1970-01-01 00:00 UTC), as ROS stamps count; the local time of
     day is (t + 3600·utc_offset) mod 24 h, ``utc_offset`` in hours (0: UTC; a whole number
     of quarter hours in [-12, 14]; no daylight saving). Day: 06:00 <= local < 22:00.
+
+    Examples
+    --------
+    >>> from railvib_ros.analysis import assessment_period
+    >>> assessment_period(0.0), assessment_period(8 * 3600.0), assessment_period(0.0, 8)
+    ('night', 'day', 'day')
     """
     local = (float(t) + _utc_offset(utc_offset)) % 86400.0
     return "day" if DAY_BEGINS <= local < NIGHT_BEGINS else "night"
@@ -273,6 +354,14 @@ def period_start(t, utc_offset=0.0):
     """Return the site-clock time (s) at which the assessment period holding ``t`` began.
 
     The last 06:00 or 22:00 local time at or before ``t`` (see :func:`assessment_period`).
+
+    Examples
+    --------
+    08:00 UTC on the epoch's day: the day began at 06:00.
+
+    >>> from railvib_ros.analysis import period_start
+    >>> period_start(8 * 3600.0) / 3600.0
+    6.0
     """
     off = _utc_offset(utc_offset)
     t = float(t)
@@ -301,6 +390,14 @@ def rest_period(t, utc_offset=0.0):
     Local time as :func:`assessment_period`; rest periods :data:`REST_PERIODS_WORKDAY` on
     Monday to Saturday, :data:`REST_PERIODS_SUNDAY` on Sundays (the epoch, 1970-01-01, was
     a Thursday; public holidays are not known here). They lie in the day: the night has none.
+
+    Examples
+    --------
+    1970-01-01 was a Thursday: 06:30 is in its morning rest period, 12:00 is not.
+
+    >>> from railvib_ros.analysis import rest_period
+    >>> rest_period(6.5 * 3600.0), rest_period(12 * 3600.0)
+    (True, False)
     """
     local = np.asarray(t, dtype=float) + _utc_offset(utc_offset)
     day = np.floor(local / 86400.0)
@@ -333,6 +430,21 @@ class SiteTakte:
         DIN 4150-2 source rules: for "general", Takte that start in a rest period of the
         day (:func:`rest_period`) count :data:`REST_PERIOD_WEIGHT` times in KB_FTr (6.4.2);
         for railway traffic they count once (:data:`UNWEIGHTED_REST_SOURCES`, T_e2 = 0).
+
+    Examples
+    --------
+    Two records sharing a Takt: the Takt keeps the larger maximum; by night (00:00 UTC),
+    KB_FTr = sqrt(30 s · 0.4² / 8 h).
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import SiteTakte
+    >>> site = SiteTakte(1)
+    >>> site.add([100], [[0.3]]), site.add([100, 101], [[0.4], [0.05]])
+    (0, 0)
+    >>> site.period, site.n_takte, site.kb_fti[:, 0].tolist()
+    ('night', 2, [0.4, 0.05])
+    >>> bool(np.isclose(site.kb_ftr[0], np.sqrt(30 * 0.4 ** 2 / 28800)))
+    True
     """
 
     def __init__(self, n_ch, takt=TAKT, utc_offset=0.0, source="rail"):
@@ -451,6 +563,14 @@ def kb_ftr(events, period="day", source="general"):
     source : {"general", "rail", "light_rail"}
         DIN 4150-2 source rules (:func:`guide_values`); only the rest-period weighting
         depends on it.
+
+    Examples
+    --------
+    KB_FTm 0.2 for 3000 s of a night of 8 h: 0.2·sqrt(3000/28800).
+
+    >>> from railvib_ros.analysis import kb_ftr
+    >>> round(kb_ftr([(0.2, 3000.0)], "night"), 4)
+    0.0645
     """
     if period not in ASSESSMENT_PERIODS:
         raise ValueError(f"period = {period!r} must be 'day' or 'night'")
@@ -507,7 +627,16 @@ def _area(area_category):
 
 
 def guide_values(area_category, period="day", source="rail"):
-    """DIN 4150-2 guide values (A_u, A_o, A_r) of an area category, period and source."""
+    """DIN 4150-2 guide values (A_u, A_o, A_r) of an area category, period and source.
+
+    Examples
+    --------
+    Residential (area category 4), day, DIN 4150-2 Table 1:
+
+    >>> from railvib_ros.analysis import guide_values
+    >>> guide_values(4, "day")
+    GuideValues(a_u=0.15, a_o=3.0, a_r=0.07)
+    """
     row = DIN4150_2_GUIDE_VALUES[_area(area_category)]
     if period not in row:
         raise ValueError(f"period = {period!r} must be 'day' or 'night'")
@@ -544,6 +673,18 @@ def din4150_2_verdict(kb_fmax_, kb_ftr_=None, area_category=4, period="day", sou
         A_u < KB_Fmax <= A_o and ``kb_ftr_`` is None: the verdict needs KB_FTr.
     ValueError
         A guide-value argument out of range, or KB_Fmax not finite.
+
+    Examples
+    --------
+    >>> from railvib_ros.analysis import NotRatable, din4150_2_verdict
+    >>> d = din4150_2_verdict(0.5, 0.08, 4, "day")
+    >>> d.met, d.rule, d.status
+    (False, 'KB_FTr>A_r', 'rated')
+    >>> try:
+    ...     din4150_2_verdict(0.5, None, 4, "day")
+    ... except NotRatable as e:
+    ...     print(e)
+    kb_ftr is needed when A_u < KB_Fmax <= A_o
     """
     g = guide_values(area_category, period, source)
     x = float(kb_fmax_)

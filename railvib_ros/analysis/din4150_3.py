@@ -19,7 +19,15 @@ __all__ = [
 
 
 def ppv(v):
-    """Peak particle velocity max |v| per column, m/s (DIN 4150-3 v_i,max of a component)."""
+    """Peak particle velocity max |v| per column, m/s (DIN 4150-3 v_i,max of a component).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import ppv
+    >>> ppv(np.array([[0.0, 1e-3], [-2e-3, 0.5e-3]])).tolist()
+    [0.002, 0.001]
+    """
     return np.max(np.abs(_record(v)), axis=0)
 
 
@@ -128,6 +136,16 @@ def dominant_frequency(v, fs, method="zero_crossing"):
     record's end. ``"fft"``: the frequency of the maximum of the amplitude spectrum of the
     :data:`FFT_SEGMENT` (4 s) around the peak (Hann-windowed, zero-padded), refined by a
     parabola through log|X| at the spectral peak.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import dominant_frequency
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> round(float(dominant_frequency(v, 1000.0)), 3)
+    16.0
+    >>> round(float(dominant_frequency(v, 1000.0, "fft")), 3)
+    16.0
     """
     a = _record(v, min_samples=3)
     f = _dominant_cf(_cf(a), _positive("fs", fs), method)
@@ -142,6 +160,17 @@ def ppv_components(v3, fs, method="zero_crossing"):
 
     ``v3``: (n_t, n_comp) for one receiver or (n_t, n_rec, n_comp), components last, m/s.
     Returns ``PpvComponents(ppv, frequency, component)``: scalars or (n_rec,) arrays.
+
+    Examples
+    --------
+    The largest of three components is the third (index 2):
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import ppv_components
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> p = ppv_components(np.stack([v, 0.5 * v, 2 * v], axis=-1), 1000.0)
+    >>> round(float(p.ppv) * 1e3, 3), round(float(p.frequency), 2), int(p.component)
+    (2.0, 16.0, 2)
     """
     a = np.asarray(v3, dtype=float)
     if a.ndim not in (2, 3):
@@ -178,6 +207,15 @@ def din4150_3_guideline(f, building_class):
 
     Piecewise linear in f between 1, 10, 50 and 100 Hz; held at the 1 Hz value below 1 Hz and
     the 100 Hz value above 100 Hz (the standard: "at least the 100 Hz value"). NaN f gives NaN.
+
+    Examples
+    --------
+    Line 2 (dwellings): 5 mm/s up to 10 Hz, 10 mm/s half-way from 10 to 50 Hz, 20 mm/s
+    above 100 Hz:
+
+    >>> from railvib_ros.analysis import din4150_3_guideline
+    >>> din4150_3_guideline([5.0, 30.0, 200.0], 2).tolist()
+    [5.0, 10.0, 20.0]
     """
     row = DIN4150_3_TABLE1[_building_class(building_class)]
     f = np.asarray(f, dtype=float)
@@ -186,7 +224,17 @@ def din4150_3_guideline(f, building_class):
 
 
 def din4150_3_verdict(ppv_, f, building_class):
-    """Return (PPV ≤ the DIN 4150-3 line at ``f``, PPV / line); PPV in m/s."""
+    """Return (PPV ≤ the DIN 4150-3 line at ``f``, PPV / line); PPV in m/s.
+
+    Examples
+    --------
+    12 mm/s at 30 Hz against line 2's 10 mm/s:
+
+    >>> from railvib_ros.analysis import din4150_3_verdict
+    >>> ok, ratio = din4150_3_verdict(12e-3, 30.0, 2)
+    >>> bool(ok), round(float(ratio), 3)
+    (False, 1.2)
+    """
     line = din4150_3_guideline(f, building_class) * 1e-3
     ratio = np.asarray(ppv_, dtype=float) / line
     return ratio <= 1.0, ratio

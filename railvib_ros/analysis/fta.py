@@ -38,6 +38,16 @@ def vdb(v, fs, window=1.0):
     L_v = 20 log10(v_rms / 2.54e-8 m/s) (FTA 2018 manual Section 5, 1 s rms); the running
     rms is :func:`railvib_ros.analysis.metrics.running_rms` (rectangular, causal).
     -inf for silence.
+
+    Examples
+    --------
+    The 1 s rms of a 16 Hz sine of 1 mm/s is 1/√2 mm/s: 20 log10(7.07e-4/2.54e-8) dB.
+
+    >>> import numpy as np
+    >>> from railvib_ros.analysis import vdb
+    >>> v = 1e-3 * np.sin(2 * np.pi * 16 * np.arange(8000) / 1000.0)
+    >>> round(float(vdb(v, 1000.0)), 2)
+    88.89
     """
     a = _record(v)
     r = _max_running_rms_cf(_cf(a), _positive("fs", fs), _positive("window", window))
@@ -64,7 +74,17 @@ def _max_running_rms_cf(x, fs, window):
 
 
 def fta_verdict(vdb_, category, events="frequent"):
-    """Return (VdB ≤ the FTA criterion, the criterion in VdB)."""
+    """Return (VdB ≤ the FTA criterion, the criterion in VdB).
+
+    Examples
+    --------
+    Category 2 (residences), frequent events: 72 VdB.
+
+    >>> from railvib_ros.analysis import fta_verdict
+    >>> ok, limit = fta_verdict(70.0, 2)
+    >>> bool(ok), limit
+    (True, 72.0)
+    """
     if category not in FTA_GBV_CRITERIA:
         raise ValueError(f"category = {category!r} must be one of {list(FTA_GBV_CRITERIA)}")
     row = FTA_GBV_CRITERIA[category]
