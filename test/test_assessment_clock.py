@@ -1,4 +1,4 @@
-"""DIN 4150-2 Takte on the site clock and the day/night periods (issue 11), by hand.
+"""DIN 4150-2 Takte on the site clock and the day/night periods, by hand.
 
 Takt k is [30 k, 30 k + 30) s of the site clock (the ROS stamps: seconds since the epoch,
 UTC); the day runs 06:00-22:00 and the night 22:00-06:00 local time (DIN 4150-2 6.4), local

@@ -1,4 +1,4 @@
-"""DIN 4150-2 rules against the public sources that state them (issue 11).
+"""DIN 4150-2 rules against the public sources that state them.
 
 DIN 4150-2:1999's own text was not available here. Each rule below is tested against a public
 summary of it, cited beside the test; the expected values are worked out by hand from the rule

@@ -1,4 +1,4 @@
-"""KB, KB_F and KB_Fmax against the test indications DIN 45669-1:2010 prints (issue 11).
+"""KB, KB_F and KB_Fmax against the test indications DIN 45669-1:2010 prints.
 
 DIN 45669-1:2010-09 (with Corrigendum 1:2012-12), as transcribed with its clause and table
 numbers by jmrplens/phonometry (src/phonometry/vibration/immission/vibration_meter.py and

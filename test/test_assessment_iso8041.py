@@ -1,4 +1,4 @@
-"""The W weightings against ISO 8041-1:2017 Annex B and its Table 5 tolerances (issue 11).
+"""The W weightings against ISO 8041-1:2017 Annex B and its Table 5 tolerances.
 
 ISO 8041-1:2017 Annex B, Tables B.1 (Wb), B.3 (Wd), B.8 (Wk) and B.9 (Wm), prints the
 design-goal weighting factor of each one-third octave band n, at the true centre 10^(n/10)

@@ -259,7 +259,7 @@ def _pad_seconds(name):
 
 #: Transform length of the overlap-add blocks of the exact route, samples (a few MB per
 #: channel: a record's blocks stay in the cache, where one transform of a 10-minute record
-#: does not: 1.4 times faster, measured, bench_assessment).
+#: does not; the speed-up measured is in docs/assessment.md).
 _OLA_BLOCK = 1 << 16
 #: Samples of the exact response's acausal part kept per block. Sampled on the DFT grid the
 #: analogue response is not causal (it is not zero at fs/2): its discrete kernel has a
