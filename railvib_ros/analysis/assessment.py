@@ -55,10 +55,10 @@ def assess(v, fs, range="building", area_category=4, period="day", building_clas
 
     ``weighting``: of the VDV and a_w (fields ``vdv_b``, ``a_w_rms``): ``"Wb"`` for the
     vertical, ``"Wd"`` for a horizontal component (BS 6472-1:2008; ISO 2631-1:1997 weights
-    x, y with Wd too): :func:`component_weighting`.
+    x, y with Wd too): :func:`~railvib_ros.analysis.bs6472.component_weighting`.
 
     ``t0``: None, Takte from the first sample; else the site-clock time of the first sample
-    (s), Takte on that clock (:func:`clock_takt_maxima`).
+    (s), Takte on that clock (:func:`~railvib_ros.analysis.din4150_2.clock_takt_maxima`).
 
     KB with the IIR filter of the chosen range (the meter's route); Wb VDV and a_w (of the
     exact acceleration, over the record length) by ``method`` (``"iir"``: derivative folded
@@ -80,7 +80,8 @@ def assess(v, fs, range="building", area_category=4, period="day", building_clas
     (0.68, True)
     """
     a = _record(v, min_samples=3)
-    fs = _check_fs(_check_fs(fs, _kb_range(range)), _vdv_weighting(weighting))
+    weighting = _vdv_weighting(weighting)
+    fs = _check_fs(_check_fs(fs, _kb_range(range)), weighting)
     g = guide_values(area_category, period, source)
     x = _cf(a)
     kbf = _kb_f_cf(x, fs, range, "iir")
@@ -150,8 +151,9 @@ def judged_period(spec, t0=None):
     """Return the period ("day" | "night") whose guide values judge a record.
 
     ``spec.period`` itself, or for ``"clock"`` the period of the record's first sample,
-    ``t0`` on the site clock (:func:`assessment_period` with ``spec.utc_offset``, hours, 0
-    if absent); a record without a time (``t0`` None, offline) is judged by day.
+    ``t0`` on the site clock (:func:`~railvib_ros.analysis.din4150_2.assessment_period`
+    with ``spec.utc_offset``, hours, 0 if absent); a record without a time (``t0`` None,
+    offline) is judged by day.
 
     Examples
     --------
@@ -375,7 +377,8 @@ def evaluate_components(v3, fs, spec, components=("x", "y", "z"), t0=None):
           maximum over components, with the dominant frequencies (both methods) and the
           guideline of *that* component.
         * VdB, VDV and a_w: the maximum over components; VDV and a_w with the weighting of
-          each component's direction (:func:`component_weighting`: Wb vertical, Wd
+          each component's direction
+          (:func:`~railvib_ros.analysis.bs6472.component_weighting`: Wb vertical, Wd
           horizontal, BS 6472-1:2008; the field names keep ``vdv_b``). KB weights every
           direction alike (DIN 4150-2 / DIN 45669-1 define one KB weighting for all three
           components).

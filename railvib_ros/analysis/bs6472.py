@@ -41,7 +41,8 @@ def vdv(acc, fs, weighting="Wb", input="acceleration", method="fft"):
     BS 6472-1:2008 eq. (1), ISO 2631-1:1997 6.3.2 eq. (8).
 
     ``weighting=None`` gives the unweighted VDV of the acceleration (with ``input="velocity"``
-    of the exact derivative, :func:`acceleration`). ``method``: see :func:`weighted`.
+    of the exact derivative, :func:`~railvib_ros.analysis.weighting.acceleration`).
+    ``method``: see :func:`~railvib_ros.analysis.weighting.weighted`.
 
     Examples
     --------
