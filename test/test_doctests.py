@@ -1,7 +1,6 @@
-"""The Examples sections of the public entry points run as written (doctest).
+"""The Examples sections of the public entry points run and print what they show (doctest).
 
-One module per line in :data:`MODULES`; each must hold at least one example and none may
-fail. Examples are small (a second at most per module), so that they stay run.
+One module per line in ``MODULES``; each listed module must hold at least one example.
 """
 
 import doctest
@@ -19,10 +18,17 @@ MODULES = [
     "railvib_ros.analysis.assessment",
 ]
 
+FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+
 
 @pytest.mark.parametrize("name", MODULES)
 def test_examples_run(name):
     module = importlib.import_module(name)
-    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    assert result.attempted > 0, f"{name} has no examples"
-    assert result.failed == 0, f"{result.failed} of {result.attempted} examples of {name} failed"
+    tests = [t for t in doctest.DocTestFinder().find(module) if t.examples]
+    assert tests, f"{name} has no Examples"
+    report = []
+    runner = doctest.DocTestRunner(optionflags=FLAGS)
+    for test in tests:
+        runner.run(test, out=report.append)
+    result = runner.summarize(verbose=False)
+    assert result.failed == 0, "".join(report)
