@@ -1,4 +1,4 @@
-"""DIN 4150-2 rules against the public sources that state them (issue 11).
+"""DIN 4150-2 rules against the public sources that state them.
 
 DIN 4150-2:1999's own text was not available here. Each rule below is tested against a public
 summary of it, cited beside the test; the expected values are worked out by hand from the rule
@@ -24,7 +24,7 @@ import datetime
 import numpy as np
 import pytest
 
-from railvib_ros.analysis import assessment as a
+from railvib_ros import analysis as a  # the public names of all the standards
 
 UTC = datetime.timezone.utc
 

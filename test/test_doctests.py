@@ -23,6 +23,13 @@ MODULES = [
     "railvib_ros.track.vehicle",
     "railvib_ros.track.unevenness",
     "railvib_ros.track.defects",
+    "railvib_ros.analysis._common",
+    "railvib_ros.analysis.weighting",
+    "railvib_ros.analysis.din4150_2",
+    "railvib_ros.analysis.din4150_3",
+    "railvib_ros.analysis.fta",
+    "railvib_ros.analysis.bs6472",
+    "railvib_ros.analysis.assessment",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE

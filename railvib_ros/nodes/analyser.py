@@ -27,7 +27,7 @@ pass-by arrived on a stream not yet finished, or no block came for ``_STALE`` s)
   (:func:`railvib_ros.analysis.assessment.evaluate` with the ``assessment.*`` parameters: KB_Fmax,
   KB_FTi of the Takte covered, KB_FTm/KB_FTr, PPV and its dominant frequency against the
   DIN 4150-3 line, VdB, VDV_b) and the running values of the current assessment period
-  (:class:`railvib_ros.analysis.assessment.SiteTakte`: VDV_b by the fourth-power sum, KB_FTm and
+  (:class:`railvib_ros.analysis.din4150_2.SiteTakte`: VDV_b by the fourth-power sum, KB_FTm and
   KB_FTr over its Takte). Takte run on the site clock, the stamps (30 s boundaries at
   multiples of 30 s since the epoch; a Takt two pass-bys share is one), and the running
   values roll over at 06:00 and 22:00 local time, UTC + ``assessment.utc_offset`` h;
@@ -440,7 +440,7 @@ class Analyser(Node):
         from diagnostic_msgs.msg import DiagnosticArray
         # imported here, as hybrid is (scipy.signal): a stop signal during a module-level
         # import would be a traceback, here it is a clean stop
-        from railvib_ros.analysis import assessment
+        from railvib_ros import analysis as assessment  # the public names of all standards
         self._assessment = assessment
         self._diag_types = (DiagnosticArray,)
         self.pub_assessment = self.create_publisher(Assessment, "assessment",
