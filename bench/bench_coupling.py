@@ -59,8 +59,7 @@ def main(argv=None):
     n_fft = chain.n_fft(rec)
 
     def transfer():
-        chain._transfer.pop(("y", n_t, rec.fs, rec.sleeper_x.tobytes(),
-                             rec.load_offsets.tobytes()), None)
+        chain._transfers.clear()                 # recomputed (h and its transforms kept)
         return chain.transfer(rec)
     t_tr, y = _best(transfer, repeat)
     t_sp, (freqs, s_vv) = _best(lambda: cp.spectral_response(rec.forces, rec.fs, y, name,

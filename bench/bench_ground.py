@@ -32,7 +32,8 @@ import numpy as np  # noqa: E402
 from scipy import integrate, special  # noqa: E402
 
 from railvib_ros.ground import _kernels as K  # noqa: E402
-from railvib_ros.ground.layered import Layer, LayeredGround, MobilityTable  # noqa: E402
+from railvib_ros.ground.layered import Layer, LayeredGround  # noqa: E402
+from railvib_ros.ground.table import MobilityTable  # noqa: E402
 from railvib_ros.io import cache  # noqa: E402
 
 SOFT = LayeredGround([Layer(3.0, 240.0, 120.0, 1800.0, 0.1),
@@ -110,14 +111,15 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         os.environ[cache.ENV_VAR] = tmp
         # warm-up (imports, first calls) so that the first timed table is not penalised
-        MobilityTable(SOFT, freqs[:2], distances=dist[:3], components=("z", "r"), cache=False)
-        table, t_cold = _timed(lambda: MobilityTable(SOFT, freqs, distances=dist))
+        MobilityTable.build(SOFT, freqs[:2], distances=dist[:3], components=("z", "r"),
+                            cache=False)
+        table, t_cold = _timed(lambda: MobilityTable.build(SOFT, freqs, distances=dist))
         cpu_cold = _timed.cpu
         assert not table.from_cache
-        hot, t_hot = _timed(lambda: MobilityTable(SOFT, freqs, distances=dist))
+        hot, t_hot = _timed(lambda: MobilityTable.build(SOFT, freqs, distances=dist))
         assert hot.from_cache
-        both, t_both = _timed(lambda: MobilityTable(SOFT, freqs, distances=dist,
-                                                    components=("z", "r")))
+        both, t_both = _timed(lambda: MobilityTable.build(SOFT, freqs, distances=dist,
+                                                          components=("z", "r")))
         cpu_both = _timed.cpu
         assert not both.from_cache
     print(f"cold table           {t_cold:8.3f} s   ({1e3 * t_cold / freqs.size:.2f} ms per "

@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from railvib_ros.ground.layered import Layer, LayeredGround, MobilityTable
+from railvib_ros.ground.layered import Layer, LayeredGround
+from railvib_ros.ground.table import MobilityTable
 
 
 def _load(name, file):
@@ -291,15 +292,15 @@ def test_table_caches_both_components(tmp_path, monkeypatch):
     g = _production(SOFT)
     f = np.array([5.0, 10.0, 20.0])
     d = np.arange(0.0, 10.01, 0.2)
-    t_z = MobilityTable(g, f, distances=d)
-    t_zr = MobilityTable(g, f, distances=d, components=("z", "r"))
+    t_z = MobilityTable.build(g, f, distances=d)
+    t_zr = MobilityTable.build(g, f, distances=d, components=("z", "r"))
     assert t_z.key != t_zr.key and not t_zr.from_cache
     # one stiffness solve, the vertical bit-identical to the vertical-only table
     np.testing.assert_array_equal(t_zr.component_values["z"], t_z.values)
     np.testing.assert_array_equal(t_zr.values, t_z.values)
     np.testing.assert_allclose(t_zr.component_values["r"],
                                g.mobility(f, d, component="r"), rtol=1e-9, atol=0.0)
-    hot = MobilityTable(g, f, distances=d, components=("z", "r"))
+    hot = MobilityTable.build(g, f, distances=d, components=("z", "r"))
     assert hot.from_cache
     np.testing.assert_array_equal(hot.component_values["r"], t_zr.component_values["r"])
     # interpolation at the midpoints (r = 0 exactly 0): where |Y_r| is within 40 dB of
@@ -317,4 +318,4 @@ def test_table_caches_both_components(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="component = 'r'.*table components"):
         t_z.mobility(rq, component="r")
     with pytest.raises(ValueError, match="components"):
-        MobilityTable(g, f, distances=d, components=("z", "q"))
+        MobilityTable.build(g, f, distances=d, components=("z", "q"))

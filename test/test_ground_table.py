@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.ground.layered import Layer, LayeredGround, MobilityTable
+from railvib_ros.ground.layered import Layer, LayeredGround
+from railvib_ros.ground.table import MobilityTable
 from railvib_ros.io import cache
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)
@@ -17,7 +18,7 @@ FREQS = np.arange(0.5, 150.01, 0.5)               # 0.5 Hz grid (paper-like)
 @pytest.fixture(scope="module")
 def table(tmp_path_factory):
     """Build the soft-ground table on the default 0.2 m grid, bypassing the user cache."""
-    return MobilityTable(SOFT, FREQS, distances=np.arange(0.0, 100.01, 0.2), cache=False)
+    return MobilityTable.build(SOFT, FREQS, distances=np.arange(0.0, 100.01, 0.2), cache=False)
 
 
 def _errors(y, ref):
@@ -63,7 +64,7 @@ def test_grid_nodes_are_reproduced_exactly(table):
 def test_high_frequencies_need_the_finer_distance_grid():
     """150–200 Hz on a 0.1 m grid: ≤ 0.3 dB and ≤ 1° (measured 0.28 dB, 1.0° at 200 Hz)."""
     f = np.array([150.0, 175.0, 200.0])
-    t = MobilityTable(SOFT, f, distances=np.arange(0.0, 40.01, 0.1), cache=False)
+    t = MobilityTable.build(SOFT, f, distances=np.arange(0.0, 40.01, 0.1), cache=False)
     r = np.arange(0.05, 40.0, 0.1)
     d_db, d_deg = _errors(t.mobility(r), SOFT.mobility(f, r))
     assert d_db.max() < 0.3
@@ -76,12 +77,12 @@ def test_phase_unwrapping_survives_three_radians_per_step():
     The table's unwrapped phase must equal the phase unwrapped on a 20x finer grid, where
     plain np.unwrap is safe (< 0.3 rad per step); one wrong 2π branch would show as 6.3 rad.
     """
-    t = MobilityTable(SOFT, [250.0], distances=np.arange(0.0, 10.01, 0.2), cache=False)
+    t = MobilityTable.build(SOFT, [250.0], distances=np.arange(0.0, 10.01, 0.2), cache=False)
     r_fine = np.arange(0.0, 10.0001, 0.01)
     ref = np.unwrap(np.angle(SOFT.mobility([250.0], r_fine)[0]))
-    steps = np.abs(np.diff(t._phase[0]))
+    steps = np.abs(np.diff(t.phase["z"][0]))
     assert steps.max() > 2.5                       # the hard case really is exercised
-    np.testing.assert_allclose(t._phase[0], np.interp(t._nodes, r_fine, ref), atol=0.05)
+    np.testing.assert_allclose(t.phase["z"][0], np.interp(t.nodes, r_fine, ref), atol=0.05)
 
 
 @pytest.fixture
@@ -94,8 +95,8 @@ def cache_dir(tmp_path, monkeypatch):
 def test_table_is_read_back_from_the_cache(cache_dir):
     """Second construction is a cache hit with identical values; no temporary file left."""
     f, d = np.array([2.0, 20.0]), np.arange(0.0, 5.01, 0.2)
-    t1 = MobilityTable(SOFT, f, distances=d)
-    t2 = MobilityTable(SOFT, f, distances=d)
+    t1 = MobilityTable.build(SOFT, f, distances=d)
+    t2 = MobilityTable.build(SOFT, f, distances=d)
     assert not t1.from_cache and t2.from_cache
     np.testing.assert_array_equal(t1.values, t2.values)
     # one entry (beside it the cache's checksum key, cache.key)
@@ -106,15 +107,15 @@ def test_table_is_read_back_from_the_cache(cache_dir):
 def test_cache_key_changes_with_every_input(cache_dir):
     """Ground, quadrature, freqs, distances and load diameter all enter the digest."""
     f, d = np.array([2.0, 20.0]), np.arange(0.0, 1.01, 0.2)
-    base = MobilityTable(SOFT, f, distances=d, cache=False).key
+    base = MobilityTable.build(SOFT, f, distances=d, cache=False).key
     stiffer = LayeredGround([dataclasses.replace(SOFT.layers[0], cs=121.0), HALF_SPACE])
     finer = LayeredGround(SOFT.layers, SOFT.quadrature.refined())
     keys = {base,
-            MobilityTable(stiffer, f, distances=d, cache=False).key,
-            MobilityTable(finer, f, distances=d, cache=False).key,
-            MobilityTable(SOFT, f + 0.5, distances=d, cache=False).key,
-            MobilityTable(SOFT, f, distances=d[:-1], cache=False).key,
-            MobilityTable(SOFT, f, distances=d, load_diameter=0.5, cache=False).key}
+            MobilityTable.build(stiffer, f, distances=d, cache=False).key,
+            MobilityTable.build(finer, f, distances=d, cache=False).key,
+            MobilityTable.build(SOFT, f + 0.5, distances=d, cache=False).key,
+            MobilityTable.build(SOFT, f, distances=d[:-1], cache=False).key,
+            MobilityTable.build(SOFT, f, distances=d, load_diameter=0.5, cache=False).key}
     assert len(keys) == 6
     assert SOFT.digest() != stiffer.digest() != finer.digest()
 
@@ -122,9 +123,9 @@ def test_cache_key_changes_with_every_input(cache_dir):
 def test_corrupt_cache_file_is_recomputed(cache_dir):
     """A truncated file is a miss, never trusted."""
     f, d = np.array([2.0]), np.arange(0.0, 1.01, 0.2)
-    t = MobilityTable(SOFT, f, distances=d)
+    t = MobilityTable.build(SOFT, f, distances=d)
     (cache_dir / f"{t.key}.npz").write_bytes(b"not a zip file")
-    t2 = MobilityTable(SOFT, f, distances=d)
+    t2 = MobilityTable.build(SOFT, f, distances=d)
     assert not t2.from_cache
     np.testing.assert_array_equal(t.values, t2.values)
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from railvib_ros.ground.layered import (Layer, LayeredGround, MobilityTable, Quadrature,
-                                        equivalent_support)
+from railvib_ros.ground.layered import Layer, LayeredGround, Quadrature, equivalent_support
+from railvib_ros.ground.table import MobilityTable
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)
 TOP = dict(thickness=3.0, cp=240.0, cs=120.0, rho=1800.0, loss_factor=0.1)
@@ -112,8 +112,8 @@ def test_bad_quadrature_setting():
 def test_table_rejects_unsorted_grids_and_out_of_range_queries():
     """Grids strictly increasing; queries inside the table."""
     with pytest.raises(ValueError, match="distances must be strictly increasing"):
-        MobilityTable(SOFT, [10.0], distances=[0.0, 0.4, 0.2], cache=False)
-    t = MobilityTable(SOFT, [10.0, 20.0], distances=[0.0, 0.2, 0.4], cache=False)
+        MobilityTable.build(SOFT, [10.0], distances=[0.0, 0.4, 0.2], cache=False)
+    t = MobilityTable.build(SOFT, [10.0, 20.0], distances=[0.0, 0.2, 0.4], cache=False)
     with pytest.raises(ValueError, match=r"radii must lie in \[0\.0, 0\.4\] m"):
         t.mobility([0.5])
     with pytest.raises(ValueError, match=r"freqs must lie in \[10\.0, 20\.0\] Hz"):

@@ -15,6 +15,7 @@ from railvib_ros.chain import coupling as cp
 from railvib_ros.chain import hybrid
 from railvib_ros.chain.hybrid import Chain, load, predict, sleeper_passing_difference
 from railvib_ros.analysis.octave import V_REF, band_levels
+from railvib_ros.io.cache import Memo
 
 
 @pytest.fixture(scope="module")
@@ -445,7 +446,7 @@ def test_impulse_responses_are_transformed_once_per_geometry(chain, monkeypatch)
     scenario with other receivers has another key (what h depends on).
     """
     rec = chain.force_record("smooth")
-    monkeypatch.setattr(hybrid, "_IMPULSE_MEMO", {})
+    monkeypatch.setattr(hybrid, "_IMPULSE_MEMO", Memo(4, "test impulse responses"))
     fresh = Chain(load(None))
     h, losses = fresh.impulse_responses(rec)
     again = Chain(load(None))
@@ -455,7 +456,7 @@ def test_impulse_responses_are_transformed_once_per_geometry(chain, monkeypatch)
     monkeypatch.setattr(again, "_grid_mobility", no_read)
     h2, losses2 = again.impulse_responses(rec)
     assert h2 is h and losses2 is losses and not h2.flags.writeable
-    monkeypatch.setattr(hybrid, "_IMPULSE_MEMO", {})
+    monkeypatch.setattr(hybrid, "_IMPULSE_MEMO", Memo(4, "test impulse responses"))
     np.testing.assert_array_equal(Chain(load(None)).impulse_responses(rec)[0], h)
     other = Chain(load(None, {"receivers.y": [0.0, 8.0, 16.0, 24.0]}))
     key = fresh._grid_key(rec.fs, rec.sleeper_x, rec.load_offsets)[0]

@@ -12,6 +12,7 @@ import pytest
 
 from railvib_ros.ground import layered as gr
 from railvib_ros.ground.layered import Layer, LayeredGround
+from railvib_ros.io.cache import Memo
 
 HALF_SPACE = Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0, loss_factor=0.1)
 SOFT = LayeredGround([Layer(3.0, 240.0, 120.0, 1800.0, 0.1), HALF_SPACE])
@@ -24,7 +25,7 @@ ARGS = dict(kb=1.89e8, cb=1.32e5, ground=SOFT, band=(10.0, 100.0), load_diameter
 def counted(monkeypatch, tmp_path):
     """Empty the disk cache and memo; count the calls of the uncached function."""
     monkeypatch.setenv("RAILVIB_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(gr, "_SUPPORT_MEMO", {})
+    monkeypatch.setattr(gr, "_SUPPORT_MEMO", Memo(64, "test supports"))
     calls = []
     real = gr.equivalent_support
 
@@ -83,7 +84,7 @@ def test_invalid_input_is_refused_and_not_stored(counted, tmp_path):
 
 def test_memo_is_bounded(counted, monkeypatch):
     """The memo keeps the most recent entries only (a long campaign of grounds stays small)."""
-    monkeypatch.setattr(gr, "_SUPPORT_MEMO_SIZE", 2)
+    monkeypatch.setattr(gr, "_SUPPORT_MEMO", Memo(2, "test supports"))
     for kb in (1.0e8, 1.1e8, 1.2e8):
         gr.cached_equivalent_support(**dict(ARGS, kb=kb))
     assert len(gr._SUPPORT_MEMO) == 2

@@ -408,8 +408,8 @@ def warm_geometry(values):
     """Compute (or read) the cached ground response of a scenario's geometry; return s.
 
     Runs the track model of the first excitation (for the sleeper positions) and
-    :meth:`railvib_ros.chain.hybrid.Chain._mobilities`, which stores the exact-distance sleeper
-    mobilities in the on-disk cache (:mod:`railvib_ros.io.cache`), so that every item of
+    :meth:`railvib_ros.chain.hybrid.Chain.impulse_responses`, which stores the exact-distance
+    sleeper mobilities in the on-disk cache (:mod:`railvib_ros.io.cache`), so that every item of
     that geometry reads them instead of computing them.
     """
     from railvib_ros.chain.hybrid import Chain
@@ -417,7 +417,7 @@ def warm_geometry(values):
     scn = _scenario(values)
     chain = Chain(scn)
     rec = chain.force_record(scn.analysis.excitations[0])
-    chain._mobilities(rec, False, True)
+    chain.impulse_responses(rec)
     return time.perf_counter() - t0
 
 

@@ -59,6 +59,7 @@ import numpy as np
 
 from railvib_ros import __version__
 from railvib_ros.chain import coupling
+from railvib_ros.io import cache
 from railvib_ros.util import parallel as _parallel
 from railvib_ros.analysis.octave import BandLevels, band_levels, third_octave_bands
 
@@ -161,7 +162,11 @@ class Chain:
         self._check_reach()
         self.timings["support"] = _time.perf_counter() - t0
         self._table = table
-        self._transfer = {}
+        # per record geometry, for the chain's lifetime (docs/design.md, "Caching"): h,
+        # the spectral transfers and the transforms of h (spectra_cache)
+        self._responses = cache.Memo(8, "impulse responses (h, losses) by geometry")
+        self._transfers = cache.Memo(8, "spectral transfers by record length and geometry")
+        self._spectra = cache.Memo(8, "transforms of impulse responses by use")
         self._want_velocity = False
 
     def _check_reach(self):
@@ -205,13 +210,13 @@ class Chain:
     def table(self):
         """Return the ground mobility table (computed or read from the cache on first use)."""
         if self._table is None:
-            from railvib_ros.ground.layered import MobilityTable
+            from railvib_ros.ground.table import MobilityTable
             t0 = _time.perf_counter()
             self._progress(0.0, "ground mobility table")
             g = self.scenario.ground
-            self._table = MobilityTable(self.ground, self.table_freqs(),
-                                        distances=g.table_distances,
-                                        load_diameter=g.load_diameter, cache=True)
+            self._table = MobilityTable.build(self.ground, self.table_freqs(),
+                                              distances=g.table_distances,
+                                              load_diameter=g.load_diameter, cache=True)
             self.timings["table"] = _time.perf_counter() - t0
         return self._table
 
@@ -313,24 +318,22 @@ class Chain:
         return (edge if 0.9 * top < edge < top else 0.9 * top), top
 
     def _grid_key(self, fs, sleeper_x, load_offsets):
-        """Return ``(key, f, sel)``: the cache key of :meth:`_grid_mobility`, its grid, its bins.
+        """Return ``(key, f, sel, inputs)``: the key of :meth:`_grid_mobility`, grid, bins.
 
         ``f`` is :func:`coupling.impulse_grid` (Hz), ``sel`` the bins evaluated; the key
-        is the digest of everything the mobilities depend on.
+        is :data:`SLEEPER_MOBILITY`'s of ``inputs``, everything the mobilities depend on.
         """
-        from railvib_ros.io import cache
         n_taps = int(round(IMPULSE_SECONDS * fs))
         f = coupling.impulse_grid(fs, n_taps)
         sel = (f > 0) & (f <= self.scenario.ground.table_max_frequency)
         rxy = np.asarray(self.scenario.receivers.xy, dtype=float)
-        parts = ("hybrid sleeper mobility, exact distances v2 (two ranges)",
-                 self.ground.digest(), f[sel], np.asarray(sleeper_x, dtype=float),
+        parts = (self.ground.digest(), f[sel], np.asarray(sleeper_x, dtype=float),
                  np.asarray(load_offsets, dtype=float), rxy,
                  float(self.scenario.ground.load_diameter))
         # vertical only: the key (and values) of earlier versions
         comps = self.components
-        key = cache.digest(*parts) if comps == ("z",) else cache.digest(*parts, *comps)
-        return key, f, sel
+        inputs = parts if comps == ("z",) else parts + comps
+        return SLEEPER_MOBILITY.key(*inputs), f, sel, inputs
 
     def _grid_mobility(self, fs, sleeper_x, load_offsets):
         """Effective sleeper mobilities on :func:`coupling.impulse_grid`, exact distances.
@@ -343,8 +346,7 @@ class Chain:
         Receiver channels: shape (n_f, n_rec·n_c, n_s), channel j·n_c + c is component
         :attr:`components` [c] of receiver j (n_c = 1: the receivers themselves).
         """
-        from railvib_ros.io import cache
-        key, f, sel = self._grid_key(fs, sleeper_x, load_offsets)
+        _, f, sel, inputs = self._grid_key(fs, sleeper_x, load_offsets)
         d = self.scenario.ground.load_diameter
         rxy = np.asarray(self.scenario.receivers.xy, dtype=float)
         comps = self.components
@@ -381,9 +383,9 @@ class Chain:
                   for c in comps]
             y = np.stack(ys, axis=2)                       # (n_f, n_rec, n_c, n_s)
             return {"y": y.reshape(fe.size, -1, y.shape[-1])}
-        arrays, _ = cache.load_or_compute(
-            key, compute, what=f"computing the ground mobilities at the exact load-point "
-                               f"distances ({fe.size} frequencies)")
+        arrays, _, _ = SLEEPER_MOBILITY.load_or_compute(
+            inputs, compute, what=f"computing the ground mobilities at the exact load-point "
+                                  f"distances ({fe.size} frequencies)")
         y = np.asarray(arrays["y"])
         full = np.zeros((f.size,) + y.shape[1:], dtype=complex)
         full[sel] = y
@@ -415,7 +417,6 @@ class Chain:
         frame (z downward positive; x, y the radial response's projections).
         """
         from railvib_ros.chain import line_array
-        from railvib_ros.io import cache
         geo = line_array.line_geometry(line, sleeper_x)
         if geo is None:
             return None
@@ -424,64 +425,74 @@ class Chain:
         sel = (f > 0) & (f <= self.scenario.ground.table_max_frequency)
         fe = f[sel]
         comps = tuple(components)
-        key = cache.digest("line kernel mobility v1", self.ground.digest(), fe,
-                           geo.s0, geo.d_s, geo.n_s, geo.p, geo.q, line.x0, line.y, line.n,
-                           np.asarray(load_offsets, dtype=float),
-                           float(self.scenario.ground.load_diameter), *comps)
+        inputs = (self.ground.digest(), fe, geo.s0, geo.d_s, geo.n_s, geo.p, geo.q, line.x0,
+                  line.y, line.n, np.asarray(load_offsets, dtype=float),
+                  float(self.scenario.ground.load_diameter), *comps)
 
         def compute():
             ys = [line_array.kernel_mobility(
                 self._ground_mobility(fe, "z" if c == "z" else "r"), geo, load_offsets,
                 fe.size, c)[:, 0, :] for c in comps]
             return {"y": np.stack(ys, axis=1)}                 # (n_fe, n_c, n_lags)
-        arrays, _ = cache.load_or_compute(
-            key, compute, what=f"computing the line kernel's ground mobilities ({geo.n_lags} "
-                               f"lags, {fe.size} frequencies)")
+        arrays, _, _ = LINE_KERNEL.load_or_compute(
+            inputs, compute, what=f"computing the line kernel's ground mobilities "
+                                  f"({geo.n_lags} lags, {fe.size} frequencies)")
         y = np.zeros((f.size, len(comps), geo.n_lags), dtype=complex)
         y[sel] = arrays["y"]
         h = coupling.impulse_from_mobility(y, fs, n_taps, taper=self.taper(),
                                            lead=self.impulse_lead(fs))
         return h, geo
 
-    def _mobilities(self, rec, want_transfer=True, want_h=True):
-        """Fill the caches of :meth:`impulse_responses` and :meth:`transfer` (one pass).
+    @staticmethod
+    def _geometry(rec):
+        """Return what h depends on in a record: its rate, sleepers and load points (a key)."""
+        return (rec.fs, rec.sleeper_x.tobytes(), rec.load_offsets.tobytes())
 
-        Both derive from the same exact-distance mobilities: h is one period of their
-        inverse DFT, the transfer on the record bins is the transform of that h
-        (:func:`coupling.transfer_from_impulse`), so spectrum and time series share one
-        response. ``want_h`` is accepted for compatibility (h is always needed).
+    def impulse_key(self, fs, sleeper_x, load_offsets):
+        """Return the key of :meth:`impulse_responses`: exactly what h depends on.
+
+        ``(mobilities' key, n_taps, taper, lead)``: the digest of the exact-distance
+        mobilities (:meth:`_grid_key`: ground, grid, sleepers, load points, receivers,
+        components) and the length, taper and lead of h.
         """
-        geo = (rec.fs, rec.sleeper_x.tobytes(), rec.load_offsets.tobytes())
-        kh = ("h",) + geo
-        lead = self.impulse_lead(rec.fs)
-        if kh not in self._transfer:
-            n_taps = int(round(IMPULSE_SECONDS * rec.fs))
-            mk = (self._grid_key(rec.fs, rec.sleeper_x, rec.load_offsets)[0], n_taps,
-                  self.taper(), lead)
-            got = _IMPULSE_MEMO.pop(mk, None)
-            self.timings["mobility"] = self.timings["impulse"] = 0.0
-            if got is None:
-                t0 = _time.perf_counter()
-                y = self._grid_mobility(rec.fs, rec.sleeper_x, rec.load_offsets)
-                self.timings["mobility"] = _time.perf_counter() - t0
-                t0 = _time.perf_counter()
-                got = coupling.impulse_from_mobility(
-                    y, rec.fs, n_taps, taper=self.taper(), lead=lead, return_losses=True)
-                for a in (got[0], *got[1].values()):
-                    a.setflags(write=False)
-                self.timings["impulse"] = _time.perf_counter() - t0
-                while len(_IMPULSE_MEMO) >= _IMPULSE_MEMO_SIZE:
-                    _IMPULSE_MEMO.pop(next(iter(_IMPULSE_MEMO)))     # least recently used
-            _IMPULSE_MEMO[mk] = got                                  # most recently used last
-            self._transfer[kh] = got
-        kt = ("y", rec.forces.shape[0]) + geo
-        if want_transfer and kt not in self._transfer:
+        return (self._grid_key(fs, sleeper_x, load_offsets)[0],
+                int(round(IMPULSE_SECONDS * fs)), self.taper(), self.impulse_lead(fs))
+
+    def _impulse(self, rec):
+        """Return h and its losses for a record's geometry (:data:`_IMPULSE_MEMO` or computed).
+
+        h is one period of the inverse DFT of the exact-distance mobilities; the arrays
+        are read-only (shared by the chains of one process).
+        """
+        mk = self.impulse_key(rec.fs, rec.sleeper_x, rec.load_offsets)
+        n_taps, lead = mk[1], mk[3]
+        self.timings["mobility"] = self.timings["impulse"] = 0.0
+
+        def compute():
             t0 = _time.perf_counter()
-            h = self._transfer[kh][0]
-            self._transfer[kt] = coupling.transfer_from_impulse(
-                h, rec.fs, self.n_fft(rec), self._n_f(rec), lead,
-                spectra=self._transfer.setdefault(("H", id(h)), {}))
-            self.timings["transfer"] = _time.perf_counter() - t0
+            y = self._grid_mobility(rec.fs, rec.sleeper_x, rec.load_offsets)
+            self.timings["mobility"] = _time.perf_counter() - t0
+            t0 = _time.perf_counter()
+            got = coupling.impulse_from_mobility(
+                y, rec.fs, n_taps, taper=self.taper(), lead=lead, return_losses=True)
+            for a in (got[0], *got[1].values()):
+                a.setflags(write=False)
+            self.timings["impulse"] = _time.perf_counter() - t0
+            return got
+        return _IMPULSE_MEMO.get(mk, compute)
+
+    def spectra_cache(self, h, use):
+        """Return the cache of the transforms of ``h`` for one use (``spectra`` of coupling).
+
+        The dict :func:`coupling.convolve`, :func:`coupling.convolve_blocks` and
+        :func:`coupling.transfer_from_impulse` keep h's transforms in (FFT size →
+        transforms, one size at a time), one per ``use`` (a name: "record", the
+        whole-record transforms of :meth:`transfer` and :meth:`velocity`; "blocks",
+        those of block convolutions), so that the sizes of two uses do not evict each
+        other. Keyed by the responses object: the entry holds ``h``, so its identity
+        is not reused while the entry lives; 8 entries kept (:data:`Chain._spectra`).
+        """
+        return self._spectra.get((str(use), id(h)), lambda: (h, {}))[1]
 
     def transfer(self, rec):
         """Effective sleeper mobilities (n_f, n_rec, n_s) on the DFT bins of :meth:`n_fft`.
@@ -491,9 +502,16 @@ class Chain:
         interpolated in frequency by time limitation (linear in Y). Computed once per
         record geometry (length, sleepers) and reused by every excitation.
         """
-        self._mobilities(rec, True, True)
-        return self._transfer[("y", rec.forces.shape[0], rec.fs, rec.sleeper_x.tobytes(),
-                               rec.load_offsets.tobytes())]
+        h, _ = self.impulse_responses(rec)
+
+        def compute():
+            t0 = _time.perf_counter()
+            y = coupling.transfer_from_impulse(
+                h, rec.fs, self.n_fft(rec), self._n_f(rec), self.impulse_lead(rec.fs),
+                spectra=self.spectra_cache(h, "record"))
+            self.timings["transfer"] = _time.perf_counter() - t0
+            return y
+        return self._transfers.get((rec.forces.shape[0],) + self._geometry(rec), compute)
 
     def impulse_responses(self, rec):
         """Return ``(h, losses)`` for the record's sleepers and the scenario receivers.
@@ -504,11 +522,9 @@ class Chain:
         :meth:`impulse_lead` (IMPULSE_LEAD_SECONDS); Y tapered (cos²) to zero over
         :meth:`taper`. ``losses``: energy at the ends of the period, see
         :func:`railvib_ros.chain.coupling.impulse_from_mobility`. Only ``rec.fs``,
-        ``rec.sleeper_x`` and ``rec.load_offsets`` are used.
+        ``rec.sleeper_x`` and ``rec.load_offsets`` are used; the arrays are read-only.
         """
-        self._mobilities(rec, False, True)
-        return self._transfer[("h", rec.fs, rec.sleeper_x.tobytes(),
-                               rec.load_offsets.tobytes())]
+        return self._responses.get(self._geometry(rec), lambda: self._impulse(rec))
 
     def averaging_time(self, rec):
         """Averaging time of the band mean squares, s (passage time or record length)."""
@@ -535,8 +551,8 @@ class Chain:
         """Return the velocity (n_t, n_rec) m/s (downward positive) of unwindowed forces."""
         h, _ = self.impulse_responses(rec)
         t0 = _time.perf_counter()
-        cache = self._transfer.setdefault(("H", id(h)), {})
-        v = coupling.convolve(rec.forces, h, lead=self.impulse_lead(rec.fs), spectra=cache)
+        v = coupling.convolve(rec.forces, h, lead=self.impulse_lead(rec.fs),
+                              spectra=self.spectra_cache(h, "record"))
         self.timings["convolve_" + rec.excitation] = _time.perf_counter() - t0
         return v
 
@@ -663,16 +679,23 @@ class Prediction:
                     yield exc, name, abs(rec.y[j]), float(f), float(bl.levels[b, j])
 
 
-_IMPULSE_MEMO = {}
-"""In-process memo of :meth:`Chain.impulse_responses`: key → (h, losses), LRU order.
+SLEEPER_MOBILITY = cache.Computation("hybrid sleeper mobility, exact distances v2 (two ranges)",
+                                     1)
+"""On-disk entries of :meth:`Chain._grid_mobility` (its name is the key's first part as it
+was before versions were declared: version 1 keeps those entries valid)."""
+LINE_KERNEL = cache.Computation("line kernel mobility v1", 1)
+"""On-disk entries of the line fast path's kernel mobilities (:meth:`Chain.line_impulse`)."""
+IMPULSE_RESPONSES = cache.Computation("ground_propagation impulse responses", 4)
+"""On-disk entries of :meth:`Chain.impulse_responses` (the ground_propagation node keeps
+them, keyed by :meth:`Chain.impulse_key`; versions 1-3 were in the name)."""
 
-Keyed by the digest of the exact-distance mobilities (:meth:`Chain._grid_key`: ground,
-grid, sleepers, load points, receivers, components) and the length, taper and lead of h:
-exactly what h depends on. A campaign worker runs many items of one geometry; it reads
-the mobilities from the disk cache and transforms them once, not once per item. The
-arrays are read-only.
+_IMPULSE_MEMO = cache.Memo(4, "impulse responses (h, losses) by impulse_key")
+"""In-process memo of :meth:`Chain.impulse_responses` across chains: 4 entries.
+
+Keyed by :meth:`Chain.impulse_key`, exactly what h depends on. A campaign worker runs many
+items of one geometry; it reads the mobilities from the disk cache and transforms them
+once, not once per item. The arrays are read-only.
 """
-_IMPULSE_MEMO_SIZE = 4
 
 
 def impulse_lead(fs):

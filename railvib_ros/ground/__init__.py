@@ -2,9 +2,9 @@
 
 ``layered``: the layers (``Layer``), the surface response to a disc load by the direct
 stiffness method (``LayeredGround``, Kausel & Roësset 1981; private kernels in
-``_kernels``), the table of mobilities over distance that the chain interpolates
-(``MobilityTable``) and the track's equivalent support; ``rayleigh``: the Rayleigh-wave
-speed of a half-space.
+``_kernels``) and the track's equivalent support; ``table``: the table of mobilities over
+frequency and distance, interpolated (``MobilityTable.build``); ``rayleigh``: the
+Rayleigh-wave speed of a half-space.
 """
 
 from railvib_ros.util.lazy import exports
@@ -15,7 +15,9 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "Quadrature": "layered",
     "COMPONENTS": "layered",
     "LayeredGround": "layered",
-    "MobilityTable": "layered",
+    "MobilityTable": "table",
+    "TABLE": "table",
+    "SUPPORT": "layered",
     "equivalent_support": "layered",
     "cached_equivalent_support": "layered",
     "rayleigh_speed": "rayleigh",

@@ -84,13 +84,18 @@ import math
 import numpy as np
 
 from railvib_ros.ground import _kernels as _k
+from railvib_ros.io import cache as _cache
 
-#: Version of the numerical algorithm; part of every digest (bump on any change that
-#: alters results).
 __all__ = ["ALGORITHM_VERSION", "Layer", "Quadrature", "COMPONENTS", "LayeredGround",
-           "MobilityTable", "equivalent_support", "cached_equivalent_support"]
+           "equivalent_support", "cached_equivalent_support", "SUPPORT"]
 
 ALGORITHM_VERSION = "ground-kr81-2"
+"""Version of the ground's response (:meth:`LayeredGround.receptance`), in its digest.
+
+Every cached result computed from the ground has the ground's digest among its inputs, so
+bumping this (on any change of the numerical algorithm that alters results) renews them
+all (docs/design.md, "Caching").
+"""
 
 
 def _fmt(v):
@@ -357,7 +362,8 @@ class LayeredGround:
         outside (Johnson §3.4; Boussinesq's -(1-2ν)P/(4πG r) outside).  The J1(kr)
         oscillation has the period of J0(kr) and is resolved by the same step; the
         trapezoid sum aliases it to the same distance 2π/Δk - r.  Both components come
-        from one stiffness solve when requested together (MobilityTable).
+        from one stiffness solve when requested together (:meth:`mobilities`,
+        :class:`railvib_ros.ground.table.MobilityTable`).
 
         The wavenumber grid depends on the lowest and highest frequency of the call, so
         a value may differ between calls by the quadrature tolerance (< 2e-5 |H(0)|).
@@ -537,278 +543,6 @@ def _coarse_hankel(P, kf, w, r, a, order):
     return out
 
 
-def _unwrap_along(y, x, axis, live_floor=1e-4):
-    """Unwrapped phase of ``y`` along ``axis`` after removing a reference propagation phase.
-
-    np.unwrap picks each increment nearest 0, which fails when a propagating wave turns
-    the phase by close to π per step (≈ 3 rad per 0.2 m at 250 Hz on the soft ground, and
-    ≈ 2πr/c per Hz along frequency at large r).  The reference slope (a wavenumber along
-    distance, a delay along frequency) is estimated from the table itself: the circular
-    mean of the step-to-step phase increments, over the samples within 80 dB of the
-    largest.  The residual phase is unwrapped and the reference added back, so the result
-    is the full unwrapped phase.
-
-    Parameters
-    ----------
-    y : complex ndarray
-    x : (n,) ndarray, the coordinate along ``axis`` (m or Hz)
-    axis : int
-
-    Returns
-    -------
-    phase : ndarray, like ``y``, rad
-    """
-    ym = np.moveaxis(y, axis, -1)
-    if ym.shape[-1] < 2:
-        return np.moveaxis(np.angle(ym), -1, axis)
-    mag = np.abs(ym)
-    live = mag >= live_floor * mag.max(axis=-1, keepdims=True)
-    z = ym[..., 1:] * np.conj(ym[..., :-1])
-    w = (live[..., 1:] & live[..., :-1]) / np.maximum(np.abs(z), _TINY)
-    step = np.diff(x)
-    slope = np.angle(np.sum(w * z, axis=-1)) / np.median(step)       # rad per unit x
-    demod = np.unwrap(np.angle(ym * np.exp(-1j * slope[..., None] * x)), axis=-1)
-    return np.moveaxis(demod + slope[..., None] * x, -1, axis)
-
-
-def _edge_nodes(a, d):
-    """Extra table radii around the disc edge r = a, where Y(r) has a kink.
-
-    Both the magnitude and the phase have a (r - a) log|r - a| singularity at the edge; a
-    node at r = a and two at a ± a/6 confine it, so that the piecewise cubic does not
-    spread it over a whole 0.2 m interval.
-    """
-    nodes = np.array([a - a / 6.0, a, a + a / 6.0])
-    return nodes[(nodes > d[0]) & (nodes < d[-1])]
-
-
-def _interp_polar(x, logmag, phase, xq, axis):
-    """Interpolate log-magnitude and unwrapped phase along ``axis`` (monotone cubic).
-
-    PCHIP rather than a C² spline: the phase and magnitude have a kink at the disc edge
-    (the loaded area moves nearly in phase, outside it the wave propagates) and a spline
-    rings around it; PCHIP halved the phase error there in the table tests.
-    """
-    from scipy.interpolate import PchipInterpolator
-    lm = PchipInterpolator(x, logmag, axis=axis)(xq)
-    ph = PchipInterpolator(x, phase, axis=axis)(xq)
-    return np.exp(lm + 1j * ph)
-
-
-_TINY = 1e-300
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class MobilityTable:
-    """Precomputed transfer mobility on a (frequency, distance) grid, with interpolation.
-
-    Parameters
-    ----------
-    ground : LayeredGround
-    freqs : (n_f,) array_like, Hz
-        Strictly increasing, > 0.
-    distances : (n_d,) array_like, m
-        Strictly increasing, ≥ 0; default 0–100 m every 0.2 m (paper §3).
-    load_diameter : float, m
-    cache : bool
-        Read/write the on-disk cache (:mod:`railvib_ros.io.cache`), keyed by
-        :attr:`key`.
-    components : tuple of {"z", "r"}
-        Components tabulated (see :meth:`LayeredGround.receptance`); several come from
-        one stiffness solve.  Default ("z",), the vertical.
-
-    Attributes
-    ----------
-    freqs : (n_f,) Hz
-    distances : (n_d,) m
-    values : complex (n_f, n_d), m/(s·N), e^{+iωt}
-        The first component's table (the vertical by default).
-    component_values : dict component → complex (n_f, n_d), m/(s·N)
-    key : str, digest of ground, grids, load diameter, components and algorithm version
-    from_cache : bool
-
-    Notes
-    -----
-    Interpolation is of log|Y| and of the unwrapped phase separately (never of real and
-    imaginary parts), by monotone cubics (PCHIP); |Y| is first divided by the static disc-load
-    profile (which carries the kink at the disc edge).  Unwrapping removes a reference
-    propagation phase estimated from the table (see ``_unwrap_along``), which is what
-    makes the 0.2 m grid usable at 250 Hz on the soft ground where the phase turns by
-    ~3 rad per step.  Extra nodes at the disc edge r = d/2 (and d/2 ± d/12), where Y(r)
-    has a kink, are computed with the table and used for interpolation only.  The radial
-    component is divided by its static profile S(r) = r/(2πa²) inside the disc, 1/(2πr)
-    outside (kink at r = a; zero at r = 0, where the ratio is taken at r = 1e-3 a, so
-    that the interpolated Y_r(0) is exactly 0).
-
-    Accuracy against direct evaluation at off-grid points (worst case, midpoints), where
-    |Y| is within 40 dB of the driving point, soft ground, 0.2 m / 0.5 Hz grid: ≤ 0.11 dB
-    and ≤ 0.4° up to 100 Hz, 0.23 dB / 1.6° at 150 Hz, 0.6 dB / 2° at 175 Hz, 4 dB / 20° at
-    250 Hz (the 0.45 m Rayleigh wavelength sampled at 2.2 points).  A 0.1 m grid gives
-    ≤ 0.3 dB / 1° up to 200 Hz and 1.5 dB / 6° at 250 Hz.  Pinned in
-    ``test/test_ground_table.py``.
-    """
-
-    ground: LayeredGround
-    freqs: np.ndarray
-    distances: np.ndarray = None
-    load_diameter: float = 0.6
-    cache: bool = True
-    components: tuple = ("z",)
-    values: np.ndarray = dataclasses.field(init=False, repr=False)
-    component_values: dict = dataclasses.field(init=False, repr=False)
-    key: str = dataclasses.field(init=False)
-    from_cache: bool = dataclasses.field(init=False)
-
-    def __post_init__(self):
-        """Validate, then read the table from the cache or compute it."""
-        from railvib_ros.io import cache as _cache
-        if not isinstance(self.ground, LayeredGround):
-            raise ValueError(f"ground = {self.ground!r} must be a LayeredGround")
-        d = np.arange(0.0, 100.2, 0.2) if self.distances is None else self.distances
-        f = _as_1d("freqs", self.freqs, "Hz", allow_zero=False)
-        d = _as_1d("distances", d, "m", allow_zero=True)
-        for name, a in (("freqs", f), ("distances", d)):
-            if a.size > 1 and np.any(np.diff(a) <= 0):
-                raise ValueError(f"{name} must be strictly increasing")
-        f.flags.writeable = False
-        d.flags.writeable = False
-        ld = _check_finite_positive("load_diameter", self.load_diameter, "m")
-        comps = self.components
-        if (isinstance(comps, str) or not comps
-                or any(not isinstance(c, str) or c not in COMPONENTS for c in comps)
-                or len(set(comps)) != len(comps)):
-            raise ValueError(f"components = {comps!r} must be a non-empty tuple of distinct "
-                             f"values from {COMPONENTS}")
-        comps = tuple(comps)
-        self.ground._check_inputs(f, d, ld)
-        object.__setattr__(self, "freqs", f)
-        object.__setattr__(self, "distances", d)
-        object.__setattr__(self, "load_diameter", ld)
-        object.__setattr__(self, "components", comps)
-        # extra interpolation nodes at the disc edge (see Notes), not part of ``values``
-        edge = np.array([e for e in _edge_nodes(0.5 * ld, d) if not np.any(np.isclose(d, e))])
-        parts = ("MobilityTable", self.ground.digest(), f, d, ld, edge)
-        # the vertical-only key is the one of earlier versions (their caches stay valid)
-        key = _cache.digest(*parts) if comps == ("z",) else _cache.digest(*parts, *comps)
-
-        d_all = np.concatenate([d, edge])
-        order = np.argsort(d_all, kind="stable")
-        d_all = d_all[order]
-        a = 0.5 * ld
-        r_eps = 1e-3 * a                                # stands for r = 0 in the radial ratio
-
-        def compute():
-            n_all = d_all.size
-            radii = np.concatenate([d, edge] + ([[r_eps]] if "r" in comps else []))
-            f_, r_, a_ = self.ground._check_inputs(f, radii, ld)
-            ys = self.ground._receptances(f_, r_, a_, comps)
-            out = {}
-            for c, y in zip(comps, ys):
-                y = (2j * np.pi * f)[:, None] * y
-                y_all = y[:, :n_all][:, order]
-                if c == "z":
-                    # the disc edge (r = d/2) puts a logarithmic kink in |Y(r)| at every
-                    # frequency (the quasi-static, large-k part of the response): dividing
-                    # by the static disc profile removes it before interpolating
-                    shape = np.log(_k.static_disc_displacement(d_all, a))
-                else:
-                    # u_r ∝ r at small r and has a kink at the edge: divide by the static
-                    # profile; at r = 0 (0/0) use the ratio at r_eps
-                    y_all = np.where(d_all[None, :] == 0.0, y[:, -1:], y_all)
-                    shape = np.log(_k.static_disc_radial(np.where(d_all == 0.0, r_eps, d_all),
-                                                         a))
-                # derived arrays are cached too, so that a cache hit costs one file read
-                out[f"values_{c}"] = y[:, :d.size]
-                out[f"logmag_{c}"] = np.log(np.maximum(np.abs(y_all), _TINY)) - shape[None, :]
-                out[f"phase_{c}"] = _unwrap_along(y_all, d_all, axis=1)
-            if comps == ("z",):   # the layout of earlier versions' cache files
-                out = {"values": out["values_z"], "logmag": out["logmag_z"],
-                       "phase": out["phase_z"]}
-            return out
-        arrays, hit = _cache.load_or_compute(
-            key, compute, enabled=self.cache,
-            what=f"computing the ground mobility table ({f.size} frequencies x "
-                 f"{d.size} distances)")
-
-        def arr(name, c):
-            return np.asarray(arrays[name if comps == ("z",) else f"{name}_{c}"])
-        values = {}
-        for c in comps:
-            v = arr("values", c)
-            v.flags.writeable = False
-            values[c] = v
-        object.__setattr__(self, "values", values[comps[0]])
-        object.__setattr__(self, "component_values", values)
-        object.__setattr__(self, "key", key)
-        object.__setattr__(self, "from_cache", hit)
-        object.__setattr__(self, "_nodes", d_all)
-        object.__setattr__(self, "_polar", {c: (arr("logmag", c), arr("phase", c))
-                                            for c in comps})
-        # the first component's arrays under the names of earlier versions
-        object.__setattr__(self, "_logmag", self._polar[comps[0]][0])
-        object.__setattr__(self, "_phase", self._polar[comps[0]][1])
-        object.__setattr__(self, "_interp_r", {})
-
-    def _distance_interpolants(self, component):
-        """PCHIP interpolants of log|Y|/S and phase in distance, built on first use."""
-        if component not in self._interp_r:
-            from scipy.interpolate import PchipInterpolator
-            logmag, phase = self._polar[component]
-            self._interp_r[component] = (PchipInterpolator(self._nodes, logmag, axis=1),
-                                         PchipInterpolator(self._nodes, phase, axis=1))
-        return self._interp_r[component]
-
-    def mobility(self, radii, freqs=None, component="z"):
-        """Interpolated transfer mobility.
-
-        Parameters
-        ----------
-        radii : (n_r,) array_like, m
-            Within [distances[0], distances[-1]].
-        freqs : (n_f2,) array_like, Hz, optional
-            Within [freqs[0], freqs[-1]]; default: the table frequencies (no
-            interpolation in frequency).
-        component : {"z", "r"}
-            One of the table's :attr:`components`.
-
-        Returns
-        -------
-        Y : complex ndarray (n_f, n_r) or (n_f2, n_r), m/(s·N), e^{+iωt}
-        """
-        _check_component(component)
-        if component not in self.components:
-            raise ValueError(f"component = {component!r} is not tabulated: table components "
-                             f"are {self.components} (build the table with components="
-                             f"{tuple(self.components) + (component,)!r})")
-        r = _as_1d("radii", radii, "m", allow_zero=True)
-        d = self.distances
-        if r.min() < d[0] or r.max() > d[-1] * (1.0 + 1e-12):
-            raise ValueError(f"radii must lie in [{float(d[0])!r}, {float(d[-1])!r}] m (table "
-                             f"distances), got [{float(r.min())!r}, {float(r.max())!r}]")
-        if d.size == 1:
-            y = np.repeat(self.component_values[component], r.size, axis=1)
-        else:
-            rq = np.minimum(r, d[-1])
-            lm, ph = self._distance_interpolants(component)
-            y = np.exp(lm(rq) + 1j * ph(rq))
-            static = (_k.static_disc_displacement if component == "z"
-                      else _k.static_disc_radial)
-            y *= static(rq, 0.5 * self.load_diameter)[None, :]
-        if freqs is None:
-            return y
-        f2 = _as_1d("freqs", freqs, "Hz", allow_zero=False)
-        ft = self.freqs
-        if f2.min() < ft[0] * (1 - 1e-12) or f2.max() > ft[-1] * (1 + 1e-12):
-            raise ValueError(f"freqs must lie in [{float(ft[0])!r}, {float(ft[-1])!r}] Hz "
-                             f"(table frequencies), got [{float(f2.min())!r}, "
-                             f"{float(f2.max())!r}]")
-        if ft.size == 1:
-            return np.repeat(y, f2.size, axis=0)
-        logmag = np.log(np.maximum(np.abs(y), _TINY))
-        phase = _unwrap_along(y, ft, axis=0)
-        return _interp_polar(ft, logmag, phase, np.clip(f2, ft[0], ft[-1]), axis=0)
-
-
 def equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100.0),
                        load_diameter=0.6, n_freqs=91, reading="centre"):
     """Equivalent ballast+ground spring and damper per sleeper (paper §4.1, Eq. 3).
@@ -905,9 +639,10 @@ def equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100.0),
     return keq, ceq
 
 
-_SUPPORT_MEMO = {}
-"""In-process memo of :func:`cached_equivalent_support`: digest → (keq, ceq), LRU order."""
-_SUPPORT_MEMO_SIZE = 64
+SUPPORT = _cache.Computation("equivalent_support", 1)
+"""The on-disk entries of :func:`cached_equivalent_support` (keyed by its inputs)."""
+_SUPPORT_MEMO = _cache.Memo(64, "equivalent supports (keq, ceq)")
+"""In-process memo of :func:`cached_equivalent_support`: key → (keq, ceq), 64 entries."""
 
 
 def cached_equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100.0),
@@ -917,9 +652,10 @@ def cached_equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100
 
     The result depends only on the ground, kb, cb, the band, the load diameter, the grid
     and the reading: it is keyed by the digest of exactly those (and
-    :data:`ALGORITHM_VERSION`), looked up first in an in-process LRU memo (64 entries),
-    then in the on-disk cache (:mod:`railvib_ros.io.cache`, whose entries carry their
-    digest and are checked on load), and computed on a miss. A campaign worker therefore
+    :data:`ALGORITHM_VERSION`; :data:`SUPPORT`), looked up first in an in-process memo
+    (:class:`railvib_ros.io.cache.Memo`, 64 entries), then in the on-disk cache
+    (:mod:`railvib_ros.io.cache`, whose entries carry their digest and are checked on
+    load), and computed on a miss. A campaign worker therefore
     pays it once per distinct ground, not once per item.
 
     Parameters
@@ -939,23 +675,21 @@ def cached_equivalent_support(kb=1.89e8, cb=1.32e5, ground=None, band=(10.0, 100
         return equivalent_support(kb, cb, ground, band, load_diameter, n_freqs, reading)
     if not isinstance(ground, LayeredGround):
         raise ValueError(f"ground = {ground!r} must be a LayeredGround")
-    from railvib_ros.io import cache as _cache
     try:
         parts = (float(kb), float(cb), float(band[0]), float(band[1]),
                  float(load_diameter), int(n_freqs), str(reading))
     except (TypeError, ValueError, IndexError):
         # not numbers: let the uncached function name the bad parameter
         return equivalent_support(kb, cb, ground, band, load_diameter, n_freqs, reading)
-    key = _cache.digest("equivalent_support", ALGORITHM_VERSION, ground.digest(), *parts)
-    got = _SUPPORT_MEMO.pop(key, None)
-    if got is None:
-        def compute():
-            k, c = equivalent_support(kb, cb, ground, band, load_diameter, n_freqs, reading)
-            return {"keq": np.array(k), "ceq": np.array(c)}
-        arrays, _ = _cache.load_or_compute(
-            key, compute, what="computing the equivalent ballast+ground support")
-        got = (float(arrays["keq"]), float(arrays["ceq"]))
-        while len(_SUPPORT_MEMO) >= _SUPPORT_MEMO_SIZE:
-            _SUPPORT_MEMO.pop(next(iter(_SUPPORT_MEMO)))      # least recently used
-    _SUPPORT_MEMO[key] = got                                  # most recently used last
-    return got
+    # ALGORITHM_VERSION is in the ground's digest too; kept, the key of the existing entries
+    inputs = (ALGORITHM_VERSION, ground.digest()) + parts
+
+    def compute():
+        k, c = equivalent_support(kb, cb, ground, band, load_diameter, n_freqs, reading)
+        return {"keq": np.array(k), "ceq": np.array(c)}
+
+    def read():
+        arrays, _, _ = SUPPORT.load_or_compute(
+            inputs, compute, what="computing the equivalent ballast+ground support")
+        return float(arrays["keq"]), float(arrays["ceq"])
+    return _SUPPORT_MEMO.get(SUPPORT.key(*inputs), read)

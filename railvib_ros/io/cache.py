@@ -1,8 +1,12 @@
-"""On-disk cache of precomputed arrays (ground mobility tables), keyed by a digest.
+"""The caching policy: on-disk entries keyed by a digest and a version, one in-process memo.
 
-The physics never opens files: :class:`railvib_ros.ground.layered.MobilityTable` hands this
-module a digest of everything that determines the table and a function that computes
-it; this module decides whether to read or to compute and write.
+The physics never opens files: a cached computation (:class:`Computation`, e.g. the ground
+mobility table :class:`railvib_ros.ground.table.MobilityTable`) hands this module the
+inputs that determine its result and a function that computes it; this module decides
+whether to read or to compute and write. Every kind of entry declares its algorithm
+version (bumped whenever the computation changes its results), which is part of its key.
+In-process results are memoised by :class:`Memo` only (a bounded LRU). The policy is in
+docs/design.md ("Caching").
 
 * Directory: ``$RAILVIB_CACHE_DIR`` if set, else ``~/.cache/railvib_ros``.
 * Format: one ``<digest>.npz`` per table, a checksummed NPZ file
@@ -18,8 +22,10 @@ it; this module decides whether to read or to compute and write.
   plain checksum is a miss too. Sizes are checked before anything is inflated.
 """
 
+import functools
 import hashlib
 import os
+import threading
 import warnings
 from pathlib import Path
 
@@ -197,3 +203,167 @@ def load_or_compute(key, compute, directory=None, enabled=True, what=None):
             # a read-only or full cache directory must not break the computation
             pass
     return arrays, False
+
+
+COMPUTATIONS = {}
+"""Every :class:`Computation` made, by name (the test of the policy checks them all)."""
+
+
+class Computation:
+    """One kind of on-disk cache entry: its name, its algorithm version and its key.
+
+    The key of an entry is :func:`digest` of the name, the version and every input that
+    determines the result (``key(*inputs)``). Version 1 is the kind as it was before
+    versions were declared: its key is the digest of the name and the inputs alone, the
+    key its entries already have, so existing caches stay valid.
+
+    Rule: bump ``version`` whenever the computation changes its results (its code, a
+    constant, a library routine it relies on); a changed input needs no bump, it changes
+    the key by itself.
+
+    Parameters
+    ----------
+    name : str
+        Unique; the first part of every key.
+    version : int
+        >= 1.
+
+    Examples
+    --------
+    >>> from railvib_ros.io.cache import Computation
+    >>> squares = Computation("doctest squares", 1)
+    >>> squares.key(3) == squares.key(3) != squares.key(4)
+    True
+    """
+
+    def __init__(self, name, version):
+        """Register the kind; refuse a second one of the same name or a bad version."""
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise ValueError(f"Computation {name!r}: version = {version!r} must be an "
+                             "integer >= 1")
+        if name in COMPUTATIONS:
+            raise ValueError(f"Computation name = {name!r} is taken: every kind of cache "
+                             "entry needs its own name (its keys would collide)")
+        self.name, self.version = str(name), version
+        COMPUTATIONS[self.name] = self
+
+    def __repr__(self):
+        """Return name and version."""
+        return f"Computation({self.name!r}, version={self.version})"
+
+    def key(self, *inputs):
+        """Return the key (64 hex characters) of the entry of ``inputs``."""
+        if self.version == 1:
+            return digest(self.name, *inputs)
+        return digest(self.name, f"version {self.version}", *inputs)
+
+    def load_or_compute(self, inputs, compute, directory=None, enabled=True, what=None):
+        """:func:`load_or_compute` under ``key(*inputs)``; return ``(arrays, hit, key)``."""
+        key = self.key(*inputs)
+        arrays, hit = load_or_compute(key, compute, directory, enabled, what)
+        return arrays, hit, key
+
+
+class Memo:
+    """The in-process memo: key → value, at most ``size`` entries, least recently used out.
+
+    Every in-process cache of the package is one of these, with its size stated where it
+    is made. ``get`` makes room before computing (the least recently used entry is dropped
+    first), so at most ``size`` values are held even while one is being computed; the
+    computation runs outside the lock (threads computing different keys do not wait for
+    each other; two computing the same key both compute it, and the first stored is
+    kept). A computation that raises stores nothing. Keys must be hashable: an unhashable
+    one raises TypeError before anything is computed.
+
+    Parameters
+    ----------
+    size : int
+        Entries kept, >= 1.
+    what : str
+        What the values are (for ``repr``).
+
+    Examples
+    --------
+    >>> from railvib_ros.io.cache import Memo
+    >>> m = Memo(2, "squares")
+    >>> [m.get(x, lambda: x * x) for x in (2, 3, 2, 4)]
+    [4, 9, 4, 16]
+    >>> sorted(m.keys())             # 3, the least recently used, made room for 4
+    [2, 4]
+    """
+
+    def __init__(self, size, what):
+        """Make an empty memo of ``size`` entries."""
+        if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+            raise ValueError(f"Memo {what!r}: size = {size!r} must be an integer >= 1")
+        self.size, self.what = size, str(what)
+        self._entries = {}                   # insertion order = least recently used first
+        self._lock = threading.Lock()
+
+    def __repr__(self):
+        """Return what, size and fill."""
+        return f"Memo({self.what!r}, {len(self)}/{self.size} entries)"
+
+    def __len__(self):
+        """Return the number of entries held."""
+        return len(self._entries)
+
+    def __contains__(self, key):
+        """Return True if ``key`` is held (does not refresh it)."""
+        return key in self._entries
+
+    def keys(self):
+        """Return the keys held, least recently used first."""
+        with self._lock:
+            return list(self._entries)
+
+    def clear(self):
+        """Drop every entry."""
+        with self._lock:
+            self._entries.clear()
+
+    def find(self, key, default=None):
+        """Return the value of ``key`` (now the most recently used), or ``default``."""
+        with self._lock:
+            if key not in self._entries:
+                return default
+            value = self._entries[key] = self._entries.pop(key)   # most recently used last
+            return value
+
+    def put(self, key, value):
+        """Keep ``value`` under ``key`` (unless one is kept already); return the kept one."""
+        with self._lock:
+            value = self._entries.setdefault(key, value)
+            while len(self._entries) > self.size:
+                self._entries.pop(next(iter(self._entries)))
+            return value
+
+    def get(self, key, compute):
+        """Return the value of ``key``, calling ``compute()`` (and keeping it) on a miss."""
+        hash(key)                            # TypeError before any work
+        missing = object()
+        with self._lock:
+            value = self._entries.pop(key, missing)
+            if value is not missing:
+                self._entries[key] = value   # most recently used last
+                return value
+            while len(self._entries) >= self.size:
+                self._entries.pop(next(iter(self._entries)))
+        return self.put(key, compute())
+
+
+def memoised(size):
+    """Return a decorator memoising a function of hashable positional arguments (a Memo).
+
+    The memo is the wrapper's ``memo`` attribute. Unhashable arguments raise TypeError
+    (the caller may then call the function itself).
+    """
+    def wrap(function):
+        memo = Memo(size, function.__qualname__)
+
+        @functools.wraps(function)
+        def wrapper(*args):
+            return memo.get(args, lambda: function(*args))
+        wrapper.memo = memo
+        return wrapper
+    return wrap

@@ -117,7 +117,9 @@ class _GroundModel:
         from railvib_ros.chain.hybrid import Chain
         self.chain = Chain(scenario)
         self.table_from_cache = bool(getattr(self.chain.table, "from_cache", False))
-        self._h = {}
+        from railvib_ros.io.cache import Memo
+        # per sleeper layout: h (direct) or (h_K, geometry) (line fast path)
+        self._h = Memo(4, "impulse responses of the streamed layouts")
         self._conv = None
         self.h_from_cache = False
         self.n_layouts = 0
@@ -141,37 +143,23 @@ class _GroundModel:
         # differ by rounding
         key = (geo.fs, np.round(geo.sleeper_x, 9).tobytes(),
                np.round(geo.load_offsets, 9).tobytes())
-        if key not in self._h:
-            if len(self._h) >= 4:
-                self._h.clear()
-            if geo.sleeper_x.size == 0 or geo.load_offsets.size == 0:
-                raise ValueError("no sleepers or no load points in the block")
-            self._h[key] = self._cached_responses(geo)
+        if geo.sleeper_x.size == 0 or geo.load_offsets.size == 0:
+            raise ValueError("no sleepers or no load points in the block")
+
+        def compute():
+            h = self._cached_responses(geo)
             self.n_layouts += 1
-        return self._h[key]
+            return h
+        return self._h.get(key, compute)
 
     def _cached_responses(self, geo):
-        # keyed by every input of Chain.impulse_responses and the code that computes it
-        import inspect
-        from railvib_ros.chain import coupling, hybrid
-        from railvib_ros.ground import layered as ground
-        from railvib_ros.io import cache
-        scn = self.chain.scenario
-        # the whole source of the modules that compute h: any change there recomputes it
-        key = cache.digest(
-            "ground_propagation impulse responses v3", self.chain.table.key, geo.sleeper_x,
-            geo.load_offsets, scn.receivers.xy, *self._components_key(), geo.fs,
-            hybrid.IMPULSE_SECONDS,
-            self.chain.impulse_lead(geo.fs), scn.ground.table_max_frequency,
-            inspect.getsource(coupling), inspect.getsource(hybrid), inspect.getsource(ground))
-        arrays, self.h_from_cache = cache.load_or_compute(
-            key, lambda: {"h": self.chain.impulse_responses(geo)[0]})
+        # keyed by exactly what h depends on (Chain.impulse_key: the mobilities' key, with
+        # the ground's and their versions) and the version of the transform
+        from railvib_ros.chain import hybrid
+        arrays, self.h_from_cache, _ = hybrid.IMPULSE_RESPONSES.load_or_compute(
+            self.chain.impulse_key(geo.fs, geo.sleeper_x, geo.load_offsets),
+            lambda: {"h": self.chain.impulse_responses(geo)[0]})
         return arrays["h"]
-
-    def _components_key(self):
-        # vertical only: the key of earlier versions
-        comps = self.chain.components
-        return () if comps == ("z",) else comps
 
     def convolver(self, sleeper_x, load_offsets, fs, block_length):
         """Return a block convolver in zero state for a pass-by.
@@ -211,7 +199,7 @@ class _GroundModel:
             return None
         key = ("line", float(fs), np.round(np.asarray(sleeper_x, dtype=float), 9).tobytes(),
                np.round(np.asarray(load_offsets, dtype=float), 9).tobytes())
-        got = self._h.get(key)
+        got = self._h.find(key)
         if got is None:
             geo = line_array.line_geometry(line, np.asarray(sleeper_x, dtype=float))
             # live, the direct sum touches only the loaded sleepers (about n_bays of them)
@@ -233,9 +221,7 @@ class _GroundModel:
                                           self.chain.components)
             if got is None:
                 return None
-            if len(self._h) >= 4:
-                self._h.clear()
-            self._h[key] = got
+            got = self._h.put(key, got)
             self.n_layouts += 1
         if (self._conv is None or self._conv[0] is not got
                 or self._conv[1].block_length < block_length):

@@ -44,6 +44,7 @@ from typing import Mapping, Tuple
 import numpy as np
 
 from railvib_ros import instruments as ins
+from railvib_ros.io import cache as _cache
 
 __all__ = ["SiteChannel", "SiteRecord", "SiteBlock", "SiteStream", "site_channels",
            "site_faults", "orientation", "triaxial_frames", "run_site", "compute_train_in_worker",
@@ -335,7 +336,7 @@ def train_velocity(base, scenario, train, shared):
     n_t = rec.forces.shape[0]
     pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
     forces = np.concatenate([tapered, np.zeros((pad, rec.forces.shape[1]))])
-    cache = base._transfer.setdefault(("site H", id(h)), {})
+    cache = base.spectra_cache(h, "blocks")
     # in blocks: the transforms of h stay one fixed size whatever the train's length (a
     # long train's whole-record transforms would not fit in memory)
     v = coupling.convolve_blocks(forces, h, lead=base.impulse_lead(rec.fs), spectra=cache)
@@ -719,31 +720,28 @@ class SiteStream:
         return self.recorder.finish(self.world.pos)
 
 
-_WORKER_STREAMS = {}
+_WORKER_WORLDS = _cache.Memo(1, "the worker's site world (scenario digest, duration)")
+_WORKER_FIBRES = _cache.Memo(1, "the worker's site DAS fibre (scenario digest, duration)")
 
 
 def compute_train_in_worker(values, duration, k, das=False):
     """:meth:`SiteWorld.compute_train` of train ``k``, for a worker process.
 
     ``values``: the scenario's parameters (``Scenario.values``, picklable). The stream (its
-    chain and impulse responses) is built once per process and scenario. ``das``: return
-    ``(part, (j0, ε̇))``, the train's fibre strain rate too
-    (:meth:`railvib_ros.chain.das.SiteDas.train_part`).
+    chain and impulse responses) is built once per process and scenario (one kept:
+    ``_WORKER_WORLDS``). ``das``: return ``(part, (j0, ε̇))``, the train's fibre strain
+    rate too (:meth:`railvib_ros.chain.das.SiteDas.train_part`).
     """
     from railvib_ros.config import scenario_from_parameters
     scn = scenario_from_parameters(dict(values))
     key = (scn.digest, float(duration))
-    if key not in _WORKER_STREAMS:
-        _WORKER_STREAMS.clear()
-        _WORKER_STREAMS[key] = SiteWorld(scn, duration)
-    world = _WORKER_STREAMS[key]
+    world = _WORKER_WORLDS.get(key, lambda: SiteWorld(scn, duration))
     part = world.compute_train(k)
     if not das:
         return part
     from railvib_ros.chain import das as das_mod
-    fibre = _WORKER_STREAMS.get((key, "das"))
-    if fibre is None:
-        fibre = _WORKER_STREAMS[(key, "das")] = das_mod.SiteDas(world, record=False)
+    # of this world (it holds it: the id is not reused while the entry lives)
+    fibre = _WORKER_FIBRES.get((key, id(world)), lambda: das_mod.SiteDas(world, record=False))
     return part, fibre.train_part(k)
 
 

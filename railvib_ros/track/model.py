@@ -104,13 +104,13 @@ about 20 s CPU.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from railvib_ros.chain import decimation
+from railvib_ros.io.cache import memoised
 from railvib_ros.track import _kernels
 from railvib_ros.track import defects as _defects
 from railvib_ros.util.checks import check_range
@@ -673,9 +673,9 @@ def _void_arrays(defects, track, model, gain, t_step, speed, laps):
             "gains": tuple(np.ascontiguousarray(g) for g in gains)}
 
 
-@functools.lru_cache(maxsize=8)
+@memoised(8)
 def _cached_modal_model(track, modes):
-    """Return :func:`modal_model`, once per distinct (frozen, hashable) track and route.
+    """Return :func:`modal_model`, once per distinct (frozen, hashable) track and route (8 kept).
 
     The modes depend only on the track's parameters, not on the vehicle, speed or
     unevenness: a campaign's items on one track share them (~20 ms each otherwise). The
