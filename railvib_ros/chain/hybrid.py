@@ -776,7 +776,7 @@ def predict(config=None, overrides=None, *, table=None, excitations=None, veloci
         prog((i + 0.1) / n * 0.7, f"track model: {exc}")
         recs[exc] = second.result() if i == 1 else chain.force_record(exc)
         if fut is None:
-            fut = _parallel.Background(chain._mobilities, recs[exc], True, bool(velocity))
+            fut = _parallel.Background(chain.transfer, recs[exc])       # and h
     if summed:
         recs["total"] = chain.superposed(recs["smooth"], recs["unevenness"])
     prog(0.75, "ground response")
