@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from railvib_ros.io.cache import Memo
+
 __all__ = ["SITE_NOISE", "site_noise_psd", "noise_from_psd", "NOISE_FRAME", "NoiseSource"]
 
 
@@ -107,16 +109,15 @@ class NoiseSource:
         s = np.asarray(psd(f), dtype=float)
         self._psd = lambda _f: s
         self._w = np.sin(np.pi * (np.arange(self.frame) + 0.5) / self.frame)
-        self._cache = {}
+        # consecutive segments share their boundary frames (half-overlapping): 5 kept
+        self._frames = Memo(5, "windowed noise frames")
 
     def _frame(self, k):
-        if k not in self._cache:
-            if len(self._cache) > 4:
-                self._cache.pop(min(self._cache))
+        def compute():
             x = noise_from_psd(self._psd, self.frame, self.fs,
                                np.random.default_rng(self.key + [k + 1]))
-            self._cache[k] = self._w * x
-        return self._cache[k]
+            return self._w * x
+        return self._frames.get(k, compute)
 
     def segment(self, start, n):
         """Return samples [start, start + n) of the noise (n,)."""
