@@ -9,13 +9,13 @@ In-process results are memoised by :class:`Memo` only (a bounded LRU). The polic
 docs/design.md ("Caching").
 
 * Directory: ``$RAILVIB_CACHE_DIR`` if set, else ``~/.cache/railvib_ros``.
-* Format: one ``<digest>.npz`` per table, a checksummed NPZ file
+* Format: one ``<digest>.npz`` per entry, a checksummed NPZ file
   (:mod:`railvib_ros.io.npzfile`: the arrays, the digest itself and a checksum of the
   contents, both checked on load). A renamed, truncated or rewritten file (arrays scaled
   or reshaped with the digest kept, or a file of an older format without checksum) is a
   miss, warned about once per file, recomputed and replaced, never an error and never
   trusted.
-* Writes are atomic, so concurrent processes computing the same table never see a
+* Writes are atomic, so concurrent processes computing the same entry never see a
   half-written file.
 * Keyed: the checksum is an HMAC-SHA256 under ``cache.key`` in the directory (random,
   readable by this user only, :func:`mac_key`), so an entry rewritten with a consistent

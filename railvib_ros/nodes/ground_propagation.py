@@ -158,7 +158,8 @@ class _GroundModel:
         from railvib_ros.chain import hybrid
         arrays, self.h_from_cache, _ = hybrid.IMPULSE_RESPONSES.load_or_compute(
             self.chain.impulse_key(geo.fs, geo.sleeper_x, geo.load_offsets),
-            lambda: {"h": self.chain.impulse_responses(geo)[0]})
+            lambda: {"h": self.chain.impulse_responses(geo)[0]},
+            what="computing the impulse responses of the layout")
         return arrays["h"]
 
     def convolver(self, sleeper_x, load_offsets, fs, block_length):
