@@ -30,6 +30,8 @@ MODULES = [
     "railvib_ros.analysis.fta",
     "railvib_ros.analysis.bs6472",
     "railvib_ros.analysis.assessment",
+    "railvib_ros.io.cache",
+    "railvib_ros.ground.table",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
