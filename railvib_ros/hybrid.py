@@ -51,6 +51,7 @@ excitations. The history of these choices is in docs/design.md.
 """
 
 import dataclasses
+import threading
 import time as _time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Mapping, Optional
@@ -509,6 +510,66 @@ class Chain:
         return self._transfer[("h", rec.fs, rec.sleeper_x.tobytes(),
                                rec.load_offsets.tobytes())]
 
+    def line_convolver(self, fs, sleeper_x, load_offsets, always=False):
+        """Return the offline line fast path's convolver of the receivers, or None.
+
+        A :class:`~railvib_ros.line_array.LineConvolver` (double precision) of
+        :meth:`line_impulse` for the scenario's receivers and components when they lie at
+        z = 0 on a line parallel to the track (:func:`~railvib_ros.line_array.find_line`)
+        over uniform sleepers in a spacing ratio it takes
+        (:func:`~railvib_ros.line_array.line_geometry`) and, unless ``always``, it costs
+        fewer flops than the direct sum (:func:`~railvib_ros.line_array.cheaper_offline`).
+        None: the direct path (:meth:`impulse_responses`). One per layout, kept (two).
+        """
+        from railvib_ros import line_array
+        rec = self.scenario.receivers
+        if np.any(np.asarray(rec.z, dtype=float) != 0.0):
+            return None
+        line = line_array.find_line(rec.xy)
+        xs = np.asarray(sleeper_x, dtype=float)
+        geo = None if line is None else line_array.line_geometry(line, xs)
+        if geo is None or not (always or line_array.cheaper_offline(geo, len(self.components))):
+            return None
+        offsets = np.asarray(load_offsets, dtype=float)
+        key = ("line convolver", float(fs), np.round(xs, 9).tobytes(), offsets.tobytes())
+        with _LINE_LOCK:             # the trains of a site on two threads: one build
+            conv = self._transfer.get(key)
+            if conv is None:
+                h, geo = self.line_impulse(fs, xs, offsets, line, self.components)
+                conv = line_array.LineConvolver(h, geo, block=max(h.shape[0], 2048))
+                for k in [k for k in self._transfer if k[0] == "line convolver"][:-1]:
+                    del self._transfer[k]                  # keep the last layout and this
+                self._transfer[key] = conv
+        return conv
+
+    def receiver_velocity(self, rec, forces, path=None):
+        """Return v (n_t, n_rec·n_c) m/s at the receivers of ``forces`` on ``rec``'s sleepers.
+
+        The sum over the sleepers of the impulse responses (lead :meth:`impulse_lead`),
+        channels j·n_c + c, z downward positive: by the line fast path
+        (:meth:`line_convolver`) where it applies and is cheaper, else directly
+        (:meth:`impulse_responses`, :func:`coupling.convolve_blocks` in blocks: the
+        transforms of h stay one size whatever the record's length). ``path``: force
+        ``"line"`` (ValueError if the receivers do not fit it) or ``"direct"``. Both give
+        the same v to rounding (test_site). ``forces`` (n_t, n_s) N, ``rec`` a
+        :class:`ForceRecord` (only its ``fs``, ``sleeper_x``, ``load_offsets`` used).
+        """
+        if path not in (None, "line", "direct"):
+            raise ValueError(f"path = {path!r}: must be None, 'line' or 'direct'")
+        lead = self.impulse_lead(rec.fs)
+        conv = None if path == "direct" else self.line_convolver(
+            rec.fs, rec.sleeper_x, rec.load_offsets, always=path == "line")
+        if conv is not None:
+            v = conv.convolve(forces, lead)
+            return v.reshape(v.shape[0], -1)
+        if path == "line":
+            raise ValueError("path = 'line': the receivers are not on a line parallel to "
+                             "the track at z = 0 over uniform sleepers (find_line, "
+                             "line_geometry)")
+        h, _ = self.impulse_responses(rec)
+        cache = self._transfer.setdefault(("site H", id(h)), {})
+        return coupling.convolve_blocks(forces, h, lead=lead, spectra=cache)
+
     def averaging_time(self, rec):
         """Averaging time of the band mean squares, s (passage time or record length)."""
         if self.scenario.analysis.averaging == "record":
@@ -661,6 +722,8 @@ class Prediction:
                 for b, f in enumerate(bl.nominal):
                     yield exc, name, abs(rec.y[j]), float(f), float(bl.levels[b, j])
 
+
+_LINE_LOCK = threading.Lock()
 
 _IMPULSE_MEMO = {}
 """In-process memo of :meth:`Chain.impulse_responses`: key → (h, losses), LRU order.

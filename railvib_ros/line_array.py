@@ -34,7 +34,7 @@ from railvib_ros import coupling
 
 __all__ = ["Line", "find_line", "uniform_grid", "ratio", "LineGeometry", "line_geometry",
            "kernel_mobility", "LineConvolver", "LineBlockConvolver", "kernel_bytes",
-           "cheaper_than_direct",
+           "cheaper_than_direct", "cheaper_offline",
            "MAX_DENOMINATOR"]
 
 MAX_DENOMINATOR = 16
@@ -198,6 +198,24 @@ def cheaper_than_direct(geometry, n_c, n_active, n_taps, block):
     line = n_b * (cfft(L // geometry.q) + n_c * (cfft(L // geometry.p) + 8.0 * L * parts))
     n_f = sfft.next_fast_len(int(block) + int(n_taps) - 1, real=True) // 2 + 1
     return line < 8.0 * n_f * n_active * geometry.n_rec * n_c
+
+
+def cheaper_offline(geometry, n_c):
+    """Return True if :class:`LineConvolver` costs fewer flops than the direct sum offline.
+
+    Per frequency of a time block (the time transforms are common to both): the line
+    path's x-transforms of the forces (L/q) and of each component's output (L/p) and its
+    products over the fine grid (8·L per component) against the direct sum's complex
+    multiply-add per sleeper, receiver and component (8·n_s·n_rec·n_c; offline a train
+    loads every sleeper in turn). Over 300 sleepers at 0.6 m, geophones 2 m apart
+    (p/q = 10/3): 8 of them are 1.3× cheaper by the direct sum, 16 1.4× and 100 4.7× by
+    the line path.
+    """
+    def cfft(n):
+        return 5.0 * n * np.log2(max(n, 2))
+    _, L = _fast_lengths(geometry)
+    line = cfft(L // geometry.q) + n_c * (cfft(L // geometry.p) + 8.0 * L)
+    return line < 8.0 * geometry.n_s * geometry.n_rec * n_c
 
 
 class LineConvolver:

@@ -326,19 +326,18 @@ def train_velocity(base, scenario, train, shared):
     force sample (``ForceRecord.events``); ``defects`` their labels
     (``ForceRecord.defects``); ``passage_time`` (s) the train's length over its speed.
 
-    ``base``: the site's :class:`hybrid.Chain` (impulse responses); ``shared``: overrides
-    common to all trains (the equivalent support).
+    ``base``: the site's :class:`hybrid.Chain` (its responses,
+    :meth:`hybrid.Chain.receiver_velocity`: the line fast path for receivers on a line
+    parallel to the track); ``shared``: overrides common to all trains (the equivalent
+    support).
     """
-    from railvib_ros import coupling, hybrid
+    from railvib_ros import hybrid
     tapered, rec, _ = train_forces(scenario, train, shared)
-    h, _ = base.impulse_responses(rec)
     n_t = rec.forces.shape[0]
     pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
     forces = np.concatenate([tapered, np.zeros((pad, rec.forces.shape[1]))])
-    cache = base._transfer.setdefault(("site H", id(h)), {})
-    # in blocks: the transforms of h stay one fixed size whatever the train's length (a
-    # long train's whole-record transforms would not fit in memory)
-    v = coupling.convolve_blocks(forces, h, lead=base.impulse_lead(rec.fs), spectra=cache)
+    # receivers on a line parallel to the track by the line fast path, others directly
+    v = base.receiver_velocity(rec, forces)
     return v, n_t, tuple(rec.events), tuple(rec.defects), float(rec.passage_time)
 
 
@@ -471,7 +470,8 @@ class SiteWorld:
         t0 = _time.perf_counter()
         offsets = np.asarray(self.scenario.ballast.load_offsets, dtype=float)
         for xs in self._geometries.values():
-            self.base._grid_mobility(self.fs, xs, offsets)
+            if self.base.line_convolver(self.fs, xs, offsets) is None:
+                self.base._grid_mobility(self.fs, xs, offsets)
         return _time.perf_counter() - t0
 
     def compute_train(self, k):

@@ -1071,3 +1071,61 @@ def test_digitiser_rate_rules_bind_only_a_site_scenario():
     with pytest.raises(ConfigError, match=r"digitiser\.sample_rate = 1000\.0 Hz: "
                                           r"simulation\.sample_rate = 500\.0 Hz must be"):
         load_scenario(None, overrides={**rate, "receivers.instrument": ["geophone_4.5hz"]})
+
+
+def _line_site(n, components):
+    """``n`` receivers 2 m apart on the line y = 10 m (x centred on 0), one passenger train."""
+    return load_scenario(CONFIG / "site_demo.yaml", {
+        "receivers.names": [f"g{j:02d}" for j in range(n)],
+        "receivers.x": [2.0 * j - (n - 1.0) for j in range(n)], "receivers.y": [10.0] * n,
+        "receivers.z": [0.0] * n, "receivers.components": components,
+        "site.stations": ["A"] * (n // 2) + ["B"] * (n - n // 2),
+        "traffic.times": [2.0], "traffic.vehicles": ["passenger"], "traffic.speeds": [25.0],
+        "traffic.wheel_flats": [], "ground.table_max_distance": 110.0,
+        # a lower band keeps the cold cache of both paths' ground responses short
+        "ground.table_max_frequency": 50.0, "analysis.band_max": 40.0})
+
+
+@pytest.mark.parametrize("components", [["z"], ["x", "y", "z"]])
+def test_a_line_of_receivers_takes_the_line_path_and_equals_the_direct_sum(components):
+    """A train's velocity at 16 receivers on a line parallel to the track (the line path).
+
+    The reference is the direct sum over the sleepers (impulse responses of every
+    sleeper-receiver pair, coupling.convolve_blocks: the path every other layout keeps),
+    of the same forces: equal to 1e-6 of the peak, every component.
+    """
+    from railvib_ros import hybrid
+    scn = _line_site(16, components)
+    world = site.SiteWorld(scn, 20.0)
+    tr = world.trains[0]
+    v, n_t, _, _, _ = site.train_velocity(world.base, scn, tr, world.shared)
+    tapered, rec, _ = site.train_forces(scn, tr, world.shared)
+    assert world.base.line_convolver(rec.fs, rec.sleeper_x, rec.load_offsets) is not None
+    pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
+    forces = np.concatenate([tapered, np.zeros((pad, rec.forces.shape[1]))])
+    ref = world.base.receiver_velocity(rec, forces, path="direct")
+    assert v.shape == ref.shape == (n_t + pad, 16 * len(components))
+    for c in range(len(components)):
+        peak = np.max(np.abs(ref[:, c::len(components)]))
+        assert peak > 0
+        assert np.max(np.abs(v[:, c::len(components)] - ref[:, c::len(components)])) \
+            <= 1e-6 * peak
+
+
+def test_layouts_off_the_line_path_keep_the_direct_sum():
+    """site_demo's receivers (x = 0, along y: across the track), one off the line, two."""
+    from railvib_ros import line_array
+    demo = site.SiteWorld(load_scenario(CONFIG / "site_demo.yaml"), 600.0)
+    assert line_array.find_line(demo.scenario.receivers.xy) is None
+    offsets = demo.scenario.ballast.load_offsets
+    for xs in demo._geometries.values():
+        assert demo.base.line_convolver(demo.fs, xs, offsets) is None
+    off = site.SiteWorld(_line_site(16, ["z"]).with_overrides(
+        {"receivers.y": [10.0] * 15 + [11.0]}), 20.0)
+    two = site.SiteWorld(_line_site(2, ["z"]), 20.0)
+    for w in (off, two):
+        xs = next(iter(w._geometries.values()))
+        assert w.base.line_convolver(w.fs, xs, offsets) is None
+    with pytest.raises(ValueError, match="path = 'line': the receivers are not on a line"):
+        rec = site.train_forces(off.scenario, off.trains[0], off.shared)[1]
+        off.base.receiver_velocity(rec, rec.forces, path="line")
