@@ -37,6 +37,15 @@ Times, in one run (CPU seconds of this process, and wall):
   sample on the site clock, from ``site/clock``'s time_ref, as ``bench_installation.py``),
   target p95 ≤ 200 ms, and the CPU of ground_propagation (and of its train worker) while
   the fibre streams.
+* ``site-array``: the installation (``railvib_launch`` on site_demo, 40 s, factor 1)
+  with 100 geophones on a line (2 m apart, y = 10 m, x = −99 … 99 m, z = 0) in four
+  stations of 25 receivers (``site.stations``), a passenger train at 25 m/s at 5 s and a
+  locomotive at 20 m/s at 20 s: the world computes each train's response by the line fast
+  path (:meth:`railvib_ros.hybrid.Chain.receiver_velocity`); the latency of every
+  ``geophones/velocity`` block and of every station's ``sensors/raw`` block (receipt −
+  wall time of its last sample on the site clock, as ``bench_installation.py``), target
+  p95 ≤ 200 ms, blocks lost, and the CPU of ground_propagation (its train worker apart)
+  and of each instruments process while the site streams.
 
 Kernels of the scaling and live parts are random (the cost does not depend on their
 values); the offline part is the real chain. ``--quick`` (CI): 16 and 64 channels only.
@@ -470,12 +479,121 @@ def site_das(domain_id, duration=40.0):
     return lost == 0 and early == 0 and p95 <= 200.0
 
 
+def site_array(domain_id, duration=40.0):
+    """Run the installation live (factor 1), 100 geophones in 4 stations; True: targets met.
+
+    See the module docstring (``site-array``). The line kernel and its transforms are made
+    here first (:meth:`railvib_ros.site.SiteWorld.prepare`: the disk cache the graph reads).
+    """
+    import subprocess
+    import tempfile
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import bench_graph
+    import bench_installation
+    from railvib_ros.config import load_scenario
+    from railvib_ros.msg import GeophoneArray, SensorRaw
+    from railvib_ros.nodes._probe import Listener
+    from railvib_ros.nodes._ros import QOS
+    from railvib_ros.nodes._site import read_site_clock
+    from railvib_ros.site import SiteWorld
+    from railvib_ros.stream import integrity
+    from sensor_msgs.msg import TimeReference
+    n, per = 100, 25
+    stations = [f"S{j // per:02d}" for j in range(n)]
+    scn = load_scenario("site_demo", {
+        "receivers.names": [f"g{j:03d}" for j in range(n)],
+        "receivers.x": [-99.0 + 2.0 * j for j in range(n)], "receivers.y": [10.0] * n,
+        "receivers.z": [0.0] * n, "site.stations": stations,
+        "traffic.times": [5.0, 20.0], "traffic.vehicles": ["passenger", "locomotive"],
+        "traffic.speeds": [25.0, 20.0], "traffic.wheel_flats": [0.0, 0.0],
+        "site.duration": duration, "stream.real_time_factor": 1.0,
+        "ground.table_max_distance": 200.0})      # the far receivers to the track's far end
+    t0 = time.perf_counter()
+    world = SiteWorld(scn, duration)
+    world.prepare()
+    xs = next(iter(world._geometries.values()))
+    conv = world.base.line_convolver(world.fs, xs, scn.ballast.load_offsets)
+    print(f"site-array: {n} geophones on a line in {len(set(stations))} stations of {per}, "
+          f"trains at 5 s (passenger, 25 m/s) and 20 s (locomotive, 20 m/s), {duration:g} s "
+          f"at factor 1; world path {'line' if conv is not None else 'DIRECT'} "
+          f"(ready in {time.perf_counter() - t0:.1f} s); load average "
+          f"{bench_installation._uptime()}", flush=True)
+    del world, conv
+    env = bench_graph._env(domain_id)
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    with tempfile.TemporaryDirectory(prefix="bench_das_array_") as d:
+        if not os.environ.get(integrity.KEY_ENV):
+            os.environ[integrity.KEY_ENV] = env[integrity.KEY_ENV] = \
+                str(integrity.create_key_file(d))
+        lis = Listener({"sensors/raw": SensorRaw, "geophones/velocity": GeophoneArray},
+                       name="bench_das_array_listener", events=True)
+        lis.subscribe("site/clock", TimeReference, QOS["site/clock"])
+        path = os.path.join(d, "site.yaml")
+        with open(path, "w") as fh:
+            fh.write(scn.to_yaml())
+        proc = subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file",
+                                 path], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        sampler = bench_installation._CpuSampler(proc.pid, period=0.5)
+        try:
+            rc, out = bench_graph._finish(proc, duration + 900)
+        finally:
+            sampler.stop()
+            time.sleep(0.5)
+            lis.close()
+    clocks = lis.msgs["site/clock"]
+    raw, t_raw = lis.msgs["sensors/raw"], np.array(lis.t_recv["sensors/raw"])
+    geo, t_geo = lis.msgs["geophones/velocity"], np.array(lis.t_recv["geophones/velocity"])
+    if rc != 0 or not raw or not geo or not clocks:
+        print(f"   FAILED (status {rc}, {len(raw)} sensors/raw, {len(geo)} velocity blocks, "
+              f"{len(clocks)} site/clock)\n{out[-3000:]}")
+        return False
+    epoch_ns, wall_epoch_ns = read_site_clock(clocks[0])
+    rtf = scn.stream.real_time_factor
+    want = int(round(duration * scn.sample_rate / scn.stream.block_length))   # blocks
+    ok = True
+
+    def report(label, msgs, t_recv, streams=1):
+        lat = bench_installation._latency(msgs, t_recv, epoch_ns, wall_epoch_ns, rtf) * 1e3
+        got = {(m.channel_ids[0] if streams > 1 else "", int(m.sequence)) for m in msgs}
+        lost = streams * want - len(got)
+        early = int(np.sum(lat < 0))
+        p95 = np.percentile(lat, 95)
+        print(f"   {label}: {len(msgs)} blocks x {len(msgs[0].receiver_names)} channels, "
+              f"lost {lost} "
+              f"of {streams * want}; latency min {lat.min():.1f}, p50 {np.median(lat):.1f}, p95 "
+              f"{p95:.1f}, max {lat.max():.1f} ms ({early} early; target p95 <= 200 ms: "
+              f"{'PASS' if p95 <= 200.0 else 'MISS'})")
+        return lost == 0 and early == 0 and p95 <= 200.0
+    ok &= report("geophones/velocity", geo, t_geo)
+    by = {}
+    for m, t in zip(raw, t_raw):               # NET.STA.LOC.CHA
+        got = by.setdefault(str(m.channel_ids[0]).split(".")[1], ([], []))
+        got[0].append(m)
+        got[1].append(t)
+    for st in sorted(set(stations)):
+        ms, ts = by.get(st, ([], []))
+        if not ms:
+            print(f"   sensors/raw {st}: no blocks  MISS")
+            ok = False
+            continue
+        ok &= report(f"sensors/raw {st}", ms, np.array(ts))
+    ok &= report("sensors/raw, every station", raw, t_raw, len(set(stations)))
+    per_node, w = sampler.window(lis.t_recv["site/clock"][0], float(t_raw.max()))
+    print(f"   CPU while streaming ({w:.0f} s, site/clock to the last block), cores:")
+    for lab in sorted(per_node, key=lambda k: -per_node[k]):
+        print(f"     {lab:32s} {per_node[lab] / w:6.3f}")
+    print(f"   load average {bench_installation._uptime()} (1, 5, 15 min; "
+          f"{os.cpu_count()} cores, shared)")
+    return ok
+
+
 def main(argv=None):
     """Run the benchmark; return 0 if the paths agree and the targets are met, else 1."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="toy sizes for CI, no targets")
     ap.add_argument("--part", choices=("scaling", "offline", "live", "graph", "graph-das",
-                                       "site", "all"),
+                                       "site", "site-array", "all"),
                     default="all")
     ap.add_argument("--domain-id", type=int, default=77, help="ROS domain of the graph part")
     args = ap.parse_args(argv)
@@ -496,6 +614,8 @@ def main(argv=None):
         ok &= graph_das(args.domain_id)
     if args.part in ("site", "all"):
         ok &= site_das(args.domain_id)
+    if args.part in ("site-array", "all"):
+        ok &= site_array(args.domain_id)
     return 0 if ok else 1
 
 

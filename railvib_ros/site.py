@@ -630,7 +630,16 @@ class StationRecorder:
             self.self_noise.append(ins.NoiseSource(
                 lambda f, s=sensor: s.self_noise_psd(f) * np.abs(s.response(f)) ** 2,
                 self.fs, [seed, c, 1]) if use else None)
-        self.zi = [None] * len(self.channels)
+        # the channels of one sensor filtered together: one sosfilt over their columns
+        # (per column the arithmetic of a channel alone; a 25-channel station ~7x faster)
+        self._sensors = []     # (sensor, columns, its sections or None (Ideal), state)
+        for c, ch in enumerate(self.channels):
+            g = next((g for g in self._sensors if g[0] == ch.sensor), None)
+            if g is None:
+                sos = None if isinstance(ch.sensor, ins.Ideal) else ch.sensor.sos(self.fs)
+                self._sensors.append([ch.sensor, [c], sos, None])
+            else:
+                g[1].append(c)
         dig = channels[0].digitiser
         self.dig = ins.DigitiserStream(dig, self.fs, len(self.channels))
         self.count_faults = ins.CountFaults(every, dig.max_count, seed, dig.sample_rate,
@@ -642,16 +651,23 @@ class StationRecorder:
 
         Returns the :class:`SiteBlock` (its recorder samples lag by the FIR's delay).
         """
+        from scipy import signal
         t1 = _time.perf_counter()
         n = truth.shape[0]
         times = (start + np.arange(n)) / self.fs
         ground = ins.apply_ground_faults(self.faults, truth.copy(), times,
                                          triaxial=self.frames)
         volts = np.empty_like(ground)
-        for c, ch in enumerate(self.channels):
-            volts[:, c], self.zi[c] = ch.sensor.apply(ground[:, c], self.fs, self.zi[c])
-            if self.self_noise[c] is not None:
-                volts[:, c] += self.self_noise[c].segment(start, n)
+        for g in self._sensors:
+            sensor, cols, sos, zi = g
+            if sos is None:
+                volts[:, cols], g[3] = sensor.apply(ground[:, cols], self.fs, zi)
+            else:
+                zi = np.zeros((sos.shape[0], 2, len(cols))) if zi is None else zi
+                volts[:, cols], g[3] = signal.sosfilt(sos, ground[:, cols], axis=0, zi=zi)
+        for c, src in enumerate(self.self_noise):
+            if src is not None:
+                volts[:, c] += src.segment(start, n)
         ins.apply_volt_faults(self.faults, volts, times)
         block = self._block(self.dig.process(volts), start, truth)
         self.timings["instruments"] += _time.perf_counter() - t1

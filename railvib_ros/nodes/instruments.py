@@ -125,8 +125,16 @@ class Instruments(Node):
         self.names = [c.receiver for c in self.channels]
         self.cpv = np.array([c.digitiser.counts_per_volt for c in self.channels])
         fs_out = self.channels[0].digitiser.sample_rate
-        self.corr = [ins.correction_sos(c.sensor, fs_out) for c in self.channels]
-        self.corr_zi = [np.zeros((s.shape[0], 2)) for s in self.corr]
+        # the correction per sensor, its channels filtered together (one sosfilt)
+        self.corr = []             # [sensor, columns, sections, state]
+        for c, ch in enumerate(self.channels):
+            g = next((g for g in self.corr if g[0] == ch.sensor), None)
+            if g is None:
+                self.corr.append([ch.sensor, [c], ins.correction_sos(ch.sensor, fs_out), None])
+            else:
+                g[1].append(c)
+        for g in self.corr:
+            g[3] = np.zeros((g[2].shape[0], 2, len(g[1])))
         seed = int(scn.values["site.seed"])
         self.rng = np.random.default_rng([seed, 3, stations.index(station)])  # packet jitter
         rec = scn.receivers
@@ -306,8 +314,8 @@ class Instruments(Node):
         self.n_out += n
         volts = d.counts / self.cpv
         vel = np.empty_like(volts)
-        for c, sos in enumerate(self.corr):
-            vel[:, c], self.corr_zi[c] = signal.sosfilt(sos, volts[:, c], zi=self.corr_zi[c])
+        for g in self.corr:
+            vel[:, g[1]], g[3] = signal.sosfilt(g[2], volts[:, g[1]], axis=0, zi=g[3])
         if not valid.any():
             self.counters.inc("blocks_missing")      # a sequence gap: nothing delivered
             return
