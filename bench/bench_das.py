@@ -519,6 +519,7 @@ def site_array(domain_id, duration=40.0):
           f"(ready in {time.perf_counter() - t0:.1f} s); load average "
           f"{bench_installation._uptime()}", flush=True)
     del world, conv
+    _recorder_reference(scn)
     env = bench_graph._env(domain_id)
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     with tempfile.TemporaryDirectory(prefix="bench_das_array_") as d:
@@ -559,11 +560,13 @@ def site_array(domain_id, duration=40.0):
         lost = streams * want - len(got)
         early = int(np.sum(lat < 0))
         p95 = np.percentile(lat, 95)
+        worst = msgs[int(np.argmax(lat))]
+        at = (worst.header.stamp.sec * 10**9 + worst.header.stamp.nanosec - epoch_ns) * 1e-9
         print(f"   {label}: {len(msgs)} blocks x {len(msgs[0].receiver_names)} channels, "
               f"lost {lost} "
               f"of {streams * want}; latency min {lat.min():.1f}, p50 {np.median(lat):.1f}, p95 "
-              f"{p95:.1f}, max {lat.max():.1f} ms ({early} early; target p95 <= 200 ms: "
-              f"{'PASS' if p95 <= 200.0 else 'MISS'})")
+              f"{p95:.1f}, max {lat.max():.1f} ms (at site time {at:.1f} s; {early} early; "
+              f"target p95 <= 200 ms: {'PASS' if p95 <= 200.0 else 'MISS'})")
         return lost == 0 and early == 0 and p95 <= 200.0
     ok &= report("geophones/velocity", geo, t_geo)
     by = {}
@@ -586,6 +589,44 @@ def site_array(domain_id, duration=40.0):
     print(f"   load average {bench_installation._uptime()} (1, 5, 15 min; "
           f"{os.cpu_count()} cores, shared)")
     return ok
+
+
+def _recorder_reference(scn, n_blocks=100):
+    """Print one station's recorder CPU per block against the per-channel filter (reference).
+
+    :class:`railvib_ros.site.StationRecorder` (a station's 25 channels: its channels of one
+    sensor filtered together) on 100-sample blocks of random ground motion, and in the
+    same run the former way of its transducer stage, each channel's ``sensor.apply`` alone
+    (its sections made per call): the volts compared bit for bit, the CPU.
+    """
+    from railvib_ros.site import StationRecorder, site_channels, station_channels
+    chans = site_channels(scn)
+    idx = station_channels(chans, chans[0].station)
+    rec = StationRecorder(scn, chans, idx, scn.sample_rate)
+    rng = np.random.default_rng(5)
+    blocks = [1e-4 * rng.standard_normal((100, len(idx))) for _ in range(n_blocks)]
+    cpu, _, _ = _timed(lambda: [rec.record(k * 100, b) for k, b in enumerate(blocks)])
+    zi, ref = [None] * len(idx), []
+
+    def per_channel():
+        for b in blocks:
+            out = np.empty_like(b)
+            for c, ch in enumerate(rec.channels):
+                out[:, c], zi[c] = ch.sensor.apply(b[:, c], scn.sample_rate, zi[c])
+            ref.append(out)
+    cpu_ref, _, _ = _timed(per_channel)
+    from scipy import signal
+    g = rec._sensors[0]                            # the station's one sensor: all columns
+    zg = np.zeros((g[2].shape[0], 2, len(g[1])))
+    same = True
+    for b, r in zip(blocks, ref):                  # the grouped filter, block by block
+        out, zg = signal.sosfilt(g[2], b, axis=0, zi=zg)
+        same &= bool(np.array_equal(out, r))
+    print(f"  recorder of one station ({len(idx)} channels), per 100-sample block: "
+          f"{1e3 * cpu / n_blocks:.2f} ms CPU (the whole chain); the former per-channel "
+          f"transducer stage alone {1e3 * cpu_ref / n_blocks:.2f} ms "
+          f"({cpu_ref / cpu:.1f}x); the grouped filter's volts "
+          f"{'equal bit for bit' if same else 'DIFFERENT'}")
 
 
 def main(argv=None):
