@@ -462,8 +462,10 @@ class SiteWorld:
         """Fill the disk cache of the ground responses of every train geometry; return s.
 
         One geometry per straight track (the single cars on the configured circle share
-        one; each whole train has its own): its exact-distance mobilities, minutes on a
-        cold cache (a whole train: 1-2 min), read in about a second once cached. The live
+        one; each whole train has its own): its exact-distance mobilities (receivers on a
+        line parallel to the track: the line kernel, :meth:`hybrid.Chain.line_convolver`),
+        minutes on a cold cache (a whole train: 1-2 min), read in about a second once
+        cached. The live
         world calls this before its clock starts, so that its worker, computing each
         train ``LOOKAHEAD`` s ahead, only reads them.
         """
