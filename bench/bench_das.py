@@ -45,7 +45,9 @@ Times, in one run (CPU seconds of this process, and wall):
   ``geophones/velocity`` block and of every station's ``sensors/raw`` block (receipt −
   wall time of its last sample on the site clock, as ``bench_installation.py``), target
   p95 ≤ 200 ms, blocks lost, and the CPU of ground_propagation (its train worker apart)
-  and of each instruments process while the site streams.
+  and of each instruments process while the site streams; the reference timed just before
+  in the same run: a bare publisher process of one station's SensorRaw blocks at the block
+  period (``bench_installation.py``'s), the DDS and scheduling floor at that load.
 
 Kernels of the scaling and live parts are random (the cost does not depend on their
 values); the offline part is the real chain. ``--quick`` (CI): 16 and 64 channels only.
@@ -529,6 +531,16 @@ def site_array(domain_id, duration=40.0):
         lis = Listener({"sensors/raw": SensorRaw, "geophones/velocity": GeophoneArray},
                        name="bench_das_array_listener", events=True)
         lis.subscribe("site/clock", TimeReference, QOS["site/clock"])
+        # the floor at this load, just before: a bare publisher of one station's blocks
+        ref_lat, ref_cores = bench_installation._reference(
+            lis, per, scn.stream.block_length, float(scn.values["digitiser.sample_rate"]),
+            15.0, dict(env, PYTHONSAFEPATH="1"))
+        if ref_lat.size:
+            print(f"   reference (bare publisher process, {per} channels, {ref_lat.size} "
+                  f"blocks, just before): latency p50 {1e3 * np.median(ref_lat):.1f}, p95 "
+                  f"{1e3 * np.percentile(ref_lat, 95):.1f}, max {1e3 * ref_lat.max():.1f} ms, "
+                  f"{ref_cores:.3f} cores; load average {bench_installation._uptime()}",
+                  flush=True)
         path = os.path.join(d, "site.yaml")
         with open(path, "w") as fh:
             fh.write(scn.to_yaml())
