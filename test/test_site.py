@@ -1129,3 +1129,28 @@ def test_layouts_off_the_line_path_keep_the_direct_sum():
     with pytest.raises(ValueError, match="path = 'line': the receivers are not on a line"):
         rec = site.train_forces(off.scenario, off.trains[0], off.shared)[1]
         off.base.receiver_velocity(rec, rec.forces, path="line")
+
+
+def test_a_recorder_of_mixed_sensors_equals_one_recorder_per_channel():
+    """Channels of one sensor are filtered together: the same counts as each channel alone.
+
+    Four receivers of three sensor kinds (two share one, an ideal one), self-noise on, fed
+    the same ground motion in uneven blocks: one recorder of all channels against four
+    recorders of one channel each (each its own filter), bit for bit.
+    """
+    scn = load_scenario(CONFIG / "site_demo.yaml", {
+        "receivers.instrument": ["geophone_4.5hz", "ideal", "geophone_4.5hz",
+                                 "accelerometer_mems"]})
+    chans = site.site_channels(scn)
+    whole = site.StationRecorder(scn, chans, None, scn.sample_rate)
+    alone = [site.StationRecorder(scn, chans, [c], scn.sample_rate) for c in range(len(chans))]
+    assert sorted(len(g[1]) for g in whole._sensors) == [1, 1, 2]
+    truth = 1e-4 * np.random.default_rng(7).standard_normal((3000, len(chans)))
+    got, ref, start = [], [[] for _ in alone], 0
+    for n in (1000, 1, 1999):
+        got.append(whole.record(start, truth[start:start + n]).digitised.counts)
+        for c, r in enumerate(alone):
+            ref[c].append(r.record(start, truth[start:start + n, [c]]).digitised.counts)
+        start += n
+    np.testing.assert_array_equal(np.concatenate(got),
+                                  np.concatenate([np.concatenate(r) for r in ref], axis=1))
