@@ -465,9 +465,8 @@ class SiteWorld:
         one; each whole train has its own): its exact-distance mobilities (receivers on a
         line parallel to the track: the line kernel, :meth:`hybrid.Chain.line_convolver`),
         minutes on a cold cache (a whole train: 1-2 min), read in about a second once
-        cached. The live
-        world calls this before its clock starts, so that its worker, computing each
-        train ``LOOKAHEAD`` s ahead, only reads them.
+        cached. The live world calls this before its clock starts, so that its worker,
+        computing each train ``LOOKAHEAD`` s ahead, only reads them.
         """
         t0 = _time.perf_counter()
         offsets = np.asarray(self.scenario.ballast.load_offsets, dtype=float)
@@ -633,8 +632,9 @@ class StationRecorder:
                 lambda f, s=sensor: s.self_noise_psd(f) * np.abs(s.response(f)) ** 2,
                 self.fs, [seed, c, 1]) if use else None)
         # the channels of one sensor filtered together: one sosfilt over their columns
-        # (per column the arithmetic of a channel alone; a 25-channel station ~7x faster)
-        self._sensors = []     # (sensor, columns, its sections or None (Ideal), state)
+        # (per column the arithmetic of a channel alone; its sections made once): a
+        # 25-channel station 7-13x less CPU per block (bench_das --part site-array)
+        self._sensors = []     # [sensor, columns, its sections or None (Ideal), state]
         for c, ch in enumerate(self.channels):
             g = next((g for g in self._sensors if g[0] == ch.sensor), None)
             if g is None:
