@@ -52,7 +52,6 @@ ENDLESS = 86400.0      # s: traffic horizon when site.duration = 0
 START_SETTLE = 10.0    # s after a first device subscribed, the world starts without the rest
 BURST = 20             # blocks per loop turn at real-time factor 0
 WORKER_NICE = 10       # niceness added to the train worker process
-URGENT = 10.0          # s of site time: a train due this soon is computed at full priority
 
 
 class SiteGround:
@@ -86,7 +85,6 @@ class SiteGround:
         self._components = list(rec.components)
         self._job = None
         self._executor = None
-        self._hurried = None           # the train the worker computes unniced (_hurry)
         self.das = None
         if v["das.enabled"]:
             self._start_das(node)
@@ -318,38 +316,8 @@ class SiteGround:
             "this world's train of that id: vehicle_track and ground_propagation run "
             "different traffic.* parameters")
 
-    def _hurry(self):
-        """Give the worker the stream's priority if its train is due within URGENT s.
-
-        Niced, on a machine busy with other work it gets ~1 % of a core and may not finish
-        in time (the stream would then wait for it: 1.7 s at 20 s, load 12, 100
-        geophones); back at the stream's niceness for that train, niced again for the
-        next. Lowering a niceness needs the privilege (root, CAP_SYS_NICE or RLIMIT_NICE):
-        without it the worker stays niced.
-        """
-        import os
-        k = self._job[0]
-        if self.rtf <= 0 or self._hurried == k or \
-                k not in self.world.trains_due(self.world.pos + URGENT * self.fs):
-            return
-        self._hurried = k
-        for pid in list(getattr(self._executor, "_processes", {}) or {}):
-            try:
-                os.setpriority(os.PRIO_PROCESS, pid, os.getpriority(os.PRIO_PROCESS, 0))
-            except OSError:
-                pass             # unprivileged: it keeps its niceness
-
     def _submit(self, k):
-        import os
         from railvib_ros.site import compute_train_in_worker
-        if self._hurried is not None and self._executor is not None:
-            for pid in list(getattr(self._executor, "_processes", {}) or {}):
-                try:             # niced again (raising a niceness needs no privilege)
-                    os.setpriority(os.PRIO_PROCESS, pid,
-                                   os.getpriority(os.PRIO_PROCESS, 0) + WORKER_NICE)
-                except OSError:
-                    pass
-            self._hurried = None
         fut = self._pool().submit(compute_train_in_worker, dict(self.scenario.values),
                                   self.duration, k, self.das is not None)
         self._job = (k, fut)
@@ -367,7 +335,6 @@ class SiteGround:
         """Compute the trains due within LOOKAHEAD s in the worker (one at a time)."""
         if self._job is not None:
             if not self._job[1].done():
-                self._hurry()
                 return
             self._collect()
         pending = [k for k in sorted(self.world.trains_due(self.world.pos
@@ -381,8 +348,7 @@ class SiteGround:
 
         A process, not a thread: a train's track model and convolution hold the
         interpreter for seconds. Paced, it runs at a lower priority (it works LOOKAHEAD s
-        ahead and can wait; the stream's next block cannot), back at the stream's when its
-        train is due within URGENT s (:meth:`_hurry`).
+        ahead and can wait; the stream's next block cannot).
         """
         if self._executor is None:
             import multiprocessing
