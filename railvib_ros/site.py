@@ -562,6 +562,15 @@ class SiteWorld:
                 out[:, c] += src.segment(start, n)
         return out
 
+    def warm_noise(self, ahead, budget=None):
+        """Make the site noise frames sample ``pos + ahead`` needs, at most ``budget``.
+
+        Off the latency path (the live world calls it after publishing a block, and once
+        before its clock starts): a new noise frame of every channel, ~2 ms each, every
+        16.4 s would else land on one block. Returns the frames made.
+        """
+        return _warm(self.site_noise, self.pos + int(ahead), budget)
+
     def advance(self, n):
         """Return the ground truth of the next ``n`` model samples; forget passed trains."""
         start, n = self.pos, int(n)
@@ -571,6 +580,15 @@ class SiteWorld:
             if i0 + vel.shape[0] <= self.pos:
                 self._parts[k] = (i0, vel[:0])   # the stream has passed it
         return out
+
+
+def _warm(sources, sample, budget):
+    """:meth:`instruments.NoiseSource.warm` of ``sources`` (None skipped), up to ``budget``."""
+    made = 0
+    for src in sources:
+        if src is not None and (budget is None or made < budget):
+            made += src.warm(sample)
+    return made
 
 
 def station_channels(channels, station):
@@ -674,6 +692,10 @@ class StationRecorder:
         block = self._block(self.dig.process(volts), start, truth)
         self.timings["instruments"] += _time.perf_counter() - t1
         return block
+
+    def warm_noise(self, sample, budget=None):
+        """Make the self-noise frames model sample ``sample`` needs (as SiteWorld's)."""
+        return _warm(self.self_noise, sample, budget)
 
     def finish(self, start):
         """Flush the digitiser; return the last :class:`SiteBlock` (no new truth)."""

@@ -1154,3 +1154,27 @@ def test_a_recorder_of_mixed_sensors_equals_one_recorder_per_channel():
         start += n
     np.testing.assert_array_equal(np.concatenate(got),
                                   np.concatenate([np.concatenate(r) for r in ref], axis=1))
+
+
+def test_noise_frames_made_ahead_leave_the_samples_unchanged():
+    """The live nodes make noise frames ahead (warm_noise): the same truth and counts."""
+    scn = load_scenario(CONFIG / "site_demo.yaml", {
+        "traffic.times": [50.0], "traffic.vehicles": ["passenger"], "traffic.speeds": [25.0],
+        "traffic.wheel_flats": []})             # no train in the window: noise only
+    out = []
+    for warm in (False, True):
+        world = site.SiteWorld(scn, 60.0)
+        rec = site.StationRecorder(scn, world.channels, None, world.fs)
+        if warm:
+            assert world.warm_noise(0) == 2 * len(world.channels)
+        truth, counts = [], []
+        for _ in range(40):                      # 40 s: two noise frame boundaries
+            start = world.pos
+            truth.append(world.advance(1000))
+            counts.append(rec.record(start, truth[-1]).digitised.counts)
+            if warm:
+                world.warm_noise(5000, budget=1)
+                rec.warm_noise(world.pos + 5000, budget=1)
+        out.append((np.concatenate(truth), np.concatenate(counts)))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

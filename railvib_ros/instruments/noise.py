@@ -118,6 +118,20 @@ class NoiseSource:
             self._cache[k] = self._w * x
         return self._cache[k]
 
+    def warm(self, sample):
+        """Make the frames sample ``sample`` needs (cached); return how many were made.
+
+        The samples do not change; a stream calls it ahead of time, off its latency path,
+        so that no block pays for a new frame (2-4 ms per channel every ``hop`` samples).
+        """
+        made = 0
+        k1 = int(sample) // self.hop
+        for k in (k1 - 1, k1):
+            if k not in self._cache:
+                self._frame(k)
+                made += 1
+        return made
+
     def segment(self, start, n):
         """Return samples [start, start + n) of the noise (n,)."""
         start, n = int(start), int(n)

@@ -52,6 +52,7 @@ ENDLESS = 86400.0      # s: traffic horizon when site.duration = 0
 START_SETTLE = 10.0    # s after a first device subscribed, the world starts without the rest
 BURST = 20             # blocks per loop turn at real-time factor 0
 WORKER_NICE = 10       # niceness added to the train worker process
+NOISE_AHEAD = 5.0      # s: noise frames are made this far ahead, after publishing a block
 
 
 class SiteGround:
@@ -102,6 +103,11 @@ class SiteGround:
             self.counters.inc("trains")
         if len(self.world.trains) > 1:
             self._submit(1)
+        # the site noise's frames: the first ones now, the next ones a few per block after
+        # publishing (every channel's new frame at once would delay one block by ~2 ms each)
+        self.world.warm_noise(0)
+        self._noise_budget = max(1, -(-2 * len(self.world.channels) * self.block
+                                      // int(NOISE_AHEAD * self.fs)))
         self.sequence = 0
         self.epoch_ns = None           # the site clock, once started
         self.clock = None
@@ -208,6 +214,7 @@ class SiteGround:
             self._publish(start, truth, end >= self.n_total)
             if self.das is not None:
                 self._publish_das(end)
+            self.world.warm_noise(NOISE_AHEAD * self.fs, self._noise_budget)
             turns += 1
         self._finish()
         return None

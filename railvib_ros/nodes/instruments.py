@@ -65,6 +65,7 @@ from railvib_ros.nodes._site_world import wait_for_site_clock
 
 _V_MAX = 10.0          # m/s, the largest |velocity| accepted (physical bound)
 _HOLD_BLOCKS = 1000    # world blocks kept while the site clock has not arrived
+_NOISE_AHEAD = 5.0     # s: self-noise frames are made this far ahead, after publishing
 
 
 class Instruments(Node):
@@ -101,6 +102,10 @@ class Instruments(Node):
         self.channels = self.recorder.channels
         self.fs = float(scn.sample_rate)
         self.block = scn.stream.block_length
+        # the self-noise's first frames now, the next ones a few per block after publishing
+        self.recorder.warm_noise(0)
+        self._noise_budget = max(1, -(-2 * len(self.index) * self.block
+                                      // int(_NOISE_AHEAD * self.fs)))
         self.counters = stream.Counters(
             "blocks_in", "blocks_published", "blocks_missing", "world_gaps",
             "samples_lost", "dropped_malformed", "dropped_old", "self_tests")
@@ -295,6 +300,8 @@ class Instruments(Node):
     # ------------------------------------------------------------------ recording
     def _record(self, start, truth, lost=False):
         self._send(self.recorder.record(start, truth), lost)
+        self.recorder.warm_noise(start + truth.shape[0] + int(_NOISE_AHEAD * self.fs),
+                                 self._noise_budget)
 
     def _send(self, blk, lost):
         """Publish a recorded block (samples from a lost world block: missing)."""
