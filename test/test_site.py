@@ -1071,3 +1071,110 @@ def test_digitiser_rate_rules_bind_only_a_site_scenario():
     with pytest.raises(ConfigError, match=r"digitiser\.sample_rate = 1000\.0 Hz: "
                                           r"simulation\.sample_rate = 500\.0 Hz must be"):
         load_scenario(None, overrides={**rate, "receivers.instrument": ["geophone_4.5hz"]})
+
+
+def _line_site(n, components):
+    """``n`` receivers 2 m apart on the line y = 10 m (x centred on 0), one passenger train."""
+    return load_scenario(CONFIG / "site_demo.yaml", {
+        "receivers.names": [f"g{j:02d}" for j in range(n)],
+        "receivers.x": [2.0 * j - (n - 1.0) for j in range(n)], "receivers.y": [10.0] * n,
+        "receivers.z": [0.0] * n, "receivers.components": components,
+        "site.stations": ["A"] * (n // 2) + ["B"] * (n - n // 2),
+        "traffic.times": [2.0], "traffic.vehicles": ["passenger"], "traffic.speeds": [25.0],
+        "traffic.wheel_flats": [], "ground.table_max_distance": 110.0,
+        # a lower band keeps the cold cache of both paths' ground responses short
+        "ground.table_max_frequency": 50.0, "analysis.band_max": 40.0})
+
+
+@pytest.mark.parametrize("components", [["z"], ["x", "y", "z"]])
+def test_a_line_of_receivers_takes_the_line_path_and_equals_the_direct_sum(components):
+    """A train's velocity at 16 receivers on a line parallel to the track (the line path).
+
+    The reference is the direct sum over the sleepers (impulse responses of every
+    sleeper-receiver pair, coupling.convolve_blocks: the path every other layout keeps),
+    of the same forces: equal to 1e-6 of the peak, every component.
+    """
+    from railvib_ros.chain import hybrid
+    scn = _line_site(16, components)
+    world = site.SiteWorld(scn, 20.0)
+    tr = world.trains[0]
+    v, n_t, _, _, _ = site.train_velocity(world.base, scn, tr, world.shared)
+    tapered, rec, _ = site.train_forces(scn, tr, world.shared)
+    assert world.base.line_convolver(rec.fs, rec.sleeper_x, rec.load_offsets) is not None
+    pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
+    forces = np.concatenate([tapered, np.zeros((pad, rec.forces.shape[1]))])
+    ref = world.base.receiver_velocity(rec, forces, path="direct")
+    assert v.shape == ref.shape == (n_t + pad, 16 * len(components))
+    for c in range(len(components)):
+        peak = np.max(np.abs(ref[:, c::len(components)]))
+        assert peak > 0
+        assert np.max(np.abs(v[:, c::len(components)] - ref[:, c::len(components)])) \
+            <= 1e-6 * peak
+
+
+def test_layouts_off_the_line_path_keep_the_direct_sum():
+    """site_demo's receivers (x = 0, along y: across the track), one off the line, two."""
+    from railvib_ros.chain import line_array
+    demo = site.SiteWorld(load_scenario(CONFIG / "site_demo.yaml"), 600.0)
+    assert line_array.find_line(demo.scenario.receivers.xy) is None
+    offsets = demo.scenario.ballast.load_offsets
+    for xs in demo._geometries.values():
+        assert demo.base.line_convolver(demo.fs, xs, offsets) is None
+    off = site.SiteWorld(_line_site(16, ["z"]).with_overrides(
+        {"receivers.y": [10.0] * 15 + [11.0]}), 20.0)
+    two = site.SiteWorld(_line_site(2, ["z"]), 20.0)
+    for w in (off, two):
+        xs = next(iter(w._geometries.values()))
+        assert w.base.line_convolver(w.fs, xs, offsets) is None
+    with pytest.raises(ValueError, match="path = 'line': the receivers are not on a line"):
+        rec = site.train_forces(off.scenario, off.trains[0], off.shared)[1]
+        off.base.receiver_velocity(rec, rec.forces, path="line")
+
+
+def test_a_recorder_of_mixed_sensors_equals_one_recorder_per_channel():
+    """Channels of one sensor are filtered together: the same counts as each channel alone.
+
+    Four receivers of three sensor kinds (two share one, an ideal one), self-noise on, fed
+    the same ground motion in uneven blocks: one recorder of all channels against four
+    recorders of one channel each (each its own filter), bit for bit.
+    """
+    scn = load_scenario(CONFIG / "site_demo.yaml", {
+        "receivers.instrument": ["geophone_4.5hz", "ideal", "geophone_4.5hz",
+                                 "accelerometer_mems"]})
+    chans = site.site_channels(scn)
+    whole = site.StationRecorder(scn, chans, None, scn.sample_rate)
+    alone = [site.StationRecorder(scn, chans, [c], scn.sample_rate) for c in range(len(chans))]
+    assert sorted(len(g[1]) for g in whole._sensors) == [1, 1, 2]
+    truth = 1e-4 * np.random.default_rng(7).standard_normal((3000, len(chans)))
+    got, ref, start = [], [[] for _ in alone], 0
+    for n in (1000, 1, 1999):
+        got.append(whole.record(start, truth[start:start + n]).digitised.counts)
+        for c, r in enumerate(alone):
+            ref[c].append(r.record(start, truth[start:start + n, [c]]).digitised.counts)
+        start += n
+    np.testing.assert_array_equal(np.concatenate(got),
+                                  np.concatenate([np.concatenate(r) for r in ref], axis=1))
+
+
+def test_noise_frames_made_ahead_leave_the_samples_unchanged():
+    """The live nodes make noise frames ahead (warm_noise): the same truth and counts."""
+    scn = load_scenario(CONFIG / "site_demo.yaml", {
+        "traffic.times": [50.0], "traffic.vehicles": ["passenger"], "traffic.speeds": [25.0],
+        "traffic.wheel_flats": []})             # no train in the window: noise only
+    out = []
+    for warm in (False, True):
+        world = site.SiteWorld(scn, 60.0)
+        rec = site.StationRecorder(scn, world.channels, None, world.fs)
+        if warm:
+            assert world.warm_noise(0) == 2 * len(world.channels)
+        truth, counts = [], []
+        for _ in range(40):                      # 40 s: two noise frame boundaries
+            start = world.pos
+            truth.append(world.advance(1000))
+            counts.append(rec.record(start, truth[-1]).digitised.counts)
+            if warm:
+                world.warm_noise(5000, budget=1)
+                rec.warm_noise(world.pos + 5000, budget=1)
+        out.append((np.concatenate(truth), np.concatenate(counts)))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

@@ -51,6 +51,7 @@ excitations. The history of these choices is in docs/design.md.
 """
 
 import dataclasses
+import threading
 import time as _time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Mapping, Optional
@@ -167,6 +168,7 @@ class Chain:
         self._responses = cache.Memo(8, "impulse responses (h, losses) by geometry")
         self._transfers = cache.Memo(8, "spectral transfers by record length and geometry")
         self._spectra = cache.Memo(8, "transforms of impulse responses by use")
+        self._line = cache.Memo(2, "line convolvers by layout")
         self._want_velocity = False
 
     def _check_reach(self):
@@ -526,6 +528,63 @@ class Chain:
         """
         return self._responses.get(self._geometry(rec), lambda: self._impulse(rec))
 
+    def line_convolver(self, fs, sleeper_x, load_offsets, always=False):
+        """Return the offline line fast path's convolver of the receivers, or None.
+
+        A :class:`~railvib_ros.chain.line_array.LineConvolver` (double precision) of
+        :meth:`line_impulse` for the scenario's receivers and components when they lie at
+        z = 0 on a line parallel to the track (:func:`~railvib_ros.chain.line_array.find_line`)
+        over uniform sleepers in a spacing ratio it takes
+        (:func:`~railvib_ros.chain.line_array.line_geometry`) and, unless ``always``, it costs
+        fewer flops than the direct sum (:func:`~railvib_ros.chain.line_array.cheaper_offline`).
+        None: the direct path (:meth:`impulse_responses`). One per layout, two kept.
+        """
+        from railvib_ros.chain import line_array
+        rec = self.scenario.receivers
+        if np.any(np.asarray(rec.z, dtype=float) != 0.0):
+            return None
+        line = line_array.find_line(rec.xy)
+        xs = np.asarray(sleeper_x, dtype=float)
+        geo = None if line is None else line_array.line_geometry(line, xs)
+        if geo is None or not (always or line_array.cheaper_offline(geo, len(self.components))):
+            return None
+        offsets = np.asarray(load_offsets, dtype=float)
+        key = (float(fs), np.round(xs, 9).tobytes(), offsets.tobytes())
+
+        def build():
+            h, g = self.line_impulse(fs, xs, offsets, line, self.components)
+            return line_array.LineConvolver(h, g, block=max(h.shape[0], 2048))
+        with _LINE_LOCK:             # the trains of a site on two threads: one build
+            return self._line.get(key, build)
+
+    def receiver_velocity(self, rec, forces, path=None):
+        """Return v (n_t, n_rec·n_c) m/s at the receivers of ``forces`` on ``rec``'s sleepers.
+
+        The sum over the sleepers of the impulse responses (lead :meth:`impulse_lead`),
+        channels j·n_c + c, z downward positive: by the line fast path
+        (:meth:`line_convolver`) where it applies and is cheaper, else directly
+        (:meth:`impulse_responses`, :func:`coupling.convolve_blocks` in blocks: the
+        transforms of h stay one size whatever the record's length). ``path``: force
+        ``"line"`` (ValueError if the receivers do not fit it) or ``"direct"``. Both give
+        the same v to rounding (test_site). ``forces`` (n_t, n_s) N, ``rec`` a
+        :class:`ForceRecord` (only its ``fs``, ``sleeper_x``, ``load_offsets`` used).
+        """
+        if path not in (None, "line", "direct"):
+            raise ValueError(f"path = {path!r}: must be None, 'line' or 'direct'")
+        lead = self.impulse_lead(rec.fs)
+        conv = None if path == "direct" else self.line_convolver(
+            rec.fs, rec.sleeper_x, rec.load_offsets, always=path == "line")
+        if conv is not None:
+            v = conv.convolve(forces, lead)
+            return v.reshape(v.shape[0], -1)
+        if path == "line":
+            raise ValueError("path = 'line': the receivers are not on a line parallel to "
+                             "the track at z = 0 over uniform sleepers (find_line, "
+                             "line_geometry)")
+        h, _ = self.impulse_responses(rec)
+        return coupling.convolve_blocks(forces, h, lead=lead,
+                                        spectra=self.spectra_cache(h, "blocks"))
+
     def averaging_time(self, rec):
         """Averaging time of the band mean squares, s (passage time or record length)."""
         if self.scenario.analysis.averaging == "record":
@@ -688,6 +747,9 @@ LINE_KERNEL = cache.Computation("line kernel mobility v1", 1)
 IMPULSE_RESPONSES = cache.Computation("ground_propagation impulse responses", 4)
 """On-disk entries of :meth:`Chain.impulse_responses` (the ground_propagation node keeps
 them, keyed by :meth:`Chain.impulse_key`; versions 1-3 were in the name)."""
+
+_LINE_LOCK = threading.Lock()
+"""One build of a line convolver at a time (a site's trains run on two threads)."""
 
 _IMPULSE_MEMO = cache.Memo(4, "impulse responses (h, losses) by impulse_key")
 """In-process memo of :meth:`Chain.impulse_responses` across chains: 4 entries.

@@ -65,6 +65,7 @@ from railvib_ros.nodes._site_world import wait_for_site_clock
 
 _V_MAX = 10.0          # m/s, the largest |velocity| accepted (physical bound)
 _HOLD_BLOCKS = 1000    # world blocks kept while the site clock has not arrived
+_NOISE_AHEAD = 5.0     # s: self-noise frames are made this far ahead, after publishing
 
 
 class Instruments(Node):
@@ -101,6 +102,10 @@ class Instruments(Node):
         self.channels = self.recorder.channels
         self.fs = float(scn.sample_rate)
         self.block = scn.stream.block_length
+        # the self-noise's first frames now, the next ones a few per block after publishing
+        self.recorder.warm_noise(0)
+        self._noise_budget = max(1, -(-2 * len(self.index) * self.block
+                                      // int(_NOISE_AHEAD * self.fs)))
         self.counters = stream.Counters(
             "blocks_in", "blocks_published", "blocks_missing", "world_gaps",
             "samples_lost", "dropped_malformed", "dropped_old", "self_tests")
@@ -125,8 +130,16 @@ class Instruments(Node):
         self.names = [c.receiver for c in self.channels]
         self.cpv = np.array([c.digitiser.counts_per_volt for c in self.channels])
         fs_out = self.channels[0].digitiser.sample_rate
-        self.corr = [ins.correction_sos(c.sensor, fs_out) for c in self.channels]
-        self.corr_zi = [np.zeros((s.shape[0], 2)) for s in self.corr]
+        # the correction per sensor, its channels filtered together (one sosfilt)
+        self.corr = []             # [sensor, columns, sections, state]
+        for c, ch in enumerate(self.channels):
+            g = next((g for g in self.corr if g[0] == ch.sensor), None)
+            if g is None:
+                self.corr.append([ch.sensor, [c], ins.correction_sos(ch.sensor, fs_out), None])
+            else:
+                g[1].append(c)
+        for g in self.corr:
+            g[3] = np.zeros((g[2].shape[0], 2, len(g[1])))
         seed = int(scn.values["site.seed"])
         self.rng = np.random.default_rng([seed, 3, stations.index(station)])  # packet jitter
         rec = scn.receivers
@@ -287,6 +300,8 @@ class Instruments(Node):
     # ------------------------------------------------------------------ recording
     def _record(self, start, truth, lost=False):
         self._send(self.recorder.record(start, truth), lost)
+        self.recorder.warm_noise(start + truth.shape[0] + int(_NOISE_AHEAD * self.fs),
+                                 self._noise_budget)
 
     def _send(self, blk, lost):
         """Publish a recorded block (samples from a lost world block: missing)."""
@@ -306,8 +321,8 @@ class Instruments(Node):
         self.n_out += n
         volts = d.counts / self.cpv
         vel = np.empty_like(volts)
-        for c, sos in enumerate(self.corr):
-            vel[:, c], self.corr_zi[c] = signal.sosfilt(sos, volts[:, c], zi=self.corr_zi[c])
+        for g in self.corr:
+            vel[:, g[1]], g[3] = signal.sosfilt(g[2], volts[:, g[1]], axis=0, zi=g[3])
         if not valid.any():
             self.counters.inc("blocks_missing")      # a sequence gap: nothing delivered
             return

@@ -327,19 +327,18 @@ def train_velocity(base, scenario, train, shared):
     force sample (``ForceRecord.events``); ``defects`` their labels
     (``ForceRecord.defects``); ``passage_time`` (s) the train's length over its speed.
 
-    ``base``: the site's :class:`hybrid.Chain` (impulse responses); ``shared``: overrides
-    common to all trains (the equivalent support).
+    ``base``: the site's :class:`hybrid.Chain` (its responses,
+    :meth:`hybrid.Chain.receiver_velocity`: the line fast path for receivers on a line
+    parallel to the track); ``shared``: overrides common to all trains (the equivalent
+    support).
     """
-    from railvib_ros.chain import coupling, hybrid
+    from railvib_ros.chain import hybrid
     tapered, rec, _ = train_forces(scenario, train, shared)
-    h, _ = base.impulse_responses(rec)
     n_t = rec.forces.shape[0]
     pad = int(round(hybrid.IMPULSE_SECONDS * rec.fs))
     forces = np.concatenate([tapered, np.zeros((pad, rec.forces.shape[1]))])
-    cache = base.spectra_cache(h, "blocks")
-    # in blocks: the transforms of h stay one fixed size whatever the train's length (a
-    # long train's whole-record transforms would not fit in memory)
-    v = coupling.convolve_blocks(forces, h, lead=base.impulse_lead(rec.fs), spectra=cache)
+    # receivers on a line parallel to the track by the line fast path, others directly
+    v = base.receiver_velocity(rec, forces)
     return v, n_t, tuple(rec.events), tuple(rec.defects), float(rec.passage_time)
 
 
@@ -465,15 +464,17 @@ class SiteWorld:
         """Fill the disk cache of the ground responses of every train geometry; return s.
 
         One geometry per straight track (the single cars on the configured circle share
-        one; each whole train has its own): its exact-distance mobilities, minutes on a
-        cold cache (a whole train: 1-2 min), read in about a second once cached. The live
-        world calls this before its clock starts, so that its worker, computing each
-        train ``LOOKAHEAD`` s ahead, only reads them.
+        one; each whole train has its own): its exact-distance mobilities (receivers on a
+        line parallel to the track: the line kernel, :meth:`hybrid.Chain.line_convolver`),
+        minutes on a cold cache (a whole train: 1-2 min), read in about a second once
+        cached. The live world calls this before its clock starts, so that its worker,
+        computing each train ``LOOKAHEAD`` s ahead, only reads them.
         """
         t0 = _time.perf_counter()
         offsets = np.asarray(self.scenario.ballast.load_offsets, dtype=float)
         for xs in self._geometries.values():
-            self.base._grid_mobility(self.fs, xs, offsets)
+            if self.base.line_convolver(self.fs, xs, offsets) is None:
+                self.base._grid_mobility(self.fs, xs, offsets)
         return _time.perf_counter() - t0
 
     def compute_train(self, k):
@@ -564,6 +565,15 @@ class SiteWorld:
                 out[:, c] += src.segment(start, n)
         return out
 
+    def warm_noise(self, ahead, budget=None):
+        """Make the site noise frames sample ``pos + ahead`` needs, at most ``budget``.
+
+        Off the latency path (the live world calls it after publishing a block, and once
+        before its clock starts): a new noise frame of every channel, ~2 ms each, every
+        16.4 s would else land on one block. Returns the frames made.
+        """
+        return _warm(self.site_noise, self.pos + int(ahead), budget)
+
     def advance(self, n):
         """Return the ground truth of the next ``n`` model samples; forget passed trains."""
         start, n = self.pos, int(n)
@@ -573,6 +583,15 @@ class SiteWorld:
             if i0 + vel.shape[0] <= self.pos:
                 self._parts[k] = (i0, vel[:0])   # the stream has passed it
         return out
+
+
+def _warm(sources, sample, budget):
+    """:meth:`instruments.NoiseSource.warm` of ``sources`` (None skipped), up to ``budget``."""
+    made = 0
+    for src in sources:
+        if src is not None and (budget is None or made < budget):
+            made += src.warm(sample)
+    return made
 
 
 def station_channels(channels, station):
@@ -633,7 +652,17 @@ class StationRecorder:
             self.self_noise.append(ins.NoiseSource(
                 lambda f, s=sensor: s.self_noise_psd(f) * np.abs(s.response(f)) ** 2,
                 self.fs, [seed, c, 1]) if use else None)
-        self.zi = [None] * len(self.channels)
+        # the channels of one sensor filtered together: one sosfilt over their columns
+        # (per column the arithmetic of a channel alone; its sections made once): a
+        # 25-channel station 7-13x less CPU per block (bench_das --part site-array)
+        self._sensors = []     # [sensor, columns, its sections or None (Ideal), state]
+        for c, ch in enumerate(self.channels):
+            g = next((g for g in self._sensors if g[0] == ch.sensor), None)
+            if g is None:
+                sos = None if isinstance(ch.sensor, ins.Ideal) else ch.sensor.sos(self.fs)
+                self._sensors.append([ch.sensor, [c], sos, None])
+            else:
+                g[1].append(c)
         dig = channels[0].digitiser
         self.dig = ins.DigitiserStream(dig, self.fs, len(self.channels))
         self.count_faults = ins.CountFaults(every, dig.max_count, seed, dig.sample_rate,
@@ -645,20 +674,31 @@ class StationRecorder:
 
         Returns the :class:`SiteBlock` (its recorder samples lag by the FIR's delay).
         """
+        from scipy import signal
         t1 = _time.perf_counter()
         n = truth.shape[0]
         times = (start + np.arange(n)) / self.fs
         ground = ins.apply_ground_faults(self.faults, truth.copy(), times,
                                          triaxial=self.frames)
         volts = np.empty_like(ground)
-        for c, ch in enumerate(self.channels):
-            volts[:, c], self.zi[c] = ch.sensor.apply(ground[:, c], self.fs, self.zi[c])
-            if self.self_noise[c] is not None:
-                volts[:, c] += self.self_noise[c].segment(start, n)
+        for g in self._sensors:
+            sensor, cols, sos, zi = g
+            if sos is None:
+                volts[:, cols], g[3] = sensor.apply(ground[:, cols], self.fs, zi)
+            else:
+                zi = np.zeros((sos.shape[0], 2, len(cols))) if zi is None else zi
+                volts[:, cols], g[3] = signal.sosfilt(sos, ground[:, cols], axis=0, zi=zi)
+        for c, src in enumerate(self.self_noise):
+            if src is not None:
+                volts[:, c] += src.segment(start, n)
         ins.apply_volt_faults(self.faults, volts, times)
         block = self._block(self.dig.process(volts), start, truth)
         self.timings["instruments"] += _time.perf_counter() - t1
         return block
+
+    def warm_noise(self, sample, budget=None):
+        """Make the self-noise frames model sample ``sample`` needs (as SiteWorld's)."""
+        return _warm(self.self_noise, sample, budget)
 
     def finish(self, start):
         """Flush the digitiser; return the last :class:`SiteBlock` (no new truth)."""
