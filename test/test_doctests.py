@@ -32,6 +32,8 @@ MODULES = [
     "railvib_ros.analysis.assessment",
     "railvib_ros.io.cache",
     "railvib_ros.ground.table",
+    "railvib_ros.ground.layered",
+    "railvib_ros.chain.hybrid",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE

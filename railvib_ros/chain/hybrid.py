@@ -810,6 +810,18 @@ def predict(config=None, overrides=None, *, table=None, excitations=None, veloci
     Returns
     -------
     Prediction
+
+    Examples
+    --------
+    The paper's soft-ground passenger case (a few seconds: the ground's mobilities are
+    computed once, then read from the cache):
+
+    >>> from railvib_ros.chain.hybrid import predict
+    >>> result = predict("soft_passenger", velocity=False)
+    >>> sorted(result.bands)
+    ['smooth', 'total', 'unevenness']
+    >>> result.bands["total"].levels.shape            # (bands, receivers), dB re 1e-9 m/s
+    (25, 4)
     """
     scn = load(config, overrides)
     prog = progress or (lambda frac, msg: None)

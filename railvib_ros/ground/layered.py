@@ -368,6 +368,21 @@ class LayeredGround:
         The wavenumber grid depends on the lowest and highest frequency of the call, so
         a value may differ between calls by the quadrature tolerance (< 2e-5 |H(0)|).
         Cost ~2 ms per frequency for 500 radii (one core).
+
+        Examples
+        --------
+        A homogeneous half-space at low frequency: the static disc centre (1 − ν)/(π a G*).
+
+        >>> import math
+        >>> import numpy as np
+        >>> from railvib_ros.ground import Layer, LayeredGround
+        >>> half = LayeredGround((Layer(thickness=math.inf, cp=700.0, cs=350.0, rho=2000.0,
+        ...                             loss_factor=0.1),))
+        >>> alpha = half.receptance(np.array([0.5]), np.array([0.0]))      # m/N, (n_f, n_r)
+        >>> g = 2000.0 * 350.0 ** 2 * (1 + 0.1j)
+        >>> nu = 1.0 / 3.0                                  # cp = 2 cs
+        >>> round(float(abs(alpha[0, 0]) / abs((1 - nu) / (math.pi * 0.3 * g))), 3)
+        1.0
         """
         c = _check_component(component)
         f, r, a = self._check_inputs(freqs, radii, load_diameter)
