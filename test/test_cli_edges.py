@@ -174,8 +174,8 @@ import os, signal, sys
 # main thread is in C code: CPython then runs their handlers in signal-number order
 # (blocked from the start: every thread started later inherits the mask)
 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-from railvib_ros.nodes import _ros
-stop = _ros._StopFlag()
+from railvib_ros.nodes import _run
+stop = _run._StopFlag()
 signal.signal(signal.SIGINT, stop)
 signal.signal(signal.SIGTERM, stop)
 os.kill(os.getpid(), signal.SIGTERM)

@@ -173,7 +173,7 @@ def test_shell_block(where, lang, block, workdir, ros_env):
             if prog in ("railvib_launch", "railvib_predict", "railvib_site"):
                 _check_scenario(args if prog != "railvib_launch" else args, workdir)
             if prog == "railvib_launch" and "--ros-args" in args:
-                from railvib_ros.nodes._ros import check_ros_args
+                from railvib_ros.nodes._run import check_ros_args
                 assert check_ros_args(args[args.index("--ros-args") + 1:]) is None, cmd
             if _runs(cmd):
                 _run_line(where, cmd, workdir, ros_env)

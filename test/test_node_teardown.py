@@ -1,4 +1,4 @@
-"""A node whose stop stalls still leaves on its own: the teardown watchdog of ``_ros.run``.
+"""A node whose stop stalls still leaves on its own: the teardown watchdog of ``_run.run``.
 
 The stall is made on purpose (a ``close`` that would sleep for an hour, standing for a
 middleware teardown that waits on a peer); the node must report it with every thread's
@@ -16,8 +16,8 @@ pytestmark = [pytest.mark.requires_ros]
 
 _NODE = textwrap.dedent("""
     import sys, time
-    from railvib_ros.nodes import _ros
-    _ros.TEARDOWN_LIMIT = 1.0
+    from railvib_ros.nodes import _ros, _run
+    _run.TEARDOWN_LIMIT = 1.0
 
     class Stalling(_ros.Node):
         def __init__(self, stop):
@@ -34,7 +34,7 @@ _NODE = textwrap.dedent("""
         def close(self):
             time.sleep(3600.0)      # a teardown that waits on something that never comes
 
-    sys.exit(_ros.run(Stalling))
+    sys.exit(_run.run(Stalling))
 """)
 
 
@@ -61,7 +61,7 @@ def test_a_stalled_teardown_is_reported_and_the_node_leaves(ros_env):
 
 _IMPORT_NODE = textwrap.dedent("""
     import os, signal, sys, time
-    from railvib_ros.nodes import _ros
+    from railvib_ros.nodes import _ros, _run
 
     class Importing(_ros.Node):
         def __init__(self, stop):
@@ -76,7 +76,7 @@ _IMPORT_NODE = textwrap.dedent("""
             except KeyboardInterrupt:
                 raise ImportError("initialization failed")
 
-    sys.exit(_ros.run(Importing))
+    sys.exit(_run.run(Importing))
 """)
 
 
@@ -102,9 +102,9 @@ def test_teardown_watchdog_ends_a_process_whose_teardown_holds_the_gil():
     one call of the re module (which holds the GIL). The C-level timer of the watchdog
     ends the process 1 s after the limit, with every thread's stack.
     """
-    code = ("from railvib_ros.nodes import _ros\n"
+    code = ("from railvib_ros.nodes import _run\n"
             "import re\n"
-            "w = _ros._TeardownWatchdog()\n"
+            "w = _run._TeardownWatchdog()\n"
             "w.arm(0.5)\n"
             "re.match(r'(a+)+$', 'a' * 64 + 'b')\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -124,7 +124,7 @@ def test_stamp_gate_holds_each_block_until_its_last_sample_and_per_topic():
     """
     import time
     from types import SimpleNamespace as NS
-    from railvib_ros.nodes._ros import StampGate
+    from railvib_ros.nodes._gate import StampGate
 
     class Node:
         def create_timer(self, period, cb):

@@ -69,10 +69,11 @@ configured, an analysis block of another window than announced) is logged, count
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, PublisherWatch, StampGate,
-                                    block_intake, declare_scenario, diagnostic_status, fill,
-                                    pass_by_info, read, run, stamp, stamp_from_ns,
-                                    stream_limits, watch_parameters)
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, PublisherWatch, block_intake,
+                                    declare_scenario, diagnostic_status, fill, pass_by_info, read,
+                                    stamp, stamp_from_ns, stream_limits, watch_parameters)
+from railvib_ros.nodes._gate import StampGate
+from railvib_ros.nodes._run import run
 
 import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField

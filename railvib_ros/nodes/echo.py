@@ -113,7 +113,8 @@ def main(argv=None):
                         "railvib_launch --domain-id")
     opts = p.parse_args(own)
 
-    from railvib_ros.nodes._ros import init_or_exit, rclpy, set_domain_id
+    from railvib_ros.nodes._ros import rclpy
+    from railvib_ros.nodes._run import init_or_exit, set_domain_id
     import signal
     set_domain_id(p, opts.domain_id)
     stop = []

@@ -177,7 +177,8 @@ def main(argv=None):
         print(f"railvib_foxglove: foxglove-sdk is not installed ({exc}): "
               "pip install 'railvib_ros[ros]'", file=sys.stderr)
         return 1
-    from railvib_ros.nodes._ros import _Executor, init_or_exit, rclpy
+    from railvib_ros.nodes._ros import rclpy
+    from railvib_ros.nodes._run import _Executor, init_or_exit
 
     stop = []
     init_or_exit("railvib_foxglove", ros_args)

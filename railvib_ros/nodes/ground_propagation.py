@@ -39,7 +39,7 @@ impulse responses are computed (or read from the on-disk cache, ``io/cache.py``)
 start-up, before the node subscribes to ``sleeper_forces``, so no block arrives before it
 is ready; it subscribes only once the analyser of its namespace listens to
 ``geophones/velocity`` (or, without an analyser in the graph, another subscriber has for
-3 s: :class:`~railvib_ros.nodes._ros.ConsumerGate`), so the velocity is not streamed into
+3 s: :class:`~railvib_ros.nodes._gate.ConsumerGate`), so the velocity is not streamed into
 the void.
 
 The responses keep the acausal part of the hysteretic ground response, ``lead`` =
@@ -51,7 +51,7 @@ response. vehicle_track publishes each force block when the clock reaches its la
 sample, so at real-time factor 1 the velocity of time t goes out once the forces up to
 t + lead are in (latency: the lead plus a block); the flushed response after the last
 force block and the analysis stream are held until the clock reaches their last samples
-(:class:`~railvib_ros.nodes._ros.StampGate`): no block is published before it happened.
+(:class:`~railvib_ros.nodes._gate.StampGate`): no block is published before it happened.
 
 With ``das.enabled: true`` it also streams the DAS fibre (:mod:`railvib_ros.chain.das`,
 docs/das.md): ``das/strain_rate`` (railvib_ros/DasStrainRate, reliable, depth 1000), per
@@ -73,11 +73,11 @@ pass-by (restarted) skips to the next pass-by.
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
-                                    PublisherWatch, StampGate, block_intake,
-                                    declare_scenario, fill,
-                                    pass_by_info, read, run, stamp_from_ns, stream_limits,
-                                    watch_parameters)
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, PublisherWatch, block_intake,
+                                    declare_scenario, fill, pass_by_info, read, stamp_from_ns,
+                                    stream_limits, watch_parameters)
+from railvib_ros.nodes._gate import ConsumerGate, StampGate
+from railvib_ros.nodes._run import run
 
 import numpy as np
 

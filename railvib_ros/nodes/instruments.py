@@ -60,7 +60,8 @@ from railvib_ros import config, stream
 from railvib_ros.msg import (ChannelResponse, GeophoneArray, InstrumentFault, SensorFaults,
                              SensorInfo, SensorRaw)
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario,
-                                    diagnostic_status, fill, read, run, stamp_from_ns)
+                                    diagnostic_status, fill, read, stamp_from_ns)
+from railvib_ros.nodes._run import run
 from railvib_ros.nodes._site_world import wait_for_site_clock
 
 _V_MAX = 10.0          # m/s, the largest |velocity| accepted (physical bound)

@@ -60,7 +60,7 @@ from railvib_ros.cli._args import ArgumentParser
 
 NODES = ("vehicle_track", "ground_propagation", "analyser")
 _STOP_GRACE = 10.0     # s for the nodes to exit after SIGINT before SIGKILL (their own
-#                        teardown watchdog, _ros.TEARDOWN_LIMIT, ends them after 5 s)
+#                        teardown watchdog, _run.TEARDOWN_LIMIT, ends them after 5 s)
 _RESULT_WAIT = 30.0    # s after vehicle_track finished for the last results
 _RESEND = 0.5          # s between the SIGINTs of a stop
 _SITE_GRACE = 3.0      # s after the site is over for the monitor's last results
@@ -240,7 +240,7 @@ def _node_command(name):
             # resets its own handlers to the default, death by SIGINT, when it finalizes)
             "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
             "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
-            # the node has torn down its ROS context (nodes/_ros.run) and writes no file:
+            # the node has torn down its ROS context (nodes/_run.run) and writes no file:
             # leave without the C libraries' exit handlers, whose order is nobody's
             "sys.stdout.flush()\n"
             "sys.stderr.flush()\n"
@@ -535,7 +535,7 @@ def main(argv=None):
         return 2
     if ros_args:
         try:
-            from railvib_ros.nodes._ros import check_ros_args
+            from railvib_ros.nodes._run import check_ros_args
         except ImportError:
             check_ros_args = None          # no rclpy: reported when the monitor starts
         text = check_ros_args(ros_args) if check_ros_args else None

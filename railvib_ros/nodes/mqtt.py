@@ -122,8 +122,8 @@ def main(argv=None):
         print(f"railvib_mqtt: error: {exc}", file=sys.stderr)
         return 2
     from railvib_ros import config
-    from railvib_ros.nodes._ros import (CounterPublisher, Node, _Executor, declare_scenario,
-                                        init_or_exit, rclpy, set_domain_id)
+    from railvib_ros.nodes._ros import CounterPublisher, Node, declare_scenario, rclpy
+    from railvib_ros.nodes._run import _Executor, init_or_exit, set_domain_id
     from railvib_ros.stream import Counters
     set_domain_id(p, opts.domain_id)
     init_or_exit("railvib_mqtt", ros_args)

@@ -117,7 +117,8 @@ def main(argv=None):
         p.error("--pass-bys needs the topic geophones/levels")
     out = opts.output or datetime.now().strftime("railvib_%Y%m%d_%H%M%S")
 
-    from railvib_ros.nodes._ros import QOS, init_or_exit, rclpy, set_domain_id
+    from railvib_ros.nodes._ros import QOS, rclpy
+    from railvib_ros.nodes._run import init_or_exit, set_domain_id
     from railvib_ros.nodes.echo import message_class
     from railvib_ros.io.mcap import Rosbag2McapWriter
 

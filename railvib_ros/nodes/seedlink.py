@@ -143,8 +143,8 @@ def main(argv=None):
     except ImportError as exc:
         print(f"railvib_seedlink: {exc}", file=sys.stderr)
         return 1
-    from railvib_ros.nodes._ros import (Node, _Executor, init_or_exit, rclpy,
-                                        set_domain_id, CounterPublisher)
+    from railvib_ros.nodes._ros import Node, rclpy, CounterPublisher
+    from railvib_ros.nodes._run import _Executor, init_or_exit, set_domain_id
     from railvib_ros.stream import Counters
     set_domain_id(p, opts.domain_id)
     init_or_exit("railvib_seedlink", ros_args)

@@ -40,7 +40,7 @@ ground_propagation (if one is running; else each block waits for the DDS acknowl
 Before each pass-by the node waits until ground_propagation (in its namespace) has
 subscribed to ``sleeper_forces`` (it does so once its tables are ready and its own
 consumer, the analyser, listens); another subscriber alone starts the stream only after
-3 s without a ground_propagation node in the graph (:class:`~railvib_ros.nodes._ros.
+3 s without a ground_propagation node in the graph (:class:`~railvib_ros.nodes._gate.
 ConsumerGate`), so a recorder or an echo started first does not start it early.
 
 Fault injection for tests: ``stream.drop_block = k`` skips block k of every pass-by.
@@ -53,9 +53,10 @@ from the next pass-by (``stream.real_time_factor``) or block (``stream.drop_bloc
 import sys
 import time
 
-from railvib_ros.nodes._ros import (QOS, ConsumerGate, CounterPublisher, Node,
-                                    declare_scenario, fill, run, stamp, stamp_from_ns,
-                                    watch_parameters)
+from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, declare_scenario, fill, stamp,
+                                    stamp_from_ns, watch_parameters)
+from railvib_ros.nodes._gate import ConsumerGate
+from railvib_ros.nodes._run import run
 from rclpy.duration import Duration
 from rclpy._rclpy_pybind11 import RCLError
 
