@@ -72,6 +72,7 @@ pass-by (restarted) skips to the next pass-by.
 
 import sys
 import time
+from dataclasses import dataclass, field
 
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, PublisherWatch, block_intake,
                                     declare_scenario, fill, pass_by_info, read, stamp_from_ns,
@@ -245,6 +246,31 @@ class _GroundModel:
         return self._conv[1]
 
 
+@dataclass
+class _StreamedPassBy:
+    """The pass-by being streamed: its two convolutions and what they have done so far.
+
+    The sensor stream convolves the forces, the analysis stream the windowed forces
+    through a twin of the same convolver; each goes through its aligner to blocks.
+    """
+
+    info: stream.PassByInfo             # the force record, as its PassBy announced it
+    analysis_info: stream.PassByInfo    # the analysis record (stream.analysis_info)
+    n_sleepers: int                     # sleepers of the layout of the first block
+    tracker: stream.SequenceTracker     # the force blocks' sequence numbers
+    convolver: object                   # sensor stream: Sparse- or LineBlockConvolver
+    aligner: stream.LeadAligner         # sensor stream: velocity block k = force block k
+    analysis_convolver: object          # convolver.twin()
+    analysis_aligner: stream.LeadAligner
+    window: stream.BlockWindow          # PassBy.window over PassBy.n_samples
+    # sequence → header of its force block, until its velocity block goes out
+    headers: dict = field(default_factory=dict)
+    lost: set = field(default_factory=set)      # sequences of the force blocks lost
+    das: object = None                  # chain.das.DasStream (das.enabled), or None
+    das_t0_ns: int = 0                  # DAS: stamp of the pass-by's first force sample
+    das_sequence: int = 0               # DAS: the next DasStrainRate.sequence
+
+
 class GroundPropagation(Node):
     """Streams the receiver velocities of the force blocks."""
 
@@ -287,7 +313,7 @@ class GroundPropagation(Node):
         self.diag = CounterPublisher(self, self.counters)
         # at factor 1 no block goes out before the time of its last sample: the flushed
         # response after the last force block, and the analysis stream, run ahead of it
-        self.gate = StampGate(self, self.scenario.stream.real_time_factor == 1.0)
+        self.stamp_gate = StampGate(self, self.scenario.stream.real_time_factor == 1.0)
         watch_parameters(self, self._apply)
         # announcements, blocks ahead of their PassBy, drops, joins mid-stream, gaps
         # |force| on a sleeper <= 10 x the largest axle load (at least 1 MN): the
@@ -297,13 +323,13 @@ class GroundPropagation(Node):
                                    gap_note="results of this pass-by are marked incomplete",
                                    limits=stream_limits(self.scenario, f_max, "N"))
         PublisherWatch(self, self.intake, self.counters, ("pass_by", "sleeper_forces"))
-        self.current = None     # dict: info, tracker, convolver, complete
+        self.current = None     # the _StreamedPassBy being streamed
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         self._forces_sub = None
         self._t_wait_log = time.monotonic()
         # vehicle_track's velocity subscription only reads acknowledgements: not a consumer
-        self._gate = ConsumerGate(self, "geophones/velocity", "analyser",
-                                  ignore=("vehicle_track",))
+        self.consumer_gate = ConsumerGate(self, "geophones/velocity", "analyser",
+                                          ignore=("vehicle_track",))
         self._wait_timer = self.create_timer(0.02, self._subscribe_when_consumed)
 
     def _start_das(self):
@@ -339,11 +365,11 @@ class GroundPropagation(Node):
             return
         m = self.das
         out = DasStrainRate()
-        stamp_ns = cur["t0_ns"] + int(round(j0 * 1e9 / m.fs))
+        stamp_ns = cur.das_t0_ns + int(round(j0 * 1e9 / m.fs))
         out.header = Header(stamp=stamp_from_ns(stamp_ns), frame_id="track")
-        out.pass_by_id = cur["info"].id
-        out.sequence = cur["das_seq"]
-        cur["das_seq"] += 1
+        out.pass_by_id = cur.info.id
+        out.sequence = cur.das_sequence
+        cur.das_sequence += 1
         out.last = bool(last)
         out.sample_rate = m.fs
         out.gauge_length = m.fibre.gauge
@@ -351,7 +377,7 @@ class GroundPropagation(Node):
         out.n_channels = m.n_channels
         out.channel_s, out.channel_x, out.channel_y = self._das_channels
         out.strain_rate = fill(np.asarray(eps, dtype=np.float32))
-        self.gate.publish(self.pub_das, out)
+        self.stamp_gate.publish(self.pub_das, out)
         self.counters.inc("das_blocks_out")
         if self.waterfall.push(eps):
             self._waterfall_stamp = out.header.stamp
@@ -391,7 +417,7 @@ class GroundPropagation(Node):
 
     def _subscribe_when_consumed(self):
         # take force blocks only once the analyser (if it is up) listens to both streams
-        if not self._gate.ready() or self._analysis_pending():
+        if not self.consumer_gate.ready() or self._analysis_pending():
             if time.monotonic() - self._t_wait_log > 5.0:
                 self.get_logger().info("waiting for analyser (or another geophones/velocity "
                                        "subscriber)")
@@ -419,7 +445,7 @@ class GroundPropagation(Node):
             return
         renewed, parked = self.intake.announce(info.id, info)
         # renewed: the same id announcing another pass-by: vehicle_track was restarted
-        if renewed and self.current is not None and self.current["info"].id == info.id:
+        if renewed and self.current is not None and self.current.info.id == info.id:
             self.current = None
         for m in parked:                         # blocks that overtook their announcement
             self._on_forces(m, counted=True)
@@ -452,13 +478,13 @@ class GroundPropagation(Node):
         if intake.duplicate(pid, seq, digest) != "new":
             return
         intake.taken(pid)
-        self.gate.observe(msg)          # the forces arrive when due: the clock's shift
+        self.stamp_gate.observe(msg)    # the forces arrive when due: the clock's shift
         if intake.skipping == pid:
             self.counters.inc("dropped_mid_pass_by")
             return
         n_s = len(msg.sleeper_x)
         cur = self.current
-        if cur is None or cur["info"].id != pid:
+        if cur is None or cur.info.id != pid:
             if not intake.starts(pid, seq):
                 return
             try:
@@ -478,60 +504,60 @@ class GroundPropagation(Node):
             ainfo = stream.analysis_info(info, spectral_length(info.n_samples,
                                                                info.sample_rate), lead)
             n_rec = len(self.receiver_names) * len(self.components)     # channels
-            cur = self.current = {
-                "info": info, "tracker": stream.SequenceTracker(info.n_blocks),
-                "convolver": convolver, "n_s": n_s, "headers": {},
-                "aligner": stream.LeadAligner(lead, info.n_samples, info.block_length, n_rec),
+            cur = self.current = _StreamedPassBy(
+                info=info, analysis_info=ainfo, n_sleepers=n_s,
+                tracker=stream.SequenceTracker(info.n_blocks), convolver=convolver,
+                aligner=stream.LeadAligner(lead, info.n_samples, info.block_length, n_rec),
                 # the analysis stream: windowed forces through a second convolver
-                "ainfo": ainfo, "aconvolver": convolver.twin(), "lost": set(),
-                "window": stream.BlockWindow(info.window, info.n_samples,
-                                             info.window_flat_fraction),
-                "aaligner": stream.LeadAligner(0, ainfo.n_samples, info.block_length, n_rec)}
+                analysis_convolver=convolver.twin(),
+                analysis_aligner=stream.LeadAligner(0, ainfo.n_samples, info.block_length,
+                                                    n_rec),
+                window=stream.BlockWindow(info.window, info.n_samples,
+                                          info.window_flat_fraction))
             self.counters.inc("pass_bys")
             if self.das is not None:
                 from railvib_ros.chain import das
                 try:
-                    cur["das"] = das.DasStream(self.das, read(msg.sleeper_x),
-                                               read(msg.load_offsets), info.block_length)
+                    cur.das = das.DasStream(self.das, read(msg.sleeper_x),
+                                            read(msg.load_offsets), info.block_length)
                 except ValueError as exc:      # a layout beyond the ground's reach
                     self.get_logger().error(f"pass-by {pid}: no DAS: {exc}")
-                    cur["das"] = None
+                    cur.das = None
                 st = msg.header.stamp
-                cur["t0_ns"] = (st.sec * 1_000_000_000 + st.nanosec
-                                - int(round(seq * info.block_length * 1e9 / info.sample_rate)))
-                cur["das_seq"] = 0
-        if n_s != cur["n_s"]:
+                cur.das_t0_ns = (st.sec * 1_000_000_000 + st.nanosec
+                                 - int(round(seq * info.block_length * 1e9 / info.sample_rate)))
+        if n_s != cur.n_sleepers:
             intake.drop("dropped_layout", f"pass-by {pid} block {seq}: {n_s} sleepers, "
-                        f"expected {cur['n_s']}")
+                        f"expected {cur.n_sleepers}")
             return
-        status = cur["tracker"].check(seq)
+        status = cur.tracker.check(seq)
         if not intake.in_sequence(pid, seq, status):
             return
-        conv, aligner = cur["convolver"], cur["aligner"]
+        conv, aligner = cur.convolver, cur.aligner
         for k in status.missing:       # keep the timing: the lost samples count as zero
-            cur["lost"].add(k)
+            cur.lost.add(k)
             zeros = np.zeros((info.block_size(k), n_s))
             self._publish(cur, aligner.push(conv.process(zeros)))
             self._publish_analysis(cur, zeros)
-            if cur.get("das") is not None:
-                self._das_block(cur, *cur["das"].process(zeros))
-        cur["headers"][seq] = msg.header
+            if cur.das is not None:
+                self._das_block(cur, *cur.das.process(zeros))
+        cur.headers[seq] = msg.header
         # both streams of the block in one pass over the responses (their main cost)
         y, y_analysis = conv.process_pair(
-            block, cur["aconvolver"], cur["window"].apply(block, seq * info.block_length))
+            block, cur.analysis_convolver, cur.window.apply(block, seq * info.block_length))
         self._publish(cur, aligner.push(y))
         self._publish_analysis(cur, None, y_analysis)
-        if cur.get("das") is not None:
-            self._das_block(cur, *cur["das"].process(block))
+        if cur.das is not None:
+            self._das_block(cur, *cur.das.process(block))
         if msg.last or seq == info.n_blocks - 1:
             while aligner.remaining:       # the response still due after the last force
                 n_z = min(info.block_length, aligner.remaining)
                 self._publish(cur, aligner.push(conv.process(np.zeros((n_z, n_s)))))
-            if cur.get("das") is not None:
+            if cur.das is not None:
                 # before the analysis stream's end, which ends the pass-by for the graph
                 # (the partitioned convolvers' flush costs as much as streaming)
-                self._das_block(cur, *cur["das"].flush(), last=True)
-            aaligner = cur["aaligner"]
+                self._das_block(cur, *cur.das.flush(), last=True)
+            aaligner = cur.analysis_aligner
             while aaligner.remaining:      # the whole response to the windowed forces
                 n_z = min(info.block_length, aaligner.remaining)
                 self._publish_analysis(cur, np.zeros((n_z, n_s)))
@@ -540,20 +566,20 @@ class GroundPropagation(Node):
             # the next block's sums over the past frames, now that this one is out: off
             # the latency path (the partitioned line convolver; both streams in one pass)
             if hasattr(conv, "prepare"):
-                conv.prepare(cur["aconvolver"])
-            if cur.get("das") is not None:
-                cur["das"].prepare()
+                conv.prepare(cur.analysis_convolver)
+            if cur.das is not None:
+                cur.das.prepare()
         if msg.last or status.missing:
             self.diag.update(force=True)
 
     def _publish(self, cur, blocks):
         """Publish the velocity blocks completed by the aligner (not those of lost input)."""
-        info = cur["info"]
+        info = cur.info
         for k, v in blocks:
-            header = cur["headers"].pop(k, None)
+            header = cur.headers.pop(k, None)
             if header is None:          # its force block was lost: nothing to publish
                 continue
-            self.gate.publish(self.pub, self._geophones(header, info, k, v, cur))
+            self.stamp_gate.publish(self.pub, self._geophones(header, info, k, v, cur))
             self.counters.inc("blocks_out")
 
     def _geophones(self, header, info, k, v, cur, window="", flat_fraction=0.0):
@@ -563,7 +589,7 @@ class GroundPropagation(Node):
         out.pass_by_id = info.id
         out.sequence = k
         out.last = k == info.n_blocks - 1
-        out.complete = cur["tracker"].complete and not self.intake.reasons(info.id)
+        out.complete = cur.tracker.complete and not self.intake.reasons(info.id)
         out.window = window
         out.window_flat_fraction = float(flat_fraction)
         out.sample_rate = info.sample_rate
@@ -581,17 +607,17 @@ class GroundPropagation(Node):
 
         Publishes the analysis blocks the new samples complete.
         """
-        ainfo = cur["ainfo"]
+        ainfo = cur.analysis_info
         if convolved is None:
-            convolved = cur["aconvolver"].process(windowed)
-        for k, v in cur["aaligner"].push(convolved):
-            if k in cur["lost"]:        # the block of a lost force block: not published
+            convolved = cur.analysis_convolver.process(windowed)
+        for k, v in cur.analysis_aligner.push(convolved):
+            if k in cur.lost:        # the block of a lost force block: not published
                 continue
             # integer nanoseconds on the sample grid (float seconds would be 0.24 µs coarse)
             header = Header(stamp=stamp_from_ns(ainfo.block_start_ns(k)), frame_id="track")
             flat = ainfo.window_flat_fraction if ainfo.window == "tukey" else 0.0
-            self.gate.publish(self.pub_analysis,
-                              self._geophones(header, ainfo, k, v, cur, ainfo.window, flat))
+            self.stamp_gate.publish(
+                self.pub_analysis, self._geophones(header, ainfo, k, v, cur, ainfo.window, flat))
             self.counters.inc("analysis_blocks_out")
 
 
