@@ -36,8 +36,8 @@ from railvib_ros import stream
 from railvib_ros.analysis import octave
 from railvib_ros.msg import (Assessment, OctaveBands, PassBy, SensorInfo, SensorRaw,
                              VibrationMetrics)
-from railvib_ros.nodes._ros import (QOS, CounterPublisher, _qos, diagnostic_status, fill,
-                                    stamp_from_ns)
+from railvib_ros.nodes import _analyser_msgs as msgs
+from railvib_ros.nodes._ros import QOS, CounterPublisher, _qos, diagnostic_status, stamp_from_ns
 from railvib_ros.stream import monitor
 
 TRUTH_TOPIC = "pass_by"
@@ -236,38 +236,20 @@ class SensorsInput:
         scn = self.scenario
         t_rec = res.averaging_time
         passage = (ev.end - ev.start) / ev.fs
-        common = dict(pass_by_id=ev.number, excitation=scn.stream.excitation,
-                      complete=complete, incomplete_reason=reason,
-                      config_digest=scn.digest, physics_digest=scn.physics_digest,
-                      warnings=list(scn.warnings), station=ev.station, event_start=t0,
-                      event_end=t1, truth_pass_by_ids=[int(k) for k in truth])
+        prov = msgs.Provenance(
+            pass_by_id=ev.number, excitation=scn.stream.excitation, incomplete_reason=reason,
+            config_digest=scn.digest, physics_digest=scn.physics_digest,
+            warnings=tuple(scn.warnings), station=ev.station, event_start=t0, event_end=t1,
+            truth_pass_by_ids=tuple(int(k) for k in truth))
         for ch, chan in enumerate(ev.channels):
-            m = OctaveBands(**common)
-            m.header.stamp, m.header.frame_id = t1, "track"
-            m.receiver = chan.receiver
-            m.receiver_x, m.receiver_y, m.receiver_z = self.xyz.get(chan.receiver,
-                                                                    (0.0, 0.0, 0.0))
-            m.frequencies = fill(self.bands.nominal)
-            m.exact_frequencies = fill(self.bands.exact)
-            m.levels = fill(res.levels[:, ch])
-            m.reference_velocity = 1e-9
-            m.averaging_time = m.record_time = float(t_rec)
-            m.window, m.window_flat_fraction, m.running = "rectangular", 0.0, False
-            m.component = chan.component
-            self.pub_bands.publish(m)
-            mt = res.metrics
-            v = VibrationMetrics(**common)
-            v.header.stamp, v.header.frame_id = t1, "track"
-            v.receiver, v.component = chan.receiver, chan.component
-            v.peak_particle_velocity = float(mt.peak_particle_velocity[ch])
-            v.rms_velocity = float(mt.rms_velocity[ch])
-            v.max_running_rms = float(mt.max_running_rms[ch])
-            lv = float(mt.max_level[ch])
-            v.max_level = lv if np.isfinite(lv) else -999.0
-            v.vibration_dose_value = float(mt.vibration_dose_value[ch])
-            v.passage_time = float(passage)
-            self.pub_metrics.publish(v)
-        self._publish_assessment(ev, res, common, t1)
+            xyz = self.xyz.get(chan.receiver, (0.0, 0.0, 0.0))
+            # the record's bands, rectangular, averaging time = record time
+            self.pub_bands.publish(msgs.octave_bands(
+                prov, t1, chan.receiver, xyz, chan.component, self.bands, res.levels[:, ch],
+                1e-9, t_rec, t_rec))
+            self.pub_metrics.publish(msgs.vibration_metrics(
+                prov, t1, chan.receiver, chan.component, res.metrics, ch, passage))
+        self._publish_assessment(ev, res, prov, t1)
         self.node.get_logger().info(
             f"station {ev.station} event {ev.number}: {ev.start_ns * 1e-9:.3f}-"
             f"{ev.end_ns * 1e-9:.3f} s ({t_rec:.2f} s, {ev.n_triggers} trigger(s)"
@@ -275,12 +257,11 @@ class SensorsInput:
             f"ground truth {truth or 'none'}")
         self.publish_diagnostics()
 
-    def _publish_assessment(self, ev, res, common, t_end):
+    def _publish_assessment(self, ev, res, prov, t_end):
         a = self._assessment
         spec = self.scenario.assessment
         ce = res.evaluation
-        evm = ce.max
-        r = evm.assessment
+        r = ce.max.assessment
         site = self.sites[ev.station]
         skipped = site.add(res.takt_numbers, r.kb_fti, vdv=r.vdv_b)
         if skipped:
@@ -288,39 +269,10 @@ class SensorsInput:
                        "of an assessment period that has ended not counted")
         period = a.judged_period(spec, ev.start_ns * 1e-9)
         for j, name in enumerate(res.receivers):
-            m = Assessment(**common)
-            m.header.stamp, m.header.frame_id = t_end, "track"
-            m.receiver = name
-            assessment_fields(m, spec, r, evm, site, j)
-            m.takt_start = stamp_from_ns(int(res.takt_numbers[0]) * int(a.TAKT) * 10 ** 9)
-            m.period = period
-            m.site_period = site.period
-            m.site_period_start = stamp_from_ns(int(round(site.period_start)) * 10 ** 9)
-            m.level = int(evm.level[j])
-            m.message = evm.message[j]
-            m.components = list(self.components)
-            m.kb_fmax_components = fill(ce.kb_fmax_components[j])
-            m.ppv_components = fill(ce.ppv_components[j])
-            m.kb_fmax_component = ce.kb_fmax_component[j]
-            m.ppv_component = ce.ppv_component[j]
+            m = msgs.assessment(prov, t_end, name, j, spec, ce, site, res.takt_numbers,
+                                period, self.components)
             self.pub_assessment.publish(m)
-            values = {"station": ev.station, "event": str(ev.number),
-                      "event_start_s": f"{ev.start_ns * 1e-9:.3f}",
-                      "event_end_s": f"{ev.end_ns * 1e-9:.3f}",
-                      "complete": str(m.complete).lower(),
-                      "kb_fmax": f"{m.kb_fmax:.4g}",
-                      "kb_fti_max": f"{float(np.max(r.kb_fti[:, j])):.4g}",
-                      "kb_ftm_total": f"{m.kb_ftm_total:.4g}",
-                      "kb_ftr_total": f"{m.kb_ftr_total:.4g}",
-                      "ppv_mm_s": f"{m.peak_particle_velocity * 1e3:.4g}",
-                      "dominant_frequency_hz": f"{m.dominant_frequency:.4g}",
-                      "vdb_max": f"{m.vdb_max:.2f}", "vdv_b": f"{m.vdv_b:.4g}",
-                      "vdv_b_total": f"{m.vdv_b_total:.4g}", "period": period,
-                      "site_period": site.period, "truth_pass_by_ids":
-                      ",".join(str(k) for k in m.truth_pass_by_ids)}
-            self.statuses[name] = diagnostic_status(
-                int(evm.level[j]), f"analyser: {name}", evm.message[j] or "within the limits",
-                name, values)
+            self.statuses[name] = msgs.event_alarm(m, r.kb_fti[:, j], ev.start_ns, ev.end_ns)
 
     # ------------------------------------------------------------------ diagnostics
     def health(self):
@@ -364,40 +316,3 @@ class SensorsInput:
         for pub in (self.pub_bands, self.pub_metrics, self.pub_assessment, self.diag.pub):
             pub.wait_for_all_acked(Duration(seconds=0.15))
         self.node.get_logger().info(f"counters: {self.counters.summary()}")
-
-
-def _rated(x):
-    """``x`` as a float, -1 when not rated (NaN): messages never carry NaN."""
-    return float(x) if np.isfinite(x) else -1.0
-
-
-def assessment_fields(m, spec, r, evm, site, j):
-    """Fill Assessment ``m``'s standards' values of receiver ``j`` (in place; return it).
-
-    ``r`` the assessment of the event (``evm.assessment``), ``evm`` its evaluation (the max
-    over components), ``site`` the running values; unrated values as -1 (never NaN).
-    """
-    m.kb_range = spec.kb_range
-    m.kb_fmax = float(r.kb_fmax[j])
-    m.kb_fti = fill(r.kb_fti[:, j])
-    m.kb_ftm = float(r.kb_ftm[j])
-    m.kb_ftr = _rated(evm.kb_ftr[j])
-    m.a_u, m.a_o, m.a_r = float(evm.a_u), float(evm.a_o), float(evm.a_r)
-    met = evm.din4150_2_met[j]
-    m.din4150_2_met = -1 if met is None else int(bool(met))
-    m.din4150_2_rule = evm.din4150_2_rule[j]
-    m.peak_particle_velocity = float(r.ppv[j])
-    m.dominant_frequency = _rated(r.dominant_frequency[j])
-    m.dominant_frequency_fft = _rated(r.dominant_frequency_fft[j])
-    m.din4150_3_line = float(r.din4150_3_line[j])
-    m.din4150_3_ok = bool(r.din4150_3_ok[j])
-    m.vdb_max = float(r.vdb[j]) if np.isfinite(r.vdb[j]) else -999.0
-    m.fta_limit = float(evm.fta_limit)
-    m.fta_ok = bool(evm.fta_ok[j])
-    m.vdv_b = float(r.vdv_b[j])
-    m.a_w_rms = float(r.a_w_rms[j])
-    m.vdv_b_total = float(site.vdv[j])
-    m.kb_ftm_total = float(site.kb_ftm[j])
-    m.takte_total = int(site.n_takte)
-    m.kb_ftr_total = float(site.kb_ftr[j])
-    return m

@@ -59,34 +59,97 @@ than the ground's Rayleigh wave speed) ride on every OctaveBands, VibrationMetri
 Assessment (``warnings``), as in railvib_predict's summary.json.
 
 Results of a pass-by with a lost block (a sequence gap in either stream here, or
-``complete = false`` from upstream) carry ``complete = false``. A band without energy is
-published as -999 dB, never as NaN or -inf. Bad input (unannounced pass-by: a block that
-overtakes its PassBy is held for up to 10 s first; wrong sizes, NaN, other receivers than
-configured, an analysis block of another window than announced) is logged, counted on
-``~/counters`` and dropped.
+``complete = false`` from upstream) carry ``complete = false``. No message carries NaN or
+-inf: a level without energy is -999 dB, an unrated value -1
+(:mod:`railvib_ros.nodes._analyser_msgs`, which builds every message). Bad input
+(unannounced pass-by: a block that overtakes its PassBy is held for up to 10 s first; wrong
+sizes, NaN, other receivers than configured, an analysis block of another window than
+announced) is logged, counted on ``~/counters`` and dropped.
 """
 
 import sys
 import time
+from dataclasses import dataclass
 
 from railvib_ros.nodes._ros import (QOS, CounterPublisher, Node, PublisherWatch, block_intake,
-                                    declare_scenario, diagnostic_status, fill, pass_by_info, read,
-                                    stamp, stamp_from_ns, stream_limits, watch_parameters)
+                                    declare_scenario, diagnostic_status, pass_by_info, read,
+                                    stamp, stream_limits, watch_parameters)
 from railvib_ros.nodes._gate import StampGate
 from railvib_ros.nodes._run import run
 
 import numpy as np
-from sensor_msgs.msg import PointCloud2, PointField
+from sensor_msgs.msg import PointCloud2
 
 from railvib_ros import stream
 from railvib_ros.analysis import metrics, octave
-from railvib_ros.nodes._sensors import assessment_fields
+from railvib_ros.nodes import _analyser_msgs as msgs
 from railvib_ros.msg import Assessment, GeophoneArray, OctaveBands, PassBy, VibrationMetrics
 
 _STALE = 10.0          # s of wall time without a block before a pass-by is closed
 _KEEP_PASS_BYS = 20
 _HOLD = 10.0           # s a block may wait for its PassBy (beyond a 3 s DDS heartbeat)
 _V_MAX = 10.0          # m/s, the largest |velocity| accepted (physical bound)
+# the two streams of a pass-by, as the intake keys them
+_SENSOR = "v"          # geophones/velocity: the response to the unwindowed forces
+_ANALYSIS = "a"        # geophones/analysis: the response to the windowed forces
+
+
+@dataclass(frozen=True)
+class _Announcement:
+    """A pass-by's two streams as its PassBy announces them."""
+
+    sensor: stream.PassByInfo       # the force record's
+    analysis: stream.PassByInfo     # the analysis record's (stream.analysis_info)
+
+    def of(self, key):
+        """Return the announcement of stream ``key`` (_SENSOR or _ANALYSIS)."""
+        return self.sensor if key == _SENSOR else self.analysis
+
+
+@dataclass
+class _OpenPassBy:
+    """A pass-by whose two streams are being assembled."""
+
+    sensor: stream.BlockAssembler
+    analysis: stream.BlockAssembler
+    next_running: float             # s of analysis record when the next interim is due
+    t_last: float = 0.0             # monotonic s of its last block (closed after _STALE)
+
+    def of(self, key):
+        """Return the assembler of stream ``key`` (_SENSOR or _ANALYSIS)."""
+        return self.sensor if key == _SENSOR else self.analysis
+
+    @property
+    def info(self):
+        """The pass-by's announcement (of the sensor stream)."""
+        return self.sensor.info
+
+
+# ------------------------------------------------------------------ health policy
+_OK, _WARN, _ERROR = 0, 1, 2        # diagnostic_msgs/DiagnosticStatus levels
+
+
+def health(many_publishers, last_reasons, warnings):
+    """Return (level, message) of the analyser's health: the policy, ROS-free.
+
+    ERROR while a topic that has one publisher has more (``many_publishers``: topic →
+    publishing nodes, :attr:`~railvib_ros.nodes._ros.PublisherWatch.many`: the pass-bys
+    streaming are marked incomplete), naming the topic and the nodes; WARN when the last
+    pass-by lost blocks or was otherwise incomplete (``last_reasons``, comma-separated:
+    gap, conflict, publishers, upstream, stale), and while the scenario has ``warnings``
+    (:attr:`railvib_ros.config.Scenario.warnings`, e.g. a trans-Rayleigh train); OK
+    otherwise. The message joins the reasons.
+    """
+    errors = [f"more than one publisher on {topic}: {', '.join(nodes)}"
+              for topic, nodes in sorted(many_publishers.items())]
+    warns = []
+    if "gap" in last_reasons.split(","):
+        warns.append("the last pass-by lost blocks")
+    elif last_reasons:
+        warns.append(f"the last pass-by is incomplete ({last_reasons})")
+    warns.extend(f"model: {w}" for w in warnings)
+    level = _ERROR if errors else (_WARN if warns else _OK)
+    return level, "; ".join(errors + warns) or "streams complete"
 
 
 class Analyser(Node):
@@ -99,7 +162,7 @@ class Analyser(Node):
         self._warnings = tuple(self.scenario.warnings)     # e.g. a trans-Rayleigh train
         self.sensors = None
         if self.scenario.analyser_input == "sensors":
-            # the monitor of the site's recorders (issue 19): its own module
+            # the monitor of the site's recorders: its own module
             from railvib_ros.nodes._sensors import SensorsInput
             self.sensors = SensorsInput(self)
             return
@@ -108,8 +171,6 @@ class Analyser(Node):
         self._hybrid = hybrid
         a = self.scenario.analysis
         self.bands = octave.third_octave_bands(a.band_min, a.band_max)
-        self._nominal = fill(self.bands.nominal)
-        self._exact = fill(self.bands.exact)
         rec = self.scenario.receivers
         self.receiver_names = list(rec.names)
         self.receiver_xyz = np.column_stack([rec.x, rec.y, rec.z]).astype(float)
@@ -134,10 +195,10 @@ class Analyser(Node):
                                                 QOS["geophones/levels"])
         self.diag = CounterPublisher(self, self.counters)
         # at factor 1 no result is published before the wall clock reaches its stamp
-        self.gate = StampGate(self, self.scenario.stream.real_time_factor == 1.0)
+        self.stamp_gate = StampGate(self, self.scenario.stream.real_time_factor == 1.0)
         self._init_assessment()
         watch_parameters(self, self._apply)
-        # announcements (pass-by id → PassByInfo of both streams), blocks ahead of their
+        # announcements (pass-by id → _Announcement of both streams), blocks ahead of their
         # PassBy, drops, joins mid-stream, gaps
         # |v| <= 10 m/s: ground vibration from traffic is below 0.1 m/s even at the track
         self.intake = block_intake(self, self.counters, hold=_HOLD, keep=_KEEP_PASS_BYS,
@@ -146,7 +207,7 @@ class Analyser(Node):
         self.publisher_watch = PublisherWatch(
             self, self.intake, self.counters,
             ("pass_by", "geophones/velocity", "geophones/analysis"))
-        self.open = {}           # pass-by id → dict: v, a (assemblers), t_last, next_running
+        self.open = {}           # pass-by id → _OpenPassBy
         self.done = set()
         self.create_subscription(PassBy, "pass_by", self._on_pass_by, QOS["pass_by"])
         self.create_subscription(GeophoneArray, "geophones/velocity", self._on_velocity,
@@ -155,7 +216,7 @@ class Analyser(Node):
                                  QOS["geophones/analysis"])
         self.create_timer(1.0, self._check_stale)
 
-    # ------------------------------------------------------------------ callbacks
+    # ------------------------------------------------------------------ intake
     def _apply(self, scenario):
         # analysis.* may change at run time; they apply to the next result published
         self.scenario = scenario
@@ -165,8 +226,6 @@ class Analyser(Node):
             self._site.source = scenario.assessment.source
         a = scenario.analysis
         self.bands = octave.third_octave_bands(a.band_min, a.band_max)
-        self._nominal = fill(self.bands.nominal)
-        self._exact = fill(self.bands.exact)
 
     def _on_pass_by(self, msg):
         try:
@@ -179,7 +238,7 @@ class Analyser(Node):
         except ValueError as exc:
             self.intake.drop("dropped_size", f"PassBy {msg.id} rejected: {exc}")
             return
-        renewed, parked = self.intake.announce(info.id, {"v": info, "a": ainfo})
+        renewed, parked = self.intake.announce(info.id, _Announcement(info, ainfo))
         if renewed:
             # the same id announcing another pass-by: vehicle_track was restarted
             if info.id in self.open:
@@ -191,12 +250,12 @@ class Analyser(Node):
         # blocks may still be on their way through ground_propagation
 
     def _on_velocity(self, msg, counted=False):
-        self._on_block(msg, "v", counted)
+        self._on_block(msg, _SENSOR, counted)
 
     def _on_analysis(self, msg, counted=False):
-        self._on_block(msg, "a", counted)
+        self._on_block(msg, _ANALYSIS, counted)
 
-    def _check_velocities(self, msg, key, infos):
+    def _check_velocities(self, msg, key, ann):
         """Return the velocities of a block (n, n_rec); raise MalformedBlock if unusable.
 
         The one validation of the intake: sizes, finite, |v| bound, sample rate, window
@@ -205,24 +264,22 @@ class Analyser(Node):
         """
         layout = {"receiver_x": read(msg.receiver_x), "receiver_y": read(msg.receiver_y),
                   "receiver_z": read(msg.receiver_z)}
-        self.intake.set_layout(key, infos["v"].id, self._layout)
+        self.intake.set_layout(key, ann.sensor.id, self._layout)
         return self.intake.check(
-            infos[key], msg.sequence, read(msg.velocities), msg.n_samples,
+            ann.of(key), msg.sequence, read(msg.velocities), msg.n_samples,
             self._n_ch, msg.sample_rate, layout=layout, window=msg.window,
-            expected_window="" if key == "v" else infos["v"].window, stream=key,
+            expected_window="" if key == _SENSOR else ann.sensor.window, stream=key,
             what="velocities")
 
     def _on_block(self, msg, key, counted=False):
-        """Take a block of the sensor (``key`` "v") or analysis (``key`` "a") stream."""
+        """Take a block of the sensor (``key`` _SENSOR) or analysis (_ANALYSIS) stream."""
         if not counted:
-            self.counters.inc("blocks_in" if key == "v" else "analysis_blocks_in")
+            self.counters.inc("blocks_in" if key == _SENSOR else "analysis_blocks_in")
         pid, seq = msg.pass_by_id, msg.sequence
         intake = self.intake
-        infos = intake.announced(pid, seq, (key, msg), time.monotonic())
-        if infos is None:
+        ann = intake.announced(pid, seq, (key, msg), time.monotonic())
+        if ann is None:
             return
-        info = infos["v"]
-        n_rec = self._n_ch                    # assembled channels (receivers × components)
         if list(msg.receiver_names) != self.receiver_names:
             intake.drop("dropped_receivers", f"pass-by {pid} block {seq}: receivers "
                         f"{list(msg.receiver_names)}, configured {self.receiver_names}")
@@ -231,7 +288,7 @@ class Analyser(Node):
             intake.drop("dropped_receivers", f"pass-by {pid} block {seq}: components "
                         f"{list(msg.components)}, configured {self.components}")
             return
-        block = intake.valid(pid, seq, self._check_velocities, msg, key, infos)
+        block = intake.valid(pid, seq, self._check_velocities, msg, key, ann)
         if block is None:
             return
         digest = stream.payload_digest(block, msg.header.stamp.sec, msg.header.stamp.nanosec,
@@ -247,38 +304,39 @@ class Analyser(Node):
             if not intake.starts(pid, seq):
                 return
             interval = self.scenario.analysis.running_interval
-            cur = self.open[pid] = {
-                "v": stream.BlockAssembler(info, n_rec),
-                "a": stream.BlockAssembler(infos["a"], n_rec),
-                "next_running": interval if interval > 0 else np.inf}
+            # assembled channels: receivers × components
+            cur = self.open[pid] = _OpenPassBy(
+                sensor=stream.BlockAssembler(ann.sensor, self._n_ch),
+                analysis=stream.BlockAssembler(ann.analysis, self._n_ch),
+                next_running=interval if interval > 0 else np.inf)
         for q in sorted(self.open):
-            if q < pid and not self.open[q][key].finished:
+            if q < pid and not self.open[q].of(key).finished:
                 # blocks of one stream arrive in order: the rest of pass-by q is lost
                 self.get_logger().warning(
                     f"pass-by {pid} started before pass-by {q} ended: closing it as "
                     "incomplete")
                 self._finalise(q)
-        cur["t_last"] = time.monotonic()
-        asm = cur[key]
+        cur.t_last = time.monotonic()
+        asm = cur.of(key)
         status = asm.add(seq, block, last=msg.last, upstream_complete=msg.complete)
         if not intake.in_sequence(pid, seq, status,
-                                  "velocity " if key == "v" else "analysis "):
+                                  "velocity " if key == _SENSOR else "analysis "):
             return
-        if cur["v"].finished and cur["a"].finished:
+        if cur.sensor.finished and cur.analysis.finished:
             self._finalise(pid)
             return
-        if key != "a":
+        if key != _ANALYSIS:
             return
-        elapsed = asm.samples_received / info.sample_rate
-        if elapsed >= cur["next_running"]:
+        elapsed = asm.samples_received / ann.sensor.sample_rate
+        if elapsed >= cur.next_running:
             interval = self.scenario.analysis.running_interval
-            cur["next_running"] = (np.floor(elapsed / interval) + 1) * interval
+            cur.next_running = (np.floor(elapsed / interval) + 1) * interval
             self._publish_bands(cur, running=True)
             self.counters.inc("running_results")
 
     def _check_stale(self):
         for pid in sorted(self.open):
-            if time.monotonic() - self.open[pid].get("t_last", 0.0) > _STALE:
+            if time.monotonic() - self.open[pid].t_last > _STALE:
                 self.get_logger().warning(
                     f"pass-by {pid}: no block for {_STALE:g} s, closing it as incomplete")
                 self.intake.taint(pid, "stale")
@@ -287,25 +345,26 @@ class Analyser(Node):
     # ------------------------------------------------------------------ results
     def _finalise(self, pid):
         cur = self.open.pop(pid)
-        asm = cur["v"]
+        asm = cur.sensor
         info = asm.info
         self.done.add(info.id)
         if len(self.done) > 4 * _KEEP_PASS_BYS:
             self.done.discard(min(self.done))
-        asm.finish(), cur["a"].finish()
+        asm.finish(), cur.analysis.finish()
         reasons = self._incomplete_reasons(cur, info.id)
         complete = not reasons
         self.counters.inc("pass_bys_complete" if complete else "pass_bys_incomplete")
         levels = self._publish_bands(cur, running=False)
-        self._publish_metrics(asm, reasons)
-        self._publish_assessment(asm, reasons)
+        prov = self._provenance(info, reasons)
+        self._publish_metrics(asm, prov)
+        self._publish_assessment(asm, prov)
         self._publish_levels(asm)
         self.diag.update(force=True)
         n_c = len(self.components)
         overall = ", ".join(f"{n} {stream.overall_level(levels[:, j * n_c + self._z]):.1f} dB"
                             for j, n in enumerate(self.receiver_names))
-        n_got = asm.n_received + cur["a"].n_received
-        n_all = info.n_blocks + cur["a"].info.n_blocks
+        n_got = asm.n_received + cur.analysis.n_received
+        n_all = info.n_blocks + cur.analysis.info.n_blocks
         self.get_logger().info(
             f"pass-by {info.id} ({info.excitation}, "
             f"{'complete' if complete else 'INCOMPLETE: ' + reasons}"
@@ -318,12 +377,19 @@ class Analyser(Node):
         conflict, publishers, stale: from the intake (:class:`railvib_ros.stream.BlockIntake`).
         """
         out = set(self.intake.reasons(pid))
-        for key in ("v", "a"):
-            if not cur[key].tracker.complete:
+        for asm in (cur.sensor, cur.analysis):
+            if not asm.tracker.complete:
                 out.add("gap")
-            if not cur[key].upstream_complete:
+            if not asm.upstream_complete:
                 out.add("upstream")
         return ",".join(sorted(out))
+
+    def _provenance(self, info, reasons):
+        """Return the :class:`~railvib_ros.nodes._analyser_msgs.Provenance` of a pass-by."""
+        return msgs.Provenance(
+            pass_by_id=info.id, excitation=info.excitation, incomplete_reason=reasons,
+            config_digest=info.config_digest, physics_digest=info.physics_digest,
+            warnings=self._warnings)
 
     def _averaging_time(self, info):
         if self.scenario.analysis.averaging == "passage" and info.passage_time > 0:
@@ -336,106 +402,58 @@ class Analyser(Node):
         Its periodogram is the offline S_vv; the band energy over the averaging time with
         the record time of the record (:func:`railvib_ros.analysis.octave.record_band_levels`,
         rectangular): the levels of :meth:`railvib_ros.chain.hybrid.Chain.band_levels`.
+        Returns the levels (n_bands, channels), dB.
         """
-        asm = cur["a"]
-        ainfo, info = asm.info, cur["v"].info
+        asm = cur.analysis
+        ainfo, info = asm.info, cur.info
         n = asm.samples_received if running else ainfo.n_samples
         t_rec = n / ainfo.sample_rate
         t_avg = t_rec if running else self._averaging_time(info)
         bl = octave.record_band_levels(asm.data[:n], ainfo.sample_rate, self.bands, t_avg,
                                        window="rectangular")
-        levels = np.where(np.isfinite(bl.levels), bl.levels, -999.0)   # never publish NaN
-        reasons = self._incomplete_reasons(cur, info.id)
+        levels = msgs.no_energy(bl.levels)
+        prov = self._provenance(info, self._incomplete_reasons(cur, info.id))
         t_end = stamp(ainfo.start_time + t_rec)
         flat = float(info.window_flat_fraction) if info.window == "tukey" else 0.0
+        n_c = len(self.components)
         for ch in range(self._n_ch):
-            j, comp = divmod(ch, len(self.components))
-            name = self.receiver_names[j]
-            m = OctaveBands()
-            m.header.stamp = t_end
-            m.header.frame_id = "track"
-            m.pass_by_id = info.id
-            m.receiver = name
-            m.receiver_x, m.receiver_y, m.receiver_z = (float(c) for c in self.receiver_xyz[j])
-            m.excitation = info.excitation
-            m.frequencies = self._nominal
-            m.exact_frequencies = self._exact
-            m.levels = fill(levels[:, ch])
-            m.reference_velocity = float(bl.reference_velocity)
-            m.averaging_time = float(t_avg)
-            m.record_time = float(t_rec)
-            m.window = info.window              # the window on the forces
-            m.window_flat_fraction = flat
-            m.running = bool(running)
-            m.complete = not reasons
-            m.incomplete_reason = reasons
-            m.config_digest = info.config_digest
-            m.component = self.components[comp]
-            m.physics_digest = info.physics_digest
-            m.warnings = list(self._warnings)
-            self.gate.publish(self.pub_bands, m)
+            j, comp = divmod(ch, n_c)
+            m = msgs.octave_bands(
+                prov, t_end, self.receiver_names[j], self.receiver_xyz[j],
+                self.components[comp], self.bands, levels[:, ch], bl.reference_velocity,
+                t_avg, t_rec, window=info.window,        # the window on the forces
+                window_flat_fraction=flat, running=running)
+            self.stamp_gate.publish(self.pub_bands, m)
         return levels
 
-    def _publish_metrics(self, asm, reasons):
+    def _publish_metrics(self, asm, prov):
         info = asm.info
         t_avg = self._averaging_time(info)
         mt = metrics.vibration_metrics(asm.data, info.sample_rate, averaging_time=t_avg)
         t_end = stamp(info.end_time)
-        for j in range(self._n_ch):
-            name = self.receiver_names[j // len(self.components)]
-            m = VibrationMetrics()
-            m.header.stamp = t_end
-            m.header.frame_id = "track"
-            m.pass_by_id = info.id
-            m.receiver = name
-            m.excitation = info.excitation
-            m.peak_particle_velocity = float(mt.peak_particle_velocity[j])
-            m.rms_velocity = float(mt.rms_velocity[j])
-            m.max_running_rms = float(mt.max_running_rms[j])
-            lv = float(mt.max_level[j])
-            m.max_level = lv if np.isfinite(lv) else -999.0
-            m.vibration_dose_value = float(mt.vibration_dose_value[j])
-            m.passage_time = float(info.passage_time)
-            m.complete = not reasons
-            m.incomplete_reason = reasons
-            m.config_digest = info.config_digest
-            m.component = self.components[j % len(self.components)]
-            m.physics_digest = info.physics_digest
-            m.warnings = list(self._warnings)
-            self.gate.publish(self.pub_metrics, m)
-
-    def _vertical(self, data):
-        """Return the vertical channels (n, n_rec) of an assembled (n, n_rec·n_c) record."""
-        return data[:, self._z::len(self.components)]
+        n_c = len(self.components)
+        for ch in range(self._n_ch):
+            m = msgs.vibration_metrics(prov, t_end, self.receiver_names[ch // n_c],
+                                       self.components[ch % n_c], mt, ch, info.passage_time)
+            self.stamp_gate.publish(self.pub_metrics, m)
 
     def _publish_levels(self, asm):
         # from the sensor stream: the energy sum of the bands of the geophone record (the
         # velocity windowed by the pass-by's window), what a trackside monitor shows
         info = asm.info
-        vertical = self._vertical(asm.data)
+        vertical = asm.data[:, self._z::len(self.components)]      # (n, n_rec)
         bl = octave.record_band_levels(vertical, info.sample_rate, self.bands,
                                        self._averaging_time(info), window=info.window,
                                        flat_fraction=info.window_flat_fraction)
-        levels = np.where(np.isfinite(bl.levels), bl.levels, -999.0)
+        levels = msgs.no_energy(bl.levels)
         overall = np.array([stream.overall_level(levels[:, j])
                             for j in range(levels.shape[1])])
-        pts = np.column_stack([self.receiver_xyz, overall]).astype(np.float32)
-        m = PointCloud2()
-        m.header.stamp = stamp(asm.info.end_time)
-        m.header.frame_id = "track"
-        m.height = 1
-        m.width = pts.shape[0]
-        m.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
-                    for i, n in enumerate(("x", "y", "z", "level"))]
-        m.is_bigendian = sys.byteorder == "big"
-        m.point_step = 16
-        m.row_step = 16 * pts.shape[0]
-        m.data = pts.tobytes()
-        m.is_dense = True
-        self.gate.publish(self.pub_levels, m)
+        self.stamp_gate.publish(self.pub_levels,
+                                msgs.levels_cloud(stamp(info.end_time), self.receiver_xyz,
+                                                  overall))
 
     # ------------------------------------------------------- assessment and alarms
-    # (issue 11; kept apart from the block intake above)
+    # kept apart from the block intake above
     def _init_assessment(self):
         """Create the assessment and /diagnostics publishers, the running site values."""
         from diagnostic_msgs.msg import DiagnosticArray
@@ -443,7 +461,6 @@ class Analyser(Node):
         # import would be a traceback, here it is a clean stop
         from railvib_ros.analysis import assessment
         self._assessment = assessment
-        self._diag_types = (DiagnosticArray,)
         self.pub_assessment = self.create_publisher(Assessment, "assessment",
                                                     QOS["assessment"])
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics",
@@ -459,42 +476,13 @@ class Analyser(Node):
         self.create_timer(1.0, self._publish_diagnostics)
 
     def _health_status(self):
-        """Return the node health status, built afresh at each publication.
+        """Return the node health status (:func:`health`), built afresh at each publication."""
+        level, message = health(self.publisher_watch.many, self._last_reasons, self._warnings)
+        return msgs.health_status(level, message, self.counters.as_dict(),
+                                  self.publisher_watch.topics, self._warnings)
 
-        ERROR while a topic that has one publisher has more (:class:`PublisherWatch`: the
-        pass-bys streaming are marked incomplete), naming the topic and the publishers'
-        nodes; WARN when the last pass-by lost blocks or was otherwise incomplete (its
-        reasons: conflict, publishers, upstream, stale), and while the scenario has warnings
-        (:attr:`railvib_ros.config.Scenario.warnings`, e.g. a trans-Rayleigh train); OK
-        otherwise. The message joins the reasons; the values carry the counters.
-        """
-        a = self._assessment
-        c = self.counters.as_dict()
-        errors, warns = [], []
-        for topic, nodes in sorted(self.publisher_watch.many.items()):
-            errors.append(f"more than one publisher on {topic}: {', '.join(nodes)}")
-        if "gap" in self._last_reasons.split(","):
-            warns.append("the last pass-by lost blocks")
-        elif self._last_reasons:
-            warns.append(f"the last pass-by is incomplete ({self._last_reasons})")
-        warns.extend(f"model: {w}" for w in self._warnings)
-        level = a.ERROR if errors else (a.WARN if warns else a.OK)
-        msg = "; ".join(errors + warns) or "streams complete"
-        values = {k: str(c.get(k, 0)) for k in ("blocks_lost", "gaps", "pass_bys_complete",
-                                                "pass_bys_incomplete", "conflicts",
-                                                "multiple_publishers")}
-        for topic in self.publisher_watch.topics:
-            key = f"publishers_{topic.replace('/', '_')}"
-            values[key] = str(c.get(key, 0))
-        values["warnings"] = " | ".join(self._warnings)
-        return diagnostic_status(level, "analyser: health", msg, "analyser", values)
-
-    def _publish_assessment(self, asm, reasons):
-        """Assess the pass-by's sensor record; publish Assessment and the /diagnostics.
-
-        ``reasons``: why the pass-by is incomplete (:meth:`_incomplete_reasons`, "" if not).
-        """
-        complete = not reasons
+    def _publish_assessment(self, asm, prov):
+        """Assess the pass-by's sensor record; publish Assessment and the /diagnostics."""
         info = asm.info
         assessment = self._assessment
         spec = self.scenario.assessment
@@ -506,8 +494,7 @@ class Analyser(Node):
         t0 = info.start_ns * 1e-9
         ce = assessment.evaluate_components(v3, info.sample_rate, spec, self.components,
                                             t0=t0)
-        ev = ce.max
-        r = ev.assessment
+        r = ce.max.assessment
         numbers = assessment.takt_numbers(v3.shape[0], info.sample_rate, t0)
         site = self._site
         skipped = site.add(numbers, r.kb_fti, vdv=r.vdv_b)
@@ -519,51 +506,17 @@ class Analyser(Node):
         t_end = stamp(info.end_time)
         statuses = []
         for j, name in enumerate(self.receiver_names):
-            m = Assessment()
-            m.header.stamp = t_end
-            m.header.frame_id = "track"
-            m.pass_by_id = info.id
-            m.receiver = name
-            m.excitation = info.excitation
-            assessment_fields(m, spec, r, ev, site, j)
-            m.takt_start = stamp_from_ns(int(numbers[0]) * int(assessment.TAKT) * 10 ** 9)
-            m.period = period
-            m.site_period = site.period
-            m.site_period_start = stamp_from_ns(int(round(site.period_start)) * 10 ** 9)
-            m.level = int(ev.level[j])
-            m.message = ev.message[j]
-            m.complete = bool(complete)
-            m.config_digest = info.config_digest
-            m.components = list(self.components)
-            m.kb_fmax_components = fill(ce.kb_fmax_components[j])
-            m.ppv_components = fill(ce.ppv_components[j])
-            m.kb_fmax_component = ce.kb_fmax_component[j]
-            m.ppv_component = ce.ppv_component[j]
-            m.warnings = list(self._warnings)
-            self.gate.publish(self.pub_assessment, m)
-            values = {"pass_by_id": str(info.id), "kb_fmax": f"{m.kb_fmax:.4g}",
-                      "kb_fti_max": f"{float(np.max(r.kb_fti[:, j])):.4g}",
-                      "kb_ftm_total": f"{m.kb_ftm_total:.4g}",
-                      "ppv_mm_s": f"{m.peak_particle_velocity * 1e3:.4g}",
-                      "dominant_frequency_hz": f"{m.dominant_frequency:.4g}",
-                      "din4150_3_line_mm_s": f"{m.din4150_3_line * 1e3:.4g}",
-                      "vdb_max": f"{m.vdb_max:.2f}", "vdv_b": f"{m.vdv_b:.4g}",
-                      "vdv_b_total": f"{m.vdv_b_total:.4g}", "period": period,
-                      "site_period": site.period, "a_u": f"{m.a_u:g}",
-                      "a_o": f"{m.a_o:g}", "kb_fmax_component": m.kb_fmax_component,
-                      "ppv_component": m.ppv_component}
-            statuses.append(diagnostic_status(int(ev.level[j]), f"analyser: {name}",
-                                              ev.message[j] or "within the limits", name, values))
-        self._last_reasons = reasons
+            m = msgs.assessment(prov, t_end, name, j, spec, ce, site, numbers, period,
+                                self.components)
+            self.stamp_gate.publish(self.pub_assessment, m)
+            statuses.append(msgs.pass_by_alarm(m, r.kb_fti[:, j]))
+        self._last_reasons = prov.incomplete_reason
         self._diag_statuses = statuses
         self._publish_diagnostics()
 
     def _publish_diagnostics(self):
-        DiagnosticArray = self._diag_types[0]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = list(self._diag_statuses) + [self._health_status()]
-        self.pub_diagnostics.publish(arr)
+        self.pub_diagnostics.publish(msgs.diagnostic_array(
+            self.get_clock().now().to_msg(), self._diag_statuses + [self._health_status()]))
 
     def close(self):
         """Let the last results reach their subscribers (<= 0.75 s), log the counters."""
@@ -571,18 +524,13 @@ class Analyser(Node):
         if getattr(self, "sensors", None) is not None:
             self.sensors.close()
             return
-        self.gate.drain(1.0)                 # stopping: results held for < 0.2 s go out
+        self.stamp_gate.drain(1.0)           # stopping: results held for < 0.2 s go out
         self.diag.update(force=True)
         # (/diagnostics is republished every second: no need to wait for it)
         for pub in (self.pub_bands, self.pub_metrics, self.pub_levels, self.diag.pub,
                     self.pub_assessment):
             pub.wait_for_all_acked(Duration(seconds=0.15))
         self.get_logger().info(f"counters: {self.counters.summary()}")
-
-
-def _rated(x):
-    """``x`` as a float, -1 when not rated (NaN): messages never carry NaN."""
-    return float(x) if np.isfinite(x) else -1.0
 
 
 def main(args=None):
