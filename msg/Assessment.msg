@@ -1,7 +1,9 @@
 # Assessment of the ground velocity at one receiver for one pass-by to the standards
 # monitoring reports to (railvib_ros.assessment.evaluate), with running values of the site.
 # Published by analyser on `assessment`; alarms from the same numbers on /diagnostics.
-# Values that are not rated are -1 (never NaN).
+# Never NaN or -inf (railvib_ros.nodes._analyser_msgs): a value that is not rated is -1
+# (kb_ftr, din4150_2_met, dominant_frequency, dominant_frequency_fft); vdb_max of a record
+# without energy (running rms 0) is -999.0.
 std_msgs/Header header     # stamp: simulated time at the end of the analysed record
 
 uint32 pass_by_id
@@ -22,13 +24,13 @@ string din4150_2_rule      # which rule decided: "KB_Fmax<=A_u", "KB_Fmax>A_o", 
 
 # DIN 4150-3: peak particle velocity and its dominant frequency
 float64 peak_particle_velocity   # m/s
-float64 dominant_frequency       # Hz, zero crossings around the peak; -1 if the half-wave is cut
-float64 dominant_frequency_fft   # Hz, spectral peak of the 4 s around the peak
+float64 dominant_frequency       # Hz, zero crossings around the peak; -1 if the half-wave is cut (or no signal)
+float64 dominant_frequency_fft   # Hz, spectral peak of the 4 s around the peak; -1 if not rated
 float64 din4150_3_line           # m/s, guideline of assessment.building_class at that frequency
 bool din4150_3_ok
 
 # FTA 2018: max of the 1 s running rms, dB re 1 uin/s (2.54e-8 m/s)
-float64 vdb_max
+float64 vdb_max                  # VdB; -999.0 if the running rms is 0 (no energy)
 float64 fta_limit                # VdB, Table 6-3 criterion of the category and event frequency
 bool fta_ok
 

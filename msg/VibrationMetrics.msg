@@ -10,7 +10,7 @@ string excitation          # "smooth", "unevenness" or "total"
 float64 peak_particle_velocity   # m/s, max |v| (PPV)
 float64 rms_velocity             # m/s, rms over the passage time
 float64 max_running_rms          # m/s, max of the 1 s running rms (v_eff,max, "slow"-like)
-float64 max_level                # dB re 1e-9 m/s of max_running_rms
+float64 max_level                # dB re 1e-9 m/s of max_running_rms; -999.0 if it is 0 (never NaN/-inf)
 float64 vibration_dose_value     # m s^-1.75, unweighted VDV of the acceleration
 float64 passage_time             # s
 bool complete                    # false if blocks were lost in this pass-by
