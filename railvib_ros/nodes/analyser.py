@@ -130,7 +130,7 @@ _OK, _WARN, _ERROR = 0, 1, 2        # diagnostic_msgs/DiagnosticStatus levels
 
 
 def health(many_publishers, last_reasons, warnings):
-    """Return (level, message) of the analyser's health: the policy, ROS-free.
+    """Return (level, message) of the analyser's health: the policy, a pure function.
 
     ERROR while a topic that has one publisher has more (``many_publishers``: topic →
     publishing nodes, :attr:`~railvib_ros.nodes._ros.PublisherWatch.many`: the pass-bys
