@@ -33,7 +33,7 @@ import numpy as np
 
 def _cold(quick):
     """Time predict() in a fresh process with an empty cache; return seconds."""
-    code = ("import time; t0 = time.perf_counter(); from railvib_ros.chain.hybrid import predict; "
+    code = ("import time; t0 = time.perf_counter(); from railvib_ros.chain.prediction import predict; "
             "p = predict(None); print(time.perf_counter() - t0); "
             "print(p.timings.get('mobility', 0.0))")
     with tempfile.TemporaryDirectory() as d:
@@ -52,7 +52,8 @@ def main(argv=None):
     ap.add_argument("--no-train", action="store_true")
     args = ap.parse_args(argv)
     from railvib_ros.chain import coupling as cp
-    from railvib_ros.chain.hybrid import Chain, load, predict
+    from railvib_ros.chain.hybrid import Chain, load
+    from railvib_ros.chain.prediction import predict
     from railvib_ros.chain import study
 
     predict(None, velocity=False)                               # fill the cache, JIT
@@ -113,7 +114,7 @@ def main(argv=None):
 
 def _train(quick, warm_ref):
     """Warm predict() of the emu8 train (quick: one coach); print time and ratio."""
-    from railvib_ros.chain.hybrid import predict
+    from railvib_ros.chain.prediction import predict
     cfg, over = ("soft_passenger", {"vehicle.consist": ["coach"]}) if quick else ("soft_emu8",
                                                                                   None)
     pred = predict(cfg, over)                                   # fill the ground cache

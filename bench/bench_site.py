@@ -77,7 +77,7 @@ def main(argv=None):
     import resource
 
     from railvib_ros.config import load_scenario
-    from railvib_ros.chain.hybrid import predict
+    from railvib_ros.chain.prediction import predict
     from railvib_ros.site.world import SiteWorld, run_site
     duration = 60.0 if args.quick else args.duration
     # --quick: one single car, which needs only the default reach of the ground

@@ -224,7 +224,7 @@ def _routes(track, vehicle, run, t_fast, repeat):
 
 def _predict():
     """Warm predict() of soft_emu8 against the warm default predict(), same run."""
-    from railvib_ros.chain.hybrid import predict
+    from railvib_ros.chain.prediction import predict
     times = {}
     for cfg in ("soft_passenger", "soft_emu8"):
         predict(cfg)  # fills the ground cache (minutes for emu8 when cold), JIT

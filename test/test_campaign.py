@@ -156,13 +156,13 @@ def test_twelve_items_on_two_workers_equal_predict(done2, spec):
             assert row[name] == value
     bands = pd.read_parquet(out / "bands.parquet")
     from railvib_ros.analysis import assessment
-    from railvib_ros.chain import hybrid
+    from railvib_ros.chain import prediction
     from railvib_ros.io.results import BANDS_COLUMNS
     assert list(bands.columns) == ["digest", *BANDS_COLUMNS]
     rng = np.random.default_rng()
     for k in rng.choice(len(items), 2, replace=False):
         it = items[k]
-        pred = hybrid.predict(spec.base, dict(it.labels))    # the independent route
+        pred = prediction.predict(spec.base, dict(it.labels))    # the independent route
         assert pred.digest == it.digest
         mine = bands[bands["digest"] == it.digest]
         ref = list(pred.rows())
@@ -364,7 +364,7 @@ def test_a_defect_axis_gives_its_impacts_as_ground_truth(client2, base_file, tmp
     successive events are 2πR/v apart (kinematics); the flat's depth L²/(16R) grows with
     its length, and the peak contact force with it; the rows equal ``predict``'s events.
     """
-    from railvib_ros.chain import hybrid
+    from railvib_ros.chain import prediction
     from railvib_ros.config import load_scenario
     base = tmp_path / "flat.yaml"
     base.write_text(load_scenario(base_file, FLAT).to_yaml(), encoding="utf-8")
@@ -393,7 +393,7 @@ def test_a_defect_axis_gives_its_impacts_as_ground_truth(client2, base_file, tmp
         assert (mine["peak_force"] > mine["static_load"]).all()     # an impact, not rolling
         assert (mine["contact_lost"] == (mine["min_force"] <= 0.0)).all()
         peaks.append(mine["peak_force"].max())
-        pred = hybrid.predict(str(base), dict(it.labels), velocity=False)
+        pred = prediction.predict(str(base), dict(it.labels), velocity=False)
         ref = [x for evs in pred.events.values() for x in evs]
         assert len(ref) == len(mine)
         np.testing.assert_allclose(np.sort(mine["time"]), np.sort([x.time for x in ref]),

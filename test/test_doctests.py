@@ -33,7 +33,7 @@ MODULES = [
     "railvib_ros.io.cache",
     "railvib_ros.ground.table",
     "railvib_ros.ground.layered",
-    "railvib_ros.chain.hybrid",
+    "railvib_ros.chain.prediction",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE

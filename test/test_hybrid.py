@@ -13,7 +13,8 @@ import pytest
 
 from railvib_ros.chain import coupling as cp
 from railvib_ros.chain import hybrid
-from railvib_ros.chain.hybrid import Chain, load, predict, sleeper_passing_difference
+from railvib_ros.chain.hybrid import Chain, load
+from railvib_ros.chain.prediction import predict, sleeper_passing_difference
 from railvib_ros.analysis.octave import V_REF, band_levels
 from railvib_ros.io.cache import Memo
 
@@ -403,8 +404,7 @@ def test_bands_record_time_is_the_analysed_record_as_in_octave_bands():
     exactly that record on geophones/analysis (hybrid.spectral_length samples) and states its
     length as OctaveBands.record_time (test_nodes checks n_fft / fs there).
     """
-    from railvib_ros.chain import hybrid
-    pred = hybrid.predict(None, excitations=("smooth",), velocity=False)
+    pred = predict(None, excitations=("smooth",), velocity=False)
     bl = pred.bands["smooth"]
     n_t = pred.time.size
     assert bl.record_time == pytest.approx(hybrid.spectral_length(n_t, pred.fs) / pred.fs)

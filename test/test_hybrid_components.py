@@ -1,4 +1,4 @@
-"""Three-component receivers through the hybrid chain (coupling, hybrid.predict, io.results).
+"""Three-component receivers through the hybrid chain (coupling, prediction.predict, io.results).
 
 References: the direction cosines of the load-to-receiver vector (hand geometry), the mirror
 symmetry of the track about its centre line (y → -y: v_x, v_z even, v_y odd, so v_y = 0 on
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from railvib_ros.chain import coupling as cp
-from railvib_ros.chain.hybrid import predict
+from railvib_ros.chain.prediction import predict
 
 RECEIVERS = {"receivers.names": ["geophone_00m", "geophone_08m", "geophone_m08m"],
              "receivers.x": [0.0, 0.0, 0.0], "receivers.y": [0.0, 8.0, -8.0],

@@ -29,7 +29,7 @@ def _ns(t):
 
 
 def test_wheel_flat_pass_by_streams_its_impacts(ros_env):
-    from railvib_ros.chain import hybrid
+    from railvib_ros.chain import prediction
     from railvib_ros.config import builtin_path, load_scenario
     from railvib_ros.msg import TrackEvent
     h = _load_graph_helpers()
@@ -55,7 +55,7 @@ def test_wheel_flat_pass_by_streams_its_impacts(ros_env):
     # offline: the same scenario (pass-by 0 has the base seed), the streamed excitation
     scn0 = h.load_scenario_from_text(pb.config_yaml)
     assert scn0.defects() == scn.defects()  # (the launcher's --passes etc. change the digest)
-    pred = hybrid.predict(scn0, excitations=["total"], velocity=False)
+    pred = prediction.predict(scn0, excitations=["total"], velocity=False)
     truth = pred.events["total"]
     events = sorted(lis.msgs["events"], key=lambda m: m.index)
     # ~50 impacts: one per revolution of the 0.46 m wheel over 4 laps of 36 m

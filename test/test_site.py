@@ -105,7 +105,7 @@ def test_demo_files_and_codes(demo):
 def test_impact_rows_are_the_flat_trains_predicted_events_shifted(demo):
     """events.csv's impacts = ``predict``'s events of the wheel-flat train + its start time.
 
-    The demo's one train with a flat is run alone through :func:`hybrid.predict` (its own
+    The demo's one train with a flat is run alone through :func:`prediction.predict` (its own
     scenario: the train's overrides); its ``Prediction.events`` shifted by the train's
     timetable time must be the ``impact`` rows at every station (1 µs: the CSV's
     resolution). Independently, consecutive impacts of one flat are one wheel revolution
@@ -113,12 +113,12 @@ def test_impact_rows_are_the_flat_trains_predicted_events_shifted(demo):
     lie inside their train's row.
     """
     from railvib_ros.site import traffic
-    from railvib_ros.chain import hybrid
+    from railvib_ros.chain import prediction
     scn = load_scenario(CONFIG / "site_demo.yaml")
     flat = [t for t in traffic.trains(scn, DURATION) if t.flat_length > 0]
     assert len(flat) == 1
     tr = flat[0]
-    pred = hybrid.predict(scn, tr.overrides(), excitations=["total"], velocity=False)
+    pred = prediction.predict(scn, tr.overrides(), excitations=["total"], velocity=False)
     want = sorted(tr.time + e.time for e in pred.events["total"])
     assert len(want) >= 3
     rows = list(csv.DictReader(open(demo / "events.csv")))

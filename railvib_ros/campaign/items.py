@@ -504,13 +504,13 @@ def run_item(values, velocity=True):
         ``velocity`` (dict excitation → (n_t, n_rec) m/s, downward positive).
     """
     from railvib_ros.analysis import metrics
-    from railvib_ros.chain import hybrid
+    from railvib_ros.chain import prediction
     from railvib_ros.util import parallel as _parallel
     from railvib_ros.io.results import BANDS_COLUMNS
     t0, c0 = time.perf_counter(), time.process_time()
     scn = _scenario(values)
     with _parallel.serial():         # one core per item: the workers are the parallelism
-        pred = hybrid.predict(scn, velocity=velocity)
+        pred = prediction.predict(scn, velocity=velocity)
     exc = scn.stream.excitation if scn.stream.excitation in pred.bands else list(pred.bands)[-1]
     cols = {c: [] for c in BANDS_COLUMNS}
     for comp, e, rec, dist, band, lev in pred.component_rows():     # as bands.csv

@@ -12,11 +12,11 @@ from railvib_ros.util.lazy import exports
 
 __all__, __getattr__, __dir__ = exports(__name__, {
     "ForceRecord": "hybrid",
-    "Prediction": "hybrid",
+    "Prediction": "prediction",
     "Chain": "hybrid",
     "force_record": "hybrid",
-    "predict": "hybrid",
-    "sleeper_passing_difference": "hybrid",
+    "predict": "prediction",
+    "sleeper_passing_difference": "prediction",
     "load": "hybrid",
     "WINDOWS": "coupling",
     "window": "coupling",

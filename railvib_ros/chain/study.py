@@ -88,7 +88,7 @@ def _build_table(case):
 
 def run_case(case):
     """Run one Table 4 case: returns a dict with the differences (4,) dB and metadata."""
-    from railvib_ros.chain.hybrid import predict, sleeper_passing_difference
+    from railvib_ros.chain.prediction import predict, sleeper_passing_difference
     t0 = time.perf_counter()
     scn = _scenario(case)
     pred = predict(scn, excitations=["smooth", "total"], velocity=False)
@@ -653,7 +653,8 @@ def _v_speed(lines, quick):
 def validation_report(fig_dir, doc_dir, quick=False, workers=2, progress=None):
     """Compute the checks, draw the figures and return docs/validation.md text."""
     from railvib_ros import __version__
-    from railvib_ros.chain.hybrid import Chain, predict
+    from railvib_ros.chain.hybrid import Chain
+    from railvib_ros.chain.prediction import predict
     prog = progress or (lambda f, m: None)
     fig_dir = Path(fig_dir)
     fig_dir.mkdir(parents=True, exist_ok=True)

@@ -124,7 +124,7 @@ def main(argv=None):
     try:
         # imported here (~1 s: scipy), where Ctrl-C is the one-line stop
         from railvib_ros.config import ConfigError
-        from railvib_ros.chain.hybrid import predict
+        from railvib_ros.chain.prediction import predict
         from railvib_ros.io.results import write_prediction
     except KeyboardInterrupt:
         return _interrupted()

@@ -3,7 +3,7 @@
 A scenario is a ROS 2 parameters YAML file (``/**: ros__parameters:`` and/or per-node
 sections ``node_name: ros__parameters:``) whose nested keys are the dotted parameter names
 of :data:`PARAMETERS`. The same table declares the ROS parameters of every node, so a node
-and :func:`railvib_ros.chain.hybrid.predict` read one file the same way.
+and :func:`railvib_ros.chain.prediction.predict` read one file the same way.
 
 Rules (checked before any work starts, each error naming the parameter, its value and the
 valid range):
