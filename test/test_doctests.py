@@ -34,6 +34,8 @@ MODULES = [
     "railvib_ros.ground.table",
     "railvib_ros.ground.layered",
     "railvib_ros.chain.prediction",
+    "railvib_ros.chain.line_array",
+    "railvib_ros.chain.coupling",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE

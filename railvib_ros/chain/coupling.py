@@ -90,6 +90,12 @@ def window(name, n, flat_fraction=0.6):
     Returns
     -------
     (n,) float
+
+    Examples
+    --------
+    >>> from railvib_ros.chain.coupling import window
+    >>> window("tukey", 11, flat_fraction=0.6).round(3).tolist()
+    [0.0, 0.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.0]
     """
     if int(n) != n or n < 1:
         raise ValueError(f"window length n = {n!r} must be a positive integer")

@@ -86,7 +86,19 @@ def uniform_grid(x, rtol=_RTOL):
 
 
 def find_line(receivers_xy, min_receivers=2):
-    """Return the :class:`Line` the receivers form (same y, uniform increasing x), or None."""
+    """Return the :class:`Line` the receivers form (same y, uniform increasing x), or None.
+
+    Examples
+    --------
+    100 geophones 2 m apart at y = 10 m form a line; site_demo's four, along y, do not:
+
+    >>> import numpy as np
+    >>> from railvib_ros.chain.line_array import find_line
+    >>> find_line(np.column_stack([np.arange(-99.0, 100.0, 2.0), np.full(100, 10.0)]))
+    Line(x0=-99, spacing=2, n=100, y=10)
+    >>> find_line([[0.0, 0.0], [0.0, 8.0], [0.0, 16.0], [0.0, 32.0]]) is None
+    True
+    """
     rxy = np.atleast_2d(np.asarray(receivers_xy, dtype=float))
     if rxy.shape[0] < max(2, min_receivers) or rxy.shape[1] not in (2, 3):
         return None
