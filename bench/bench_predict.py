@@ -33,8 +33,9 @@ import numpy as np
 
 def _cold(quick):
     """Time predict() in a fresh process with an empty cache; return seconds."""
-    code = ("import time; t0 = time.perf_counter(); from railvib_ros.chain.prediction import predict; "
-            "p = predict(None); print(time.perf_counter() - t0); "
+    code = ("import time; t0 = time.perf_counter(); "
+            "from railvib_ros.chain.prediction import predict; p = predict(None); "
+            "print(time.perf_counter() - t0); "
             "print(p.timings.get('mobility', 0.0))")
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, RAILVIB_CACHE_DIR=d)

@@ -57,7 +57,8 @@ def _documented(type_name, field, value):
 
 def test_a_record_without_energy_carries_the_documented_sentinels():
     from railvib_ros import config
-    from railvib_ros.analysis import assessment, metrics, octave
+    from railvib_ros import analysis as assessment
+    from railvib_ros.analysis import metrics, octave
     from railvib_ros.nodes import _analyser_msgs as msgs
     from railvib_ros.nodes._ros import stamp
     scn = config.load_scenario(None)

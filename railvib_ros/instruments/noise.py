@@ -128,7 +128,7 @@ class NoiseSource:
         made = 0
         k1 = int(sample) // self.hop
         for k in (k1 - 1, k1):
-            if k not in self._cache:
+            if k not in self._frames:
                 self._frame(k)
                 made += 1
         return made

@@ -139,7 +139,7 @@ def assessment(prov, stamp, receiver, j, spec, ce, site, takt_numbers, period, c
     ``spec``: the scenario's assessment section; ``ce``:
     :func:`railvib_ros.analysis.assessment.evaluate_components` of the record (judged on
     ``ce.max``, the maximum over ``components``); ``site``: the running values
-    (:class:`railvib_ros.analysis.assessment.SiteTakte`, this record added);
+    (:class:`railvib_ros.analysis.din4150_2.SiteTakte`, this record added);
     ``takt_numbers``: the record's Takte on the site clock; ``period``: "day" or "night",
     whose guide values judge it.
     """
