@@ -73,7 +73,7 @@ QOS = {
     "monitor/interval": _qos(100, transient_local=True),
     "monitor/transient": _qos(100, transient_local=True),
     "monitor/soh": _qos(100, transient_local=True),
-    "monitor/alarm": _qos(100, transient_local=True),
+    "monitor/alarm": _qos(1000, transient_local=True),     # a level on |v| changes in bursts
     # a self-test on demand (std_msgs/String: a station code, '' = every station)
     "monitor/self_test": _qos(10),
 }
