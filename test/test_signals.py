@@ -32,3 +32,33 @@ def test_an_exception_raised_in_a_weakref_callback_or_del_is_lost():
     r = weakref.ref(t, cb2)
     del t
     assert r() is None and seen["cb"] is True
+
+
+def test_a_deferred_interrupt_is_recorded_not_raised_and_the_deferral_nests():
+    import os
+    import signal
+    got = []
+
+    def on_sigint(signum, frame):
+        got.append(signum)
+        if not _signals.interrupt_deferred():
+            raise KeyboardInterrupt
+    old = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        with _signals.deferred_interrupt():
+            with _signals.deferred_interrupt():
+                os.kill(os.getpid(), signal.SIGINT)
+            assert _signals.interrupt_deferred()
+            os.kill(os.getpid(), signal.SIGINT)
+        assert got == [signal.SIGINT, signal.SIGINT]
+        assert not _signals.interrupt_deferred()
+        raised = False
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):       # the handler runs between bytecodes
+                pass
+        except KeyboardInterrupt:
+            raised = True
+        assert raised and len(got) == 3
+    finally:
+        signal.signal(signal.SIGINT, old)

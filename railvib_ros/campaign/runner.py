@@ -16,6 +16,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from railvib_ros.util import signals
+
 __all__ = ["run_campaign", "local_cluster", "WORKER_CONFIG", "DropSyncCancelRace"]
 
 
@@ -152,7 +154,8 @@ def run_campaign(client, spec, items, out_dir, progress=None, retries=2, velocit
         for fut in as_completed(futures):
             it = by_key[fut.key]
             if fut.status == "finished":
-                campaign.write_item(out_dir, it, fut.result())
+                with signals.deferred_interrupt():      # ObsPy's writer calls back from C
+                    campaign.write_item(out_dir, it, fut.result())
                 done += 1
                 if on_result is not None:
                     on_result(it)

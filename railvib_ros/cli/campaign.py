@@ -28,6 +28,7 @@ from pathlib import Path
 
 from railvib_ros.campaign.runner import DropSyncCancelRace, local_cluster, run_campaign
 from railvib_ros.cli._args import ArgumentParser
+from railvib_ros.util import signals
 
 __all__ = ["main"]
 
@@ -93,13 +94,15 @@ def _fail(text, code=2):
 def main(argv=None):
     """Entry point of ``railvib_campaign``; returns the exit status."""
     # Ctrl-C / SIGINT stops the campaign cleanly, also when started in the background
-    # (nohup, `&`: SIGINT ignored); the interrupt is also remembered, since Python swallows
-    # one that lands in a ctypes callback ("Exception ignored ..."): the loop stops there
+    # (nohup, `&`: SIGINT ignored); the interrupt is remembered, and only remembered while an
+    # item is written (ObsPy's miniSEED writer calls back from C, where a KeyboardInterrupt
+    # would be printed as "Exception ignored" and lost): the loop stops after the item
     interrupts = []
 
     def on_sigint(signum, frame):
         interrupts.append(signum)
-        raise KeyboardInterrupt
+        if not signals.interrupt_deferred():
+            raise KeyboardInterrupt
 
     original = signal.signal(signal.SIGINT, on_sigint)
     try:

@@ -12,9 +12,13 @@ started one of them with ``&`` (no job control, so in the script's process group
 too; start it with ``setsid`` to keep it out of the terminal's reach.
 """
 
+import contextlib
 import signal
 
-__all__ = ["restore_sigint", "raise_would_be_lost", "ignore"]
+__all__ = ["restore_sigint", "raise_would_be_lost", "ignore", "deferred_interrupt",
+           "interrupt_deferred"]
+
+_DEFERRED = []
 
 
 def ignore(signum, frame):
@@ -42,6 +46,27 @@ def raise_would_be_lost(frame):
     code = frame.f_code
     return code.co_name == "__del__" or (
         code.co_name == "cb" and code.co_filename.startswith("<frozen importlib"))
+
+
+@contextlib.contextmanager
+def deferred_interrupt():
+    """Within it, a stop handler that asks :func:`interrupt_deferred` only records a SIGINT.
+
+    For code that calls back from C: ObsPy's miniSEED writer calls a Python record handler
+    through ctypes, and a KeyboardInterrupt raised there is printed as "Exception ignored"
+    (a traceback on stderr) and lost. The caller checks for the recorded interrupt after
+    the block. Main thread only.
+    """
+    _DEFERRED.append(True)
+    try:
+        yield
+    finally:
+        _DEFERRED.pop()
+
+
+def interrupt_deferred():
+    """Return True inside :func:`deferred_interrupt`: record a SIGINT, do not raise."""
+    return bool(_DEFERRED)
 
 
 def restore_sigint():
