@@ -400,13 +400,25 @@ def _proc_cpu():
     return out
 
 
+def _launch_site(scn, directory, env):
+    """Start ``railvib_launch`` on ``scn`` (written to ``directory``); return the process."""
+    import subprocess
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import bench_graph
+    path = os.path.join(directory, "site.yaml")
+    with open(path, "w") as fh:
+        fh.write(scn.to_yaml())
+    return subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file", path],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
 def site_das(domain_id, duration=40.0):
     """Run the installation live (factor 1), the 1 km fibre; True: none lost or early, p95 met.
 
     See the module docstring (``site``). ground_propagation's CPU: its own process and its
     train worker (its child), sampled every 0.25 s from /proc.
     """
-    import subprocess
     import tempfile
     import threading
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -431,12 +443,7 @@ def site_das(domain_id, duration=40.0):
                    events=True)
     lis.subscribe("site/clock", TimeReference, QOS["site/clock"])
     with tempfile.TemporaryDirectory(prefix="bench_das_site_") as d:
-        path = os.path.join(d, "site.yaml")
-        with open(path, "w") as fh:
-            fh.write(scn.to_yaml())
-        proc = subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file",
-                                 path], env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
+        proc = _launch_site(scn, d, env)
         cpu, done = [], threading.Event()
 
         def sample():                   # (wall, ground_propagation CPU s, its worker's)
@@ -488,7 +495,6 @@ def site_array(domain_id, duration=40.0):
     See the module docstring (``site-array``). The line kernel and its transforms are made
     here first (:meth:`railvib_ros.site.SiteWorld.prepare`: the disk cache the graph reads).
     """
-    import subprocess
     import tempfile
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import bench_graph
@@ -542,12 +548,7 @@ def site_array(domain_id, duration=40.0):
                   f"{1e3 * np.percentile(ref_lat, 95):.1f}, max {1e3 * ref_lat.max():.1f} ms, "
                   f"{ref_cores:.3f} cores; load average {bench_installation._uptime()}",
                   flush=True)
-        path = os.path.join(d, "site.yaml")
-        with open(path, "w") as fh:
-            fh.write(scn.to_yaml())
-        proc = subprocess.Popen([str(bench_graph.BIN / "railvib_launch"), "--params-file",
-                                 path], env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
+        proc = _launch_site(scn, d, env)
         sampler = bench_installation._CpuSampler(proc.pid, period=0.5)
         try:
             rc, out = bench_graph._finish(proc, duration + 900)
